@@ -1,0 +1,101 @@
+import numpy as np
+import pytest
+import xarray as xr
+
+from bloomtrack.data import open_chlorophyll
+from bloomtrack.field import Field
+from bloomtrack.geo import LocalFrame
+
+FRAME = LocalFrame(61.5, 21.0)
+
+
+def _analytic_image(fn, half_m=20_000.0, spacing_m=300.0):
+    """A lon/lat grid around FRAME's origin holding fn(x, y) of the nodes' metric positions."""
+    lon_min, lat_min = FRAME.to_lonlat(-half_m, -half_m)
+    lon_max, lat_max = FRAME.to_lonlat(half_m, half_m)
+    lat = np.arange(lat_min, lat_max, spacing_m / 111_320)
+    lon = np.arange(lon_min, lon_max, spacing_m / (111_320 * np.cos(np.radians(61.5))))
+    x, y = FRAME.to_xy(*np.meshgrid(lon, lat))
+    return xr.DataArray(fn(x, y), dims=("lat", "lon"), coords={"lat": lat, "lon": lon})
+
+
+def test_plane_value_and_gradient_exact():
+    a, b, c = 2e-4, -1e-4, 5.0
+    field = Field(_analytic_image(lambda x, y: a * x + b * y + c), frame=FRAME)
+    pts = np.random.default_rng(0).uniform(-15_000, 15_000, (200, 2))
+    assert np.allclose(field.value(pts), a * pts[:, 0] + b * pts[:, 1] + c, atol=2e-3)
+    g = field.gradient(pts)
+    # the grid is a plane in (lon, lat) only approximately; grid accuracy is about 1e-3 relative
+    assert np.allclose(g[:, 0], a, rtol=2e-3) and np.allclose(g[:, 1], b, rtol=5e-3, atol=1e-7)
+
+
+def test_gradient_matches_finite_differences_of_value():
+    field = Field(_analytic_image(lambda x, y: 5 + 3 * np.tanh((x + 0.3 * y) / 2000.0)), frame=FRAME)
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-10_000, 10_000, (300, 2))
+    h = 0.05
+    fd = np.stack([
+        (field.value(pts + [h, 0]) - field.value(pts - [h, 0])) / (2 * h),
+        (field.value(pts + [0, h]) - field.value(pts - [0, h])) / (2 * h),
+    ], axis=-1)
+    g = field.gradient(pts)
+    scale = np.abs(g).max()
+    # away from cell edges (where the bilinear gradient jumps) the two agree closely
+    close = np.abs(fd - g).max(axis=1) < 1e-3 * scale
+    assert close.mean() > 0.95
+
+
+def test_tanh_front_distance_and_gradient_direction():
+    # front: x = 1000 m, a tanh profile across it, values 2..12 around 7
+    field = Field(_analytic_image(lambda x, y: 7 + 5 * np.tanh((x - 1000.0) / 1500.0)), frame=FRAME)
+    pts = np.column_stack([np.linspace(-8000, 8000, 41), np.linspace(-5000, 5000, 41)])
+    d = field.distance_to_front(pts, 7.0)
+    assert np.allclose(d, np.abs(pts[:, 0] - 1000.0), atol=30.0)  # grid accuracy (300 m cells)
+    g = field.gradient(pts)
+    angle = np.arctan2(g[:, 1], g[:, 0])
+    assert np.max(np.abs(angle)) < 0.02
+    lines = field.front(7.0)
+    assert len(lines) == 1
+    assert np.allclose(lines[0].xy[:, 0], 1000.0, atol=30.0)
+    assert np.allclose(field.value(lines[0].xy), 7.0, atol=1e-6)
+
+
+def test_off_grid_and_nan_cells_give_nan_not_exceptions():
+    img = _analytic_image(lambda x, y: np.where(x > 5000, np.nan, 1.0 + 0 * x))
+    field = Field(img, frame=FRAME)
+    out = field.value([[1e7, 0.0], [8000.0, 0.0], [0.0, 0.0], [np.nan, 0.0]])
+    assert np.isnan(out[0]) and np.isnan(out[1]) and out[2] == pytest.approx(1.0) and np.isnan(out[3])
+    g = field.gradient([[1e7, 0.0], [8000.0, 0.0]])
+    assert np.all(np.isnan(g))
+    assert list(field.is_water([[0.0, 0.0], [8000.0, 0.0], [1e7, 0.0]])) == [True, False, False]
+    assert np.isnan(field.value([0.0, 1e9]))  # single point API returns a scalar
+
+
+def test_no_front_gives_infinite_distance():
+    field = Field(_analytic_image(lambda x, y: 1.0 + 0 * x), frame=FRAME)
+    assert field.front(7.45) == []
+    assert np.isinf(field.distance_to_front([[0.0, 0.0]], 7.45)[0])
+
+
+def test_real_olci_front_on_17_april(real_files):
+    _, olci = real_files
+    da = open_chlorophyll(olci)
+    field = Field.from_dataarray(da, day="2021-04-17")
+    lines = field.front(7.45)
+    assert lines and lines[0].length_m > 50_000
+    on_front = lines[0].xy[::10]
+    v = field.value(on_front)
+    # vertices on the edge of a cloud cell read NaN (the cell beside them has a NaN corner)
+    assert np.isfinite(v).mean() > 0.9
+    assert np.allclose(v[np.isfinite(v)], 7.45, atol=1e-6)
+    on_front = on_front[np.isfinite(v)]
+    # crossing: a step either way along the gradient lands on both sides of 7.45
+    g = field.gradient(on_front)
+    ok = np.all(np.isfinite(g), axis=1) & (np.hypot(*g.T) > 0)
+    unit = g[ok] / np.hypot(*g[ok].T)[:, None]
+    above = field.value(on_front[ok] + 20 * unit)
+    below = field.value(on_front[ok] - 20 * unit)
+    valid = np.isfinite(above) & np.isfinite(below)
+    assert np.mean((above[valid] > 7.45) & (below[valid] < 7.45)) > 0.9
+    # land mask: clouds (NaN on one day only) are not land
+    assert field.land_mask.mean() < np.isnan(field.values).mean()
