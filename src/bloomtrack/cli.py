@@ -19,7 +19,7 @@ console = Console()
 
 
 def _fail(exc: Exception) -> None:
-    console.print(f"[bold red]error:[/] {exc}")
+    console.print(f"[bold red]error:[/] {exc}", soft_wrap=True)
     raise typer.Exit(code=2)
 
 
@@ -100,6 +100,81 @@ def fetch(
     except DataError as exc:
         _fail(exc)
     console.print(f"cached {path}")
+
+
+@app.command("train")
+def train(
+    data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF with the days before the mission"),
+    day: str = typer.Option(..., "--day", help="the mission day; training uses the days before it"),
+    days_before: int = typer.Option(3, "--days-before", min=1),
+    points: int = typer.Option(1000, "--points", min=10, help="random water points per day"),
+    noise_std: float = typer.Option(1e-3, "--noise-std", help="measurement noise std (mg m-3)"),
+    starts: int = typer.Option(10, "--starts", min=1, help="multi-start count (Latin hypercube)"),
+    workers: int = typer.Option(0, "--workers", help="parallel processes (0: one per core)"),
+    seed: int = typer.Option(0, "--seed"),
+    out: Path = typer.Option(Path("kernel.json"), "-o", "--out"),
+) -> None:
+    """Maximum-likelihood Matern 3/2 hyperparameters from the days before DAY (paper eq. 3)."""
+    import os
+
+    from .data.loader import open_chlorophyll
+    from .gp.training import train_kernel, training_days
+
+    try:
+        da = open_chlorophyll(data)
+        days, frame, labels = training_days(da, day, days_before=days_before, n_points=points, seed=seed)
+    except (DataError, ValueError) as exc:
+        _fail(exc)
+    n_workers = workers or min(starts, os.cpu_count() or 1)
+    console.print(f"training on {', '.join(labels)}: {points} points a day, {starts} starts, {n_workers} workers")
+
+    def progress(k: int, n: int, res) -> None:
+        console.print(f"  start {k}/{n}: nll {res.nll:.3f} after {res.evaluations} evaluations "
+                      f"({res.wall_time_s:.1f} s){'' if res.success else ' [not converged: ' + res.message + ']'}")
+
+    fit = train_kernel(days, noise_std, n_starts=starts, seed=seed, workers=n_workers, frame=frame, progress=progress)
+    fit.save(out)
+    lon_deg, lat_deg = fit.lengthscales_deg
+    table = Table(title="Matern 3/2 kernel (maximum likelihood)")
+    for col in ("", "variance", "l_east (lon)", "l_north (lat)"):
+        table.add_column(col)
+    table.add_row("metres", f"{fit.variance:.4f}", f"{fit.lengthscales_m[0]:.0f} m", f"{fit.lengthscales_m[1]:.0f} m")
+    table.add_row("degrees", f"{fit.variance:.4f}", f"{lon_deg:.4f} deg", f"{lat_deg:.4f} deg")
+    console.print(table)
+    console.print(f"summed NLL {fit.nll:.3f}; wall time {fit.wall_time_s:.1f} s; wrote {out}")
+
+
+@app.command("fit")
+def fit_check(
+    data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF holding the day to reconstruct"),
+    day: str = typer.Option(..., "--day"),
+    kernel_path: Path = typer.Option(..., "--kernel", help="kernel JSON from 'bloomtrack train'"),
+    fraction: float = typer.Option(0.1, "--fraction", help="share of water cells used as samples"),
+    noise_std: float = typer.Option(1e-3, "--noise-std"),
+    bbox: Optional[str] = typer.Option(None, "--bbox", help="west,south,east,north: restrict to this region"),
+    seed: int = typer.Option(0, "--seed"),
+    out: Path = typer.Option(Path("reconstruction.png"), "-o", "--out"),
+) -> None:
+    """The paper's reconstruction check: scattered noisy samples of DAY predict the rest of it."""
+    from .data.fetch import parse_bbox
+    from .data.loader import day_slice, open_chlorophyll
+    from .geo import LocalFrame
+    from .gp.reconstruction import plot_reconstruction, reconstruct_day
+    from .gp.training import KernelFit
+
+    try:
+        fit = KernelFit.load(kernel_path)
+        da = open_chlorophyll(data, bbox=parse_bbox(bbox) if bbox else None)
+        image = day_slice(da, day)
+    except (DataError, ValueError, FileNotFoundError) as exc:
+        _fail(exc)
+    frame = LocalFrame.centred_on(float(da.lon.min()), float(da.lon.max()), float(da.lat.min()), float(da.lat.max()))
+    rec = reconstruct_day(image, fit.kernel, frame, fraction=fraction, noise_std=noise_std, seed=seed)
+    plot_reconstruction(rec, out)
+    console.print(f"{rec.n_train} samples, {rec.n_test} held-out water cells")
+    console.print(f"average relative error |pred - truth| / truth: {100 * rec.mean_relative_error:.1f} % "
+                  f"(median {100 * rec.median_relative_error:.1f} %)")
+    console.print(f"wrote {out}")
 
 
 def main() -> None:  # pragma: no cover

@@ -1,0 +1,60 @@
+"""Gradient estimators behind one small interface: update(xy, value) -> gradient, or None while filling.
+
+- GPGradientEstimator: the gradient of the sliding-window GP's posterior mean (paper eqs. 9-10).
+- LSQGradientEstimator: the least-squares baseline, a plane a x + b y + c fitted to the last n
+  samples (default n = 20, as in the reference code); its gradient is (a, b).
+Positions in metres of the local frame, values in mg m-3, gradients in mg m-3 per m.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from .gp.kernels import Matern32
+from .gp.online import SlidingWindowGP
+
+
+class GradientEstimator(Protocol):
+    window: int
+
+    def update(self, xy, value: float) -> np.ndarray | None: ...
+
+
+class GPGradientEstimator:
+    """GP mean gradient from the last `window` samples; None until the window is full."""
+
+    def __init__(self, kernel: Matern32, noise_std: float, window: int = 200) -> None:
+        self.window = int(window)
+        self.gp = SlidingWindowGP(kernel, noise_std, window=self.window)
+
+    def update(self, xy, value: float) -> np.ndarray | None:
+        self.gp.push(xy, value)
+        if not self.gp.is_full:
+            return None
+        return self.gp.gradient(xy)
+
+
+class LSQGradientEstimator:
+    """Plane fit a x + b y + c to the last `window` samples by least squares; gradient (a, b)."""
+
+    def __init__(self, window: int = 20) -> None:
+        if window < 3:
+            raise ValueError(f"LSQ needs a window of at least 3 samples; got {window}")
+        self.window = int(window)
+        self._xy = np.zeros((self.window, 2))
+        self._v = np.zeros(self.window)
+        self._count = 0
+
+    def update(self, xy, value: float) -> np.ndarray | None:
+        k = self._count % self.window
+        self._xy[k] = xy
+        self._v[k] = value
+        self._count += 1
+        if self._count < self.window:
+            return None
+        centred = self._xy - self._xy.mean(axis=0)      # centring keeps the 3x3 system well scaled
+        A = np.column_stack([centred, np.ones(self.window)])
+        coef, *_ = np.linalg.lstsq(A, self._v, rcond=None)
+        return coef[:2].copy()

@@ -1,0 +1,107 @@
+"""The Matern 3/2 kernel with anisotropic length scales (paper eqs. 1-2).
+
+k(a, b) = variance (1 + r) exp(-r),  r = sqrt(3) |(a - b) / l|,  l = (l_0, l_1)
+
+Like scikit-learn's kernels, it is a small object that evaluates K(A, B) and, on request, its
+gradients: with respect to the first argument (for the GP mean gradient, eq. 9) and with respect to
+the log-hyperparameters theta = log(variance, l_0, l_1) (for maximum-likelihood training, eq. 3).
+Coordinates are whatever the caller passes: metres inside the library, degrees work too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SQRT3 = np.sqrt(3.0)
+# Beyond r = 40 the kernel is below 2e-16 of its variance: such entries are set to exactly 0 so that
+# far-apart points (small trial length scales during training) never produce subnormal floats,
+# whose arithmetic is ~100 times slower on x86 and made training crawl.
+R_NEGLIGIBLE = 40.0
+
+
+def _exp_neg(r: np.ndarray) -> np.ndarray:
+    e = np.exp(-np.minimum(r, R_NEGLIGIBLE))
+    e[r >= R_NEGLIGIBLE] = 0.0
+    return e
+
+
+@dataclass(frozen=True)
+class Matern32:
+    variance: float
+    lengthscales: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        ls = tuple(float(v) for v in np.broadcast_to(np.asarray(self.lengthscales, dtype=float), (2,)))
+        if not (self.variance > 0 and all(v > 0 for v in ls)):
+            raise ValueError(f"Matern32 needs variance > 0 and lengthscales > 0; got {self.variance}, {ls}")
+        object.__setattr__(self, "variance", float(self.variance))
+        object.__setattr__(self, "lengthscales", ls)
+
+    # -- parameters in log space (the optimiser's view) ------------------------------------------
+    @property
+    def theta(self) -> np.ndarray:
+        """log(variance), log(l_0), log(l_1)."""
+        return np.log([self.variance, *self.lengthscales])
+
+    @classmethod
+    def from_theta(cls, theta) -> "Matern32":
+        v, l0, l1 = np.exp(np.asarray(theta, dtype=float))
+        return cls(v, (l0, l1))
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def _scaled(self, A: np.ndarray) -> np.ndarray:
+        return np.asarray(A, dtype=float) * (SQRT3 / np.asarray(self.lengthscales))
+
+    def _r(self, A, B) -> np.ndarray:
+        sa, sb = self._scaled(A), self._scaled(B)
+        d2 = (sa[:, None, 0] - sb[None, :, 0]) ** 2 + (sa[:, None, 1] - sb[None, :, 1]) ** 2
+        return np.sqrt(d2)
+
+    def __call__(self, A, B=None) -> np.ndarray:
+        """Covariance matrix K (len(A) x len(B)); B defaults to A (eq. 1)."""
+        A = np.atleast_2d(A)
+        B = A if B is None else np.atleast_2d(B)
+        r = self._r(A, B)
+        return self.variance * (1.0 + r) * _exp_neg(r)
+
+    def diag(self, A) -> np.ndarray:
+        return np.full(len(np.atleast_2d(A)), self.variance)
+
+    def grad_first(self, A, B) -> np.ndarray:
+        """d k(a, b) / d a, shape (len(A), len(B), 2):  -variance exp(-r) M (a - b)  (eq. 9's kernel term)."""
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        B = np.atleast_2d(np.asarray(B, dtype=float))
+        r = self._r(A, B)
+        m = 3.0 / np.square(np.asarray(self.lengthscales))      # diagonal of M (eq. 2)
+        diff = A[:, None, :] - B[None, :, :]
+        return -self.variance * _exp_neg(r)[..., None] * diff * m
+
+    def grad_theta(self, A) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """K(A, A) and (dK/dtheta_0, dK/dtheta_1, dK/dtheta_2), theta = log(variance, l_0, l_1)."""
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        sq0 = np.subtract.outer(A[:, 0], A[:, 0])
+        sq0 *= sq0
+        sq1 = np.subtract.outer(A[:, 1], A[:, 1])
+        sq1 *= sq1
+        return self.grad_theta_from_squares(sq0, sq1, overwrite=True)
+
+    def grad_theta_from_squares(self, sq0: np.ndarray, sq1: np.ndarray, overwrite: bool = False):
+        """grad_theta from the squared coordinate differences (a_d - b_d)^2, which training caches.
+
+        dk/dlog(variance) = k;  dk/dlog(l_d) = dk/dr dr/dlog(l_d) = variance e^-r 3 (a_d - b_d)^2 / l_d^2.
+        Written in place: large temporaries cost page faults, which dominate on 1000-point days.
+        """
+        m0, m1 = 3.0 / np.square(np.asarray(self.lengthscales))
+        d0 = np.multiply(sq0, m0, out=sq0 if overwrite else None)     # 3 (a0 - b0)^2 / l0^2
+        d1 = np.multiply(sq1, m1, out=sq1 if overwrite else None)
+        r = d0 + d1
+        np.sqrt(r, out=r)
+        e = _exp_neg(r)
+        e *= self.variance
+        r += 1.0
+        r *= e                                     # K = variance (1 + r) e^-r
+        d0 *= e
+        d1 *= e
+        return r, (r, d0, d1)

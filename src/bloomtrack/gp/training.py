@@ -1,0 +1,296 @@
+"""Maximum-likelihood kernel hyperparameters from the previous days' images (paper eq. 3).
+
+The days are treated as independent realisations of one process (the paper's assumption), so the
+objective is the summed negative log marginal likelihood over days, minimised with L-BFGS-B in
+log-parameter space with its analytic gradient, from a Latin hypercube of starts.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from scipy.linalg import lapack
+from scipy.optimize import minimize
+from scipy.stats import qmc
+
+from ..geo import LocalFrame
+from .kernels import Matern32
+
+LOG_2PI = np.log(2.0 * np.pi)
+_FAILED_NLL = 1e25  # returned where K + noise I is not positive definite: the line search backs off
+
+
+@dataclass
+class _Day:
+    """One training day with its squared coordinate differences cached across evaluations."""
+
+    X: np.ndarray
+    y: np.ndarray
+    sq0: np.ndarray
+    sq1: np.ndarray
+
+    @classmethod
+    def prepare(cls, X: np.ndarray, y: np.ndarray) -> "_Day":
+        sq0 = np.subtract.outer(X[:, 0], X[:, 0])
+        sq1 = np.subtract.outer(X[:, 1], X[:, 1])
+        return cls(X, y, sq0 * sq0, sq1 * sq1)
+
+
+def day_nll_and_grad(theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var: float,
+                     _day: "_Day | None" = None) -> tuple[float, np.ndarray]:
+    """-log p(y | X, theta) of one day and its gradient w.r.t. theta = log(variance, l_0, l_1) (eq. 3).
+
+    nll = 1/2 y^T (K + s^2 I)^-1 y + 1/2 log|K + s^2 I| + n/2 log 2 pi
+    d nll / d theta_j = 1/2 tr((K + s^2 I)^-1 dK_j) - 1/2 alpha^T dK_j alpha,  alpha = (K + s^2 I)^-1 y
+    with dK_0 = K, dK_d = variance e^-r 3 (a_d - b_d)^2 / l_d^2 (the kernel's grad_theta).
+    """
+    kernel = Matern32.from_theta(theta)
+    if _day is not None:
+        K, (_, dK1, dK2) = kernel.grad_theta_from_squares(_day.sq0, _day.sq1)
+    else:
+        K, (_, dK1, dK2) = kernel.grad_theta(X)
+    A = K.copy().T                      # symmetric: the transpose is the Fortran-ordered copy LAPACK wants
+    A[np.diag_indices_from(A)] += noise_var
+    L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=1)
+    if info != 0:
+        return _FAILED_NLL, np.zeros(3)
+    alpha, _ = lapack.dpotrs(L, y, lower=1)
+    nll = 0.5 * float(y @ alpha) + float(np.sum(np.log(np.diag(L)))) + 0.5 * len(y) * LOG_2PI
+    # lower triangle of (K + s^2 I)^-1; the upper stays the zeros dpotrf(clean=1) left there
+    Kinv, info = lapack.dpotri(L, lower=1, overwrite_c=1)
+    if info != 0:
+        return _FAILED_NLL, np.zeros(3)
+    inv_diag = np.diag(Kinv).copy()
+    KinvT = Kinv.T                       # C-contiguous view: vdot without a copy (dK is symmetric)
+    grad = np.empty(3)
+    for j, dK in enumerate((K, dK1, dK2)):
+        # tr(Kinv dK) from one triangle: twice its sum minus the diagonal counted once
+        trace = 2.0 * float(np.vdot(KinvT, dK)) - float(inv_diag @ np.diag(dK))
+        grad[j] = 0.5 * trace - 0.5 * float(alpha @ (dK @ alpha))
+    return nll, grad
+
+
+def summed_nll_and_grad(theta, days: Sequence, noise_var: float):
+    """The objective: the sum over days of day_nll_and_grad.  days: (X, y) pairs or prepared _Day."""
+    total, grad = 0.0, np.zeros(3)
+    theta = np.asarray(theta, dtype=float)
+    for day in days:
+        if isinstance(day, _Day):
+            nll, g = day_nll_and_grad(theta, day.X, day.y, noise_var, _day=day)
+        else:
+            nll, g = day_nll_and_grad(theta, day[0], day[1], noise_var)
+        total += nll
+        grad += g
+    return total, grad
+
+
+def summed_nll(theta, days, noise_var: float) -> float:
+    """The objective alone: Cholesky and one solve per day, no inverse (for the finite-difference optimiser)."""
+    kernel = Matern32.from_theta(np.asarray(theta, dtype=float))
+    total = 0.0
+    for day in days:
+        X, y = (day.X, day.y) if isinstance(day, _Day) else day
+        A = kernel(X)
+        A[np.diag_indices_from(A)] += noise_var
+        L, info = lapack.dpotrf(A.T, lower=1, clean=1, overwrite_a=1)
+        if info != 0:
+            return _FAILED_NLL
+        alpha, _ = lapack.dpotrs(L, y, lower=1)
+        total += 0.5 * float(y @ alpha) + float(np.sum(np.log(np.diag(L)))) + 0.5 * len(y) * LOG_2PI
+    return total
+
+
+@dataclass
+class StartResult:
+    x0: list[float]          # starting theta
+    theta: list[float]       # optimised theta
+    nll: float
+    success: bool
+    iterations: int
+    evaluations: int
+    message: str
+    wall_time_s: float
+
+
+@dataclass
+class KernelFit:
+    """The fitted kernel: best over all starts, with every start's result."""
+
+    variance: float
+    lengthscales_m: tuple[float, float]
+    lengthscales_deg: tuple[float, float] | None   # (lon, lat) at the frame origin, to set beside the paper
+    nll: float
+    noise_std: float
+    n_points_per_day: list[int]
+    starts: list[StartResult] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    frame_origin: tuple[float, float] | None = None   # (lat0, lon0)
+
+    @property
+    def kernel(self) -> Matern32:
+        return Matern32(self.variance, self.lengthscales_m)
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        return json.dumps(d, indent=2)
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.to_json())
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "KernelFit":
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+            starts = [StartResult(**s) for s in d.pop("starts", [])]
+            d["lengthscales_m"] = tuple(d["lengthscales_m"])
+            if d.get("lengthscales_deg") is not None:
+                d["lengthscales_deg"] = tuple(d["lengthscales_deg"])
+            if d.get("frame_origin") is not None:
+                d["frame_origin"] = tuple(d["frame_origin"])
+            return cls(starts=starts, **d)
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{path}: no such kernel file") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: not a bloomtrack kernel JSON ({exc})") from exc
+
+
+def _bounds_and_box(days):
+    X = np.vstack([X for X, _ in days])
+    y = np.concatenate([y for _, y in days])
+    extent = np.maximum(np.ptp(X, axis=0), 1e-12)
+    m2 = max(float(np.mean(y ** 2)), 1e-12)
+    lo = np.log([1e-3 * m2, 1e-3 * extent[0], 1e-3 * extent[1]])
+    hi = np.log([1e3 * m2, 1e2 * extent[0], 1e2 * extent[1]])
+    box_lo = np.log([0.1 * m2, 0.02 * extent[0], 0.02 * extent[1]])
+    box_hi = np.log([10.0 * m2, 2.0 * extent[0], 2.0 * extent[1]])
+    return list(zip(lo, hi)), box_lo, box_hi
+
+
+def _one_blas_thread() -> None:
+    """Worker initialiser: one BLAS thread per process, so parallel starts do not oversubscribe the cores."""
+    from threadpoolctl import threadpool_limits
+
+    global _BLAS_LIMIT
+    _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
+
+
+def _run_start(args) -> StartResult:
+    x0, days, noise_var, bounds, analytic = args
+    t0 = time.perf_counter()
+    days = [_Day.prepare(X, y) for X, y in days] if analytic else days
+    if analytic:
+        res = minimize(summed_nll_and_grad, x0, args=(days, noise_var), jac=True, method="L-BFGS-B", bounds=bounds)
+    else:
+        res = minimize(summed_nll, x0, args=(days, noise_var), jac=None, method="L-BFGS-B", bounds=bounds)
+    return StartResult(
+        x0=[float(v) for v in x0], theta=[float(v) for v in res.x], nll=float(res.fun), success=bool(res.success),
+        iterations=int(res.nit), evaluations=int(res.nfev), message=str(res.message),
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def train_kernel(
+    days: Sequence[tuple[np.ndarray, np.ndarray]],
+    noise_std: float,
+    *,
+    n_starts: int = 10,
+    seed: int = 0,
+    workers: int = 1,
+    frame: LocalFrame | None = None,
+    analytic_gradient: bool = True,
+    progress: Callable[[int, int, StartResult], None] | None = None,
+) -> KernelFit:
+    """Fit (variance, l_0, l_1) by maximising the summed log marginal likelihood over days (eq. 3).
+
+    days: one (X (n, 2), y (n,)) pair per previous day, X in the caller's coordinates (metres).
+    Starts come from a Latin hypercube in log space (scipy.stats.qmc); with workers > 1 they run in
+    parallel processes.  analytic_gradient=False uses finite differences (for benchmarking only).
+    """
+    days = [(np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(y, dtype=float)) for X, y in days]
+    if not days or any(len(X) != len(y) or len(y) < 3 for X, y in days):
+        raise ValueError("train_kernel needs at least one day of >= 3 points, with len(X) == len(y)")
+    if any(not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))) for X, y in days):
+        raise ValueError("train_kernel: training points contain NaN or inf (drop land and cloud first)")
+    noise_var = float(noise_std) ** 2
+    bounds, box_lo, box_hi = _bounds_and_box(days)
+    starts = qmc.scale(qmc.LatinHypercube(d=3, seed=seed).random(n_starts), box_lo, box_hi)
+    t0 = time.perf_counter()
+    jobs = [(x0, days, noise_var, bounds, analytic_gradient) for x0 in starts]
+    results: list[StartResult] = []
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
+            for k, res in enumerate(pool.map(_run_start, jobs)):
+                results.append(res)
+                if progress:
+                    progress(k + 1, n_starts, res)
+    else:
+        for k, job in enumerate(jobs):
+            results.append(_run_start(job))
+            if progress:
+                progress(k + 1, n_starts, results[-1])
+    best = min(results, key=lambda r: r.nll)
+    kernel = Matern32.from_theta(best.theta)
+    ls_deg = None
+    if frame is not None:
+        m_lon, m_lat = frame.metres_per_degree()
+        ls_deg = (kernel.lengthscales[0] / m_lon, kernel.lengthscales[1] / m_lat)
+    return KernelFit(
+        variance=kernel.variance, lengthscales_m=kernel.lengthscales, lengthscales_deg=ls_deg, nll=best.nll,
+        noise_std=float(noise_std), n_points_per_day=[len(y) for _, y in days], starts=results,
+        wall_time_s=time.perf_counter() - t0,
+        frame_origin=(frame.lat0, frame.lon0) if frame is not None else None,
+    )
+
+
+def training_days(
+    da: xr.DataArray,
+    mission_day,
+    *,
+    days_before: int = 3,
+    n_points: int = 1000,
+    frame: LocalFrame | None = None,
+    seed: int = 0,
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], LocalFrame, list[str]]:
+    """Training sets from the D days before mission_day: N random water points per day, in metres.
+
+    Cells are drawn without replacement within a day and, as far as the grid allows, not reused
+    across days (the paper's non-overlapping sub-datasets).  Returns (days, frame, day labels).
+    """
+    day_stamps = da["time"].values.astype("datetime64[D]")
+    mission = np.datetime64(mission_day, "D")
+    earlier = np.flatnonzero(day_stamps < mission)
+    if len(earlier) < days_before:
+        raise ValueError(
+            f"{da.attrs.get('source_file', 'data')}: {days_before} days before {mission} are needed; "
+            f"the data has {len(earlier)} ({', '.join(map(str, day_stamps[earlier])) or 'none'})"
+        )
+    chosen = earlier[-days_before:]
+    if frame is None:
+        frame = LocalFrame.centred_on(float(da.lon.min()), float(da.lon.max()), float(da.lat.min()), float(da.lat.max()))
+    lon2, lat2 = np.meshgrid(da.lon.values, da.lat.values)
+    gx, gy = frame.to_xy(lon2.ravel(), lat2.ravel())
+    rng = np.random.default_rng(seed)
+    used = np.zeros(gx.size, dtype=bool)
+    out, labels = [], []
+    for k in chosen:
+        values = da.values[k].ravel()
+        water = np.flatnonzero(np.isfinite(values))
+        if len(water) == 0:
+            raise ValueError(f"{da.attrs.get('source_file', 'data')}: day {day_stamps[k]} has no water cells")
+        order = water[np.lexsort((rng.random(len(water)), used[water]))]   # unused cells first, random within
+        pick = order[: min(n_points, len(order))]
+        used[pick] = True
+        out.append((np.column_stack([gx[pick], gy[pick]]), values[pick].astype(float)))
+        labels.append(str(day_stamps[k]))
+    return out, frame, labels

@@ -1,0 +1,208 @@
+"""The simulated mission: sensor -> estimator -> law -> vehicle, one step per sample, logged as it goes.
+
+Phases: the mission starts in `seek` on the initial bearing and switches to `track` once the
+filtered measurement reaches engage_fraction * delta_ref and the estimator's window is full (as the
+reference code does).  It ends at the first stop condition: duration, a latitude/longitude bound,
+or leaving the data (the sensor reads NaN: off the grid, land or cloud).
+Truth columns that the step does not need (true gradient, distance to the front, lon/lat) are
+computed in vectorised blocks at each log flush, off the per-step path.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..control import FrontTrackingLaw, LowPassGradient, WeightedMovingAverage
+from ..data.loader import open_chlorophyll
+from ..estimators import GPGradientEstimator, LSQGradientEstimator
+from ..field import Field
+from ..gp.training import KernelFit, train_kernel, training_days
+from ..missionlog import COLUMNS, MissionLogWriter
+from ..sensors import GPS, ChlorophyllSensor
+from ..vehicle import KinematicVehicle
+
+PHASES = {"seek": 0, "track": 1}
+_COL = {name: i for i, name in enumerate(COLUMNS)}
+
+
+@dataclass
+class MissionResult:
+    logdir: Path
+    steps: int
+    end_reason: str
+    wall_time_s: float
+    kernel: KernelFit | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def bearing_to_math_rad(bearing_deg: float) -> float:
+    """Compass bearing (0 = north, clockwise) -> math angle (0 = east, counter-clockwise), radians."""
+    return float(np.radians(90.0 - bearing_deg))
+
+
+def resolve(path_text: str, data_dir: Path | None) -> Path:
+    p = Path(path_text)
+    if not p.is_absolute() and data_dir is not None:
+        p = data_dir / p
+    return p
+
+
+def load_world(cfg: dict, data_dir: Path | None) -> Field:
+    da = open_chlorophyll(resolve(cfg["data"]["world"], data_dir))
+    return Field.from_dataarray(da, day=cfg["data"]["day"])
+
+
+def prepare_kernel(cfg: dict, data_dir: Path | None, world: Field,
+                   progress: Callable | None = None) -> KernelFit:
+    """The kernel: from cfg.data.kernel if given, else trained on the days before the mission day."""
+    d = cfg["data"]
+    if d["kernel"]:
+        return KernelFit.load(resolve(d["kernel"], data_dir))
+    train_da = open_chlorophyll(resolve(d["training"] or d["world"], data_dir))
+    days, frame, _ = training_days(train_da, d["day"], days_before=d["days_before"],
+                                   n_points=d["training_points"], frame=world.frame, seed=cfg["run"]["seed"])
+    return train_kernel(days, cfg["sensor"]["noise_std"], n_starts=d["training_starts"], seed=cfg["run"]["seed"],
+                        workers=min(2, d["training_starts"]), frame=frame, progress=progress)
+
+
+def _truth_block(world: Field, rows: np.ndarray, delta_ref: float) -> None:
+    """Fill the truth columns of a block of rows in place (vectorised)."""
+    xy = rows[:, [_COL["x"], _COL["y"]]]
+    lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
+    rows[:, _COL["lon"]] = lon
+    rows[:, _COL["lat"]] = lat
+    g = world.gradient(xy)
+    rows[:, _COL["grad_true_x"]] = g[:, 0]
+    rows[:, _COL["grad_true_y"]] = g[:, 1]
+    rows[:, _COL["front_dist"]] = world.distance_to_front(xy, delta_ref)
+
+
+class _BlockLog:
+    """Collects rows in a preallocated block; at each flush fills truth columns and writes them."""
+
+    def __init__(self, writer: MissionLogWriter, world: Field, delta_ref: float, block_rows: int) -> None:
+        self.writer, self.world, self.delta_ref = writer, world, delta_ref
+        self.block = np.full((block_rows, len(COLUMNS)), np.nan)
+        self.n = 0
+
+    def row(self) -> np.ndarray:
+        if self.n == len(self.block):
+            self.flush()
+        r = self.block[self.n]
+        self.n += 1
+        return r
+
+    def flush(self) -> None:
+        if self.n:
+            rows = self.block[: self.n]
+            _truth_block(self.world, rows, self.delta_ref)
+            self.writer._block.append(rows.copy())
+            self.writer.flush()
+            self.block[:] = np.nan
+            self.n = 0
+
+
+def run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None, world: Field | None = None,
+                kernel: KernelFit | None = None, progress: Callable[[float, float], None] | None = None,
+                meta_extra: dict | None = None) -> MissionResult:
+    """Run one mission from a validated config; the log goes to outdir (see bloomtrack.missionlog)."""
+    outdir = Path(outdir)
+    rng = np.random.default_rng(cfg["run"]["seed"])
+    world = world or load_world(cfg, data_dir)
+    ctl, est_cfg, sen, veh, stop = cfg["control"], cfg["estimator"], cfg["sensor"], cfg["vehicle"], cfg["stop"]
+    if est_cfg["kind"] == "gp":
+        kernel = kernel or prepare_kernel(cfg, data_dir, world)
+        estimator = GPGradientEstimator(kernel.kernel, sen["noise_std"], window=est_cfg["window"])
+    else:
+        estimator = LSQGradientEstimator(window=est_cfg["lsq_window"])
+    law = FrontTrackingLaw(ctl["alpha_seek"], ctl["alpha_follow"], ctl["delta_ref"], ctl["follow_side"])
+    wma = WeightedMovingAverage(ctl["measurement_weights"]) if ctl["measurement_weights"] else None
+    lowpass = LowPassGradient(ctl["gradient_alpha"])
+    chl_rng, gps_rng = rng.spawn(2)
+    sensor = ChlorophyllSensor(world, sen["noise_std"], chl_rng)
+    gps = GPS(sen["gps_noise_m"], gps_rng)
+    start_x, start_y = world.frame.to_xy(cfg["start"]["lon"], cfg["start"]["lat"])
+    heading0 = bearing_to_math_rad(cfg["start"]["bearing_deg"])
+    turn = np.radians(veh["max_turn_rate_deg_s"]) or None
+    vehicle = KinematicVehicle((float(start_x), float(start_y)), heading0, veh["speed_m_s"], turn)
+    dt = 1.0 / sen["rate_hz"]
+    n_steps = int(np.floor(stop["duration_s"] / dt))
+    engage_level = ctl["engage_fraction"] * ctl["delta_ref"]
+    bounds = [(stop[k], k) for k in ("max_lat", "min_lat", "max_lon", "min_lon") if np.isfinite(stop[k])]
+
+    meta = {
+        "config": cfg, "phases": PHASES, "frame_origin": [world.frame.lat0, world.frame.lon0],
+        "world": world.attrs.get("source_file", ""), "dt_s": dt,
+        "kernel": None if kernel is None else {"variance": kernel.variance, "lengthscales_m": kernel.lengthscales_m},
+        **(meta_extra or {}),
+    }
+    writer = MissionLogWriter(outdir, meta, flush_every_s=cfg["run"]["flush_every_s"], fsync=cfg["run"]["fsync"])
+    block = _BlockLog(writer, world, ctl["delta_ref"], max(1, int(cfg["run"]["flush_every_s"] / dt)))
+    phase = PHASES["seek"]
+    course = heading0
+    end_reason = "duration reached"
+    t_wall0 = time.perf_counter()
+    step = 0
+    try:
+        for step in range(n_steps):
+            tic = time.perf_counter()
+            t = step * dt
+            xy = vehicle.xy
+            measured, true = sensor.measure(xy)
+            if not np.isfinite(true):
+                end_reason = "left the data (off the grid, land or cloud)"
+                if stop["on_leaving_data"]:
+                    break
+            filtered = wma.update(measured) if wma is not None else measured
+            grad = estimator.update(gps.fix(xy), measured) if np.isfinite(measured) else None
+            seek = follow = (np.nan, np.nan)
+            g_out = (np.nan, np.nan)
+            if phase == PHASES["seek"] and grad is not None and filtered >= engage_level:
+                phase = PHASES["track"]
+            if phase == PHASES["track"] and grad is not None:
+                g = lowpass.update(grad)
+                out = law.command(filtered, g, veh["speed_m_s"])
+                course = float(np.arctan2(out.direction[1], out.direction[0]))
+                seek, follow = out.seek, out.follow
+                g_out = g * np.hypot(grad[0], grad[1])
+            r = block.row()
+            r[_COL["time"]] = t
+            r[_COL["x"]], r[_COL["y"]] = xy
+            r[_COL["heading"]] = vehicle.heading
+            r[_COL["speed"]] = veh["speed_m_s"]
+            r[_COL["chl_measured"]] = measured
+            r[_COL["chl_filtered"]] = filtered
+            r[_COL["chl_true"]] = true
+            r[_COL["grad_est_x"]], r[_COL["grad_est_y"]] = g_out
+            r[_COL["seek_x"]], r[_COL["seek_y"]] = seek
+            r[_COL["follow_x"]], r[_COL["follow_y"]] = follow
+            r[_COL["phase"]] = phase
+            vehicle.step(dt, course)
+            if bounds:
+                lon, lat = world.frame.to_lonlat(*vehicle.xy)
+                hit = next((name for value, name in bounds
+                            if (name.startswith("max") and (lat if name.endswith("lat") else lon) >= value)
+                            or (name.startswith("min") and (lat if name.endswith("lat") else lon) <= value)), None)
+                if hit:
+                    end_reason = f"reached stop.{hit} = {stop[hit]}"
+                    r[_COL["compute_s"]] = time.perf_counter() - tic
+                    step += 1
+                    break
+            r[_COL["compute_s"]] = time.perf_counter() - tic
+            if progress is not None and step % 600 == 0:
+                progress(t, stop["duration_s"])
+        else:
+            step = n_steps
+        block.flush()
+        wall = time.perf_counter() - t_wall0
+        writer.finish(end_reason, {"wall_time_s": wall, "steps": step})
+    except BaseException:
+        block.flush()          # keep every record computed before the failure
+        writer.close()
+        raise
+    return MissionResult(logdir=outdir, steps=step, end_reason=end_reason, wall_time_s=wall, kernel=kernel)

@@ -1,0 +1,123 @@
+import numpy as np
+import pytest
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern
+
+from bloomtrack.gp import KernelFit, Matern32, train_kernel, training_days
+from bloomtrack.gp.training import day_nll_and_grad, summed_nll, summed_nll_and_grad
+
+RNG = np.random.default_rng(42)
+KERNEL = Matern32(3.5, (800.0, 1300.0))
+
+
+def sk_kernel(k: Matern32):
+    return ConstantKernel(k.variance, "fixed") * Matern(length_scale=list(k.lengthscales), nu=1.5,
+                                                        length_scale_bounds="fixed")
+
+
+def test_kernel_equals_sklearn():
+    A = RNG.uniform(0, 5000, (40, 2))
+    B = RNG.uniform(0, 5000, (30, 2))
+    np.testing.assert_allclose(KERNEL(A, B), sk_kernel(KERNEL)(A, B), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(KERNEL(A), sk_kernel(KERNEL)(A), rtol=1e-12, atol=1e-14)
+
+
+def test_gradient_wrt_first_argument_matches_finite_differences():
+    A = RNG.uniform(0, 3000, (7, 2))
+    B = RNG.uniform(0, 3000, (5, 2))
+    G = KERNEL.grad_first(A, B)
+    h = 1e-4
+    for d in range(2):
+        e = np.zeros(2)
+        e[d] = h
+        fd = (KERNEL(A + e, B) - KERNEL(A - e, B)) / (2 * h)
+        np.testing.assert_allclose(G[..., d], fd, rtol=1e-6, atol=1e-12)
+
+
+def test_gradient_wrt_log_hyperparameters_matches_finite_differences():
+    A = RNG.uniform(0, 3000, (12, 2))
+    K, dK = KERNEL.grad_theta(A)
+    np.testing.assert_allclose(K, KERNEL(A), rtol=1e-12)
+    h = 1e-6
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        fd = (Matern32.from_theta(KERNEL.theta + e)(A) - Matern32.from_theta(KERNEL.theta - e)(A)) / (2 * h)
+        np.testing.assert_allclose(dK[j], fd, rtol=1e-6, atol=1e-8)  # FD round-off ~1e-10 x variance / h
+
+
+def _days(n_days=3, n=150, kernel=KERNEL, noise=0.05):
+    days = []
+    for _ in range(n_days):
+        X = RNG.uniform(0, 6000, (n, 2))
+        f = np.linalg.cholesky(kernel(X) + 1e-8 * np.eye(n)) @ RNG.standard_normal(n)
+        days.append((X, f + RNG.normal(0, noise, n)))
+    return days
+
+
+def test_summed_nll_and_gradient_equal_sklearn():
+    noise = 0.05
+    days = _days(noise=noise)
+    theta = np.log([2.0, 1000.0, 700.0])
+    ours, grad = summed_nll_and_grad(theta, days, noise ** 2)
+    ref, ref_grad = 0.0, np.zeros(3)
+    free = ConstantKernel(1.0) * Matern(length_scale=[1.0, 1.0], nu=1.5)
+    for X, y in days:
+        gpr = GaussianProcessRegressor(free, alpha=noise ** 2, optimizer=None).fit(X, y)
+        lml, g = gpr.log_marginal_likelihood(theta, eval_gradient=True)
+        ref -= lml
+        ref_grad -= g
+    assert ours == pytest.approx(ref, rel=1e-6)
+    np.testing.assert_allclose(grad, ref_grad, rtol=1e-6)
+    assert summed_nll(theta, days, noise ** 2) == pytest.approx(ours, rel=1e-10)
+    nll1, _ = day_nll_and_grad(theta, *days[0], noise ** 2)
+    assert nll1 < ours
+
+
+def test_training_recovers_the_generating_kernel_and_roundtrips_json(tmp_path):
+    days = _days(n_days=3, n=200, noise=0.02)
+    fit = train_kernel(days, 0.02, n_starts=3, seed=1)
+    assert len(fit.starts) == 3 and all(np.isfinite(s.nll) for s in fit.starts)
+    assert fit.nll == min(s.nll for s in fit.starts)
+    # maximum likelihood from 600 points: within a factor of 2 of the truth
+    assert 0.5 < fit.variance / KERNEL.variance < 2
+    assert 0.5 < fit.lengthscales_m[0] / KERNEL.lengthscales[0] < 2
+    assert 0.5 < fit.lengthscales_m[1] / KERNEL.lengthscales[1] < 2
+    # it is a minimum: the objective is no lower a little way off in any direction
+    theta = np.log([fit.variance, *fit.lengthscales_m])
+    for j in range(3):
+        for sign in (-1, 1):
+            off = theta.copy()
+            off[j] += sign * 0.05
+            assert summed_nll(off, days, 0.02 ** 2) >= fit.nll - 1e-6
+    path = fit.save(tmp_path / "k.json")
+    back = KernelFit.load(path)
+    assert back.variance == fit.variance and back.lengthscales_m == fit.lengthscales_m
+    assert len(back.starts) == 3
+
+
+def test_parallel_starts_give_the_same_fit():
+    days = _days(n_days=2, n=120, noise=0.05)
+    serial = train_kernel(days, 0.05, n_starts=2, seed=3)
+    parallel = train_kernel(days, 0.05, n_starts=2, seed=3, workers=2)
+    assert parallel.nll == pytest.approx(serial.nll, rel=1e-9)
+
+
+def test_bad_training_input():
+    with pytest.raises(ValueError, match="NaN"):
+        train_kernel([(np.zeros((5, 2)), np.array([1, 2, np.nan, 4, 5.0]))], 1e-3)
+    with pytest.raises(FileNotFoundError, match="nope.json"):
+        KernelFit.load("nope.json")
+
+
+def test_training_days_from_real_low_res(real_files):
+    from bloomtrack.data import open_chlorophyll
+
+    model, _ = real_files
+    da = open_chlorophyll(model)
+    days, frame, labels = training_days(da, "2021-04-17", days_before=3, n_points=1000, seed=0)
+    assert labels == ["2021-04-14", "2021-04-15", "2021-04-16"]
+    assert [len(y) for _, y in days] == [1000, 1000, 1000]
+    assert all(np.all(np.isfinite(y)) for _, y in days)
+    with pytest.raises(ValueError, match="3 days before 2021-04-15"):
+        training_days(da, "2021-04-15", days_before=3)

@@ -1,0 +1,139 @@
+import numpy as np
+import pytest
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern
+
+from bloomtrack.estimators import GPGradientEstimator, LSQGradientEstimator
+from bloomtrack.gp import GPRegressor, Matern32, SlidingWindowGP
+from bloomtrack.gp.online import cholesky_rank_one_update
+
+NOISE = 1e-3
+
+
+def sk_fit(kernel, X, y):
+    k = ConstantKernel(kernel.variance, "fixed") * Matern(list(kernel.lengthscales), nu=1.5, length_scale_bounds="fixed")
+    return GaussianProcessRegressor(k, alpha=NOISE ** 2, optimizer=None).fit(X, y)
+
+
+def KERNEL_GRAD(kernel, x, P):
+    return kernel.grad_first(x[None, :], P)[0]
+
+
+def track(n_steps, rng):
+    """A vehicle at about 1 m/s that turns slowly and stands still for two stretches."""
+    heading = np.cumsum(rng.normal(0, 0.05, n_steps))
+    step = np.column_stack([np.cos(heading), np.sin(heading)])
+    step[300:360] = 0.0
+    step[1200:1290] = 0.0
+    return np.cumsum(step, axis=0) + rng.normal(0, 0.01, (n_steps, 2)) * (np.abs(step).sum(1, keepdims=True) > 0)
+
+
+def field(p):
+    return 5.0 + 3.0 * np.tanh((p[:, 0] - 0.5 * p[:, 1]) / 150.0)
+
+
+def test_rank_one_update_matches_cholesky():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(30, 40))
+    K = A @ A.T
+    L = np.linalg.cholesky(K)
+    l = rng.normal(size=30)
+    np.testing.assert_allclose(cholesky_rank_one_update(L, l), np.linalg.cholesky(K + np.outer(l, l)), atol=1e-10)
+
+
+def test_sliding_window_equals_fresh_sklearn_fit_after_every_push():
+    rng = np.random.default_rng(1)
+    kernel = Matern32(4.0, (300.0, 500.0))
+    window = 50
+    gp = SlidingWindowGP(kernel, NOISE, window=window)
+    P = track(2000, rng)
+    y = field(P) + rng.normal(0, NOISE, len(P))
+    h = 0.2    # five-point central stencil: truncation O((h / l)^4), round-off ~1e-12 / h
+    worst_mean, worst_angle, worst_fd_angle, flat_steps = 0.0, 0.0, 0.0, 0
+    for i in range(len(P)):
+        gp.push(P[i], y[i])
+        lo = max(0, i + 1 - window)
+        np.testing.assert_array_equal(gp.positions, P[lo:i + 1])
+        probe = P[i] + rng.normal(0, 20.0, (3, 2))
+        ref = sk_fit(kernel, P[lo:i + 1], y[lo:i + 1]).predict(probe)
+        worst_mean = max(worst_mean, np.max(np.abs(gp.mean(probe) - ref) / np.abs(ref)))
+        if i - lo >= 2:
+            g = gp.gradient(P[i])
+            sk = sk_fit(kernel, P[lo:i], y[lo:i])      # the window without the newest sample
+            x = P[i]
+            # reference 1: sklearn's fitted alpha with the kernel's x-derivative (checked against finite
+            # differences in test_gp_kernel_training): valid everywhere, also on top of earlier samples
+            g_ref = (KERNEL_GRAD(kernel, x, P[lo:i]) * sk.alpha_[:, None]).sum(axis=0)
+            if np.linalg.norm(g_ref) < 1e-9:
+                # every sample in the window sits at x (the vehicle stood still): the mean is flat there
+                flat_steps += 1
+                assert np.linalg.norm(g) < 1e-9
+                continue
+            worst_angle = max(worst_angle, abs(np.angle(complex(*g) / complex(*g_ref))))
+            # reference 2, where the mean is smooth around x (no sample within 2 m): a five-point
+            # central finite difference of sklearn's predicted mean
+            if np.min(np.linalg.norm(P[lo:i] - x, axis=1)) > 2.0:
+                e = np.eye(2) * h
+                pts = np.array([x + 2 * e[0], x + e[0], x - e[0], x - 2 * e[0],
+                                x + 2 * e[1], x + e[1], x - e[1], x - 2 * e[1]])
+                m = sk.predict(pts).reshape(2, 4)
+                g_fd = (-m[:, 0] + 8 * m[:, 1] - 8 * m[:, 2] + m[:, 3]) / (12 * h)
+                worst_fd_angle = max(worst_fd_angle, abs(np.angle(complex(*g) / complex(*g_fd))))
+    assert worst_mean < 1e-8
+    assert worst_angle < 1e-6
+    assert worst_fd_angle < 1e-6
+    assert gp.rebuilds > 0
+    assert 0 < flat_steps < 100
+
+
+def test_stationary_vehicle_never_raises():
+    gp = SlidingWindowGP(Matern32(44.0, (29_000.0, 32_000.0)), 1e-6, window=200)
+    for _ in range(600):
+        gp.push([10.0, 20.0], 7.45)
+        g = gp.gradient([10.0, 20.0])
+        assert np.all(np.isfinite(g))
+    assert np.isfinite(gp.mean([[10.0, 20.0]])).all()
+    assert gp.mean([[10.0, 20.0]])[0] == pytest.approx(7.45, rel=1e-3)
+
+
+def test_gp_gradient_on_a_noisy_plane_points_along_the_plane():
+    rng = np.random.default_rng(2)
+    a = np.array([2e-3, -1e-3])
+    est = GPGradientEstimator(Matern32(44.0, (12_000.0, 12_000.0)), noise_std=1e-3, window=200)
+    P = track(400, rng)
+    out = None
+    for p in P:
+        out = est.update(p, 7.0 + a @ p + rng.normal(0, 1e-3))
+    assert out is not None
+    assert abs(np.angle(complex(*out) / complex(*a))) < 0.05
+    assert np.linalg.norm(out) == pytest.approx(np.linalg.norm(a), rel=0.1)
+
+
+def test_estimators_return_none_while_filling():
+    gp = GPGradientEstimator(Matern32(1.0, (100.0, 100.0)), 1e-3, window=5)
+    lsq = LSQGradientEstimator(window=4)
+    outs_gp = [gp.update([i, 0.1 * i * i], float(i)) for i in range(6)]
+    outs_lsq = [lsq.update([i, 0.1 * i * i], float(i)) for i in range(6)]
+    assert outs_gp[:4] == [None] * 4 and outs_gp[4] is not None
+    assert outs_lsq[:3] == [None] * 3 and outs_lsq[3] is not None
+
+
+def test_lsq_recovers_a_plane():
+    rng = np.random.default_rng(3)
+    lsq = LSQGradientEstimator(window=20)
+    a = np.array([1e-3, 2e-3])
+    for p in track(50, rng):
+        g = lsq.update(p, 3.0 + a @ p)
+    np.testing.assert_allclose(g, a, rtol=1e-6)
+
+
+def test_batch_regressor_matches_sklearn_in_chunks():
+    rng = np.random.default_rng(4)
+    kernel = Matern32(4.0, (400.0, 600.0))
+    X = rng.uniform(0, 3000, (300, 2))
+    y = field(X)
+    Xs = rng.uniform(0, 3000, (5000, 2))
+    mean, std = GPRegressor(kernel, NOISE, chunk_size=700).fit(X, y).predict(Xs, return_std=True)
+    sk_mean, sk_std = sk_fit(kernel, X, y).predict(Xs, return_std=True)
+    np.testing.assert_allclose(mean, sk_mean, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(std, sk_std, rtol=1e-5, atol=1e-6)
