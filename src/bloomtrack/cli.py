@@ -177,6 +177,82 @@ def fit_check(
     console.print(f"wrote {out}")
 
 
+@app.command("mission")
+def mission(
+    config: Optional[Path] = typer.Argument(None, help="mission TOML; none: the built-in synthetic scenario"),
+    out: Path = typer.Option(Path("out/mission"), "-o", "--out", help="output directory"),
+    overrides: list[str] = typer.Option([], "--set", help="SECTION.KEY=VALUE, repeatable (TOML values)"),
+    data_dir: Optional[Path] = typer.Option(None, "--data-dir", help="where the config's data file names are"),
+) -> None:
+    """Run a mission end to end: kernel, simulation, log, metrics, figures, report."""
+    import time
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from .mission.config import MissionConfigError, load_config
+    from .mission.report import METRIC_LABELS, _fmt, write_report
+    from .mission.scenario import synthetic_config
+    from .mission.simulation import load_world, prepare_kernel, run_mission
+
+    t0 = time.perf_counter()
+    try:
+        if config is None:
+            console.print(f"no config given: the built-in synthetic scenario, written to {out / 'scenario'}")
+            cfg = synthetic_config(out, overrides=overrides)
+        else:
+            cfg = load_config(config, overrides)
+        world = load_world(cfg, data_dir)
+    except (MissionConfigError, DataError) as exc:
+        _fail(exc)
+    kernel = None
+    if cfg["estimator"]["kind"] == "gp":
+        console.print("kernel: " + (cfg["data"]["kernel"] or f"training on the {cfg['data']['days_before']} days "
+                                    f"before {cfg['data']['day']} ({cfg['data']['training_starts']} starts)"))
+        try:
+            kernel = prepare_kernel(cfg, data_dir, world, progress=lambda k, n, r: console.print(
+                f"  start {k}/{n}: nll {r.nll:.2f} ({r.wall_time_s:.1f} s)"))
+        except (DataError, ValueError, FileNotFoundError) as exc:
+            _fail(exc)
+        console.print(f"  variance {kernel.variance:.3f}, length scales {kernel.lengthscales_m[0]:.0f} m, "
+                      f"{kernel.lengthscales_m[1]:.0f} m")
+        kernel.save(out / "kernel.json")
+    log_dir = out / "log"
+    with Progress(TextColumn("mission"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated"),
+                  TimeRemainingColumn(), console=console, transient=True) as bar:
+        task = bar.add_task("mission", total=cfg["stop"]["duration_s"])
+        result = run_mission(cfg, log_dir, data_dir=data_dir, world=world, kernel=kernel,
+                             progress=lambda t, total: bar.update(task, completed=t))
+    console.print(f"mission ended after {result.steps} steps: {result.end_reason} "
+                  f"({result.wall_time_s:.1f} s wall time)")
+    metrics = write_report(log_dir, out, data_dir=data_dir)
+    table = Table(title="mission metrics")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    table.add_column("units")
+    for key, label, units in METRIC_LABELS:
+        table.add_row(label, _fmt(metrics.get(key)), units)
+    console.print(table)
+    console.print(f"wrote {out}/metrics.json, report.md, overview.png, zooms.png, timeseries.png and the log in "
+                  f"{log_dir} (total {time.perf_counter() - t0:.1f} s)")
+
+
+@app.command("report")
+def report(
+    log: Path = typer.Argument(..., help="a mission log directory"),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="output directory (default: the log's parent)"),
+    data_dir: Optional[Path] = typer.Option(None, "--data-dir", help="where to find the world file"),
+) -> None:
+    """Recompute metrics and figures from any mission log."""
+    from .mission.report import write_report
+
+    try:
+        metrics = write_report(log, out or log.parent, data_dir=data_dir)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(exc)
+    for k, v in metrics.items():
+        console.print(f"{k}: {v}")
+
+
 def main() -> None:  # pragma: no cover
     app()
 

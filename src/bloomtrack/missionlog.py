@@ -142,8 +142,9 @@ def _to_dataset(rows: np.ndarray, meta: dict) -> xr.Dataset:
     ds = xr.Dataset(data, coords={"time": (("obs",), rows[:, 0], dict(meta["columns"]["time"]))})
     ds["lon"].attrs["standard_name"] = "longitude"
     ds["lat"].attrs["standard_name"] = "latitude"
+    day = str(meta.get("config", {}).get("data", {}).get("day", "") or "1970-01-01")[:10]
     ds["time"].attrs["standard_name"] = "time"
-    ds["time"].attrs["units"] = "seconds since mission start"
+    ds["time"].attrs["units"] = f"seconds since {day}T00:00:00Z"   # the mission starts at 00:00 UTC of its day
     ds["trajectory"] = ((), 0, {"cf_role": "trajectory_id"})
     ds.attrs.update(Conventions="CF-1.8", featureType="trajectory",
                     title="bloomtrack mission log", meta=json.dumps(meta, default=str))
@@ -155,7 +156,7 @@ def read_log(logdir: str | Path) -> xr.Dataset:
     d = Path(logdir)
     nc = d / "trajectory.nc"
     if nc.exists():
-        with xr.open_dataset(nc) as ds:
+        with xr.open_dataset(nc, decode_times=False) as ds:   # time stays seconds since the start
             return ds.load()
     meta_path, csv = d / "meta.json", d / "log.csv"
     if not meta_path.exists() or not csv.exists():

@@ -63,3 +63,123 @@ def plot_chlorophyll_map(image: xr.DataArray, out: str | Path, *, land_mask: np.
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
+
+
+# ---------------------------------------------------------------------------------------- missions
+def _save(fig, out: Path) -> Path:
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _track(ds):
+    return ds["lon"].values, ds["lat"].values
+
+
+def plot_mission_overview(ds: xr.Dataset, image: xr.DataArray | None, out: Path, level: float,
+                          land_mask: np.ndarray | None = None, bbox=None) -> Path:
+    """Field (cmocean algae), front black, trajectory red, start star, end square."""
+    fig, ax = plt.subplots(figsize=(8, 7), constrained_layout=True)
+    lon, lat = _track(ds)
+    if image is not None:
+        if bbox is not None:
+            w, s, e, n = bbox
+            keep_lon = (image.lon >= w) & (image.lon <= e)
+            keep_lat = (image.lat >= s) & (image.lat <= n)
+            land = None if land_mask is None else land_mask[np.ix_(keep_lat.values, keep_lon.values)]
+            image = image.isel(lon=keep_lon, lat=keep_lat)
+        else:
+            land = land_mask
+        mesh = draw_chlorophyll_map(ax, image, land_mask=land, level=level)
+        fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
+    ax.plot(lon, lat, color="red", lw=1.2, label="AUV trajectory")
+    ax.plot(lon[0], lat[0], marker="*", ms=14, color="red", mec="black", ls="none", label="start")
+    ax.plot(lon[-1], lat[-1], marker="s", ms=9, color="red", mec="black", ls="none", label="end")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("mission overview")
+    return _save(fig, out)
+
+
+def _quiver_panel(ax, ds, idx, pairs, image, level, land_mask, unit: bool = True):
+    """Arrows along a stretch of track: unit vectors (unit=True) or lengths relative to the largest."""
+    lon, lat = _track(ds)
+    pad_lon = max(np.ptp(lon[idx]), 1e-3) * 0.6 + 0.004
+    pad_lat = max(np.ptp(lat[idx]), 1e-3) * 0.6 + 0.002
+    c_lon, c_lat = np.mean(lon[idx]), np.mean(lat[idx])
+    if image is not None:
+        sub_lon = (image.lon >= c_lon - pad_lon) & (image.lon <= c_lon + pad_lon)
+        sub_lat = (image.lat >= c_lat - pad_lat) & (image.lat <= c_lat + pad_lat)
+        if int(sub_lon.sum()) > 1 and int(sub_lat.sum()) > 1:
+            land = None if land_mask is None else land_mask[np.ix_(sub_lat.values, sub_lon.values)]
+            draw_chlorophyll_map(ax, image.isel(lon=sub_lon, lat=sub_lat), land_mask=land, level=level)
+    ax.plot(lon[idx], lat[idx], color="red", lw=1.0)
+    step = max(1, len(idx) // 25)
+    q = idx[::step]
+    scale_lat = np.cos(np.radians(c_lat))
+    mags = np.concatenate([np.hypot(ux[q], uy[q]) for ux, uy, _, _ in pairs])
+    biggest = float(np.max(mags[np.isfinite(mags)])) if not unit and np.isfinite(mags).any() else 1.0
+    for (ux, uy, colour, label) in pairs:
+        u, v = ux[q], uy[q]
+        norm = np.hypot(u, v) if unit else np.full(len(q), biggest)
+        norm[norm == 0] = np.nan
+        ax.quiver(lon[q], lat[q], u / norm / scale_lat, v / norm, color=colour, scale=25, width=0.004, label=label)
+    ax.set_xlim(c_lon - pad_lon, c_lon + pad_lon)
+    ax.set_ylim(c_lat - pad_lat, c_lat + pad_lat)
+    ax.legend(loc="lower left", fontsize=7)
+
+
+def plot_mission_zooms(ds: xr.Dataset, image, out: Path, level: float, land_mask=None, minutes: float = 30.0) -> Path:
+    """Zoomed maps of a tracking stretch: true vs estimated gradient arrows; seek and follow arrows."""
+    tracking = np.flatnonzero(ds["phase"].values == 1)
+    if tracking.size == 0:
+        tracking = np.arange(ds.sizes["obs"])
+    dt = float(np.median(np.diff(ds["time"].values))) if ds.sizes["obs"] > 1 else 1.0
+    span = max(2, int(minutes * 60 / dt))
+    mid = tracking[len(tracking) // 2]
+    idx = np.arange(max(tracking[0], mid - span // 2), min(tracking[-1] + 1, mid + span // 2))
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6), constrained_layout=True)
+    v = lambda n: ds[n].values  # noqa: E731
+    _quiver_panel(axes[0], ds, idx, [(v("grad_true_x"), v("grad_true_y"), "black", "true gradient"),
+                                     (v("grad_est_x"), v("grad_est_y"), "orange", "estimated gradient")],
+                  image, level, land_mask)
+    axes[0].set_title("gradient: true vs estimated")
+    _quiver_panel(axes[1], ds, idx, [(v("seek_x"), v("seek_y"), "blue", "seek"),
+                                     (v("follow_x"), v("follow_y"), "magenta", "follow")],
+                  image, level, land_mask, unit=False)
+    axes[1].set_title("control law: seek and follow (to scale)")
+    return _save(fig, out)
+
+
+def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
+    """Chlorophyll vs reference; gradient angle estimated vs true; seek and follow magnitudes."""
+    t_h = ds["time"].values / 3600.0
+    fig, axes = plt.subplots(3, 1, figsize=(11, 10), sharex=True, constrained_layout=True)
+    ax = axes[0]
+    ax.plot(t_h, ds["chl_measured"].values, color="0.6", lw=0.6, label="measured")
+    ax.plot(t_h, ds["chl_filtered"].values, color="green", lw=0.8, label="filtered")
+    ax.plot(t_h, ds["chl_true"].values, color="black", lw=0.8, label="true")
+    ax.axhline(level, color="red", lw=1.0, ls="--", label=f"reference {level:g}")
+    track = ds["phase"].values == 1
+    if track.any():
+        tv = ds["chl_true"].values[track]
+        lo, hi = np.nanpercentile(tv, [1, 99])
+        ax.set_ylim(min(lo, level - 0.2), max(hi, level + 0.2))
+    ax.set_ylabel("chlorophyll-a (mg m$^{-3}$)")
+    ax.legend(fontsize=8, ncol=4)
+    ax = axes[1]
+    ang = lambda x, y: np.degrees(np.arctan2(ds[y].values, ds[x].values))  # noqa: E731
+    ax.plot(t_h, ang("grad_true_x", "grad_true_y"), ".", ms=1, color="black", label="true")
+    ax.plot(t_h, ang("grad_est_x", "grad_est_y"), ".", ms=1, color="orange", label="estimated")
+    ax.set_ylabel("gradient direction (deg from east)")
+    ax.set_ylim(-180, 180)
+    ax.legend(fontsize=8, markerscale=8)
+    ax = axes[2]
+    ax.plot(t_h, np.hypot(ds["seek_x"].values, ds["seek_y"].values), lw=0.7, color="blue", label="|seek|")
+    ax.plot(t_h, np.hypot(ds["follow_x"].values, ds["follow_y"].values), lw=0.7, color="magenta", label="|follow|")
+    ax.set_yscale("log")
+    ax.set_ylabel("control component magnitude")
+    ax.set_xlabel("time (h)")
+    ax.legend(fontsize=8)
+    return _save(fig, out)

@@ -1,0 +1,73 @@
+"""Mission metrics, from a log alone (bloomtrack.missionlog.read_log).
+
+While tracking (phase == track):
+- tracking error d - delta_ref with d the true chlorophyll at the vehicle: RMS, mean, p95 and max of |.|
+- gradient angle error between the estimated and the true gradient: median, p95, max (rad)
+- distance to the delta_ref front: mean and p95 (m)
+Over the whole mission: time to reach the front (first step tracking), path length, steps, wall
+time and steps per second of wall time.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import xarray as xr
+
+TRACK = 1
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Unsigned angle (rad) between 2-D vectors row by row; NaN where either is zero or NaN."""
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    dot = np.einsum("ij,ij->i", a, b)
+    out = np.abs(np.arctan2(cross, dot))
+    bad = ~np.all(np.isfinite(a), axis=1) | ~np.all(np.isfinite(b), axis=1)
+    bad |= (np.hypot(*a.T) == 0) | (np.hypot(*b.T) == 0)
+    return np.where(bad, np.nan, out)
+
+
+def _stat(fn, values: np.ndarray) -> float:
+    v = values[np.isfinite(values)]
+    return float(fn(v)) if v.size else float("nan")
+
+
+def compute_metrics(ds: xr.Dataset) -> dict:
+    """The metrics dict that `bloomtrack report` and `bloomtrack mission` write to metrics.json."""
+    meta = json.loads(ds.attrs.get("meta", "{}"))
+    delta_ref = float(meta.get("config", {}).get("control", {}).get("delta_ref", 7.45))
+    phase = ds["phase"].values
+    tracking = phase == TRACK
+    err = ds["chl_true"].values[tracking] - delta_ref
+    g_est = np.column_stack([ds["grad_est_x"].values, ds["grad_est_y"].values])[tracking]
+    g_true = np.column_stack([ds["grad_true_x"].values, ds["grad_true_y"].values])[tracking]
+    angle = angle_between(g_est, g_true)
+    dist = ds["front_dist"].values[tracking]
+    t = ds["time"].values
+    xy = np.column_stack([ds["x"].values, ds["y"].values])
+    path = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    first_track = np.flatnonzero(tracking)
+    wall = float(ds.attrs.get("wall_time_s", np.nan))
+    steps = int(ds.sizes["obs"])
+    abs_err = np.abs(err)
+    return {
+        "steps": steps,
+        "duration_s": float(t[-1] - t[0]) if steps else 0.0,
+        "end_reason": str(ds.attrs.get("end_reason", "")),
+        "reached_front": bool(first_track.size > 0),
+        "time_to_front_s": float(t[first_track[0]]) if first_track.size else None,
+        "tracking_steps": int(tracking.sum()),
+        "tracking_rms": _stat(lambda v: np.sqrt(np.mean(v ** 2)), err),
+        "tracking_mean": _stat(np.mean, err),
+        "tracking_p95": _stat(lambda v: np.percentile(v, 95), abs_err),
+        "tracking_max": _stat(np.max, abs_err),
+        "gradient_median_rad": _stat(np.median, angle),
+        "gradient_p95_rad": _stat(lambda v: np.percentile(v, 95), angle),
+        "gradient_max_rad": _stat(np.max, angle),
+        "front_distance_mean_m": _stat(np.mean, dist),
+        "front_distance_p95_m": _stat(lambda v: np.percentile(v, 95), dist),
+        "path_length_m": path,
+        "wall_time_s": wall,
+        "steps_per_second": steps / wall if wall and np.isfinite(wall) and wall > 0 else float("nan"),
+    }

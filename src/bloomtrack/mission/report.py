@@ -1,0 +1,85 @@
+"""Report of a mission log: metrics.json, the paper's figures and a short Markdown summary."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..data.loader import DataError, day_slice, open_chlorophyll
+from ..metrics import compute_metrics
+from ..missionlog import log_meta, read_log
+from ..plots import plot_mission_overview, plot_mission_timeseries, plot_mission_zooms
+
+METRIC_LABELS = [
+    ("reached_front", "front reached", ""),
+    ("time_to_front_s", "time to the front", "s"),
+    ("tracking_rms", "tracking error RMS (chl - delta_ref)", "mg m-3"),
+    ("tracking_p95", "tracking error p95 of |.|", "mg m-3"),
+    ("tracking_max", "tracking error max of |.|", "mg m-3"),
+    ("gradient_median_rad", "gradient angle error, median", "rad"),
+    ("gradient_p95_rad", "gradient angle error, p95", "rad"),
+    ("front_distance_mean_m", "distance to the front, mean", "m"),
+    ("front_distance_p95_m", "distance to the front, p95", "m"),
+    ("path_length_m", "path length", "m"),
+    ("steps", "steps", ""),
+    ("steps_per_second", "steps per second of wall time", "1/s"),
+]
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir: Path | None = None) -> dict:
+    """Recompute metrics and figures from a log; returns the metrics."""
+    logdir = Path(logdir)
+    outdir = Path(outdir) if outdir is not None else logdir
+    outdir.mkdir(parents=True, exist_ok=True)
+    ds = read_log(logdir)
+    meta = log_meta(ds)
+    cfg = meta.get("config", {})
+    level = float(cfg.get("control", {}).get("delta_ref", 7.45))
+    metrics = compute_metrics(ds)
+    (outdir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+
+    image, land = None, None
+    world = meta.get("world") or ""
+    candidates = [Path(world)]
+    if data_dir is not None:
+        candidates.insert(0, Path(data_dir) / Path(world).name)
+    for path in candidates:
+        if world and path.exists():
+            try:
+                da = open_chlorophyll(path)
+                image = day_slice(da, cfg["data"]["day"])
+                land = np.all(np.isnan(da.values), axis=0)
+            except (DataError, KeyError):
+                image = None
+            break
+    lon, lat = ds["lon"].values, ds["lat"].values
+    pad_lon, pad_lat = 0.3 * np.ptp(lon) + 0.02, 0.3 * np.ptp(lat) + 0.01
+    bbox = (lon.min() - pad_lon, lat.min() - pad_lat, lon.max() + pad_lon, lat.max() + pad_lat)
+    figures = {
+        "overview": plot_mission_overview(ds, image, outdir / "overview.png", level, land, bbox=bbox),
+        "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land),
+        "timeseries": plot_mission_timeseries(ds, outdir / "timeseries.png", level),
+    }
+    lines = [
+        "# Mission report", "",
+        f"- log: `{logdir}`",
+        f"- end: {ds.attrs.get('end_reason', '')}",
+        f"- estimator: {cfg.get('estimator', {}).get('kind', '?')}, vehicle: {cfg.get('vehicle', {}).get('kind', '?')}, "
+        f"noise {cfg.get('sensor', {}).get('noise_std', '?')} mg m-3, seed {cfg.get('run', {}).get('seed', '?')}",
+        "", "| metric | value | units |", "|---|---|---|",
+    ]
+    lines += [f"| {label} | {_fmt(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
+    lines += ["", "Tracking metrics are over the tracking phase; the true field is the world's bilinear interpolant.", ""]
+    lines += [f"![{name}]({p.name})" for name, p in figures.items()]
+    (outdir / "report.md").write_text("\n".join(lines) + "\n")
+    return metrics

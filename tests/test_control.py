@@ -1,0 +1,62 @@
+import numpy as np
+import pytest
+
+from bloomtrack.control import FrontTrackingLaw, LowPassGradient, WeightedMovingAverage
+from bloomtrack.vehicle import KinematicVehicle, wrap_angle
+
+
+def test_on_the_front_only_follow_acts():
+    law = FrontTrackingLaw(alpha_seek=10, alpha_follow=1, delta_ref=7.45)
+    out = law.command(7.45, np.array([1.0, 0.0]), speed_m_s=1.0)
+    np.testing.assert_allclose(out.seek, [0.0, 0.0])
+    np.testing.assert_allclose(out.follow, [0.0, 1.0])           # R(+90 deg) east = north
+    np.testing.assert_allclose(out.direction, [0.0, 1.0])
+    np.testing.assert_allclose(out.velocity, [0.0, 1.0])
+
+
+def test_off_the_front_seek_dominates_and_points_the_right_way():
+    law = FrontTrackingLaw(alpha_seek=10, alpha_follow=1, delta_ref=7.45)
+    below = law.command(5.0, np.array([0.0, 1.0]), speed_m_s=2.0)   # low side: go up the gradient
+    assert np.linalg.norm(below.seek) > 10 * np.linalg.norm(below.follow)
+    assert below.direction[1] > 0.99 and np.linalg.norm(below.velocity) == pytest.approx(2.0)
+    above = law.command(10.0, np.array([0.0, 1.0]), speed_m_s=1.0)  # high side: go down it
+    assert above.direction[1] < -0.99
+
+
+def test_follow_side_flips_the_follow_direction():
+    g = np.array([0.6, 0.8])
+    plus = FrontTrackingLaw(follow_side=1).components(7.45, g)[1]
+    minus = FrontTrackingLaw(follow_side=-1).components(7.45, g)[1]
+    np.testing.assert_allclose(plus, [-0.8, 0.6])
+    np.testing.assert_allclose(minus, [0.8, -0.6])
+    with pytest.raises(ValueError, match="follow_side"):
+        FrontTrackingLaw(follow_side=0)
+
+
+def test_weighted_moving_average():
+    f = WeightedMovingAverage((0.2, 0.3, 0.5))
+    assert f.update(1.0) == pytest.approx(1.0)
+    assert f.update(2.0) == pytest.approx((0.3 * 1 + 0.5 * 2) / 0.8)
+    assert f.update(3.0) == pytest.approx(0.2 * 1 + 0.3 * 2 + 0.5 * 3)
+    assert f.update(4.0) == pytest.approx(0.2 * 2 + 0.3 * 3 + 0.5 * 4)
+
+
+def test_low_pass_gradient_smooths_and_stays_unit():
+    lp = LowPassGradient(alpha=0.97)
+    g0 = lp.update([2.0, 0.0])
+    np.testing.assert_allclose(g0, [1.0, 0.0])
+    g1 = lp.update([0.0, 5.0])
+    assert np.linalg.norm(g1) == pytest.approx(1.0)
+    assert np.arctan2(g1[1], g1[0]) == pytest.approx(np.arctan2(0.03, 0.97), rel=1e-9)
+    np.testing.assert_allclose(lp.update([0.0, 0.0]), g1)       # a zero gradient keeps the last one
+
+
+def test_kinematic_vehicle_turn_rate_and_step():
+    v = KinematicVehicle((0.0, 0.0), 0.0, speed_m_s=1.0)
+    np.testing.assert_allclose(v.step(1.0, np.pi / 2), [0.0, 1.0], atol=1e-12)   # unlimited: turns at once
+    lim = KinematicVehicle((0.0, 0.0), 0.0, speed_m_s=1.0, max_turn_rate_rad_s=np.radians(10))
+    lim.step(1.0, np.pi / 2)
+    assert lim.heading == pytest.approx(np.radians(10))
+    lim.step(1.0, np.pi / 2, current_m_s=(0.5, 0.0))
+    assert lim.xy[0] == pytest.approx(np.cos(np.radians(10)) + np.cos(np.radians(20)) + 0.5)
+    assert float(wrap_angle(3 * np.pi)) == pytest.approx(np.pi)
