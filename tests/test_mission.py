@@ -208,3 +208,17 @@ def test_report_of_a_real_mission_has_figures(real_files, tmp_path):
     metrics = write_report(tmp_path / "log", tmp_path / "rep", data_dir=olci.parent)
     assert metrics["steps"] == 2500
     assert _not_blank(tmp_path / "rep" / "overview.png")
+
+
+def test_auv3dof_sam_mission_on_real_data(real_files, tmp_path):
+    _, olci = real_files
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["stop.duration_s=3000", "vehicle.kind=auv3dof"])
+    res = run_mission(cfg, tmp_path / "log", data_dir=olci.parent, kernel=LOW_RES_KERNEL)
+    ds = read_log(res.logdir)
+    m = compute_metrics(ds)
+    assert res.steps == 3000 and m["reached_front"]
+    # sanity bounds (the dynamic vehicle weaves more than the point vehicle; figures in the README):
+    # it stays in the frontal zone once tracking
+    assert m["tracking_p95"] < 0.5 and m["front_distance_mean_m"] < 100
+    speed = ds["speed"].values[100:]
+    assert np.all(np.abs(speed - 1.0) < 0.1)            # the speed autopilot holds 1 m/s through turns

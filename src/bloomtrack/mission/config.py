@@ -56,7 +56,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "gps_noise_m": (_NUM, 0.0, lambda v: v >= 0, ">= 0"),
     },
     "vehicle": {
-        "kind": (str, "kinematic", lambda v: v in ("kinematic",), "'kinematic' (auv3dof is not built yet)"),
+        "kind": (str, "kinematic", lambda v: v in ("kinematic", "auv3dof"), "'kinematic' or 'auv3dof'"),
+        "model": (str, "sam", lambda v: v in ("sam", "remus100"), "'sam' or 'remus100' (for auv3dof)"),
+        "substep_hz": (_NUM, 10.0, lambda v: 10 <= v <= 200, "in [10, 200] (RK4 substeps of auv3dof)"),
         "speed_m_s": (_NUM, 1.0, lambda v: 0 < v <= 10, "in (0, 10]"),
         "max_turn_rate_deg_s": (_NUM, 0.0, lambda v: v >= 0, ">= 0 (0: unlimited)"),
     },

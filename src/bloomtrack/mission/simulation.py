@@ -24,7 +24,7 @@ from ..field import Field
 from ..gp.training import KernelFit, train_kernel, training_days
 from ..missionlog import COLUMNS, MissionLogWriter
 from ..sensors import GPS, ChlorophyllSensor
-from ..vehicle import KinematicVehicle
+from ..vehicle import AUV3DOF, MODELS, KinematicVehicle
 
 PHASES = {"seek": 0, "track": 1}
 _COL = {name: i for i, name in enumerate(COLUMNS)}
@@ -109,13 +109,15 @@ class _BlockLog:
 
 def run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None, world: Field | None = None,
                 kernel: KernelFit | None = None, progress: Callable[[float, float], None] | None = None,
-                meta_extra: dict | None = None) -> MissionResult:
+                meta_extra: dict | None = None, estimator=None) -> MissionResult:
     """Run one mission from a validated config; the log goes to outdir (see bloomtrack.missionlog)."""
     outdir = Path(outdir)
     rng = np.random.default_rng(cfg["run"]["seed"])
     world = world or load_world(cfg, data_dir)
     ctl, est_cfg, sen, veh, stop = cfg["control"], cfg["estimator"], cfg["sensor"], cfg["vehicle"], cfg["stop"]
-    if est_cfg["kind"] == "gp":
+    if estimator is not None:
+        pass   # injected (benchmarks compare estimators through the same loop)
+    elif est_cfg["kind"] == "gp":
         kernel = kernel or prepare_kernel(cfg, data_dir, world)
         estimator = GPGradientEstimator(kernel.kernel, sen["noise_std"], window=est_cfg["window"])
     else:
@@ -129,7 +131,11 @@ def run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None, 
     start_x, start_y = world.frame.to_xy(cfg["start"]["lon"], cfg["start"]["lat"])
     heading0 = bearing_to_math_rad(cfg["start"]["bearing_deg"])
     turn = np.radians(veh["max_turn_rate_deg_s"]) or None
-    vehicle = KinematicVehicle((float(start_x), float(start_y)), heading0, veh["speed_m_s"], turn)
+    if veh["kind"] == "auv3dof":
+        vehicle = AUV3DOF(MODELS[veh["model"]], (float(start_x), float(start_y)), heading0, veh["speed_m_s"],
+                          substep_hz=veh["substep_hz"])
+    else:
+        vehicle = KinematicVehicle((float(start_x), float(start_y)), heading0, veh["speed_m_s"], turn)
     dt = 1.0 / sen["rate_hz"]
     n_steps = int(np.floor(stop["duration_s"] / dt))
     engage_level = ctl["engage_fraction"] * ctl["delta_ref"]
@@ -174,7 +180,7 @@ def run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None, 
             r[_COL["time"]] = t
             r[_COL["x"]], r[_COL["y"]] = xy
             r[_COL["heading"]] = vehicle.heading
-            r[_COL["speed"]] = veh["speed_m_s"]
+            r[_COL["speed"]] = vehicle.speed if veh["kind"] == "auv3dof" else veh["speed_m_s"]
             r[_COL["chl_measured"]] = measured
             r[_COL["chl_filtered"]] = filtered
             r[_COL["chl_true"]] = true

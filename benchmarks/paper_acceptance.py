@@ -1,0 +1,63 @@
+"""The mission issue's acceptance table on the real data (prints it; takes a few minutes).
+
+17 April 2021, the 300 m OLCI day as the world, start 61.492 N 20.925 E heading east, stop at
+61.64 N, kinematic vehicle, seeds 0-2: GP with the paper's settings (alpha_seek 10, n = 200), GP with
+the reference code's settings (alpha_seek 40, n = 150), and LSQ (n = 20) with the paper's settings.
+The kernel is trained once on the three low-res days before (bloomtrack train) and shared.
+
+Run:  python benchmarks/paper_acceptance.py [--data-dir ../shared/data/cmems_pori_2021-04]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from bloomtrack.metrics import compute_metrics
+from bloomtrack.missionlog import read_log
+from bloomtrack.mission import load_config, run_mission
+from bloomtrack.mission.simulation import load_world, prepare_kernel
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+CASES = {
+    "GP, paper settings": [],
+    "GP, reference settings": ["control.alpha_seek=40", "estimator.window=150"],
+    "LSQ, paper settings": ["estimator.kind=lsq"],
+}
+KEYS = ("reached_front", "end_reason", "tracking_rms", "tracking_p95", "gradient_median_rad", "gradient_p95_rad",
+        "front_distance_mean_m", "steps", "steps_per_second")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--seeds", type=int, default=3)
+    args = ap.parse_args()
+    base = load_config(ROOT / "configs" / "paper_mission.toml", ["data.training_starts=10"])
+    world = load_world(base, args.data_dir)
+    kernel = prepare_kernel(base, args.data_dir, world)
+    print(f"kernel: variance {kernel.variance:.3f}, l = {kernel.lengthscales_m[0]:.0f} m, {kernel.lengthscales_m[1]:.0f} m")
+    tmp = Path(tempfile.mkdtemp(prefix="bloomtrack-accept-"))
+    print("| case | seed | reached | end | RMS | p95 | grad median (rad) | grad p95 (rad) | front dist mean (m) | steps | steps/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, overrides in CASES.items():
+        rows = []
+        for seed in range(args.seeds):
+            cfg = load_config(ROOT / "configs" / "paper_mission.toml", overrides + [f"run.seed={seed}"])
+            res = run_mission(cfg, tmp / f"{name[:3]}{len(overrides)}_{seed}", data_dir=args.data_dir, world=world,
+                              kernel=kernel if cfg["estimator"]["kind"] == "gp" else None)
+            m = compute_metrics(read_log(res.logdir))
+            rows.append(m)
+            print(f"| {name} | {seed} | {m['reached_front']} | {m['end_reason']} | {m['tracking_rms']:.4f} | "
+                  f"{m['tracking_p95']:.4f} | {m['gradient_median_rad']:.3f} | {m['gradient_p95_rad']:.3f} | "
+                  f"{m['front_distance_mean_m']:.1f} | {m['steps']} | {m['steps_per_second']:.0f} |", flush=True)
+        mean = {k: float(np.mean([r[k] for r in rows])) for k in ("tracking_rms", "gradient_median_rad")}
+        print(f"| {name} | mean | | | {mean['tracking_rms']:.4f} | | {mean['gradient_median_rad']:.3f} | | | | |")
+
+
+if __name__ == "__main__":
+    main()
