@@ -222,3 +222,13 @@ def test_auv3dof_sam_mission_on_real_data(real_files, tmp_path):
     assert m["tracking_p95"] < 0.5 and m["front_distance_mean_m"] < 100
     speed = ds["speed"].values[100:]
     assert np.all(np.abs(speed - 1.0) < 0.1)            # the speed autopilot holds 1 m/s through turns
+
+
+def test_a_start_on_land_ends_at_once_with_its_reason(real_files, tmp_path):
+    _, olci = real_files
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["start.lon=21.7", "start.lat=61.5"])
+    res = run_mission(cfg, tmp_path / "log", data_dir=olci.parent, kernel=LOW_RES_KERNEL)
+    assert res.steps == 0 and "left the data" in res.end_reason
+    metrics = write_report(tmp_path / "log", tmp_path / "rep", data_dir=olci.parent)
+    assert metrics["steps"] == 0 and not metrics["reached_front"]
+    assert "No step was logged" in (tmp_path / "rep" / "report.md").read_text()

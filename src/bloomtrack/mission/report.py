@@ -62,14 +62,16 @@ def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir:
             except (DataError, KeyError):
                 image = None
             break
-    lon, lat = ds["lon"].values, ds["lat"].values
-    pad_lon, pad_lat = 0.3 * np.ptp(lon) + 0.02, 0.3 * np.ptp(lat) + 0.01
-    bbox = (lon.min() - pad_lon, lat.min() - pad_lat, lon.max() + pad_lon, lat.max() + pad_lat)
-    figures = {
-        "overview": plot_mission_overview(ds, image, outdir / "overview.png", level, land, bbox=bbox),
-        "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land),
-        "timeseries": plot_mission_timeseries(ds, outdir / "timeseries.png", level),
-    }
+    figures = {}
+    if ds.sizes["obs"] > 0:
+        lon, lat = ds["lon"].values, ds["lat"].values
+        pad_lon, pad_lat = 0.3 * np.ptp(lon) + 0.02, 0.3 * np.ptp(lat) + 0.01
+        bbox = (lon.min() - pad_lon, lat.min() - pad_lat, lon.max() + pad_lon, lat.max() + pad_lat)
+        figures = {
+            "overview": plot_mission_overview(ds, image, outdir / "overview.png", level, land, bbox=bbox),
+            "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land),
+            "timeseries": plot_mission_timeseries(ds, outdir / "timeseries.png", level),
+        }
     lines = [
         "# Mission report", "",
         f"- log: `{logdir}`",
@@ -80,6 +82,6 @@ def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir:
     ]
     lines += [f"| {label} | {_fmt(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
     lines += ["", "Tracking metrics are over the tracking phase; the true field is the world's bilinear interpolant.", ""]
-    lines += [f"![{name}]({p.name})" for name, p in figures.items()]
+    lines += [f"![{name}]({p.name})" for name, p in figures.items()] or ["No step was logged: no figures."]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
     return metrics
