@@ -99,3 +99,15 @@ def test_real_olci_front_on_17_april(real_files):
     assert np.mean((above[valid] > 7.45) & (below[valid] < 7.45)) > 0.9
     # land mask: clouds (NaN on one day only) are not land
     assert field.land_mask.mean() < np.isnan(field.values).mean()
+
+
+def test_scalar_fast_path_equals_the_array_path():
+    field = Field(_analytic_image(lambda x, y: np.where(x > 5000, np.nan, 7 + np.sin(x / 900.0) * np.cos(y / 700.0))),
+                  frame=FRAME)
+    pts = np.random.default_rng(5).uniform(-25_000, 25_000, (500, 2))
+    vec = field.value(pts)
+    scal = np.array([field.value_at(x, y) for x, y in pts])
+    np.testing.assert_array_equal(np.isnan(vec), np.isnan(scal))
+    ok = np.isfinite(vec)
+    assert ok.sum() > 100 and (~ok).sum() > 100
+    np.testing.assert_allclose(scal[ok], vec[ok], rtol=1e-12)

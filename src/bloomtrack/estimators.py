@@ -54,7 +54,13 @@ class LSQGradientEstimator:
         self._count += 1
         if self._count < self.window:
             return None
-        centred = self._xy - self._xy.mean(axis=0)      # centring keeps the 3x3 system well scaled
-        A = np.column_stack([centred, np.ones(self.window)])
-        coef, *_ = np.linalg.lstsq(A, self._v, rcond=None)
-        return coef[:2].copy()
+        X = self._xy - self._xy.mean(axis=0)       # centring removes c and keeps the system well scaled
+        v = self._v - self._v.mean()
+        sxx, sxy, syy = float(X[:, 0] @ X[:, 0]), float(X[:, 0] @ X[:, 1]), float(X[:, 1] @ X[:, 1])
+        sxv, syv = float(X[:, 0] @ v), float(X[:, 1] @ v)
+        det = sxx * syy - sxy * sxy
+        if det > 1e-10 * (sxx + syy) ** 2:              # the 2 x 2 normal equations, by Cramer's rule
+            return np.array([(syy * sxv - sxy * syv) / det, (sxx * syv - sxy * sxv) / det])
+        # samples (nearly) on a line: the across-track slope is undetermined; minimum-norm solution
+        coef, *_ = np.linalg.lstsq(X, v, rcond=None)
+        return coef

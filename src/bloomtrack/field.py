@@ -13,6 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+from bisect import bisect_right
+
 import contourpy
 import numpy as np
 import xarray as xr
@@ -67,6 +70,8 @@ class Field:
         if self.land_mask is not None and self.land_mask.shape != self.values.shape:
             raise ValueError(f"land_mask shape {self.land_mask.shape} != grid shape {self.values.shape}")
         self._fronts: dict[float, tuple[list[FrontLine], object]] = {}
+        self._lon_list = self.lon.tolist()     # for the scalar fast path
+        self._lat_list = self.lat.tolist()
 
     @classmethod
     def from_dataarray(cls, da: xr.DataArray, day=None, frame: LocalFrame | None = None,
@@ -87,17 +92,31 @@ class Field:
         eps = _EDGE_TOLERANCE_DEG   # points on the border (after a projection round trip) count as inside
         inside = ((lon >= self.lon[0] - eps) & (lon <= self.lon[-1] + eps)
                   & (lat >= self.lat[0] - eps) & (lat <= self.lat[-1] + eps))
-        i = np.clip(np.searchsorted(self.lon, lon, side="right") - 1, 0, self.lon.size - 2)
-        j = np.clip(np.searchsorted(self.lat, lat, side="right") - 1, 0, self.lat.size - 2)
+        i = np.minimum(np.maximum(np.searchsorted(self.lon, lon, side="right") - 1, 0), self.lon.size - 2)
+        j = np.minimum(np.maximum(np.searchsorted(self.lat, lat, side="right") - 1, 0), self.lat.size - 2)
         dlon = self.lon[i + 1] - self.lon[i]
         dlat = self.lat[j + 1] - self.lat[j]
-        tx = np.clip((lon - self.lon[i]) / dlon, 0.0, 1.0)
-        ty = np.clip((lat - self.lat[j]) / dlat, 0.0, 1.0)
+        tx = np.minimum(np.maximum((lon - self.lon[i]) / dlon, 0.0), 1.0)
+        ty = np.minimum(np.maximum((lat - self.lat[j]) / dlat, 0.0), 1.0)
         return i, j, tx, ty, dlon, dlat, inside
 
     def _corners(self, i, j):
         v = self.values
         return v[j, i], v[j, i + 1], v[j + 1, i], v[j + 1, i + 1]
+
+    def value_at(self, x: float, y: float) -> float:
+        """value() of one point in plain floats (the mission's per-step path); the same interpolant."""
+        lon, lat = self.frame.to_lonlat_scalar(x, y)
+        lons, lats, eps = self._lon_list, self._lat_list, _EDGE_TOLERANCE_DEG
+        if not (lons[0] - eps <= lon <= lons[-1] + eps and lats[0] - eps <= lat <= lats[-1] + eps):
+            return math.nan
+        i = min(max(bisect_right(lons, lon) - 1, 0), len(lons) - 2)
+        j = min(max(bisect_right(lats, lat) - 1, 0), len(lats) - 2)
+        tx = min(max((lon - lons[i]) / (lons[i + 1] - lons[i]), 0.0), 1.0)
+        ty = min(max((lat - lats[j]) / (lats[j + 1] - lats[j]), 0.0), 1.0)
+        v = self.values
+        return ((1 - tx) * (1 - ty) * v.item(j, i) + tx * (1 - ty) * v.item(j, i + 1)
+                + (1 - tx) * ty * v.item(j + 1, i) + tx * ty * v.item(j + 1, i + 1))
 
     def value(self, xy) -> np.ndarray:
         """Chlorophyll (mg m-3) at points xy (metres); NaN off the grid or next to a NaN cell."""

@@ -18,7 +18,7 @@ class ChlorophyllSensor:
         self.rng = rng if rng is not None else np.random.default_rng()
 
     def truth(self, xy) -> float:
-        return float(self.field.value(np.asarray(xy, dtype=float)))
+        return self.field.value_at(xy[0], xy[1])
 
     def measure(self, xy) -> tuple[float, float]:
         """(measured, true) chlorophyll at xy."""

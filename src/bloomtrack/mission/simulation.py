@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..control import FrontTrackingLaw, LowPassGradient, WeightedMovingAverage
 from ..data.loader import open_chlorophyll
@@ -107,10 +108,19 @@ class _BlockLog:
             self.n = 0
 
 
-def run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None, world: Field | None = None,
+def run_mission(cfg: dict, outdir: str | Path, **kwargs) -> MissionResult:
+    """Run one mission from a validated config; the log goes to outdir (see bloomtrack.missionlog).
+
+    The loop's linear algebra is on 200 x 200 matrices, where threaded BLAS gains nothing and, on a
+    busy machine, stalls for tens of milliseconds waiting for a core: it runs with one BLAS thread.
+    """
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_mission(cfg, outdir, **kwargs)
+
+
+def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None, world: Field | None = None,
                 kernel: KernelFit | None = None, progress: Callable[[float, float], None] | None = None,
                 meta_extra: dict | None = None, estimator=None) -> MissionResult:
-    """Run one mission from a validated config; the log goes to outdir (see bloomtrack.missionlog)."""
     outdir = Path(outdir)
     rng = np.random.default_rng(cfg["run"]["seed"])
     world = world or load_world(cfg, data_dir)
@@ -190,7 +200,7 @@ def run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None, 
             r[_COL["phase"]] = phase
             vehicle.step(dt, course)
             if bounds:
-                lon, lat = world.frame.to_lonlat(*vehicle.xy)
+                lon, lat = world.frame.to_lonlat_scalar(*vehicle.xy)
                 hit = next((name for value, name in bounds
                             if (name.startswith("max") and (lat if name.endswith("lat") else lon) >= value)
                             or (name.startswith("min") and (lat if name.endswith("lat") else lon) <= value)), None)
