@@ -253,6 +253,139 @@ def report(
         console.print(f"{k}: {v}")
 
 
+@app.command("sweep")
+def sweep(
+    config: Optional[Path] = typer.Argument(None, help="mission TOML; none: the built-in synthetic scenario"),
+    noise: str = typer.Option("0.001,0.002,0.005,0.01,0.02,0.05,0.1", "--noise", help="sensor noise levels (mg m-3)"),
+    estimators: str = typer.Option("gp,lsq", "--estimators"),
+    seeds: int = typer.Option(10, "--seeds", min=1),
+    duration: str = typer.Option("6h", "--duration", help="simulated duration per run: 6h, 90min, 3600s"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler"),
+    workers: int = typer.Option(0, "--workers", help="LocalCluster workers (0: one per core)"),
+    out: Path = typer.Option(Path("results"), "-o", "--out"),
+    overrides: list[str] = typer.Option([], "--set", help="SECTION.KEY=VALUE for the base config"),
+    data_dir: Optional[Path] = typer.Option(None, "--data-dir"),
+    keep_logs: bool = typer.Option(False, "--keep-logs", help="keep every run's mission log under OUT/logs"),
+) -> None:
+    """GP vs LSQ over sensor noise: one mission per (noise, estimator, seed), on Dask, resumable."""
+    import os
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from .analysis.sweep import done_run_ids, grid, kernel_payload, parse_duration, run_sweep
+    from .mission.config import MissionConfigError, load_config
+    from .mission.scenario import synthetic_config
+    from .mission.simulation import load_world, prepare_kernel
+
+    try:
+        noise_levels = [float(v) for v in noise.split(",") if v.strip()]
+        kinds = [e.strip() for e in estimators.split(",") if e.strip()]
+        bad = [k for k in kinds if k not in ("gp", "lsq")]
+        if bad or not noise_levels:
+            raise ValueError(f"--estimators must be gp and/or lsq (got {bad}); --noise needs numbers")
+        duration_s = parse_duration(duration)
+        cfg = synthetic_config(out, overrides=overrides) if config is None else load_config(config, overrides)
+        world = load_world(cfg, data_dir)
+    except (MissionConfigError, DataError, ValueError) as exc:
+        _fail(exc)
+    specs = grid(noise_levels, kinds, seeds)
+    kernel = None
+    if "gp" in kinds:
+        kernel_file = out / "kernel.json"
+        from .gp.training import KernelFit
+
+        if kernel_file.exists():
+            fit = KernelFit.load(kernel_file)
+            console.print(f"kernel: {kernel_file} (from an earlier start of this sweep)")
+        else:
+            console.print("kernel: " + (cfg["data"]["kernel"] or "training on the days before the mission day, "
+                                        "once for the whole sweep"))
+            fit = prepare_kernel(cfg, data_dir, world)
+            fit.save(kernel_file)
+        kernel = kernel_payload(fit)
+    client = None
+    cluster = None
+    if scheduler:
+        from distributed import Client
+
+        client = Client(scheduler, timeout="20s")
+        where = f"scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)"
+    else:
+        from distributed import Client, LocalCluster
+
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+        where = f"a LocalCluster of {n} worker processes"
+    already = len(done_run_ids(out) & {s.run_id for s in specs})
+    console.print(f"{len(specs)} runs ({len(noise_levels)} noise levels x {len(kinds)} estimators x {seeds} seeds, "
+                  f"{duration_s:.0f} s each) on {where}; {already} already done in {out}")
+    try:
+        with Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
+                      TimeRemainingColumn(), console=console) as bar:
+            task = bar.add_task("sweep", total=len(specs), completed=already)
+            failed = []
+
+            def progress(done: int, total: int, row: dict) -> None:
+                bar.update(task, completed=done)
+                if row and row.get("status") != "ok":
+                    failed.append(row)
+
+            import time
+
+            t0 = time.perf_counter()
+            table = run_sweep(cfg, specs, out, kernel=kernel, data_dir=str(data_dir) if data_dir else None,
+                              duration_s=duration_s, client=client, keep_logs=keep_logs, progress=progress)
+            wall = time.perf_counter() - t0
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    for row in failed:
+        console.print(f"[yellow]{row['run_id']}: {row['status']}[/] {str(row.get('error', '')).splitlines()[0]}",
+                      soft_wrap=True)
+    console.print(f"{len(table)} runs in {out}/runs ({(table['status'] == 'ok').sum()} ok); this start took "
+                  f"{wall:.1f} s. Next: bloomtrack sweep-report {out}")
+
+
+@app.command("sweep-report")
+def sweep_report(results: Path = typer.Argument(..., help="a sweep output directory")) -> None:
+    """Mean and 95 % interval per noise level and estimator, the GP-vs-LSQ test, and the two figures."""
+    from .analysis.sweep import collect, compare_gp_lsq, plot_sweep, summarise
+
+    try:
+        df = collect(results)
+    except FileNotFoundError as exc:
+        _fail(exc)
+    summary = summarise(df)
+    summary.to_csv(results / "summary.csv", index=False)
+    table = Table(title=f"sweep {results}: mean [95 % interval] over seeds, successful runs")
+    for col in ("noise", "estimator", "runs", "tracking RMS (mg m-3)", "gradient median (rad)"):
+        table.add_column(col)
+    for _, r in summary.iterrows():
+        table.add_row(f"{r['noise_std']:g}", r["estimator"], str(r["runs"]),
+                      f"{r['tracking_rms_mean']:.4f} [{r['tracking_rms_lo']:.4f}, {r['tracking_rms_hi']:.4f}]",
+                      f"{r['gradient_median_rad_mean']:.3f} [{r['gradient_median_rad_lo']:.3f}, "
+                      f"{r['gradient_median_rad_hi']:.3f}]")
+    console.print(table)
+    cmp = compare_gp_lsq(df)
+    if not cmp.empty:
+        cmp.to_csv(results / "gp_vs_lsq.csv", index=False)
+        t2 = Table(title="is GP's gradient error lower than LSQ's? (one-sided Welch t-test, 95 %)")
+        for col in ("noise", "GP mean (rad)", "LSQ mean (rad)", "p", "GP lower"):
+            t2.add_column(col)
+        for _, r in cmp.iterrows():
+            t2.add_row(f"{r['noise_std']:g}", f"{r['gp_mean']:.3f}", f"{r['lsq_mean']:.3f}", f"{r['p_value']:.2g}",
+                       "yes" if r["gp_lower_95"] else "no")
+        console.print(t2)
+    bad = df[df["status"] != "ok"]
+    if len(bad):
+        console.print(f"{len(bad)} run(s) not ok: " + ", ".join(f"{r.run_id} ({r.status})" for r in bad.itertuples()),
+                      soft_wrap=True)
+    figures = plot_sweep(summary, results)
+    console.print("wrote " + ", ".join(str(p) for p in figures.values()) + f", {results / 'summary.csv'}")
+
+
 def main() -> None:  # pragma: no cover
     app()
 

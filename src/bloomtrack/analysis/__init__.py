@@ -1,0 +1,1 @@
+"""Studies over many missions: the noise sensitivity sweep on Dask."""
