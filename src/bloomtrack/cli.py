@@ -270,6 +270,12 @@ def sweep(
     """GP vs LSQ over sensor noise: one mission per (noise, estimator, seed), on Dask, resumable."""
     import os
 
+    try:
+        import distributed  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError as exc:
+        _fail(RuntimeError(f"the sweep needs Dask and Parquet support ({exc.name} is missing): "
+                           "pip install 'bloomtrack[distributed]'"))
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from .analysis.sweep import done_run_ids, grid, kernel_payload, parse_duration, run_sweep

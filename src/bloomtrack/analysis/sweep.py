@@ -153,6 +153,8 @@ def run_sweep(base: dict, specs: list[RunSpec], out: str | Path, *, kernel: dict
     out.mkdir(parents=True, exist_ok=True)
     spec_record = {"base": base, "runs": [s.run_id for s in specs], "duration_s": duration_s}
     (out / SPEC_FILE).write_text(json.dumps(spec_record, indent=2, default=str))
+    for stale in (out / RUNS_DIR).glob(".*.parquet.part"):    # a row being written when a start was killed
+        stale.unlink(missing_ok=True)
     done = done_run_ids(out)
     todo = [s for s in specs if s.run_id not in done]
     keep = str(out / "logs") if keep_logs else None
