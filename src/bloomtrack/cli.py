@@ -183,9 +183,21 @@ def mission(
     out: Path = typer.Option(Path("out/mission"), "-o", "--out", help="output directory"),
     overrides: list[str] = typer.Option([], "--set", help="SECTION.KEY=VALUE, repeatable (TOML values)"),
     data_dir: Optional[Path] = typer.Option(None, "--data-dir", help="where the config's data file names are"),
+    plan_path: Optional[Path] = typer.Option(None, "--plan", help="a mission plan (TOML/JSON): run it with the behaviour tree"),
+    show_tree: bool = typer.Option(False, "--show-tree", help="print the behaviour tree and exit"),
 ) -> None:
     """Run a mission end to end: kernel, simulation, log, metrics, figures, report."""
     import time
+
+    if show_tree:
+        from .mission.tree import ascii_tree, build_tree
+        from .mission.plan import plan_from_dict
+
+        demo = plan_from_dict({"plan": {"start": [0.0, 0.0]}})
+        root = build_tree(plan=demo, law=None, lowpass=None, estimator=None, wma=None, speed_m_s=1.0, dt=1.0,
+                          engage_fraction=0.95, waypoints_xy=[], start_xy=(0.0, 0.0), bearing_rad=0.0)
+        console.print(ascii_tree(root), markup=False, highlight=False)
+        raise typer.Exit(0)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -217,13 +229,30 @@ def mission(
                       f"{kernel.lengthscales_m[1]:.0f} m")
         kernel.save(out / "kernel.json")
     log_dir = out / "log"
+    plan = None
+    if plan_path is not None:
+        from .mission.bt_simulation import run_bt_mission
+        from .mission.plan import load_plan
+
+        try:
+            plan = load_plan(plan_path)
+        except MissionConfigError as exc:
+            _fail(exc)
+    total = plan.limits["max_time_s"] if plan is not None else cfg["stop"]["duration_s"]
     with Progress(TextColumn("mission"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated"),
                   TimeRemainingColumn(), console=console, transient=True) as bar:
-        task = bar.add_task("mission", total=cfg["stop"]["duration_s"])
-        result = run_mission(cfg, log_dir, data_dir=data_dir, world=world, kernel=kernel,
-                             progress=lambda t, total: bar.update(task, completed=t))
-    console.print(f"mission ended after {result.steps} steps: {result.end_reason} "
-                  f"({result.wall_time_s:.1f} s wall time)")
+        task = bar.add_task("mission", total=total)
+        tick = lambda t, _total: bar.update(task, completed=t)  # noqa: E731
+        t_run = time.perf_counter()
+        if plan is not None:
+            try:
+                end_reason, steps = run_bt_mission(cfg, plan, log_dir, world=world, kernel=kernel, progress=tick)
+            except MissionConfigError as exc:
+                _fail(exc)
+        else:
+            result = run_mission(cfg, log_dir, data_dir=data_dir, world=world, kernel=kernel, progress=tick)
+            end_reason, steps = result.end_reason, result.steps
+    console.print(f"mission ended after {steps} steps: {end_reason} ({time.perf_counter() - t_run:.1f} s wall time)")
     metrics = write_report(log_dir, out, data_dir=data_dir)
     table = Table(title="mission metrics")
     table.add_column("metric")

@@ -83,12 +83,13 @@ class MissionLogWriter:
         if self.fsync:
             os.fsync(self._csv.fileno())
 
-    def finish(self, end_reason: str, extra_attrs: dict | None = None) -> Path:
+    def finish(self, end_reason: str, extra_attrs: dict | None = None, extra_meta: dict | None = None) -> Path:
         """Flush, close the CSV and write trajectory.nc; returns its path."""
         self.flush()
         self._csv.close()
         meta = json.loads((self.dir / "meta.json").read_text())
         meta["end_reason"] = end_reason
+        meta.update(extra_meta or {})
         (self.dir / "meta.json").write_text(json.dumps(meta, indent=2, default=str))
         ds = _to_dataset(_read_csv(self.dir / "log.csv", self.columns), meta)
         ds.attrs["end_reason"] = end_reason

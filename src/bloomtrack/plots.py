@@ -183,3 +183,24 @@ def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
     ax.set_xlabel("time (h)")
     ax.legend(fontsize=8)
     return _save(fig, out)
+
+
+def plot_branch_timeline(ds: xr.Dataset, branches: dict, reasons: dict, out: Path) -> Path:
+    """The behaviour tree's active branch over time, with the logged events."""
+    t_h = ds["time"].values / 3600.0
+    br = ds["branch"].values
+    fig, ax = plt.subplots(figsize=(11, 3.2), constrained_layout=True)
+    colours = {"plan": "tab:blue", "track": "tab:green", "abort": "tab:red", "end": "0.3"}
+    for name, code in branches.items():
+        sel = br == code
+        if sel.any():
+            ax.scatter(t_h[sel], np.full(sel.sum(), code), s=4, marker="|", color=colours.get(name, "k"), label=name)
+    codes = ds["reason_code"].values
+    for code in np.unique(codes[codes > 0]):
+        first = np.flatnonzero(codes == code)[0]
+        ax.annotate(reasons.get(str(int(code)), "?"), (t_h[first], br[first]), xytext=(0, 12),
+                    textcoords="offset points", fontsize=7, rotation=20, color="tab:red")
+    ax.set_yticks(list(branches.values()), list(branches.keys()))
+    ax.set_xlabel("time (h)")
+    ax.set_title("behaviour tree: active branch")
+    return _save(fig, out)

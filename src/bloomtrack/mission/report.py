@@ -10,7 +10,7 @@ import numpy as np
 from ..data.loader import DataError, day_slice, open_chlorophyll
 from ..metrics import compute_metrics
 from ..missionlog import log_meta, read_log
-from ..plots import plot_mission_overview, plot_mission_timeseries, plot_mission_zooms
+from ..plots import plot_branch_timeline, plot_mission_overview, plot_mission_timeseries, plot_mission_zooms
 
 METRIC_LABELS = [
     ("reached_front", "front reached", ""),
@@ -72,6 +72,9 @@ def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir:
             "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land),
             "timeseries": plot_mission_timeseries(ds, outdir / "timeseries.png", level),
         }
+        if "branch" in ds:
+            figures["branch timeline"] = plot_branch_timeline(ds, meta.get("branches", {}), meta.get("reasons", {}),
+                                                              outdir / "branches.png")
     lines = [
         "# Mission report", "",
         f"- log: `{logdir}`",
