@@ -196,3 +196,24 @@ def test_cli_show_tree_and_plan_mission(tmp_path):
     bad.write_text("[plan]\nwaypoints = [[21.04, 61.4051], [21.45, 61.45]]\n")
     r = runner.invoke(app, ["mission", "--plan", str(bad), "-o", str(tmp_path / "bad"), "--set", "estimator.kind=lsq"])
     assert r.exit_code == 2 and "plan.waypoints[1]" in r.output
+
+
+def test_front_lost_falls_back_to_the_plan_and_engages_again(scenario, tmp_path):
+    # a zero-width band: the filtered reading is never exactly delta_ref, so 20 s after engaging the
+    # front counts as lost; the plan takes over and the tree engages again at once
+    reason, ds, meta = fly(scenario, tmp_path, limits={"front_band": 0.0, "front_lost_s": 20.0})
+    br = branch_names(ds, meta)
+    switches = np.flatnonzero((br[1:] == "plan") & (br[:-1] == "track"))
+    assert len(switches) >= 3
+    assert br[switches[0] + 2] == "track"                    # found again right after
+
+
+@pytest.mark.parametrize("limits, expected", [
+    ({"energy_wh": 2.0, "hotel_w": 15.0, "drag_w_per_m3s3": 10.0}, "abort: energy budget spent"),
+    ({"max_distance_from_start_m": 500.0}, "abort: too far from the start"),
+])
+def test_energy_and_distance_limits(scenario, tmp_path, limits, expected):
+    reason, ds, meta = fly(scenario, tmp_path, limits=limits)
+    assert reason == expected
+    if "energy_wh" in limits:     # 25 W for 2 Wh: 288 s
+        assert ds["time"].values[-1] == pytest.approx(2.0 / 25.0 * 3600.0, abs=2.0)
