@@ -421,6 +421,61 @@ def sweep_report(results: Path = typer.Argument(..., help="a sweep output direct
     console.print("wrote " + ", ".join(str(p) for p in figures.values()) + f", {results / 'summary.csv'}")
 
 
+@app.command("export-rostopics")
+def export_rostopics_cmd(
+    log: Path = typer.Argument(..., help="a field-trial mission log directory"),
+    outdir: Path = typer.Argument(..., help="where to write the topic CSV files"),
+    prefix: str = typer.Option("bloomtrack", "--prefix", help="file name prefix (the bag's name)"),
+) -> None:
+    """Write a simulated field trial in the SMaRC ROS-topic CSV layout, with a replay.toml sidecar."""
+    from .analysis.replay import ReplayError, export_rostopics
+
+    try:
+        paths = export_rostopics(log, outdir, prefix=prefix)
+    except (ReplayError, FileNotFoundError) as exc:
+        _fail(exc)
+    for p in paths.values():
+        console.print(f"wrote {p}")
+
+
+@app.command("replay")
+def replay_cmd(
+    logdir: Path = typer.Argument(..., help="a mission log, or a directory of ROS-topic CSV files"),
+    out: Path = typer.Option(Path("out/replay"), "-o", "--out"),
+    map_path: Optional[Path] = typer.Option(None, "--map", help="the chlorophyll map (else replay.toml)"),
+    day: Optional[str] = typer.Option(None, "--day"),
+    scale: Optional[float] = typer.Option(None, "--scale"),
+    origin: Optional[str] = typer.Option(None, "--origin", help="lon,lat of the scaling origin"),
+    kernel: Optional[Path] = typer.Option(None, "--kernel", help="kernel JSON (map scale) for the GP recompute"),
+    data_dir: Optional[Path] = typer.Option(None, "--data-dir"),
+) -> None:
+    """Recompute a recorded mission: true field and gradient, GP and LSQ estimates, metrics, figures."""
+    import warnings
+
+    from .analysis.replay import ReplayError, replay
+
+    org = None
+    if origin:
+        try:
+            org = tuple(float(v) for v in origin.split(","))
+            assert len(org) == 2
+        except (ValueError, AssertionError):
+            _fail(ValueError(f"--origin {origin!r}: expected lon,lat"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            metrics = replay(logdir, out, map_path=map_path, day=day, scale=scale, origin=org, kernel_path=kernel,
+                             data_dir=data_dir)
+        except (ReplayError, DataError, FileNotFoundError) as exc:
+            _fail(exc)
+    for w in caught:
+        if not issubclass(w.category, DeprecationWarning):    # a library's deprecations are not the data's
+            console.print(f"[yellow]warning:[/] {w.message}", soft_wrap=True)
+    for k, v in metrics.items():
+        console.print(f"{k}: {v}", soft_wrap=True)
+    console.print(f"wrote {out}/metrics.json, comparison.json, figures and the recomputed log in {out}/log")
+
+
 def main() -> None:  # pragma: no cover
     app()
 

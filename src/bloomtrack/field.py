@@ -127,13 +127,19 @@ class Field:
         out = np.where(inside, out, np.nan)
         return out[0] if single else out
 
-    def gradient(self, xy) -> np.ndarray:
-        """True gradient (mg m-3 per m, east and north) at points xy; NaN where value is NaN."""
-        pts, single = _as_points(xy)
+    def gradient_lonlat(self, xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dv/dlon, dv/dlat) in mg m-3 per degree at points xy, and the inside mask."""
+        pts, _ = _as_points(xy)
         i, j, tx, ty, dlon, dlat, inside = self._locate(pts)
         v00, v10, v01, v11 = self._corners(i, j)
         dv_dlon = ((1 - ty) * (v10 - v00) + ty * (v11 - v01)) / dlon
         dv_dlat = ((1 - tx) * (v01 - v00) + tx * (v11 - v10)) / dlat
+        return dv_dlon, dv_dlat, inside
+
+    def gradient(self, xy) -> np.ndarray:
+        """True gradient (mg m-3 per m, east and north) at points xy; NaN where value is NaN."""
+        pts, single = _as_points(xy)
+        dv_dlon, dv_dlat, inside = self.gradient_lonlat(pts)
         dlon_dx, dlon_dy, dlat_dx, dlat_dy = lonlat_jacobian(self.frame, pts[:, 0], pts[:, 1])
         g = np.stack([dv_dlon * dlon_dx + dv_dlat * dlat_dx, dv_dlon * dlon_dy + dv_dlat * dlat_dy], axis=-1)
         g[~inside] = np.nan

@@ -67,6 +67,7 @@ def compute_metrics(ds: xr.Dataset) -> dict:
         "gradient_max_rad": _stat(np.max, angle),
         "front_distance_mean_m": _stat(np.mean, dist),
         "front_distance_p95_m": _stat(lambda v: np.percentile(v, 95), dist),
+        "front_distance_max_m": _stat(np.max, dist),     # the overshoot of the field trials
         "path_length_m": path,
         "wall_time_s": wall,
         "steps_per_second": steps / wall if wall and np.isfinite(wall) and wall > 0 else float("nan"),

@@ -27,6 +27,8 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "lat": ("degrees_north", "latitude"),
     "x": ("m", "position east of the frame origin"),
     "y": ("m", "position north of the frame origin"),
+    "nav_x": ("m", "position the estimator used, east (GPS fix or dead reckoning)"),
+    "nav_y": ("m", "position the estimator used, north"),
     "heading": ("rad", "heading, counter-clockwise from east"),
     "speed": ("m s-1", "speed over ground"),
     "chl_measured": ("mg m-3", "measured chlorophyll-a"),
@@ -76,7 +78,7 @@ class MissionLogWriter:
 
     def flush(self) -> None:
         if self._block:
-            np.savetxt(self._csv, np.vstack(self._block), delimiter=",", fmt="%.10g")
+            np.savetxt(self._csv, np.vstack(self._block), delimiter=",", fmt="%.17g")   # doubles round-trip exactly
             self.rows_written += len(self._block)
             self._block = []
         self._csv.flush()

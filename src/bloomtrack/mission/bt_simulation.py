@@ -33,8 +33,6 @@ BRANCHES = {"plan": 0, "track": 1, "abort": 2, "end": 3}
 BT_COLUMNS = dict(COLUMNS, **{
     "branch": ("1", "active branch of the behaviour tree (see meta.json branches)"),
     "reason_code": ("1", "failure or event reason of the step (see meta.json reasons; 0: none)"),
-    "nav_x": ("m", "navigation position east (GPS or dead reckoning)"),
-    "nav_y": ("m", "navigation position north"),
     "fix_age": ("s", "age of the last accepted GPS fix"),
     "energy_wh": ("Wh", "energy used"),
 })

@@ -59,6 +59,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "kind": (str, "kinematic", lambda v: v in ("kinematic", "auv3dof"), "'kinematic' or 'auv3dof'"),
         "model": (str, "sam", lambda v: v in ("sam", "remus100"), "'sam' or 'remus100' (for auv3dof)"),
         "substep_hz": (_NUM, 10.0, lambda v: 10 <= v <= 200, "in [10, 200] (RK4 substeps of auv3dof)"),
+        "carrot_m": (_NUM, 0.0, lambda v: v >= 0, ">= 0 (0: the model's default)"),
         "speed_m_s": (_NUM, 1.0, lambda v: 0 < v <= 10, "in (0, 10]"),
         "max_turn_rate_deg_s": (_NUM, 0.0, lambda v: v >= 0, ">= 0 (0: unlimited)"),
     },
@@ -69,6 +70,19 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "max_lon": (_NUM, float("nan"), None, ""),
         "min_lon": (_NUM, float("nan"), None, ""),
         "on_leaving_data": (bool, True, None, ""),
+    },
+    "trial": {     # the field-trial world: the map shrunk by `scale` about `origin`, placed at the start
+        "enabled": (bool, False, None, ""),
+        "scale": (_NUM, 100.0, lambda v: v > 0, "> 0"),
+        "origin_lat": (_NUM, float("nan"), None, ""),     # NaN: the map's south-west corner
+        "origin_lon": (_NUM, float("nan"), None, ""),
+        "anchor_lat": (_NUM, float("nan"), None, ""),     # the scaled-map point the start maps to
+        "anchor_lon": (_NUM, float("nan"), None, ""),
+    },
+    "environment": {
+        "current_m_s": (_NUM, 0.0, lambda v: v >= 0, ">= 0"),
+        "current_bearing_deg": (_NUM, 0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) it flows towards"),
+        "tidal_period_s": (_NUM, 0.0, lambda v: v >= 0, ">= 0 (0: a steady current)"),
     },
     "run": {
         "seed": (int, 0, None, ""),

@@ -63,6 +63,15 @@ def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir:
                 image = None
             break
     figures = {}
+    tr = cfg.get("trial", {})
+    if tr.get("enabled") and ds.sizes["obs"] > 0 and image is not None:
+        ds = ds.copy()      # draw a field trial where it ran on the map: through the coordinate chain
+        origin = np.array([tr["origin_lon"], tr["origin_lat"]], dtype=float)
+        if not np.all(np.isfinite(origin)):
+            origin = np.array([float(image.lon[0]), float(image.lat[0])])
+        offset = np.array([cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"]])
+        ds["lon"] = ("obs", origin[0] + (ds["lon"].values - offset[0] - origin[0]) * tr["scale"])
+        ds["lat"] = ("obs", origin[1] + (ds["lat"].values - offset[1] - origin[1]) * tr["scale"])
     if ds.sizes["obs"] > 0:
         lon, lat = ds["lon"].values, ds["lat"].values
         pad_lon, pad_lat = 0.3 * np.ptp(lon) + 0.02, 0.3 * np.ptp(lat) + 0.01

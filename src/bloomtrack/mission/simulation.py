@@ -53,9 +53,42 @@ def resolve(path_text: str, data_dir: Path | None) -> Path:
     return p
 
 
-def load_world(cfg: dict, data_dir: Path | None) -> Field:
+def load_world(cfg: dict, data_dir: Path | None):
+    """The world: the mission day's Field, or with [trial] enabled the scaled map placed at the start."""
     da = open_chlorophyll(resolve(cfg["data"]["world"], data_dir))
-    return Field.from_dataarray(da, day=cfg["data"]["day"])
+    field = Field.from_dataarray(da, day=cfg["data"]["day"])
+    tr = cfg.get("trial", {})
+    if not tr.get("enabled"):
+        return field
+    from ..trial import ScaledMapWorld
+    from .config import MissionConfigError
+
+    origin = (tr["origin_lon"], tr["origin_lat"])
+    if not np.all(np.isfinite(origin)):
+        origin = (float(field.lon[0]), float(field.lat[0]))
+    anchor = (tr["anchor_lon"], tr["anchor_lat"])
+    if not np.all(np.isfinite(anchor)):
+        raise MissionConfigError(f"trial.anchor_lat/anchor_lon = {anchor[1]}, {anchor[0]}: needed when trial.enabled")
+    return ScaledMapWorld(field, tr["scale"], origin, anchor, (cfg["start"]["lon"], cfg["start"]["lat"]))
+
+
+def trial_kernel(fit: KernelFit, world) -> KernelFit:
+    """A map-scale kernel shrunk to the trial: length scales times metres at sea per map metre."""
+    from dataclasses import replace
+
+    rx, ry = world.metres_ratio()
+    return replace(fit, lengthscales_m=(fit.lengthscales_m[0] * rx, fit.lengthscales_m[1] * ry))
+
+
+def current_vector(env: dict, t: float) -> tuple[float, float]:
+    """(east, north) m/s of a steady current, or a tidal one reversing every half period."""
+    speed = env.get("current_m_s", 0.0)
+    if speed == 0.0:
+        return 0.0, 0.0
+    if env.get("tidal_period_s", 0.0) > 0:
+        speed *= float(np.cos(2 * np.pi * t / env["tidal_period_s"]))
+    a = bearing_to_math_rad(env["current_bearing_deg"])
+    return speed * float(np.cos(a)), speed * float(np.sin(a))
 
 
 def prepare_kernel(cfg: dict, data_dir: Path | None, world: Field,
@@ -66,7 +99,8 @@ def prepare_kernel(cfg: dict, data_dir: Path | None, world: Field,
         return KernelFit.load(resolve(d["kernel"], data_dir))
     train_da = open_chlorophyll(resolve(d["training"] or d["world"], data_dir))
     days, frame, _ = training_days(train_da, d["day"], days_before=d["days_before"],
-                                   n_points=d["training_points"], frame=world.frame, seed=cfg["run"]["seed"])
+                                   n_points=d["training_points"], frame=getattr(world, "map", world).frame,
+                                   seed=cfg["run"]["seed"])
     return train_kernel(days, cfg["sensor"]["noise_std"], n_starts=d["training_starts"], seed=cfg["run"]["seed"],
                         workers=min(2, d["training_starts"]), frame=frame, progress=progress)
 
@@ -125,10 +159,13 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
     rng = np.random.default_rng(cfg["run"]["seed"])
     world = world or load_world(cfg, data_dir)
     ctl, est_cfg, sen, veh, stop = cfg["control"], cfg["estimator"], cfg["sensor"], cfg["vehicle"], cfg["stop"]
+    env = cfg.get("environment", {})
     if estimator is not None:
         pass   # injected (benchmarks compare estimators through the same loop)
     elif est_cfg["kind"] == "gp":
         kernel = kernel or prepare_kernel(cfg, data_dir, world)
+        if cfg.get("trial", {}).get("enabled"):
+            kernel = trial_kernel(kernel, world)
         estimator = GPGradientEstimator(kernel.kernel, sen["noise_std"], window=est_cfg["window"])
     else:
         estimator = LSQGradientEstimator(window=est_cfg["lsq_window"])
@@ -142,7 +179,12 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
     heading0 = bearing_to_math_rad(cfg["start"]["bearing_deg"])
     turn = np.radians(veh["max_turn_rate_deg_s"]) or None
     if veh["kind"] == "auv3dof":
-        vehicle = AUV3DOF(MODELS[veh["model"]], (float(start_x), float(start_y)), heading0, veh["speed_m_s"],
+        params = MODELS[veh["model"]]
+        if veh.get("carrot_m"):
+            from dataclasses import replace as _replace
+
+            params = _replace(params, carrot_m=veh["carrot_m"])
+        vehicle = AUV3DOF(params, (float(start_x), float(start_y)), heading0, veh["speed_m_s"],
                           substep_hz=veh["substep_hz"])
     else:
         vehicle = KinematicVehicle((float(start_x), float(start_y)), heading0, veh["speed_m_s"], turn)
@@ -175,7 +217,8 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
                 if stop["on_leaving_data"]:
                     break
             filtered = wma.update(measured) if wma is not None else measured
-            grad = estimator.update(gps.fix(xy), measured) if np.isfinite(measured) else None
+            fix = gps.fix(xy)
+            grad = estimator.update(fix, measured) if np.isfinite(measured) else None
             seek = follow = (np.nan, np.nan)
             g_out = (np.nan, np.nan)
             if phase == PHASES["seek"] and grad is not None and filtered >= engage_level:
@@ -189,6 +232,7 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
             r = block.row()
             r[_COL["time"]] = t
             r[_COL["x"]], r[_COL["y"]] = xy
+            r[_COL["nav_x"]], r[_COL["nav_y"]] = fix
             r[_COL["heading"]] = vehicle.heading
             r[_COL["speed"]] = vehicle.speed if veh["kind"] == "auv3dof" else veh["speed_m_s"]
             r[_COL["chl_measured"]] = measured
@@ -198,7 +242,7 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
             r[_COL["seek_x"]], r[_COL["seek_y"]] = seek
             r[_COL["follow_x"]], r[_COL["follow_y"]] = follow
             r[_COL["phase"]] = phase
-            vehicle.step(dt, course)
+            vehicle.step(dt, course, current_vector(env, t))
             if bounds:
                 lon, lat = world.frame.to_lonlat_scalar(*vehicle.xy)
                 hit = next((name for value, name in bounds

@@ -1,0 +1,324 @@
+"""Replay of recorded missions, and export of simulated ones as ROS-topic CSV files.
+
+Two inputs:
+- this project's mission logs (a directory with meta.json and log.csv / trajectory.nc);
+- CSV exports of ROS topics as the SMaRC vehicle software writes them, one file per topic, first
+  column `Time` (UNIX s), message fields flattened with dots:
+  `*-algae_tracking-chlorophyll_sampling.csv`  Time, header.*, lat, lon, sample
+  `*-algae_tracking-gradient.csv`              Time, header.*, lat, lon, x, y   (unit gradient on board)
+  `*-algae_tracking-lat_lon_offset.csv`        Time, header.*, position.latitude, position.longitude, position.altitude
+                                               (degrees from the GPS position to the virtual one: virtual = GPS - offset)
+  `*-dr-lat_lon.csv`                           Time, latitude, longitude, altitude (the navigation track)
+Samples and gradients carry real GPS positions; the map lookup uses the virtual position on the
+scaled map (bloomtrack.trial).  The replay recomputes, at every sample, the true field and gradient,
+this project's GP and LSQ gradient estimates, the metrics and figures, and compares the gradient
+recorded on board with the recomputed one.  Bad input is an error naming the file and the column,
+or a warning with counts; nothing is dropped silently.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..control import LowPassGradient
+from ..estimators import GPGradientEstimator, LSQGradientEstimator
+from ..metrics import angle_between
+from ..missionlog import COLUMNS, MissionLogWriter, log_meta, read_log
+
+HEADER = ["header.seq", "header.stamp.secs", "header.stamp.nsecs", "header.frame_id"]
+TOPICS = {
+    "chlorophyll_sampling": ("algae_tracking-chlorophyll_sampling", ["Time", *HEADER, "lat", "lon", "sample"]),
+    "gradient": ("algae_tracking-gradient", ["Time", *HEADER, "lat", "lon", "x", "y"]),
+    "lat_lon_offset": ("algae_tracking-lat_lon_offset",
+                       ["Time", *HEADER, "position.latitude", "position.longitude", "position.altitude"]),
+    "dr": ("dr-lat_lon", ["Time", "latitude", "longitude", "altitude"]),
+}
+
+
+class ReplayError(ValueError):
+    """Recorded data that cannot be replayed; the message names the file and what is wrong."""
+
+
+@dataclass
+class TrialGeometry:
+    map_path: Path
+    day: str
+    scale: float
+    origin: tuple[float, float] | None       # lon, lat; None: the map's south-west corner
+    delta_ref: float = 7.45
+    kernel: Path | None = None
+    noise_std: float = 1e-3
+    window: int = 200
+
+
+# ---------------------------------------------------------------------------------- export
+def _unix_start(meta: dict) -> float:
+    day = str(meta.get("config", {}).get("data", {}).get("day", "1970-01-01"))[:10]
+    return float(np.datetime64(day + "T00:00:00", "s").astype("int64"))
+
+
+def _stamp_columns(t_unix: np.ndarray, frame_id: str) -> dict:
+    secs = np.floor(t_unix).astype(np.int64)
+    return {"header.seq": np.arange(len(t_unix)), "header.stamp.secs": secs,
+            "header.stamp.nsecs": np.round((t_unix - secs) * 1e9).astype(np.int64), "header.frame_id": frame_id}
+
+
+def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloomtrack") -> dict[str, Path]:
+    """Write a simulated mission log in the ROS-topic CSV layout (see the module docstring)."""
+    ds = read_log(logdir)
+    meta = log_meta(ds)
+    cfg = meta.get("config", {})
+    tr = cfg.get("trial", {})
+    if not tr.get("enabled"):
+        raise ReplayError(f"{logdir}: not a field-trial log (trial.enabled is false): there is no virtual position to export")
+    from ..geo import LocalFrame
+
+    frame = LocalFrame(*meta["frame_origin"])
+    t_unix = _unix_start(meta) + ds["time"].values
+    glon, glat = frame.to_lonlat(ds["nav_x"].values, ds["nav_y"].values)    # what GPS gave the estimator
+    offset = (cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"])
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+
+    def write(kind: str, frame_id: str, cols: dict, keep=None) -> None:
+        name, columns = TOPICS[kind]
+        t = t_unix if keep is None else t_unix[keep]
+        data = {"Time": t}
+        if kind != "dr":
+            data.update(_stamp_columns(t, frame_id))
+        data.update({k: (v if keep is None or np.isscalar(v) else v[keep]) for k, v in cols.items()})
+        df = pd.DataFrame(data)[columns]
+        paths[kind] = out / f"{prefix}-{name}.csv"
+        df.to_csv(paths[kind], index=False, float_format="%.17g")
+
+    write("chlorophyll_sampling", "map", {"lat": glat, "lon": glon, "sample": ds["chl_measured"].values})
+    gx, gy = ds["grad_est_x"].values, ds["grad_est_y"].values
+    norm = np.hypot(gx, gy)
+    has = np.isfinite(norm) & (norm > 0)
+    write("gradient", "map", {"lat": glat, "lon": glon, "x": gx / np.where(has, norm, 1), "y": gy / np.where(has, norm, 1)},
+          keep=has)
+    write("lat_lon_offset", "map", {"position.latitude": np.full(len(t_unix), offset[1]),
+                                    "position.longitude": np.full(len(t_unix), offset[0]),
+                                    "position.altitude": np.zeros(len(t_unix))})
+    tlon, tlat = frame.to_lonlat(ds["x"].values, ds["y"].values)
+    write("dr", "", {"latitude": tlat, "longitude": tlon, "altitude": np.zeros(len(t_unix))})
+    sidecar = {"map": str(Path(meta.get("world", ""))), "day": cfg["data"]["day"], "scale": tr["scale"],
+               "delta_ref": cfg["control"]["delta_ref"], "noise_std": cfg["sensor"]["noise_std"],
+               "window": cfg["estimator"]["window"]}
+    if np.isfinite(tr.get("origin_lat", np.nan)):
+        sidecar.update(origin_lat=tr["origin_lat"], origin_lon=tr["origin_lon"])
+    (out / "replay.toml").write_text("\n".join(f"{k} = {json.dumps(v)}" for k, v in sidecar.items()) + "\n")
+    paths["sidecar"] = out / "replay.toml"
+    return paths
+
+
+# ---------------------------------------------------------------------------------- reading
+def _read_topic(logdir: Path, kind: str) -> pd.DataFrame:
+    name, columns = TOPICS[kind]
+    files = sorted(logdir.glob(f"*-{name}.csv"))
+    if not files:
+        raise ReplayError(f"{logdir}: no *-{name}.csv (the {kind} topic) found")
+    path = files[0]
+    try:
+        df = pd.read_csv(path)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError) as exc:
+        raise ReplayError(f"{path}: cannot be read as CSV: {exc}") from None
+    needed = [c for c in columns if not c.startswith("header.")]
+    missing = [c for c in needed if c not in df.columns]
+    if missing:
+        raise ReplayError(f"{path}: missing column(s) {', '.join(missing)}; found {', '.join(df.columns)}")
+    if df.empty:
+        raise ReplayError(f"{path}: the {kind} topic is empty")
+    t = df["Time"].to_numpy(dtype=float)
+    back = np.flatnonzero(np.diff(t) < 0)
+    if back.size:
+        raise ReplayError(f"{path}: time goes backwards at line {back[0] + 3} ({t[back[0]]} -> {t[back[0] + 1]})")
+    return df
+
+
+def load_geometry(logdir: Path, overrides: dict) -> TrialGeometry:
+    side = logdir / "replay.toml"
+    raw = tomllib.loads(side.read_text()) if side.exists() else {}
+    raw.update({k: v for k, v in overrides.items() if v is not None})
+    for key in ("map", "day", "scale"):
+        if key not in raw:
+            raise ReplayError(f"{logdir}: the replay needs '{key}' (from the command line or {side})")
+    origin = (raw["origin_lon"], raw["origin_lat"]) if "origin_lat" in raw else None
+    return TrialGeometry(map_path=Path(raw["map"]), day=str(raw["day"]), scale=float(raw["scale"]), origin=origin,
+                         delta_ref=float(raw.get("delta_ref", 7.45)),
+                         kernel=Path(raw["kernel"]) if raw.get("kernel") else None,
+                         noise_std=float(raw.get("noise_std", 1e-3)), window=int(raw.get("window", 200)))
+
+
+# ---------------------------------------------------------------------------------- replay
+def replay(logdir: str | Path, outdir: str | Path, *, map_path=None, day=None, scale=None, origin=None,
+           kernel_path=None, data_dir: Path | None = None) -> dict:
+    """Recompute a recorded mission; writes a mission log, metrics.json, figures and comparison.json."""
+    logdir, outdir = Path(logdir), Path(outdir)
+    if not logdir.is_dir():
+        raise ReplayError(f"{logdir}: no such log directory")
+    if (logdir / "meta.json").exists():
+        return _replay_own(logdir, outdir, data_dir=data_dir, kernel_path=kernel_path)
+    over = {"map": str(map_path) if map_path else None, "day": day, "scale": scale,
+            "kernel": str(kernel_path) if kernel_path else None}
+    if origin is not None:
+        over.update(origin_lon=origin[0], origin_lat=origin[1])
+    geo = load_geometry(logdir, over)
+    return _replay_ros(logdir, outdir, geo, data_dir)
+
+
+def _estimates(P: np.ndarray, v: np.ndarray, kernel, noise_std: float, window: int = 200, filter_from: int = 0):
+    """GP and LSQ gradient estimates at every sample, low-pass filtered as on board (unit x raw norm).
+
+    The low-pass starts at sample `filter_from`, where tracking started on board (the filter's
+    memory, 1 / (1 - 0.97) = 33 samples, makes its output depend on where it started).
+    """
+    out = {}
+    for name, est in (("gp", GPGradientEstimator(kernel.kernel, noise_std, window) if kernel is not None else None),
+                      ("lsq", LSQGradientEstimator())):
+        if est is None:
+            continue
+        lp = LowPassGradient(0.97)
+        g = np.full((len(v), 2), np.nan)
+        for k in range(len(v)):
+            raw = est.update(P[k], v[k])
+            if raw is not None and k >= filter_from:
+                g[k] = lp.update(raw) * np.hypot(*raw)
+        out[name] = g
+    return out
+
+
+def _compare(onboard: np.ndarray, recomputed: np.ndarray) -> dict:
+    a = angle_between(onboard, recomputed)
+    a = a[np.isfinite(a)]
+    return {"samples": int(a.size), "median_rad": float(np.median(a)) if a.size else None,
+            "p95_rad": float(np.percentile(a, 95)) if a.size else None}
+
+
+def _write_outputs(outdir: Path, rows: np.ndarray, meta: dict, extra: dict, data_dir) -> dict:
+    from ..mission.report import write_report
+
+    writer = MissionLogWriter(outdir / "log", meta)
+    writer._block.append(rows)
+    writer.finish(meta.get("end_reason", "replayed"), {"wall_time_s": float("nan")})
+    metrics = write_report(outdir / "log", outdir, data_dir=data_dir)
+    (outdir / "comparison.json").write_text(json.dumps(extra, indent=2))
+    metrics.update(extra)
+    return metrics
+
+
+def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
+    from ..gp.training import KernelFit
+    from ..mission.simulation import load_world, trial_kernel
+
+    ds = read_log(logdir)
+    meta = log_meta(ds)
+    cfg = meta["config"]
+    world = load_world(cfg, data_dir)
+    rows = np.column_stack([ds[c].values if c in ds else np.full(ds.sizes["obs"], np.nan) for c in COLUMNS])
+    rows[:, 0] = ds["time"].values
+    from ..mission.simulation import _truth_block
+
+    col = {c: i for i, c in enumerate(COLUMNS)}
+    rows[:, col["chl_true"]] = world.value(rows[:, [col["x"], col["y"]]])
+    _truth_block(world, rows, cfg["control"]["delta_ref"])
+    kernel = None
+    if kernel_path or meta.get("kernel"):
+        kernel = KernelFit.load(kernel_path) if kernel_path else KernelFit(
+            variance=meta["kernel"]["variance"], lengthscales_m=tuple(meta["kernel"]["lengthscales_m"]),
+            lengthscales_deg=None, nll=0.0, noise_std=cfg["sensor"]["noise_std"], n_points_per_day=[])
+        if kernel_path and cfg.get("trial", {}).get("enabled"):
+            kernel = trial_kernel(kernel, world)
+    P = rows[:, [col["nav_x"], col["nav_y"]]]
+    v = rows[:, col["chl_measured"]]
+    ok = np.isfinite(v) & np.all(np.isfinite(P), axis=1)
+    track = rows[:, col["phase"]][ok] == 1
+    est = _estimates(P[ok], v[ok], kernel, cfg["sensor"]["noise_std"], cfg["estimator"]["window"],
+                     filter_from=int(np.argmax(track)) if track.any() else len(track))
+    onboard = rows[:, [col["grad_est_x"], col["grad_est_y"]]][ok]
+    true_g = rows[:, [col["grad_true_x"], col["grad_true_y"]]][ok]
+    extra = {f"onboard_vs_{k}": _compare(onboard, g) for k, g in est.items()}
+    extra.update({f"{k}_gradient_error_median_rad": _compare(g, true_g)["median_rad"] for k, g in est.items()})
+    return _write_outputs(outdir, rows, meta, extra, data_dir)
+
+
+def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dict:
+    from ..data.loader import open_chlorophyll
+    from ..field import Field
+    from ..gp.training import KernelFit
+    from ..mission.simulation import _truth_block, resolve, trial_kernel
+    from ..trial import ScaledMapWorld
+
+    samples = _read_topic(logdir, "chlorophyll_sampling")
+    offsets = _read_topic(logdir, "lat_lon_offset")
+    grads = _read_topic(logdir, "gradient")
+    dr = _read_topic(logdir, "dr")
+    v_all = samples["sample"].to_numpy(dtype=float)
+    nan = ~np.isfinite(v_all)
+    if nan.any():
+        warnings.warn(f"{logdir}: {int(nan.sum())} of {len(v_all)} chlorophyll samples are NaN; "
+                      "they are kept in the log but not given to the estimators", stacklevel=2)
+    map_field = Field.from_dataarray(open_chlorophyll(resolve(str(geo.map_path), data_dir)), day=geo.day)
+    origin = geo.origin or (float(map_field.lon[0]), float(map_field.lat[0]))
+    t = samples["Time"].to_numpy(dtype=float)
+    # the offset in force at each sample (the latest message at or before it, else the first)
+    ot = offsets["Time"].to_numpy(dtype=float)
+    idx = np.clip(np.searchsorted(ot, t, side="right") - 1, 0, len(ot) - 1)
+    off_lon = offsets["position.longitude"].to_numpy(dtype=float)[idx]
+    off_lat = offsets["position.latitude"].to_numpy(dtype=float)[idx]
+    glon, glat = samples["lon"].to_numpy(dtype=float), samples["lat"].to_numpy(dtype=float)
+    start = (float(glon[0]), float(glat[0]))
+    anchor = (start[0] - off_lon[0], start[1] - off_lat[0])
+    world = ScaledMapWorld(map_field, geo.scale, origin, anchor, start)
+    if np.ptp(off_lon) > 0 or np.ptp(off_lat) > 0:
+        warnings.warn(f"{logdir}: the lat_lon_offset changes during the log; positions use the first one", stacklevel=2)
+    gx, gy = world.frame.to_xy(glon, glat)                       # where GPS put each sample
+    # the navigation track at the sample times: the vehicle's best position, where the truth is taken
+    dt_ = dr["Time"].to_numpy(dtype=float)
+    x, y = world.frame.to_xy(np.interp(t, dt_, dr["longitude"].to_numpy(dtype=float)),
+                             np.interp(t, dt_, dr["latitude"].to_numpy(dtype=float)))
+    n = len(t)
+    col = {c: i for i, c in enumerate(COLUMNS)}
+    rows = np.full((n, len(COLUMNS)), np.nan)
+    rows[:, col["time"]] = t - t[0]
+    rows[:, col["x"]], rows[:, col["y"]] = x, y
+    rows[:, col["nav_x"]], rows[:, col["nav_y"]] = gx, gy
+    rows[:, col["chl_measured"]] = v_all
+    rows[:, col["chl_filtered"]] = v_all
+    rows[:, col["chl_true"]] = world.value(np.column_stack([x, y]))
+    # the on-board gradient, matched to the sample with the same time stamp (else the latest before)
+    gt = grads["Time"].to_numpy(dtype=float)
+    gi = np.searchsorted(gt, t, side="right") - 1
+    has = gi >= 0
+    gxy = np.full((n, 2), np.nan)
+    gxy[has] = grads[["x", "y"]].to_numpy(dtype=float)[gi[has]]
+    rows[:, col["grad_est_x"]], rows[:, col["grad_est_y"]] = gxy[:, 0], gxy[:, 1]
+    rows[:, col["phase"]] = np.where(has, 1, 0)            # tracking once the vehicle publishes gradients
+    _truth_block(world, rows, geo.delta_ref)
+    kernel = None
+    if geo.kernel is not None:
+        kernel = trial_kernel(KernelFit.load(resolve(str(geo.kernel), data_dir)), world)
+    ok = np.isfinite(v_all)
+    first = np.flatnonzero(has[ok])
+    est = _estimates(np.column_stack([gx, gy])[ok], v_all[ok], kernel, geo.noise_std, geo.window,
+                     filter_from=int(first[0]) if first.size else int(ok.sum()))
+    extra = {f"onboard_vs_{k}": _compare(gxy[ok], g) for k, g in est.items()}
+    true_g = rows[:, [col["grad_true_x"], col["grad_true_y"]]][ok]
+    extra.update({f"{k}_gradient_error_median_rad": _compare(g, true_g)["median_rad"] for k, g in est.items()})
+    extra["nan_samples"] = int(nan.sum())
+    meta = {"config": {"control": {"delta_ref": geo.delta_ref}, "data": {"day": geo.day},
+                       "trial": {"enabled": True, "scale": geo.scale, "origin_lon": origin[0], "origin_lat": origin[1],
+                                 "anchor_lon": anchor[0], "anchor_lat": anchor[1]},
+                       "start": {"lon": start[0], "lat": start[1]}, "estimator": {"kind": "recorded"},
+                       "vehicle": {"kind": "recorded"}, "sensor": {"noise_std": geo.noise_std}, "run": {"seed": None}},
+            "world": str(resolve(str(geo.map_path), data_dir)), "frame_origin": [world.frame.lat0, world.frame.lon0],
+            "source": str(logdir), "end_reason": "replayed from ROS-topic CSV"}
+    return _write_outputs(outdir, rows, meta, extra, data_dir)

@@ -1,0 +1,106 @@
+"""The field-trial world: the chlorophyll map shrunk by `scale` and placed at the vehicle's start.
+
+As in the paper's Baltic trials, the vehicle runs at sea with GPS while its chlorophyll "sensor"
+reads a map.  The coordinate chain, in degrees:
+    real (GPS) position g  ->  virtual position v = g - offset,  offset = start - anchor
+    virtual v on the scaled map  ->  map position p = origin + (v - origin) * scale
+where the scaled map is the map shrunk by `scale` about `origin` (a map point p sits at
+origin + (p - origin) / scale) and `anchor` is the scaled-map point the vehicle's start maps to.
+`ScaledMapWorld` offers the Field interface (value, gradient, distance to the front) in metres of
+a local frame around the real start, so the mission loop, the metrics and the log need no change.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .field import Field, _as_points, _SegmentIndex
+from .geo import LocalFrame, lonlat_jacobian
+
+
+class ScaledMapWorld:
+    def __init__(self, field: Field, scale: float, origin_lonlat, anchor_lonlat, start_lonlat) -> None:
+        if scale <= 0:
+            raise ValueError(f"scale must be > 0; got {scale}")
+        self.map = field
+        self.scale = float(scale)
+        self.origin = np.asarray(origin_lonlat, dtype=float)
+        self.anchor = np.asarray(anchor_lonlat, dtype=float)
+        self.start = np.asarray(start_lonlat, dtype=float)
+        self.offset = self.start - self.anchor                       # virtual = GPS - offset
+        self.frame = LocalFrame(float(self.start[1]), float(self.start[0]))
+        self.attrs = dict(field.attrs)
+        self.land_mask = None
+        self._fronts: dict[float, _SegmentIndex | None] = {}
+
+    # -- the coordinate chain ------------------------------------------------------------------
+    def real_to_virtual(self, lon, lat):
+        return np.asarray(lon, dtype=float) - self.offset[0], np.asarray(lat, dtype=float) - self.offset[1]
+
+    def virtual_to_map(self, lon, lat):
+        return (self.origin[0] + (np.asarray(lon, dtype=float) - self.origin[0]) * self.scale,
+                self.origin[1] + (np.asarray(lat, dtype=float) - self.origin[1]) * self.scale)
+
+    def map_to_virtual(self, lon, lat):
+        return (self.origin[0] + (np.asarray(lon, dtype=float) - self.origin[0]) / self.scale,
+                self.origin[1] + (np.asarray(lat, dtype=float) - self.origin[1]) / self.scale)
+
+    def real_to_map(self, lon, lat):
+        return self.virtual_to_map(*self.real_to_virtual(lon, lat))
+
+    def _map_xy(self, pts: np.ndarray) -> np.ndarray:
+        lon, lat = self.frame.to_lonlat(pts[:, 0], pts[:, 1])
+        mlon, mlat = self.real_to_map(lon, lat)
+        mx, my = self.map.frame.to_xy(mlon, mlat)
+        return np.column_stack([mx, my])
+
+    # -- the Field interface -------------------------------------------------------------------
+    def value(self, xy):
+        pts, single = _as_points(xy)
+        out = self.map.value(self._map_xy(pts))
+        return out[0] if single else out
+
+    def value_at(self, x: float, y: float) -> float:
+        lon, lat = self.frame.to_lonlat_scalar(x, y)
+        mlon = self.origin[0] + (lon - self.offset[0] - self.origin[0]) * self.scale
+        mlat = self.origin[1] + (lat - self.offset[1] - self.origin[1]) * self.scale
+        mx, my = self.map.frame._fwd.transform(float(mlon), float(mlat))
+        return self.map.value_at(mx, my)
+
+    def gradient(self, xy):
+        """d value / d (east, north) in metres at sea: the map's per-degree gradient times scale, chained."""
+        pts, single = _as_points(xy)
+        dv_dlon, dv_dlat, inside = self.map.gradient_lonlat(self._map_xy(pts))
+        dv_dlon, dv_dlat = dv_dlon * self.scale, dv_dlat * self.scale       # per degree of real lon/lat
+        dlon_dx, dlon_dy, dlat_dx, dlat_dy = lonlat_jacobian(self.frame, pts[:, 0], pts[:, 1])
+        g = np.stack([dv_dlon * dlon_dx + dv_dlat * dlat_dx, dv_dlon * dlon_dy + dv_dlat * dlat_dy], axis=-1)
+        g[~inside] = np.nan
+        return g[0] if single else g
+
+    def is_water(self, xy):
+        pts, single = _as_points(xy)
+        out = self.map.is_water(self._map_xy(pts))
+        return out[0] if single else out
+
+    def distance_to_front(self, xy, level: float):
+        """Distance in metres at sea to the scaled, placed front."""
+        pts, single = _as_points(xy)
+        key = float(level)
+        if key not in self._fronts:
+            lines = []
+            for line in self.map.front(level):
+                vlon, vlat = self.map_to_virtual(line.lonlat[:, 0], line.lonlat[:, 1])
+                x, y = self.frame.to_xy(vlon + self.offset[0], vlat + self.offset[1])
+                lines.append(type(line)(xy=np.column_stack([x, y]), lonlat=np.column_stack([vlon, vlat])))
+            dx, dy = self.map.grid_spacing_m()
+            self._fronts[key] = _SegmentIndex.build(lines, max_seg_m=0.25 * min(dx, dy) / self.scale)
+        index = self._fronts[key]
+        d = index.distance(pts) if index is not None else np.full(len(pts), np.inf)
+        return d[0] if single else d
+
+    def metres_ratio(self) -> tuple[float, float]:
+        """Metres at sea per metre of the map, east and north (for scaling a map kernel to the trial)."""
+        m_real = self.frame.metres_per_degree()
+        plon, plat = self.virtual_to_map(*self.anchor)           # where the trial sits on the map
+        m_map = LocalFrame(float(plat), float(plon)).metres_per_degree()
+        return m_real[0] / (m_map[0] * self.scale), m_real[1] / (m_map[1] * self.scale)

@@ -1,0 +1,170 @@
+"""Field-trial mode (the scaled map placed at the vehicle's start) and the replay of recorded missions."""
+
+import json
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from bloomtrack.analysis.replay import ReplayError, export_rostopics, replay
+from bloomtrack.cli import app
+from bloomtrack.data import open_chlorophyll
+from bloomtrack.field import Field
+from bloomtrack.gp.training import KernelFit
+from bloomtrack.metrics import compute_metrics
+from bloomtrack.mission import load_config, run_mission
+from bloomtrack.mission.simulation import load_world
+from bloomtrack.missionlog import read_log
+from bloomtrack.trial import ScaledMapWorld
+
+ROOT = Path(__file__).resolve().parents[1]
+LOW_RES_KERNEL = KernelFit(variance=54.009, lengthscales_m=(12_731.0, 12_156.0), lengthscales_deg=None,
+                           nll=0.0, noise_std=1e-3, n_points_per_day=[])
+ORIGIN = (20.789894104, 61.418712616)
+ANCHOR = (20.7921, 61.4207)
+START = (18.72, 59.31)
+
+
+@pytest.fixture(scope="module")
+def map_field(real_files):
+    _, olci = real_files
+    return Field.from_dataarray(open_chlorophyll(olci), day="2021-04-17")
+
+
+def test_coordinate_chain_on_hand_computed_points(map_field):
+    w = ScaledMapWorld(map_field, 100.0, ORIGIN, ANCHOR, START)
+    # the start maps to the anchor, the anchor to origin + (anchor - origin) * 100 on the map
+    vlon, vlat = w.real_to_virtual(*START)
+    assert (vlon, vlat) == pytest.approx(ANCHOR, abs=1e-12)
+    mlon, mlat = w.real_to_map(*START)
+    assert mlon == pytest.approx(20.789894104 + 0.002205896 * 100, abs=1e-9)    # 21.0104837
+    assert mlat == pytest.approx(61.418712616 + 0.001987384 * 100, abs=1e-9)    # 61.6174510
+    # 0.0001 deg east of the start at sea is 0.01 deg east on the map
+    mlon2, mlat2 = w.real_to_map(START[0] + 1e-4, START[1])
+    assert mlon2 - mlon == pytest.approx(0.01, rel=1e-9) and mlat2 == pytest.approx(mlat, abs=1e-12)
+    # a metre at sea is about 100 map metres (times the ratio of the latitudes' metres per degree)
+    rx, ry = w.metres_ratio()
+    assert 0.0105 < rx < 0.0109 and 0.0099 < ry < 0.0101
+    # the local metres chain: x, y at sea -> the same value as the map at the mapped point
+    x, y = w.frame.to_xy(START[0] + 2e-4, START[1] + 1e-4)
+    p = w.real_to_map(START[0] + 2e-4, START[1] + 1e-4)
+    mx, my = map_field.frame.to_xy(*p)
+    assert w.value_at(float(x), float(y)) == pytest.approx(float(map_field.value([mx, my])), rel=1e-9)
+
+
+def test_trial_gradient_matches_finite_differences(map_field):
+    w = ScaledMapWorld(map_field, 100.0, ORIGIN, ANCHOR, START)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-80, 80, (200, 2))
+    h = 1e-3
+    fd = np.stack([(w.value(pts + [h, 0]) - w.value(pts - [h, 0])) / (2 * h),
+                   (w.value(pts + [0, h]) - w.value(pts - [0, h])) / (2 * h)], axis=-1)
+    g = w.gradient(pts)
+    ok = np.all(np.isfinite(fd), axis=1) & np.all(np.isfinite(g), axis=1)
+    close = np.abs(fd[ok] - g[ok]).max(axis=1) < 1e-3 * np.abs(g[ok]).max()
+    assert ok.sum() > 150 and close.mean() > 0.95
+
+
+@pytest.fixture(scope="module")
+def trial_log(real_files, tmp_path_factory):
+    _, olci = real_files
+    cfg = load_config(ROOT / "configs" / "field_trial.toml")
+    out = tmp_path_factory.mktemp("trial") / "log"
+    res = run_mission(cfg, out, data_dir=olci.parent, kernel=LOW_RES_KERNEL)
+    return res, out, olci.parent
+
+
+def test_field_trial_under_the_papers_conditions(trial_log):
+    res, logdir, _ = trial_log
+    assert res.steps == 660 and res.end_reason == "duration reached"        # 11 minutes at 1 Hz
+    ds = read_log(logdir)
+    m = compute_metrics(ds)
+    assert m["reached_front"]
+    assert 40 < m["path_length_m"] < 90                                    # 0.1 m/s with a 0.02 m/s current
+    assert np.isfinite(m["front_distance_max_m"]) and np.isfinite(m["gradient_median_rad"])
+    gps_err = np.hypot(ds["nav_x"].values - ds["x"].values, ds["nav_y"].values - ds["y"].values)
+    assert 0.8 < np.sqrt(np.mean(gps_err ** 2)) / np.sqrt(2) < 1.2          # GPS noise 1 m per axis
+
+
+def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
+    _, logdir, data_dir = trial_log
+    original = compute_metrics(read_log(logdir))
+    ros = tmp_path / "ros"
+    paths = export_rostopics(logdir, ros, prefix="sam_2022-07-18")
+    assert {p.name for p in ros.iterdir()} >= {"sam_2022-07-18-algae_tracking-chlorophyll_sampling.csv",
+                                              "sam_2022-07-18-dr-lat_lon.csv", "replay.toml"}
+    header = paths["chlorophyll_sampling"].read_text().splitlines()[0]
+    assert header == "Time,header.seq,header.stamp.secs,header.stamp.nsecs,header.frame_id,lat,lon,sample"
+    kernel = tmp_path / "k.json"
+    LOW_RES_KERNEL.save(kernel)
+    m = replay(ros, tmp_path / "out", kernel_path=kernel, data_dir=data_dir)
+    for key in ("tracking_rms", "gradient_median_rad", "front_distance_mean_m", "front_distance_max_m",
+                "path_length_m", "tracking_p95"):
+        assert m[key] == pytest.approx(original[key], rel=0.01), key
+    assert m["onboard_vs_gp"]["median_rad"] < 1e-3          # the GP recomputed here is the one on board
+    assert (tmp_path / "out" / "overview.png").exists()
+    own = replay(logdir, tmp_path / "own", data_dir=data_dir)
+    assert own["tracking_rms"] == pytest.approx(original["tracking_rms"], rel=1e-6)
+
+
+@pytest.fixture
+def ros_dir(trial_log, tmp_path):
+    _, logdir, _ = trial_log
+    export_rostopics(logdir, tmp_path / "ros")
+    return tmp_path / "ros"
+
+
+def _topic(d, name):
+    return next(d.glob(f"*-{name}.csv"))
+
+
+def test_bad_ros_input_is_named(ros_dir, trial_log, tmp_path):
+    _, _, data_dir = trial_log
+    _topic(ros_dir, "dr-lat_lon").unlink()
+    with pytest.raises(ReplayError, match=r"no \*-dr-lat_lon\.csv"):
+        replay(ros_dir, tmp_path / "o1", data_dir=data_dir)
+
+
+def test_missing_column_time_backwards_empty_topic(ros_dir, trial_log, tmp_path):
+    _, _, data_dir = trial_log
+    f = _topic(ros_dir, "algae_tracking-chlorophyll_sampling")
+    good = f.read_text()
+    df = pd.read_csv(f)
+    df.drop(columns=["sample"]).to_csv(f, index=False)
+    with pytest.raises(ReplayError, match=r"chlorophyll_sampling\.csv: missing column\(s\) sample"):
+        replay(ros_dir, tmp_path / "o", data_dir=data_dir)
+    df2 = df.copy()
+    df2.loc[10, "Time"] = df2.loc[9, "Time"] - 5
+    df2.to_csv(f, index=False)
+    with pytest.raises(ReplayError, match=r"time goes backwards at line 12"):
+        replay(ros_dir, tmp_path / "o", data_dir=data_dir)
+    f.write_text(good.splitlines()[0] + "\n")
+    with pytest.raises(ReplayError, match=r"topic is empty"):
+        replay(ros_dir, tmp_path / "o", data_dir=data_dir)
+
+
+def test_nan_samples_warn_with_counts(ros_dir, trial_log, tmp_path):
+    _, _, data_dir = trial_log
+    f = _topic(ros_dir, "algae_tracking-chlorophyll_sampling")
+    df = pd.read_csv(f)
+    df.loc[[5, 6, 7], "sample"] = np.nan
+    df.to_csv(f, index=False)
+    with pytest.warns(UserWarning, match=r"3 of 660 chlorophyll samples are NaN"):
+        m = replay(ros_dir, tmp_path / "o", data_dir=data_dir)
+    assert m["nan_samples"] == 3 and m["steps"] == 660
+
+
+def test_cli_replay_and_export(trial_log, tmp_path):
+    _, logdir, data_dir = trial_log
+    runner = CliRunner()
+    r = runner.invoke(app, ["export-rostopics", str(logdir), str(tmp_path / "ros")])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["replay", str(tmp_path / "ros"), "-o", str(tmp_path / "rep"), "--data-dir", str(data_dir)])
+    assert r.exit_code == 0, r.output
+    assert "tracking_rms" in r.output and (tmp_path / "rep" / "comparison.json").exists()
+    r = runner.invoke(app, ["replay", str(tmp_path / "nowhere"), "-o", str(tmp_path / "x")])
+    assert r.exit_code == 2 and "no such log directory" in r.output
