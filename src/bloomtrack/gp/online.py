@@ -63,7 +63,7 @@ class SlidingWindowGP:
         self.kernel = kernel
         self.noise_std = float(noise_std)
         self.window = cap = int(window)
-        self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(64, cap // 2))
+        self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(32, cap // 2))
         self._noise_var = self.noise_std ** 2
         self._inv_scale = SQRT3 / np.asarray(kernel.lengthscales)        # sqrt(3) / l
         self._m_diag = 3.0 / np.square(np.asarray(kernel.lengthscales))    # diagonal of M (eq. 2)
