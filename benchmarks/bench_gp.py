@@ -54,6 +54,9 @@ def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_ste
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
     gp = SlidingWindowGP(kernel, 1e-3, window=n)
+    gp.push(P[0], v[0])                      # compile the numba loops (cached on disk) before timing
+    gp.push(P[1], v[1])
+    gp.reset()
     for i in range(n):                       # fill the window first: steady state is what a mission sees
         gp.push(P[i], v[i])
     steps = len(P) - n
@@ -100,6 +103,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--quick", action="store_true", help="fewer steps and starts")
+    ap.add_argument("--online-only", action="store_true", help="skip the training benchmark")
     args = ap.parse_args()
     low, high, day, what = load(args.data_dir)
     print(f"data: {what}")
@@ -110,6 +114,8 @@ def main() -> None:
     print("online gradient (push + gradient per step, steady state):")
     for n in (150, 200):
         bench_online(kernel, P, v, n, ref_steps=100 if args.quick else 300)
+    if args.online_only:
+        return
     days, frame, labels = training_days(low, day, days_before=3, n_points=1000, seed=0)
     n_starts = 4 if args.quick else 10
     print(f"training: {len(days)} days ({', '.join(labels)}) x 1000 points, {n_starts} starts:")

@@ -5,7 +5,6 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
 from bloomtrack.estimators import GPGradientEstimator, LSQGradientEstimator
 from bloomtrack.gp import GPRegressor, Matern32, SlidingWindowGP
-from bloomtrack.gp.online import cholesky_rank_one_update
 
 NOISE = 1e-3
 
@@ -30,15 +29,6 @@ def track(n_steps, rng):
 
 def field(p):
     return 5.0 + 3.0 * np.tanh((p[:, 0] - 0.5 * p[:, 1]) / 150.0)
-
-
-def test_rank_one_update_matches_cholesky():
-    rng = np.random.default_rng(0)
-    A = rng.normal(size=(30, 40))
-    K = A @ A.T
-    L = np.linalg.cholesky(K)
-    l = rng.normal(size=30)
-    np.testing.assert_allclose(cholesky_rank_one_update(L, l), np.linalg.cholesky(K + np.outer(l, l)), atol=1e-10)
 
 
 def test_sliding_window_equals_fresh_sklearn_fit_after_every_push():

@@ -6,19 +6,19 @@ The Cholesky factor L of (K + s^2 I) over the window is kept current incremental
   them first), then N, the samples pushed since, in time order.  The newest sample is always last,
   so the factor of "the window except the newest sample", which the paper's gradient uses
   (eqs. 9-10), is the leading block of L at no cost.  The oldest sample is the last of R.
-- Append (a push): one triangular solve gives the new row.  The same solve, with three more
-  right-hand sides (the samples and the two kernel-gradient columns), gives the gradient at the
-  pushed position, so `push` then `gradient` at that position costs one BLAS call.
-- Drop the oldest: deleting row/column k of L leaves the rows after k to refactorise, a rank-one
-  update L33' L33'^T = L33 L33^T + l l^T of size |N| (not n): a small Cholesky of that |N| x |N|
-  matrix (the closed-form C1 update of Gill, Golub, Murray & Saunders 1974 is the fallback).
-- Rebuild: every `rebuild_every` pushes the factor is rebuilt from the kernel matrix in the R-then-N
-  order (which keeps |N| small and bounds round-off drift).  A pivot that round-off or a stationary
-  vehicle's repeated positions pushes below `min_pivot_rel * (variance + s^2)` is raised to it, and a
-  rebuild that does not factorise gets growing diagonal jitter: added jitter, never an exception.
+- Append (a push): one fused forward substitution of four right-hand sides (the kernel column, the
+  samples and the two kernel-gradient columns) gives the new row and the gradient at the pushed
+  position, so `push` then `gradient` at that position is one pass over L.
+- Drop the oldest: deleting row/column k of L leaves the rows after k to refactorise,
+  L33' L33'^T = L33 L33^T + l l^T, of size |N| (not n): a small Cholesky.
+- Rebuild: every `rebuild_every` pushes the factor is rebuilt (LAPACK) from the kernel matrix, kept
+  by slot, in the R-then-N order, which keeps |N| small and bounds round-off drift.  A pivot that
+  round-off or a stationary vehicle's repeated positions pushes below `min_pivot_rel * (variance + s^2)`
+  is raised to it, and a rebuild that does not factorise gets growing diagonal jitter: added jitter,
+  never an exception.
 
-Unused rows and columns of the fixed-size buffer hold the identity, so every BLAS call runs on the
-whole contiguous buffer without copies; forward solves are causal, so the padding changes nothing.
+The per-push loops are compiled with numba (_online_kernels.py); unused rows and columns of the
+fixed-size buffer hold the identity.
 """
 
 from __future__ import annotations
@@ -26,29 +26,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import blas, lapack
 
+from ._online_kernels import delete_row, solve_columns
 from .kernels import SQRT3, Matern32
-
-
-def cholesky_rank_one_update(L: np.ndarray, l: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factor of L L^T + l l^T (Gill et al. 1974, method C1, vectorised).
-
-    L (L^T + ...) = L C C^T L^T with C C^T = I + p p^T, p = L^-1 l, and C has the closed form
-    C_jj = sqrt(t_j / t_{j-1}),  C_ij = p_i p_j C_jj / t_j (i > j),  t_j = 1 + sum_{k<=j} p_k^2.
-    Hence L' = L diag(C_jj - p_j q_j) + R diag(q),  q_j = p_j C_jj / t_j,  R_ij = sum_{k>=j} L_ik p_k.
-    """
-    t = len(l)
-    if t == 0:
-        return L.copy()
-    p = lapack.dtrtrs(L, l, lower=1)[0]
-    tt = 1.0 + np.cumsum(p * p)
-    t_prev = np.empty_like(tt)
-    t_prev[0] = 1.0
-    t_prev[1:] = tt[:-1]
-    dd = np.sqrt(tt / t_prev)
-    q = p * dd / tt
-    M = L * p
-    R = np.cumsum(M[:, ::-1], axis=1)[:, ::-1]   # exactly zero above the diagonal, since L is lower
-    return L * (dd - p * q) + R * q
 
 
 class SlidingWindowGP:
@@ -71,8 +50,10 @@ class SlidingWindowGP:
         self._min_pivot2 = max(min_pivot_rel * self._diag, 1e-300)
         self._P = np.zeros((cap, 2))
         self._y = np.zeros(cap)
-        self._L = np.asfortranarray(np.eye(cap))
-        self._rhs = np.zeros((cap, 4), order="F")
+        self._L = np.eye(cap)                   # C order: a row left of the diagonal is contiguous
+        self._kraw = np.zeros(cap)
+        self._c = np.zeros(cap)
+        self._grad = np.zeros(2)
         # kernel matrix over the held samples by slot (slot = push count mod window): rebuilds reuse it
         self._K_slots = np.zeros((cap, cap))
         self._slot = np.zeros(cap, dtype=int)      # slot of the sample at each buffer index
@@ -107,23 +88,12 @@ class SlidingWindowGP:
         """The window's values, oldest first."""
         return self._y[self._chrono_order()].copy()
 
-    # ----------------------------------------------------------------------------- kernel columns
-    def _fill_rhs(self, x: np.ndarray, m: int) -> None:
-        """rhs[:m] = [k(P, x), y, dk/dx_east, dk/dx_north] for the first m held samples; zeros below."""
-        rhs = self._rhs
-        diff = rhs[:m, 2:4]
-        np.subtract(x, self._P[:m], out=diff)                 # x - p_j
-        s = diff * self._inv_scale
-        r = np.sqrt(np.einsum("ij,ij->i", s, s))
-        e = np.exp(-r)
-        e *= self.kernel.variance
-        np.multiply(e, 1.0 + r, out=rhs[:m, 0])
-        rhs[:m, 1] = self._y[:m]
-        diff *= (-e)[:, None] * self._m_diag                  # -variance e^-r M (x - p_j)
-        rhs[m:, :] = 0.0
-
-    def _solve_rhs(self) -> np.ndarray:
-        return blas.dtrsm(1.0, self._L, self._rhs, lower=1, overwrite_b=0)
+    def _solve(self, x: np.ndarray, m: int) -> float:
+        """c = L^-1 k(P, x), kraw = k(P, x), grad from the first m samples; returns c . c."""
+        inv = self._inv_scale
+        return solve_columns(self._L, self._P, self._y, m, float(x[0]), float(x[1]), float(inv[0]), float(inv[1]),
+                             self.kernel.variance, float(self._m_diag[0]), float(self._m_diag[1]),
+                             self._kraw, self._c, self._grad)
 
     # ----------------------------------------------------------------------------- updates
     def push(self, x, y: float) -> None:
@@ -133,12 +103,10 @@ class SlidingWindowGP:
             self._delete(self.r - 1 if self.r > 0 else 0)
         m = self.m
         if m:
-            self._fill_rhs(x, m)
-            Z = self._solve_rhs()
-            c = Z[:m, 0]
-            self._grad_cached = Z[:m, 2:4].T @ Z[:m, 1]    # gradient at x from the samples before it
-            d2 = self._diag - float(c @ c)
-            self._L[m, :m] = c
+            cc = self._solve(x, m)
+            self._grad_cached = self._grad.copy()       # gradient at x from the samples before it
+            d2 = self._diag - cc
+            self._L[m, :m] = self._c[:m]
         else:
             self._grad_cached = np.zeros(2)
             d2 = self._diag
@@ -149,8 +117,8 @@ class SlidingWindowGP:
         slot = self.pushes % self.window
         if m:
             others = self._slot[:m]
-            self._K_slots[slot, others] = self._rhs[:m, 0]
-            self._K_slots[others, slot] = self._rhs[:m, 0]
+            self._K_slots[slot, others] = self._kraw[:m]
+            self._K_slots[others, slot] = self._kraw[:m]
         self._K_slots[slot, slot] = self.kernel.variance
         self._slot[m] = slot
         self._P[m] = x
@@ -163,24 +131,8 @@ class SlidingWindowGP:
 
     def _delete(self, k: int) -> None:
         """Remove the sample at buffer index k; refactorise only the rows after it."""
-        m, L = self.m, self._L
-        if k < m - 1:
-            # the t = m - k - 1 rows after k: factorise L33 L33^T + l l^T afresh (t <= rebuild_every,
-            # so this small LAPACK call is cheaper than a rank-one update done in many array operations)
-            L33 = L[k + 1:m, k + 1:m]
-            l = L[k + 1:m, k]
-            tail, info = lapack.dpotrf(L33 @ L33.T + l[:, None] * l, lower=1, clean=1)
-            if info != 0:  # pragma: no cover - round-off only; the C1 update needs no pivot check
-                tail = cholesky_rank_one_update(np.array(L33), np.array(l))
-            L[k:m - 1, :k] = L[k + 1:m, :k]
-            L[k:m - 1, k:m - 1] = tail
-            self._P[k:m - 1] = self._P[k + 1:m]
-            self._y[k:m - 1] = self._y[k + 1:m]
-            self._slot[k:m - 1] = self._slot[k + 1:m]
-        L[m - 1, :] = 0.0
-        L[:, m - 1] = 0.0
-        L[m - 1, m - 1] = 1.0
-        self.m = m - 1
+        self.jitter_events += delete_row(self._L, self._P, self._y, self._slot, self.m, k, self._min_pivot2)
+        self.m -= 1
         if k < self.r:
             self.r -= 1
         self._grad_at = None
@@ -236,16 +188,16 @@ class SlidingWindowGP:
         m = self.m - 1
         if m < 1:
             return np.zeros(2)
-        self._fill_rhs(x, m)
-        Z = self._solve_rhs()
-        return Z[:m, 2:4].T @ Z[:m, 1]
+        self._solve(x, m)
+        return self._grad.copy()
 
     def _alpha(self) -> np.ndarray:
         m = self.m
         z = np.zeros(self.window)
         z[:m] = self._y[:m]
-        z = blas.dtrsv(self._L, z, lower=1)
-        return blas.dtrsv(self._L, z, lower=1, trans=1)[:m]
+        LT = self._L.T                          # Fortran-ordered view of L^T (upper triangular)
+        z = blas.dtrsv(LT, z, lower=0, trans=1)  # L z = y
+        return blas.dtrsv(LT, z, lower=0)[:m]    # L^T alpha = z
 
     def mean(self, X) -> np.ndarray:
         """Posterior mean (eq. 4) at points X (N, 2) from all samples in the window."""
