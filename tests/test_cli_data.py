@@ -1,4 +1,3 @@
-import numpy as np
 from matplotlib.image import imread
 from typer.testing import CliRunner
 

@@ -1,8 +1,5 @@
 """Field-trial mode (the scaled map placed at the vehicle's start) and the replay of recorded missions."""
 
-import json
-import shutil
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +14,6 @@ from bloomtrack.field import Field
 from bloomtrack.gp.training import KernelFit
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import load_config, run_mission
-from bloomtrack.mission.simulation import load_world
 from bloomtrack.missionlog import read_log
 from bloomtrack.trial import ScaledMapWorld
 

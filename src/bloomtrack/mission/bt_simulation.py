@@ -26,7 +26,7 @@ from ..field import Field
 from ..missionlog import COLUMNS, MissionLogWriter
 from ..vehicle import AUV3DOF, MODELS, KinematicVehicle
 from .plan import MissionPlan, validate_against
-from .simulation import _COL, _truth_block, bearing_to_math_rad
+from .simulation import _truth_block, bearing_to_math_rad, current_vector
 from .tree import NS, build_tree
 
 BRANCHES = {"plan": 0, "track": 1, "abort": 2, "end": 3}
@@ -56,15 +56,12 @@ def _in_any(t: float, intervals: np.ndarray) -> np.ndarray | None:
 
 
 def current_at(faults: dict, t: float) -> tuple[float, float]:
-    """Steady or tidal current (east, north m/s): speed, compass direction it flows to, tidal period."""
+    """The plan's current fault [speed, compass direction it flows to, tidal period] at time t."""
     c = faults.get("current")
     if c is None:
         return 0.0, 0.0
-    speed, direction_deg, period = c
-    if period > 0:
-        speed = speed * math.cos(2 * math.pi * t / period)   # tidal: reverses every half period
-    a = bearing_to_math_rad(direction_deg)
-    return speed * math.cos(a), speed * math.sin(a)
+    return current_vector({"current_m_s": float(c[0]), "current_bearing_deg": float(c[1]) % 360.0,
+                           "tidal_period_s": float(c[2])}, t)
 
 
 def run_bt_mission(cfg: dict, plan: MissionPlan, outdir: str | Path, *, world: Field, kernel=None,
