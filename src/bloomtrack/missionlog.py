@@ -76,6 +76,10 @@ class MissionLogWriter:
             self.flush()
             self._last_flush_t = t
 
+    def append_rows(self, rows: np.ndarray) -> None:
+        """A block of records (n, len(columns)), written at the next flush."""
+        self._block.append(np.asarray(rows, dtype=float))
+
     def flush(self) -> None:
         if self._block:
             np.savetxt(self._csv, np.vstack(self._block), delimiter=",", fmt="%.17g")   # doubles round-trip exactly

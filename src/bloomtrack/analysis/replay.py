@@ -207,7 +207,7 @@ def _write_outputs(outdir: Path, rows: np.ndarray, meta: dict, extra: dict, data
     from ..mission.report import write_report
 
     writer = MissionLogWriter(outdir / "log", meta)
-    writer._block.append(rows)
+    writer.append_rows(rows)
     writer.finish(meta.get("end_reason", "replayed"), {"wall_time_s": float("nan")})
     metrics = write_report(outdir / "log", outdir, data_dir=data_dir)
     (outdir / "comparison.json").write_text(json.dumps(extra, indent=2))

@@ -26,7 +26,7 @@ from ..field import Field
 from ..missionlog import COLUMNS, MissionLogWriter
 from ..vehicle import AUV3DOF, MODELS, KinematicVehicle
 from .plan import MissionPlan, validate_against
-from .simulation import _truth_block, bearing_to_math_rad, current_vector
+from .simulation import _BlockLog, bearing_to_math_rad, current_vector
 from .tree import NS, build_tree
 
 BRANCHES = {"plan": 0, "track": 1, "abort": 2, "end": 3}
@@ -112,18 +112,8 @@ def _run(cfg, plan, outdir, world, kernel, progress):
             "frame_origin": [frame.lat0, frame.lon0], "world": world.attrs.get("source_file", ""), "dt_s": dt,
             "tree": __import__("py_trees").display.ascii_tree(root)}
     writer = MissionLogWriter(outdir, meta, flush_every_s=cfg["run"]["flush_every_s"], columns=BT_COLUMNS)
-    block = np.full((max(1, int(cfg["run"]["flush_every_s"] / dt)), len(BT_COLUMNS)), np.nan)
-    nb = 0
-
-    def flush():
-        nonlocal nb
-        if nb:
-            rows = block[:nb]
-            _truth_block(world, rows, plan.delta_ref)
-            writer._block.append(rows.copy())
-            writer.flush()
-            block[:] = np.nan
-            nb = 0
+    # BT_COLUMNS extends COLUMNS at the end, so the plain loop's block log fills the truth columns alike
+    log = _BlockLog(writer, world, plan.delta_ref, max(1, int(cfg["run"]["flush_every_s"] / dt)), len(BT_COLUMNS))
 
     nav = start_xy.copy()
     fix_age = 0.0
@@ -182,8 +172,7 @@ def _run(cfg, plan, outdir, world, kernel, progress):
             event = event or bb.sample_issue or ""
             reason = bb.reason if bb.done else event
             code = reasons.setdefault(reason, len(reasons))
-            r = block[nb]
-            nb += 1
+            r = log.row()
             r[_BT["time"]] = t
             r[_BT["x"]], r[_BT["y"]] = xy
             r[_BT["heading"]] = vehicle.heading
@@ -203,8 +192,6 @@ def _run(cfg, plan, outdir, world, kernel, progress):
             if bb.done:
                 end_reason = bb.reason
                 break
-            if nb == len(block):
-                flush()
             course = bb.course if math.isfinite(bb.course) else vehicle.heading
             vehicle.step(dt, course, current_at(faults, t))
             energy += (lim["hotel_w"] + lim["drag_w_per_m3s3"] * speed ** 3) * dt / 3600.0
@@ -217,7 +204,7 @@ def _run(cfg, plan, outdir, world, kernel, progress):
         meta_tb = traceback.format_exc(limit=6)
     else:
         meta_tb = ""
-    flush()
+    log.flush()
     writer.finish(end_reason, {"wall_time_s": time.perf_counter() - t_wall0, "steps": steps},
                   extra_meta={"reasons": {v: k for k, v in reasons.items()}, "traceback": meta_tb})
     return end_reason, steps

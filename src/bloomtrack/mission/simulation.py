@@ -120,9 +120,10 @@ def _truth_block(world: Field, rows: np.ndarray, delta_ref: float) -> None:
 class _BlockLog:
     """Collects rows in a preallocated block; at each flush fills truth columns and writes them."""
 
-    def __init__(self, writer: MissionLogWriter, world: Field, delta_ref: float, block_rows: int) -> None:
+    def __init__(self, writer: MissionLogWriter, world: Field, delta_ref: float, block_rows: int,
+                 n_columns: int = len(COLUMNS)) -> None:
         self.writer, self.world, self.delta_ref = writer, world, delta_ref
-        self.block = np.full((block_rows, len(COLUMNS)), np.nan)
+        self.block = np.full((block_rows, n_columns), np.nan)
         self.n = 0
 
     def row(self) -> np.ndarray:
@@ -136,7 +137,7 @@ class _BlockLog:
         if self.n:
             rows = self.block[: self.n]
             _truth_block(self.world, rows, self.delta_ref)
-            self.writer._block.append(rows.copy())
+            self.writer.append_rows(rows.copy())
             self.writer.flush()
             self.block[:] = np.nan
             self.n = 0
