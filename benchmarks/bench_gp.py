@@ -84,6 +84,24 @@ def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_ste
           f" {gp.rebuilds} rebuilds, {gp.jitter_events} jitter events)")
 
 
+def bench_rebuild_period(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
+    """Time per push + gradient for several rebuild periods (best of 3 passes each)."""
+    cells = []
+    for period in (16, 32, 50, 75, 100, n - 1):
+        gp = SlidingWindowGP(kernel, 1e-3, window=n, rebuild_every=period)
+        for i in range(n):
+            gp.push(P[i], v[i])
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            for i in range(n, len(P)):
+                gp.push(P[i], v[i])
+                gp.gradient(P[i])
+            best = min(best, (time.perf_counter() - t0) / (len(P) - n))
+        cells.append(f"{period}: {best * 1e6:.1f}")
+    print(f"  n = {n}, us/step by rebuild period  " + "   ".join(cells))
+
+
 def bench_training(days, frame, n_starts: int) -> None:
     rows = []
     for label, kwargs in (("analytic gradient, 1 worker", dict(workers=1)),
@@ -104,6 +122,7 @@ def main() -> None:
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--quick", action="store_true", help="fewer steps and starts")
     ap.add_argument("--online-only", action="store_true", help="skip the training benchmark")
+    ap.add_argument("--rebuild-sweep", action="store_true", help="also time the online GP over rebuild periods")
     args = ap.parse_args()
     low, high, day, what = load(args.data_dir)
     print(f"data: {what}")
@@ -114,6 +133,9 @@ def main() -> None:
     print("online gradient (push + gradient per step, steady state):")
     for n in (150, 200):
         bench_online(kernel, P, v, n, ref_steps=100 if args.quick else 300)
+    if args.rebuild_sweep:
+        for n in (150, 200):
+            bench_rebuild_period(kernel, P, v, n)
     if args.online_only:
         return
     days, frame, labels = training_days(low, day, days_before=3, n_points=1000, seed=0)

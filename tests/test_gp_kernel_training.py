@@ -3,7 +3,7 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
-from bloomtrack.gp import KernelFit, Matern32, train_kernel, training_days
+from bloomtrack.gp import KernelFit, Matern32, _fpenv, train_kernel, training_days
 from bloomtrack.gp.training import day_nll_and_grad, summed_nll, summed_nll_and_grad
 
 RNG = np.random.default_rng(42)
@@ -121,3 +121,16 @@ def test_training_days_from_real_low_res(real_files):
     assert all(np.all(np.isfinite(y)) for _, y in days)
     with pytest.raises(ValueError, match="3 days before 2021-04-15"):
         training_days(da, "2021-04-15", days_before=3)
+
+
+@pytest.mark.skipif(_fpenv._LIBM is None,
+                    reason="flush-to-zero is set through glibc on x86-64 Linux only")
+def test_flush_to_zero_block_flushes_subnormals_and_restores_the_environment():
+    tiny = np.array([1e-300])
+    assert (tiny * 1e-10)[0] > 0.0                 # IEEE default: a subnormal, not zero
+    assert not _fpenv.flush_to_zero_active()
+    with _fpenv.flush_to_zero():
+        assert _fpenv.flush_to_zero_active()
+        assert (tiny * 1e-10)[0] == 0.0
+    assert not _fpenv.flush_to_zero_active()
+    assert (tiny * 1e-10)[0] > 0.0

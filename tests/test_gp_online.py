@@ -31,11 +31,15 @@ def field(p):
     return 5.0 + 3.0 * np.tanh((p[:, 0] - 0.5 * p[:, 1]) / 150.0)
 
 
-def test_sliding_window_equals_fresh_sklearn_fit_after_every_push():
+@pytest.mark.parametrize("window, rebuild_every, angle_tol", [(50, None, 1e-6), (40, 39, 1e-6), (40, 10 ** 9, 1e-5)],
+                         ids=["default-rebuilds", "longest-period", "never-rebuilt"])
+def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuild_every, angle_tol):
+    """Default: drops from a short N segment between rebuilds; longest period: N grows to the whole
+    window.  Never rebuilt: every drop is a rank-one update of all the rows after the oldest, so the
+    round-off drift that rebuilds exist to bound shows (about 1e-6 rad after 2000 pushes)."""
     rng = np.random.default_rng(1)
     kernel = Matern32(4.0, (300.0, 500.0))
-    window = 50
-    gp = SlidingWindowGP(kernel, NOISE, window=window)
+    gp = SlidingWindowGP(kernel, NOISE, window=window, rebuild_every=rebuild_every)
     P = track(2000, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))
     h = 0.2    # five-point central stencil: truncation O((h / l)^4), round-off ~1e-12 / h
@@ -70,9 +74,9 @@ def test_sliding_window_equals_fresh_sklearn_fit_after_every_push():
                 g_fd = (-m[:, 0] + 8 * m[:, 1] - 8 * m[:, 2] + m[:, 3]) / (12 * h)
                 worst_fd_angle = max(worst_fd_angle, abs(np.angle(complex(*g) / complex(*g_fd))))
     assert worst_mean < 1e-8
-    assert worst_angle < 1e-6
-    assert worst_fd_angle < 1e-6
-    assert gp.rebuilds > 0
+    assert worst_angle < angle_tol
+    assert worst_fd_angle < angle_tol
+    assert gp.rebuilds > 0 if rebuild_every != 10 ** 9 else gp.rebuilds == 0
     assert 0 < flat_steps < 100
 
 

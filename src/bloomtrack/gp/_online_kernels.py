@@ -1,8 +1,17 @@
-"""Compiled inner loops of the sliding-window GP (numba): one push is a few passes over the factor.
+"""Compiled inner loops of the sliding-window GP (numba): one push is one call, a few passes over the factor.
 
 Each function works on the SlidingWindowGP's buffers in place; the algorithm is described in
 online.py.  L is the lower Cholesky factor, C-ordered, so a row's entries left of the diagonal are
-contiguous; unused rows and columns hold the identity.
+contiguous; unused rows and columns hold the identity.  Buffers, packed so that a call from Python
+passes few arguments (numba's dispatch cost grows with each one):
+
+- Py (window, 3): the samples' x, y (metres) and value, by buffer index;
+- slot (window,): the slot (push count mod window) of the sample at each buffer index;
+- K_slots (window, window): the kernel matrix over the held samples, by slot (rebuilds reuse it);
+- work (4, window): kernel column, c = L^-1 k, and two scratch rows;
+- fp: inv_l0, inv_l1, variance, m0, m1 (diagonal of M, eq. 2), variance + noise^2, min pivot^2,
+  noise^2; then out: the gradient at the last pushed position from the samples before it (2);
+- st: m (samples held), r (length of the reversed segment R), pushes, jitter events, rebuild_every.
 """
 
 from __future__ import annotations
@@ -10,20 +19,29 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# indices into fp and st
+INV_L0, INV_L1, VARIANCE, M0, M1, DIAG, MIN_PIVOT2, NOISE_VAR, GRAD0, GRAD1 = range(10)
+M, R, PUSHES, JITTER, REBUILD_EVERY = range(5)
 
-@njit(cache=True, fastmath={"reassoc", "contract"})   # reassociation lets the dot products vectorise; NaN semantics kept
-def solve_columns(L, P, y, m, x0, x1, inv_l0, inv_l1, variance, m0, m1, kraw, c, grad):
+_FAST = {"reassoc", "contract"}   # reassociation lets the dot products vectorise; NaN semantics kept
+
+
+@njit(cache=True, fastmath=_FAST)
+def solve_columns(L, Py, m, x0, x1, fp, work):
     """Forward-substitute [k(P, x), y, dk/dx0, dk/dx1] through the leading m x m block of L, fused.
 
-    Writes kraw = k(P, x), c = L^-1 kraw and grad = (L^-1 G)^T (L^-1 y), the GP mean gradient at x from
-    the first m samples (eq. 10); returns c . c.
+    Writes work[0] = k(P, x), work[1] = c = L^-1 k; returns (c . c, grad), grad = (L^-1 G)^T (L^-1 y),
+    the GP mean gradient at x from the first m samples (eq. 10).
     """
+    inv_l0, inv_l1, variance, m0, m1 = fp[INV_L0], fp[INV_L1], fp[VARIANCE], fp[M0], fp[M1]
+    kraw = work[0]
+    c = work[1]
     z = np.empty(m)
     w0 = np.empty(m)
     w1 = np.empty(m)
     for i in range(m):
-        d0 = x0 - P[i, 0]
-        d1 = x1 - P[i, 1]
+        d0 = x0 - Py[i, 0]
+        d1 = x1 - Py[i, 1]
         s0 = d0 * inv_l0
         s1 = d1 * inv_l1
         r = np.sqrt(s0 * s0 + s1 * s1)
@@ -32,7 +50,7 @@ def solve_columns(L, P, y, m, x0, x1, inv_l0, inv_l1, variance, m0, m1, kraw, c,
         kraw[i] = kc
         g0 = -e * m0 * d0
         g1 = -e * m1 * d1
-        yy = y[i]
+        yy = Py[i, 2]
         for j in range(i):
             lij = L[i, j]
             kc -= lij * c[j]
@@ -51,52 +69,134 @@ def solve_columns(L, P, y, m, x0, x1, inv_l0, inv_l1, variance, m0, m1, kraw, c,
         a0 += w0[i] * z[i]
         a1 += w1[i] * z[i]
         cc += c[i] * c[i]
-    grad[0] = a0
-    grad[1] = a1
-    return cc
+    return cc, a0, a1
 
 
-@njit(cache=True, fastmath={"reassoc", "contract"})   # reassociation lets the dot products vectorise; NaN semantics kept
-def delete_row(L, P, y, slot, m, k, min_pivot2):
-    """Remove sample k: refactorise the t = m - k - 1 rows after it (L33 L33^T + l l^T), shift the rest.
+@njit(cache=True, fastmath=_FAST)
+def delete_row(L, Py, slot, m, k):
+    """Remove sample k of m: a rank-one update of the t = m - k - 1 rows after it, then shift them up.
 
-    Returns the number of pivots raised to min_pivot2 (added jitter).
+    Deleting row and column k leaves L33' L33'^T = L33 L33^T + l l^T (l = L[k+1:, k]) for the rows
+    after k: the classic Cholesky update by rotations, O(t^2), column by column (each column's row
+    loop is independent).  The update only raises pivots, so it needs no jitter.
     """
     t = m - k - 1
-    jitter = 0
+    b = k + 1
     if t > 0:
-        A = np.empty((t, t))
-        for a in range(t):
-            for b in range(a + 1):
-                s = L[k + 1 + a, k] * L[k + 1 + b, k]
-                for q in range(b + 1):
-                    s += L[k + 1 + a, k + 1 + q] * L[k + 1 + b, k + 1 + q]
-                A[a, b] = s
-        for j in range(t):                       # Cholesky of A, lower, in place
-            s = A[j, j]
-            for q in range(j):
-                s -= A[j, q] * A[j, q]
-            if s < min_pivot2:
-                s = min_pivot2
-                jitter += 1
-            d = np.sqrt(s)
-            A[j, j] = d
+        x = np.empty(t)
+        for i in range(t):
+            x[i] = L[b + i, k]
+        for j in range(t):
+            a = L[b + j, b + j]
+            xj = x[j]
+            rr = np.sqrt(a * a + xj * xj)
+            cj = rr / a
+            sj = xj / a
+            inv_c = 1.0 / cj
+            L[b + j, b + j] = rr
             for i in range(j + 1, t):
-                s = A[i, j]
-                for q in range(j):
-                    s -= A[i, q] * A[j, q]
-                A[i, j] = s / d
-        for i in range(k, m - 1):                # rows after k move up one; their columns before k too
+                lij = (L[b + i, b + j] + sj * x[i]) * inv_c
+                L[b + i, b + j] = lij
+                x[i] = cj * x[i] - sj * lij
+        for i in range(k, m - 1):                # rows after k move up one and their columns after k left one
             for j in range(k):
                 L[i, j] = L[i + 1, j]
             for j in range(k, i + 1):
-                L[i, j] = A[i - k, j - k]
-            P[i, 0] = P[i + 1, 0]
-            P[i, 1] = P[i + 1, 1]
-            y[i] = y[i + 1]
+                L[i, j] = L[i + 1, j + 1]
+            Py[i, 0] = Py[i + 1, 0]
+            Py[i, 1] = Py[i + 1, 1]
+            Py[i, 2] = Py[i + 1, 2]
             slot[i] = slot[i + 1]
     for j in range(L.shape[1]):
         L[m - 1, j] = 0.0
         L[j, m - 1] = 0.0
     L[m - 1, m - 1] = 1.0
-    return jitter
+
+
+@njit(cache=True, fastmath=_FAST)
+def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value):
+    """One push: drop the oldest if full, append (x, value) as the last row of L; returns True when a
+    rebuild is due.  fp[GRAD0:GRAD1+1] gets the mean gradient at x from the samples before it."""
+    cap = L.shape[0]
+    m = st[M]
+    r = st[R]
+    if m == cap:                                 # the oldest is the last of R (or the first of N if R is empty)
+        k = r - 1 if r > 0 else 0
+        delete_row(L, Py, slot, m, k)
+        m -= 1
+        if k < r:
+            r -= 1
+    d2 = fp[DIAG]
+    if m > 0:
+        cc, g0, g1 = solve_columns(L, Py, m, x0, x1, fp, work)
+        d2 -= cc
+        c = work[1]
+        for j in range(m):
+            L[m, j] = c[j]
+    else:
+        g0 = 0.0
+        g1 = 0.0
+    if d2 < fp[MIN_PIVOT2]:
+        d2 = fp[MIN_PIVOT2]
+        st[JITTER] += 1
+    L[m, m] = np.sqrt(d2)
+    new_slot = st[PUSHES] % cap
+    kraw = work[0]
+    for j in range(m):
+        s = slot[j]
+        K_slots[new_slot, s] = kraw[j]
+        K_slots[s, new_slot] = kraw[j]
+    K_slots[new_slot, new_slot] = fp[VARIANCE]
+    slot[m] = new_slot
+    Py[m, 0] = x0
+    Py[m, 1] = x1
+    Py[m, 2] = value
+    fp[GRAD0] = g0
+    fp[GRAD1] = g1
+    st[M] = m + 1
+    st[R] = r
+    st[PUSHES] += 1
+    return m + 1 - r > st[REBUILD_EVERY]
+
+
+@njit(cache=True)
+def reorder_for_rebuild(Py, slot, st):
+    """Reorder the held samples as R = all but the newest, newest first, then the newest (st[R] = m - 1)."""
+    m = st[M]
+    r = st[R]
+    chrono = np.empty(m, dtype=np.int64)        # buffer indices, oldest first: R reversed, then N
+    for i in range(r):
+        chrono[i] = r - 1 - i
+    for i in range(r, m):
+        chrono[i] = i
+    Pn = np.empty((m, 3))
+    sn = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        o = chrono[m - 2 - i] if i < m - 1 else chrono[m - 1]
+        Pn[i, 0] = Py[o, 0]
+        Pn[i, 1] = Py[o, 1]
+        Pn[i, 2] = Py[o, 2]
+        sn[i] = slot[o]
+    for i in range(m):
+        Py[i, 0] = Pn[i, 0]
+        Py[i, 1] = Pn[i, 1]
+        Py[i, 2] = Pn[i, 2]
+        slot[i] = sn[i]
+    st[R] = m - 1
+
+
+@njit(cache=True)
+def load_kernel_block(L, slot, K_slots, m, diag_add):
+    """L's leading m x m lower triangle = K + diag_add I in buffer order, zero above, identity elsewhere:
+    ready for an in-place Cholesky."""
+    cap = L.shape[0]
+    for i in range(cap):
+        for j in range(cap):
+            L[i, j] = 0.0
+    for i in range(m):
+        si = slot[i]
+        for j in range(i + 1):
+            L[i, j] = K_slots[si, slot[j]]
+        L[i, i] += diag_add
+    for i in range(m, cap):
+        L[i, i] = 1.0

@@ -10,15 +10,15 @@ The Cholesky factor L of (K + s^2 I) over the window is kept current incremental
   samples and the two kernel-gradient columns) gives the new row and the gradient at the pushed
   position, so `push` then `gradient` at that position is one pass over L.
 - Drop the oldest: deleting row/column k of L leaves the rows after k to refactorise,
-  L33' L33'^T = L33 L33^T + l l^T, of size |N| (not n): a small Cholesky.
+  L33' L33'^T = L33 L33^T + l l^T, of size |N| (not n): a rank-one Cholesky update, O(|N|^2).
 - Rebuild: every `rebuild_every` pushes the factor is rebuilt (LAPACK) from the kernel matrix, kept
   by slot, in the R-then-N order, which keeps |N| small and bounds round-off drift.  A pivot that
   round-off or a stationary vehicle's repeated positions pushes below `min_pivot_rel * (variance + s^2)`
   is raised to it, and a rebuild that does not factorise gets growing diagonal jitter: added jitter,
   never an exception.
 
-The per-push loops are compiled with numba (_online_kernels.py); unused rows and columns of the
-fixed-size buffer hold the identity.
+A push is one call of a numba-compiled function (_online_kernels.py); unused rows and columns of
+the fixed-size buffer hold the identity.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import blas, lapack
 
-from ._online_kernels import delete_row, solve_columns
+from . import _online_kernels as _k
 from .kernels import SQRT3, Matern32
 
 
@@ -42,135 +42,106 @@ class SlidingWindowGP:
         self.kernel = kernel
         self.noise_std = float(noise_std)
         self.window = cap = int(window)
-        self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(32, cap // 2))
+        # rebuild period: a rebuild costs ~n^3/3 flops once, a drop ~|N|^2 each push; 50 is the fastest at
+        # n = 150 and 200 on this machine (benchmarks/bench_gp.py --rebuild-sweep)
+        self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(50, cap // 2))
         self._noise_var = self.noise_std ** 2
-        self._inv_scale = SQRT3 / np.asarray(kernel.lengthscales)        # sqrt(3) / l
-        self._m_diag = 3.0 / np.square(np.asarray(kernel.lengthscales))    # diagonal of M (eq. 2)
         self._diag = kernel.variance + self._noise_var
         self._min_pivot2 = max(min_pivot_rel * self._diag, 1e-300)
-        self._P = np.zeros((cap, 2))
-        self._y = np.zeros(cap)
-        self._L = np.eye(cap)                   # C order: a row left of the diagonal is contiguous
-        self._kraw = np.zeros(cap)
-        self._c = np.zeros(cap)
-        self._grad = np.zeros(2)
-        # kernel matrix over the held samples by slot (slot = push count mod window): rebuilds reuse it
-        self._K_slots = np.zeros((cap, cap))
-        self._slot = np.zeros(cap, dtype=int)      # slot of the sample at each buffer index
-        self.m = 0          # samples held
-        self.r = 0          # length of the reverse-ordered segment R at the front
-        self.pushes = 0
-        self.jitter_events = 0
+        inv = SQRT3 / np.asarray(kernel.lengthscales, dtype=float)        # sqrt(3) / l
+        m_diag = 3.0 / np.square(np.asarray(kernel.lengthscales, dtype=float))   # diagonal of M (eq. 2)
+        self._fp = np.array([inv[0], inv[1], kernel.variance, m_diag[0], m_diag[1], self._diag,
+                             self._min_pivot2, self._noise_var, 0.0, 0.0])
+        self._st = np.array([0, 0, 0, 0, self.rebuild_every], dtype=np.int64)
+        self._Py = np.zeros((cap, 3))            # x, y, value by buffer index
+        self._L = np.eye(cap)                    # C order: a row left of the diagonal is contiguous
+        self._work = np.zeros((4, cap))
+        self._K_slots = np.zeros((cap, cap))     # kernel matrix by slot (push count mod window)
+        self._slot = np.zeros(cap, dtype=np.int64)
         self.rebuilds = 0
-        self._grad_at: np.ndarray | None = None
-        self._grad_cached = np.zeros(2)
+        self._rebuild_jitter = 0
+        self._grad_at: tuple[float, float] | None = None
 
     # ----------------------------------------------------------------------------- state
+    @property
+    def m(self) -> int:
+        """Samples held."""
+        return int(self._st[_k.M])
+
+    @property
+    def r(self) -> int:
+        """Length of the reverse-ordered segment R at the front of the buffer."""
+        return int(self._st[_k.R])
+
+    @property
+    def pushes(self) -> int:
+        return int(self._st[_k.PUSHES])
+
+    @property
+    def jitter_events(self) -> int:
+        """Pivots raised to the minimum on append, plus rebuilds that needed added diagonal jitter."""
+        return int(self._st[_k.JITTER]) + self._rebuild_jitter
+
     @property
     def n(self) -> int:
         return self.m
 
     @property
     def is_full(self) -> bool:
-        return self.m == self.window
+        return self._st[_k.M] == self.window
 
     def _chrono_order(self) -> np.ndarray:
         """Buffer indices of the held samples, oldest first."""
-        return np.r_[np.arange(self.r - 1, -1, -1), np.arange(self.r, self.m)].astype(int)
+        r, m = self.r, self.m
+        return np.r_[np.arange(r - 1, -1, -1), np.arange(r, m)].astype(int)
 
     @property
     def positions(self) -> np.ndarray:
         """The window's positions, oldest first."""
-        return self._P[self._chrono_order()].copy()
+        return self._Py[self._chrono_order(), :2].copy()
 
     @property
     def values(self) -> np.ndarray:
         """The window's values, oldest first."""
-        return self._y[self._chrono_order()].copy()
-
-    def _solve(self, x: np.ndarray, m: int) -> float:
-        """c = L^-1 k(P, x), kraw = k(P, x), grad from the first m samples; returns c . c."""
-        inv = self._inv_scale
-        return solve_columns(self._L, self._P, self._y, m, float(x[0]), float(x[1]), float(inv[0]), float(inv[1]),
-                             self.kernel.variance, float(self._m_diag[0]), float(self._m_diag[1]),
-                             self._kraw, self._c, self._grad)
+        return self._Py[self._chrono_order(), 2].copy()
 
     # ----------------------------------------------------------------------------- updates
     def push(self, x, y: float) -> None:
         """Add one sample at position x (2,), dropping the oldest when the window is full."""
-        x = np.array(x, dtype=float).reshape(2)
-        if self.m == self.window:
-            self._delete(self.r - 1 if self.r > 0 else 0)
-        m = self.m
-        if m:
-            cc = self._solve(x, m)
-            self._grad_cached = self._grad.copy()       # gradient at x from the samples before it
-            d2 = self._diag - cc
-            self._L[m, :m] = self._c[:m]
-        else:
-            self._grad_cached = np.zeros(2)
-            d2 = self._diag
-        if d2 < self._min_pivot2:
-            d2 = self._min_pivot2
-            self.jitter_events += 1
-        self._L[m, m] = np.sqrt(d2)
-        slot = self.pushes % self.window
-        if m:
-            others = self._slot[:m]
-            self._K_slots[slot, others] = self._kraw[:m]
-            self._K_slots[others, slot] = self._kraw[:m]
-        self._K_slots[slot, slot] = self.kernel.variance
-        self._slot[m] = slot
-        self._P[m] = x
-        self._y[m] = float(y)
-        self.m = m + 1
-        self.pushes += 1
-        self._grad_at = x
-        if self.m - self.r > self.rebuild_every:
+        x0, x1 = float(x[0]), float(x[1])
+        if _k.push_sample(self._L, self._Py, self._slot, self._K_slots, self._work, self._fp, self._st,
+                          x0, x1, float(y)):
             self.rebuild()
-
-    def _delete(self, k: int) -> None:
-        """Remove the sample at buffer index k; refactorise only the rows after it."""
-        self.jitter_events += delete_row(self._L, self._P, self._y, self._slot, self.m, k, self._min_pivot2)
-        self.m -= 1
-        if k < self.r:
-            self.r -= 1
-        self._grad_at = None
+        self._grad_at = (x0, x1)
 
     def rebuild(self) -> None:
-        """Refactorise from the kernel matrix, samples reordered R (older, reversed) then the newest."""
+        """Refactorise from the kernel matrix, samples reordered R (older, reversed) then the newest.
+
+        LAPACK's dpotrf runs in place on L's memory: L (C order) seen as L^T in Fortran order is the
+        upper factor that dpotrf(lower=0) writes.
+        """
         m = self.m
         if m == 0:
             return
-        order = self._chrono_order()
-        order = np.r_[order[:-1][::-1], order[-1]]
-        self._P[:m] = self._P[order]
-        self._y[:m] = self._y[order]
-        self._slot[:m] = self._slot[order]
-        slots = self._slot[:m]
-        K = self._K_slots[np.ix_(slots, slots)]
-        K[np.diag_indices(m)] += self._noise_var
+        _k.reorder_for_rebuild(self._Py, self._slot, self._st)
         jitter = 0.0
         for _ in range(40):
-            A = np.asfortranarray(K)
-            if jitter:
-                A = A + jitter * np.eye(m)
-            Lm, info = lapack.dpotrf(A, lower=1, clean=1)
+            _k.load_kernel_block(self._L, self._slot, self._K_slots, m, self._noise_var + jitter)
+            if m == self.window:
+                _, info = lapack.dpotrf(self._L.T, lower=0, clean=0, overwrite_a=1)
+            else:
+                U, info = lapack.dpotrf(self._L[:m, :m].T, lower=0, clean=0)
+                self._L[:m, :m] = U.T
             if info == 0:
                 break
             jitter = max(10.0 * jitter, self._min_pivot2)
-            self.jitter_events += 1
+            self._rebuild_jitter += 1
         else:  # pragma: no cover - only a kernel matrix with NaN gets here
             raise np.linalg.LinAlgError("SlidingWindowGP: the window does not factorise even with jitter")
-        L = self._L
-        L[:] = 0.0
-        L[np.diag_indices(self.window)] = 1.0
-        L[:m, :m] = Lm
-        self.r = m - 1
         self.rebuilds += 1
 
     def reset(self) -> None:
-        self.m = self.r = 0
+        self._st[_k.M] = self._st[_k.R] = 0
         self._L[:] = np.eye(self.window)
         self._grad_at = None
 
@@ -181,20 +152,19 @@ class SlidingWindowGP:
         grad = sum_j dk(x, p_j)/dx alpha_j,  dk/dx = -variance exp(-r) M (x - p_j),  computed as
         (L^-1 G)^T (L^-1 y) on the leading block of L.  Zeros while fewer than two samples are held.
         """
-        x = np.asarray(x, dtype=float).reshape(2)
-        at = self._grad_at
-        if at is not None and x[0] == at[0] and x[1] == at[1]:
-            return self._grad_cached.copy()
+        x0, x1 = float(x[0]), float(x[1])
+        if self._grad_at == (x0, x1):
+            return self._fp[_k.GRAD0:].copy()
         m = self.m - 1
         if m < 1:
             return np.zeros(2)
-        self._solve(x, m)
-        return self._grad.copy()
+        _, g0, g1 = _k.solve_columns(self._L, self._Py, m, x0, x1, self._fp, self._work)
+        return np.array([g0, g1])
 
     def _alpha(self) -> np.ndarray:
         m = self.m
         z = np.zeros(self.window)
-        z[:m] = self._y[:m]
+        z[:m] = self._Py[:m, 2]
         LT = self._L.T                          # Fortran-ordered view of L^T (upper triangular)
         z = blas.dtrsv(LT, z, lower=0, trans=1)  # L z = y
         return blas.dtrsv(LT, z, lower=0)[:m]    # L^T alpha = z
@@ -204,7 +174,7 @@ class SlidingWindowGP:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if self.m == 0:
             return np.zeros(len(X))
-        return self.kernel(X, self._P[: self.m]) @ self._alpha()
+        return self.kernel(X, self._Py[: self.m, :2]) @ self._alpha()
 
     def variance(self, X) -> np.ndarray:
         """Posterior variance of the latent field (eq. 5) at points X from all samples in the window."""
@@ -213,5 +183,5 @@ class SlidingWindowGP:
         m = self.m
         if m == 0:
             return prior
-        V = lapack.dtrtrs(np.array(self._L[:m, :m]), self.kernel(self._P[:m], X), lower=1)[0]
+        V = lapack.dtrtrs(np.array(self._L[:m, :m]), self.kernel(self._Py[:m, :2], X), lower=1)[0]
         return np.maximum(prior - np.sum(V * V, axis=0), 0.0)

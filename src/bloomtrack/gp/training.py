@@ -21,6 +21,7 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 
 from ..geo import LocalFrame
+from ._fpenv import flush_to_zero, set_flush_to_zero
 from .kernels import Matern32
 
 LOG_2PI = np.log(2.0 * np.pi)
@@ -177,12 +178,14 @@ def _bounds_and_box(days):
     return list(zip(lo, hi)), box_lo, box_hi
 
 
-def _one_blas_thread() -> None:
-    """Worker initialiser: one BLAS thread per process, so parallel starts do not oversubscribe the cores."""
+def _init_worker() -> None:
+    """Worker initialiser: one BLAS thread per process, so parallel starts do not oversubscribe the
+    cores (BLAS then runs in this thread), and subnormals flushed to zero (see _fpenv)."""
     from threadpoolctl import threadpool_limits
 
     global _BLAS_LIMIT
     _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
+    set_flush_to_zero()
 
 
 def _run_start(args) -> StartResult:
@@ -229,16 +232,20 @@ def train_kernel(
     jobs = [(x0, days, noise_var, bounds, analytic_gradient) for x0 in starts]
     results: list[StartResult] = []
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
             for k, res in enumerate(pool.map(_run_start, jobs)):
                 results.append(res)
                 if progress:
                     progress(k + 1, n_starts, res)
     else:
-        for k, job in enumerate(jobs):
-            results.append(_run_start(job))
-            if progress:
-                progress(k + 1, n_starts, results[-1])
+        from threadpoolctl import threadpool_limits
+
+        # one BLAS thread so that BLAS runs in this thread, where the flush-to-zero setting applies
+        with threadpool_limits(limits=1, user_api="blas"), flush_to_zero():
+            for k, job in enumerate(jobs):
+                results.append(_run_start(job))
+                if progress:
+                    progress(k + 1, n_starts, results[-1])
     best = min(results, key=lambda r: r.nll)
     kernel = Matern32.from_theta(best.theta)
     ls_deg = None
