@@ -133,6 +133,13 @@ def test_log_is_cf_trajectory_netcdf(tmp_path):
     assert ds.attrs["featureType"] == "trajectory"
     assert ds["lat"].attrs["standard_name"] == "latitude"
     assert str(ds["time"].values[0]).startswith("2021-04-17T00:00:00")
+    # the NetCDF (built from the rows in memory) holds exactly what the CSV holds
+    from bloomtrack.missionlog import _read_csv
+
+    csv_rows = _read_csv(d / "log.csv", list(COLUMNS))
+    raw = xr.open_dataset(d / "trajectory.nc", decode_times=False)
+    for i, name in enumerate(COLUMNS):
+        np.testing.assert_array_equal(raw[name].values, csv_rows[:, i], err_msg=name)
 
 
 CRASH_SCRIPT = """
@@ -164,6 +171,19 @@ def test_sigkill_leaves_a_readable_log_up_to_the_last_flush(tmp_path):
     assert "incomplete" in ds.attrs["end_reason"]
     metrics = compute_metrics(ds)
     assert metrics["steps"] == n
+
+
+def test_a_line_cut_short_with_all_its_fields_is_dropped(tmp_path):
+    """A crash mid-line can leave a last line with every comma but a truncated number: no newline."""
+    d = _hand_log(tmp_path)
+    (d / "trajectory.nc").unlink()
+    csv = d / "log.csv"
+    text = csv.read_text()
+    last = text.rstrip("\n").rsplit("\n", 1)[1]
+    csv.write_text(text + last[:-3])          # the same number of fields, the last value cut
+    with pytest.warns(UserWarning, match="dropped 1 torn line"):
+        ds = read_log(d)
+    assert ds.sizes["obs"] == 10
 
 
 class _nullcontext:

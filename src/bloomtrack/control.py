@@ -9,6 +9,8 @@ with g the low-pass filtered unit gradient and delta the filtered measurement.  
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,11 +44,22 @@ class FrontTrackingLaw:
 
     def command(self, measurement: float, unit_gradient: np.ndarray, speed_m_s: float) -> LawOutput:
         """The law's course and velocity for a measurement (mg m-3) and a unit gradient."""
-        seek, follow = self.components(measurement, unit_gradient)
-        u = seek + follow
-        norm = float(np.hypot(u[0], u[1]))
-        direction = u / norm if norm > 0 else np.array([1.0, 0.0])
-        return LawOutput(direction=direction, seek=seek, follow=follow, velocity=direction * speed_m_s)
+        dx, dy, sx, sy, fx, fy = self.command_xy(measurement, float(unit_gradient[0]), float(unit_gradient[1]))
+        direction = np.array([dx, dy])
+        return LawOutput(direction=direction, seek=np.array([sx, sy]), follow=np.array([fx, fy]),
+                         velocity=direction * speed_m_s)
+
+    def command_xy(self, measurement: float, gx: float, gy: float) -> tuple[float, float, float, float, float, float]:
+        """command() in plain floats (the mission's per-step path): (direction, seek, follow), each (east, north)."""
+        k = self.alpha_seek * (self.delta_ref - measurement)
+        sx, sy = k * gx, k * gy
+        a = self.alpha_follow * self.follow_side
+        fx, fy = -a * gy, a * gx                                      # R(s * 90 deg) g
+        ux, uy = sx + fx, sy + fy
+        norm = math.hypot(ux, uy)
+        if norm > 0:
+            return ux / norm, uy / norm, sx, sy, fx, fy
+        return 1.0, 0.0, sx, sy, fx, fy
 
 
 class WeightedMovingAverage:
@@ -57,14 +70,15 @@ class WeightedMovingAverage:
         if w.ndim != 1 or len(w) == 0 or np.any(w < 0) or w.sum() <= 0:
             raise ValueError(f"weights must be non-negative with a positive sum; got {weights}")
         self.weights = w / w.sum()
-        self._buf: list[float] = []
+        self._w = [float(v) for v in self.weights]
+        self._buf: deque[float] = deque(maxlen=len(self._w))
 
     def update(self, value: float) -> float:
-        self._buf.append(float(value))
-        if len(self._buf) > len(self.weights):
-            self._buf.pop(0)
-        w = self.weights[-len(self._buf):]
-        return float(np.dot(w, self._buf) / w.sum())
+        """The filtered value; while fewer than len(weights) values are in, the newest weights renormalised."""
+        buf = self._buf
+        buf.append(float(value))
+        w = self._w[len(self._w) - len(buf):]
+        return sum(wi * vi for wi, vi in zip(w, buf)) / sum(w)
 
 
 class LowPassGradient:
@@ -74,18 +88,27 @@ class LowPassGradient:
         if not 0.0 <= alpha < 1.0:
             raise ValueError(f"alpha must be in [0, 1); got {alpha}")
         self.alpha = float(alpha)
-        self.value: np.ndarray | None = None
+        self._g: tuple[float, float] | None = None
+
+    @property
+    def value(self) -> np.ndarray | None:
+        """The filtered unit gradient, None before the first usable input."""
+        return None if self._g is None else np.array(self._g)
 
     def update(self, gradient) -> np.ndarray:
-        g = np.asarray(gradient, dtype=float)
-        n = float(np.hypot(g[0], g[1]))
-        if n == 0.0 or not np.isfinite(n):
-            return self.value.copy() if self.value is not None else np.array([1.0, 0.0])
-        g = g / n
-        if self.value is None:
-            self.value = g
-        else:
-            mixed = self.alpha * self.value + (1.0 - self.alpha) * g
-            m = float(np.hypot(mixed[0], mixed[1]))
-            self.value = mixed / m if m > 0 else g
-        return self.value.copy()
+        return np.array(self.update_xy(float(gradient[0]), float(gradient[1])))
+
+    def update_xy(self, gx: float, gy: float) -> tuple[float, float]:
+        """update() in plain floats; a zero or non-finite gradient leaves the filter as it was."""
+        n = math.hypot(gx, gy)
+        if n == 0.0 or not math.isfinite(n):
+            return self._g if self._g is not None else (1.0, 0.0)
+        gx, gy = gx / n, gy / n
+        if self._g is not None:
+            a, b = self.alpha, 1.0 - self.alpha
+            mx, my = a * self._g[0] + b * gx, a * self._g[1] + b * gy
+            m = math.hypot(mx, my)
+            if m > 0:
+                gx, gy = mx / m, my / m
+        self._g = (gx, gy)
+        return self._g

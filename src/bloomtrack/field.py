@@ -13,12 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import math
-from bisect import bisect_right
-
 import contourpy
 import numpy as np
 import xarray as xr
+from numba import njit
 from scipy.spatial import cKDTree
 
 from .geo import LocalFrame, lonlat_jacobian
@@ -70,8 +68,6 @@ class Field:
         if self.land_mask is not None and self.land_mask.shape != self.values.shape:
             raise ValueError(f"land_mask shape {self.land_mask.shape} != grid shape {self.values.shape}")
         self._fronts: dict[float, tuple[list[FrontLine], object]] = {}
-        self._lon_list = self.lon.tolist()     # for the scalar fast path
-        self._lat_list = self.lat.tolist()
 
     @classmethod
     def from_dataarray(cls, da: xr.DataArray, day=None, frame: LocalFrame | None = None,
@@ -105,18 +101,9 @@ class Field:
         return v[j, i], v[j, i + 1], v[j + 1, i], v[j + 1, i + 1]
 
     def value_at(self, x: float, y: float) -> float:
-        """value() of one point in plain floats (the mission's per-step path); the same interpolant."""
+        """value() of one point as a float (the mission's per-step path); the same interpolant, compiled."""
         lon, lat = self.frame.to_lonlat_scalar(x, y)
-        lons, lats, eps = self._lon_list, self._lat_list, _EDGE_TOLERANCE_DEG
-        if not (lons[0] - eps <= lon <= lons[-1] + eps and lats[0] - eps <= lat <= lats[-1] + eps):
-            return math.nan
-        i = min(max(bisect_right(lons, lon) - 1, 0), len(lons) - 2)
-        j = min(max(bisect_right(lats, lat) - 1, 0), len(lats) - 2)
-        tx = min(max((lon - lons[i]) / (lons[i + 1] - lons[i]), 0.0), 1.0)
-        ty = min(max((lat - lats[j]) / (lats[j + 1] - lats[j]), 0.0), 1.0)
-        v = self.values
-        return ((1 - tx) * (1 - ty) * v.item(j, i) + tx * (1 - ty) * v.item(j, i + 1)
-                + (1 - tx) * ty * v.item(j + 1, i) + tx * ty * v.item(j + 1, i + 1))
+        return _bilinear_at(self.lon, self.lat, self.values, lon, lat, _EDGE_TOLERANCE_DEG)
 
     def value(self, xy) -> np.ndarray:
         """Chlorophyll (mg m-3) at points xy (metres); NaN off the grid or next to a NaN cell."""
@@ -206,6 +193,20 @@ class Field:
         return d[0] if single else d
 
 
+@njit(cache=True)
+def _bilinear_at(lon_axis, lat_axis, values, lon, lat, eps):
+    """Field.value's interpolant at one (lon, lat); NaN off the grid (beyond eps) or next to a NaN cell."""
+    nx, ny = lon_axis.size, lat_axis.size
+    if not (lon_axis[0] - eps <= lon <= lon_axis[nx - 1] + eps and lat_axis[0] - eps <= lat <= lat_axis[ny - 1] + eps):
+        return np.nan
+    i = min(max(np.searchsorted(lon_axis, lon, side="right") - 1, 0), nx - 2)
+    j = min(max(np.searchsorted(lat_axis, lat, side="right") - 1, 0), ny - 2)
+    tx = min(max((lon - lon_axis[i]) / (lon_axis[i + 1] - lon_axis[i]), 0.0), 1.0)
+    ty = min(max((lat - lat_axis[j]) / (lat_axis[j + 1] - lat_axis[j]), 0.0), 1.0)
+    return ((1 - tx) * (1 - ty) * values[j, i] + tx * (1 - ty) * values[j, i + 1]
+            + (1 - tx) * ty * values[j + 1, i] + tx * ty * values[j + 1, i + 1])
+
+
 class _SegmentIndex:
     """Exact point-to-polyline distance, accelerated by a KD-tree on densified vertices."""
 
@@ -238,18 +239,29 @@ class _SegmentIndex:
         q = pts[finite]
         k = min(8, len(self.verts))
         _, idx = self.tree.query(q, k=k)
-        idx = np.atleast_2d(idx).reshape(len(q), k)
-        cand = np.concatenate([idx - 1, idx], axis=1)               # segments touching each vertex
-        valid = (cand >= 0) & (cand < len(self.verts) - 1)
-        cand = np.clip(cand, 0, len(self.verts) - 2)
-        valid &= self.seg_ok[cand]
-        a = self.verts[cand]
-        b = self.verts[cand + 1]
-        ab = b - a
-        ap = q[:, None, :] - a
-        denom = np.maximum(np.einsum("nkd,nkd->nk", ab, ab), 1e-300)
-        t = np.clip(np.einsum("nkd,nkd->nk", ap, ab) / denom, 0.0, 1.0)
-        d = np.linalg.norm(ap - t[..., None] * ab, axis=-1)
-        d = np.where(valid, d, np.inf)
-        out[finite] = d.min(axis=1)
+        out[finite] = _nearest_segment_distance(q, np.atleast_2d(idx).reshape(len(q), k), self.verts, self.seg_ok)
         return out
+
+
+@njit(cache=True)
+def _nearest_segment_distance(q, idx, verts, seg_ok):
+    """Distance from each point q[n] to the nearest segment touching one of its k nearest vertices idx[n]."""
+    n_seg = len(verts) - 1
+    out = np.empty(len(q))
+    for n in range(len(q)):
+        px, py = q[n, 0], q[n, 1]
+        best = np.inf
+        for v in idx[n]:
+            for s in (v - 1, v):                  # the segments before and after the vertex
+                if s < 0 or s >= n_seg or not seg_ok[s]:
+                    continue
+                ax, ay = verts[s, 0], verts[s, 1]
+                abx, aby = verts[s + 1, 0] - ax, verts[s + 1, 1] - ay
+                apx, apy = px - ax, py - ay
+                t = min(max((apx * abx + apy * aby) / max(abx * abx + aby * aby, 1e-300), 0.0), 1.0)
+                dx, dy = apx - t * abx, apy - t * aby
+                d = np.sqrt(dx * dx + dy * dy)
+                if d < best:
+                    best = d
+        out[n] = best
+    return out

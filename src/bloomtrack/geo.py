@@ -22,6 +22,8 @@ class LocalFrame:
     lon0: float
     _fwd: pyproj.Transformer = field(init=False, repr=False, compare=False)
     _inv: pyproj.Transformer = field(init=False, repr=False, compare=False)
+    # the last to_lonlat_scalar call (x, y, lon, lat): a mission step asks twice for the same point
+    _last: tuple = field(init=False, repr=False, compare=False, default=(None, None, 0.0, 0.0))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lat0", float(self.lat0))
@@ -51,8 +53,17 @@ class LocalFrame:
         return np.asarray(lon, dtype=float), np.asarray(lat, dtype=float)
 
     def to_lonlat_scalar(self, x: float, y: float) -> tuple[float, float]:
-        """One point, as Python floats: five times faster than the array path (the mission's hot path)."""
-        return self._inv.transform(float(x), float(y))
+        """One point, as Python floats: five times faster than the array path (the mission's hot path).
+
+        The last point is remembered (one immutable tuple, so threads never see half of it): the
+        mission loop's stop check after a move and the next step's sensor ask for the same point.
+        """
+        last = self._last
+        if last[0] == x and last[1] == y:
+            return last[2], last[3]
+        lon, lat = self._inv.transform(float(x), float(y))
+        object.__setattr__(self, "_last", (x, y, lon, lat))
+        return lon, lat
 
     def metres_per_degree(self) -> tuple[float, float]:
         """Metres per degree of longitude and of latitude at the origin (for reporting scales)."""

@@ -63,7 +63,9 @@ class MissionLogWriter:
         (self.dir / "meta.json").write_text(json.dumps(meta, indent=2, default=str))
         self._csv = open(self.dir / "log.csv", "w", buffering=1 << 16)
         self._csv.write(",".join(self.columns) + "\n")
+        self._row_format = ",".join(["%.17g"] * len(self.columns)) + "\n"
         self._block: list[np.ndarray] = []
+        self._written: list[np.ndarray] = []     # what the CSV holds (%.17g round-trips), for trajectory.nc
         self._last_flush_t = -np.inf
         self.rows_written = 0
         self.meta = meta
@@ -82,8 +84,12 @@ class MissionLogWriter:
 
     def flush(self) -> None:
         if self._block:
-            np.savetxt(self._csv, np.vstack(self._block), delimiter=",", fmt="%.17g")   # doubles round-trip exactly
-            self.rows_written += len(self._block)
+            block = np.vstack(self._block)
+            fmt = self._row_format
+            # %.17g: doubles round-trip exactly; formatting Python floats is faster than np.savetxt
+            self._csv.write("".join([fmt % tuple(r) for r in block.tolist()]))
+            self._written.append(block)
+            self.rows_written += len(block)
             self._block = []
         self._csv.flush()
         if self.fsync:
@@ -97,7 +103,8 @@ class MissionLogWriter:
         meta["end_reason"] = end_reason
         meta.update(extra_meta or {})
         (self.dir / "meta.json").write_text(json.dumps(meta, indent=2, default=str))
-        ds = _to_dataset(_read_csv(self.dir / "log.csv", self.columns), meta)
+        rows = np.vstack(self._written) if self._written else np.empty((0, len(self.columns)))
+        ds = _to_dataset(rows, meta)
         ds.attrs["end_reason"] = end_reason
         for k, v in (extra_attrs or {}).items():
             ds.attrs[k] = v
@@ -118,15 +125,38 @@ class MissionLogWriter:
         self.close()
 
 
+def _ends_with_newline(path: Path) -> bool:
+    with open(path, "rb") as f:
+        if f.seek(0, os.SEEK_END) == 0:
+            return False
+        f.seek(-1, os.SEEK_END)
+        return f.read(1) == b"\n"
+
+
 def _read_csv(path: Path, columns: list[str]) -> np.ndarray:
+    """The log's rows; a line cut short by a crash (no newline, or too few fields) is dropped with a warning."""
+    try:        # a complete log (it ends with a newline): numpy's C parser
+        if not _ends_with_newline(path):
+            raise ValueError("torn last line")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")        # an empty body warns: take the careful path
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        with open(path) as f:
+            header = f.readline().rstrip("\n").split(",")
+        if header == columns and data.shape[1] == len(columns):
+            return data
+    except (ValueError, UserWarning):
+        pass
     text = path.read_text()
     lines = text.split("\n")
     header = lines[0].split(",")
     if header != columns:
         raise ValueError(f"{path}: header {header[:4]}... does not match the log columns {columns[:4]}...")
+    torn = 0
+    if not text.endswith("\n") and len(lines) > 1 and lines[-1]:
+        lines, torn = lines[:-1], 1           # the line being written when the mission stopped
     body = [ln for ln in lines[1:] if ln]
     good = []
-    torn = 0
     for ln in body:
         parts = ln.split(",")
         if len(parts) != len(columns):

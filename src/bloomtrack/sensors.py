@@ -35,8 +35,9 @@ class GPS:
         self.noise_std_m = float(noise_std_m)
         self.rng = rng if rng is not None else np.random.default_rng()
 
-    def fix(self, xy) -> np.ndarray:
-        xy = np.asarray(xy, dtype=float)
+    def fix(self, xy) -> tuple[float, float]:
+        """(east, north) in metres."""
         if self.noise_std_m == 0.0:
-            return xy.copy()
-        return xy + self.noise_std_m * self.rng.standard_normal(2)
+            return float(xy[0]), float(xy[1])
+        n = self.rng.standard_normal(2)
+        return float(xy[0]) + self.noise_std_m * float(n[0]), float(xy[1]) + self.noise_std_m * float(n[1])

@@ -10,6 +10,7 @@ computed in vectorised blocks at each log flush, off the per-step path.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,7 +193,10 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
     dt = 1.0 / sen["rate_hz"]
     n_steps = int(np.floor(stop["duration_s"] / dt))
     engage_level = ctl["engage_fraction"] * ctl["delta_ref"]
-    bounds = [(stop[k], k) for k in ("max_lat", "min_lat", "max_lon", "min_lon") if np.isfinite(stop[k])]
+    # (name, value, True for a lat bound, True for a max bound)
+    bounds = [(k, stop[k], k.endswith("lat"), k.startswith("max"))
+              for k in ("max_lat", "min_lat", "max_lon", "min_lon") if np.isfinite(stop[k])]
+    steady_current = current_vector(env, 0.0) if not env.get("tidal_period_s", 0.0) > 0 else None
 
     meta = {
         "config": cfg, "phases": PHASES, "frame_origin": [world.frame.lat0, world.frame.lon0],
@@ -202,9 +206,12 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
     }
     writer = MissionLogWriter(outdir, meta, flush_every_s=cfg["run"]["flush_every_s"], fsync=cfg["run"]["fsync"])
     block = _BlockLog(writer, world, ctl["delta_ref"], max(1, int(cfg["run"]["flush_every_s"] / dt)))
+    to_lonlat = world.frame.to_lonlat_scalar
+    track = PHASES["track"]
     phase = PHASES["seek"]
     course = heading0
     end_reason = "duration reached"
+    c = _COL
     t_wall0 = time.perf_counter()
     step = 0
     try:
@@ -213,48 +220,45 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
             t = step * dt
             xy = vehicle.xy
             measured, true = sensor.measure(xy)
-            if not np.isfinite(true):
+            if not math.isfinite(true):
                 end_reason = "left the data (off the grid, land or cloud)"
                 if stop["on_leaving_data"]:
                     break
             filtered = wma.update(measured) if wma is not None else measured
             fix = gps.fix(xy)
-            grad = estimator.update(fix, measured) if np.isfinite(measured) else None
-            seek = follow = (np.nan, np.nan)
-            g_out = (np.nan, np.nan)
-            if phase == PHASES["seek"] and grad is not None and filtered >= engage_level:
-                phase = PHASES["track"]
-            if phase == PHASES["track"] and grad is not None:
-                g = lowpass.update(grad)
-                out = law.command(filtered, g, veh["speed_m_s"])
-                course = float(np.arctan2(out.direction[1], out.direction[0]))
-                seek, follow = out.seek, out.follow
-                g_out = g * np.hypot(grad[0], grad[1])
+            grad = estimator.update(fix, measured) if math.isfinite(measured) else None
+            if phase != track and grad is not None and filtered >= engage_level:
+                phase = track
             r = block.row()
-            r[_COL["time"]] = t
-            r[_COL["x"]], r[_COL["y"]] = xy
-            r[_COL["nav_x"]], r[_COL["nav_y"]] = fix
-            r[_COL["heading"]] = vehicle.heading
-            r[_COL["speed"]] = vehicle.speed if veh["kind"] == "auv3dof" else veh["speed_m_s"]
-            r[_COL["chl_measured"]] = measured
-            r[_COL["chl_filtered"]] = filtered
-            r[_COL["chl_true"]] = true
-            r[_COL["grad_est_x"]], r[_COL["grad_est_y"]] = g_out
-            r[_COL["seek_x"]], r[_COL["seek_y"]] = seek
-            r[_COL["follow_x"]], r[_COL["follow_y"]] = follow
-            r[_COL["phase"]] = phase
-            vehicle.step(dt, course, current_vector(env, t))
+            if phase == track and grad is not None:
+                gx, gy = float(grad[0]), float(grad[1])
+                ux, uy = lowpass.update_xy(gx, gy)
+                dx, dy, r[c["seek_x"]], r[c["seek_y"]], r[c["follow_x"]], r[c["follow_y"]] = \
+                    law.command_xy(filtered, ux, uy)
+                course = math.atan2(dy, dx)
+                norm = math.hypot(gx, gy)
+                r[c["grad_est_x"]], r[c["grad_est_y"]] = ux * norm, uy * norm
+            r[c["time"]] = t
+            r[c["x"]], r[c["y"]] = xy
+            r[c["nav_x"]], r[c["nav_y"]] = fix
+            r[c["heading"]] = vehicle.heading
+            r[c["speed"]] = vehicle.speed
+            r[c["chl_measured"]] = measured
+            r[c["chl_filtered"]] = filtered
+            r[c["chl_true"]] = true
+            r[c["phase"]] = phase
+            vehicle.step(dt, course, steady_current or current_vector(env, t))
             if bounds:
-                lon, lat = world.frame.to_lonlat_scalar(*vehicle.xy)
-                hit = next((name for value, name in bounds
-                            if (name.startswith("max") and (lat if name.endswith("lat") else lon) >= value)
-                            or (name.startswith("min") and (lat if name.endswith("lat") else lon) <= value)), None)
+                lon, lat = to_lonlat(*vehicle.xy)
+                hit = next((name for name, value, is_lat, is_max in bounds
+                            if ((lat if is_lat else lon) >= value if is_max else (lat if is_lat else lon) <= value)),
+                           None)
                 if hit:
                     end_reason = f"reached stop.{hit} = {stop[hit]}"
-                    r[_COL["compute_s"]] = time.perf_counter() - tic
+                    r[c["compute_s"]] = time.perf_counter() - tic
                     step += 1
                     break
-            r[_COL["compute_s"]] = time.perf_counter() - tic
+            r[c["compute_s"]] = time.perf_counter() - tic
             if progress is not None and step % 600 == 0:
                 progress(t, stop["duration_s"])
         else:

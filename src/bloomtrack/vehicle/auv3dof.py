@@ -12,7 +12,8 @@ velocity nu_r = nu - nu_c (an irrotational current, constant in the earth frame)
   1/2 rho S CD_0 u_r |u_r| and cross-flow drag by strip theory in sway and yaw.
 - tau: propeller thrust from a Wageningen-B fit linear in the advance number (REMUS 100), or a
   thrust-vectored propeller (SAM-like); a tail rudder's lift 1/2 rho U^2 A CL delta.
-Integrated with RK4 at `substep_hz` inside each mission step.  Guidance as on the vehicle: the
+Integrated with RK4 at `substep_hz` inside each mission step; the equations of motion, RK4 and the
+autopilots are compiled with numba (_auv_kernels.py).  Guidance as on the vehicle: the
 law's direction becomes a carrot waypoint `carrot_m` ahead, followed by line-of-sight steering, a
 heading PID on the rudder (or thrust angle) and a speed PI on the propeller.
 """
@@ -24,9 +25,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .kinematic import wrap_angle
-
-RHO = 1026.0   # sea water density (kg m-3)
+from . import _auv_kernels as _k
+from ._auv_kernels import RHO
 
 
 @dataclass(frozen=True)
@@ -114,95 +114,32 @@ class AUV3DOF:
         S = 0.7 * params.length_m * params.diameter_m
         self.S = S
         self.CD0 = params.drag_coefficient * math.pi * b * b / S
-        self.eta = np.array([*np.asarray(xy, dtype=float).reshape(2), float(heading_rad)])
-        self.nu = np.array([speed_m_s, 0.0, 0.0])
-        self.delta = 0.0
-        self.rpm = self.rpm_for_speed(speed_m_s)
-        self._e_int = 0.0
-        self._speed_int = 0.0
+        self._P = pack_params(params, self)
+        self._s = np.array([*np.asarray(xy, dtype=float).reshape(2), float(heading_rad), speed_m_s, 0.0, 0.0])
+        self.eta = self._s[:3]                  # views of the state: (x, y, psi) and (u, v, r)
+        self.nu = self._s[3:]
+        self._ctl = np.zeros(4)                 # heading and speed integrals, rpm, delta
+        self._ctl[_k.RPM] = self.rpm_for_speed(speed_m_s)
+
+    @property
+    def rpm(self) -> float:
+        return float(self._ctl[_k.RPM])
+
+    @property
+    def delta(self) -> float:
+        """Rudder or thrust-vector angle (rad), + turns left."""
+        return float(self._ctl[_k.DELTA])
 
     # ------------------------------------------------------------------ equations of motion
     def thrust(self, rpm: float, U: float) -> float:
         """Propeller thrust (N) after thrust deduction; KT linear in the advance number J."""
-        p = self.p
-        n = rpm / 60.0
-        D = p.propeller_diameter_m
-        if n > 0:
-            Va = p.wake_factor * U
-            X = RHO * D ** 4 * (p.kt0 * n * abs(n) + (p.kt_max - p.kt0) / p.j_max * (Va / D) * abs(n))
-        else:
-            X = RHO * D ** 4 * p.kt0 * n * abs(n)
-        return (1.0 - p.thrust_deduction) * X
-
-    def _crossflow(self, vr: float, r: float) -> tuple[float, float]:
-        """Cross-flow drag (sway force, yaw moment) by strip theory, integrated in closed form.
-
-        Y = -1/2 rho Cd D int w|w| dx,  N = -1/2 rho Cd D int x w|w| dx,  w(x) = v_r + x r, x in [-a, a].
-        With F(w) = w^2|w|/3 and G(w) = w^3|w|/4: int w|w| dx = [F]/r, int x w|w| dx = [G - v_r F]/r^2.
-        """
-        a = self.p.a
-        k = -0.5 * RHO * self.p.crossflow_cd * self.p.diameter_m
-        if abs(r) * a < 1e-6 * max(abs(vr), 1e-9):          # r ~ 0: w is constant along the hull
-            return k * vr * abs(vr) * 2 * a, k * r * (abs(vr) * 4 * a ** 3 / 3)
-        w1, w0 = vr + a * r, vr - a * r
-        F1, F0 = w1 * w1 * abs(w1) / 3, w0 * w0 * abs(w0) / 3
-        G1, G0 = w1 ** 3 * abs(w1) / 4, w0 ** 3 * abs(w0) / 4
-        return k * (F1 - F0) / r, k * ((G1 - G0) - vr * (F1 - F0)) / (r * r)
+        return _k.thrust(self._P, float(rpm), float(U))
 
     def dynamics(self, eta, nu, delta: float, rpm: float, current) -> tuple:
         """(eta_dot, nu_dot) for rudder/thrust angle delta (rad, + turns left) and propeller rpm."""
-        p = self.p
-        u, v, r = nu[0], nu[1], nu[2]
-        c, s = math.cos(eta[2]), math.sin(eta[2])
-        # current in the body frame; its body-frame derivative (irrotational, constant in earth frame)
-        uc = c * current[0] + s * current[1]
-        vc = -s * current[0] + c * current[1]
-        ur, vr = u - uc, v - vc
-        Ur2 = ur * ur + vr * vr
-        Ur = math.sqrt(Ur2)
-        U = math.hypot(u, v)
-        m11, m22, m66 = self._mdiag
-        # C_RB + C_A (3-DOF, diagonal mass matrices); the yaw Munk moment is omitted (module docstring)
-        cor_x = -self._m_a22 * vr * r
-        cor_y = self._m_a11 * ur * r
-        fade = math.exp(-3.0 * Ur)
-        X = -0.5 * RHO * self.S * self.CD0 * ur * abs(ur) - m11 / p.T_surge_s * ur * fade - cor_x
-        Y_cf, N_cf = self._crossflow(vr, r)
-        Y = Y_cf - m22 / p.T_sway_s * vr * fade - cor_y
-        N = N_cf - m66 / p.T_yaw_s * r * fade
-        T = self.thrust(rpm, U)
-        if p.actuator == "rudder":
-            q = 0.5 * RHO * Ur2 * p.rudder_area_m2 * p.rudder_cl
-            lift = -q * delta                       # at the stern, x = -a: + delta turns the bow left
-            X += T - q * delta * delta
-            Y += lift
-            N += -p.a * lift
-        else:   # thrust vector at the stern: + delta pushes the stern right, turning the bow left
-            Y_act = -T * math.sin(delta)
-            X += T * math.cos(delta)
-            Y += Y_act
-            N += -p.a * Y_act
-        # M is diagonal here (x_g = 0), so M^-1 tau is a division; plus the current's body-frame rate
-        nu_dot = (X / m11 + r * vc, Y / m22 - r * uc, N / m66)
-        eta_dot = (c * u - s * v, s * u + c * v, r)
-        return eta_dot, nu_dot
-
-    def _rk4(self, h: float, delta: float, rpm: float, current) -> None:
-        """One classical Runge-Kutta step of (eta, nu), in plain floats (a mission makes millions)."""
-        e0, n0 = self.eta, self.nu
-        f = self.dynamics
-        k1e, k1n = f(e0, n0, delta, rpm, current)
-        e1 = [e0[i] + 0.5 * h * k1e[i] for i in range(3)]
-        n1 = [n0[i] + 0.5 * h * k1n[i] for i in range(3)]
-        k2e, k2n = f(e1, n1, delta, rpm, current)
-        e2 = [e0[i] + 0.5 * h * k2e[i] for i in range(3)]
-        n2 = [n0[i] + 0.5 * h * k2n[i] for i in range(3)]
-        k3e, k3n = f(e2, n2, delta, rpm, current)
-        e3 = [e0[i] + h * k3e[i] for i in range(3)]
-        n3 = [n0[i] + h * k3n[i] for i in range(3)]
-        k4e, k4n = f(e3, n3, delta, rpm, current)
-        self.eta = np.array([e0[i] + h / 6.0 * (k1e[i] + 2 * k2e[i] + 2 * k3e[i] + k4e[i]) for i in range(3)])
-        self.nu = np.array([n0[i] + h / 6.0 * (k1n[i] + 2 * k2n[i] + 2 * k3n[i] + k4n[i]) for i in range(3)])
+        d = _k.derivatives(self._P, float(eta[2]), float(nu[0]), float(nu[1]), float(nu[2]), float(delta),
+                           float(rpm), float(current[0]), float(current[1]))
+        return d[:3], d[3:]
 
     # ------------------------------------------------------------------ open loop and autopilots
     def rpm_for_speed(self, speed_m_s: float) -> float:
@@ -219,13 +156,10 @@ class AUV3DOF:
 
     def run_open_loop(self, seconds: float, delta: float, rpm: float, current=(0.0, 0.0)) -> np.ndarray:
         """Integrate with fixed actuators; returns the (x, y) track at every substep."""
-        h = 1.0 / self.substep_hz
         n = int(round(seconds * self.substep_hz))
-        cur = (float(current[0]), float(current[1]))
         track = np.empty((n, 2))
-        for k in range(n):
-            self._rk4(h, delta, rpm, cur)
-            track[k] = self.eta[:2]
+        _k.open_loop(self._P, self._s, n, 1.0 / self.substep_hz, float(delta), float(rpm),
+                     float(current[0]), float(current[1]), track)
         return track
 
     @property
@@ -242,24 +176,11 @@ class AUV3DOF:
 
     def step(self, dt_s: float, course_rad: float, current_m_s=(0.0, 0.0)) -> np.ndarray:
         """One mission step: a carrot waypoint carrot_m along course_rad, LOS + heading PID + speed PI."""
-        p = self.p
-        carrot = self.eta[:2] + p.carrot_m * np.array([math.cos(course_rad), math.sin(course_rad)])
-        cur = (float(current_m_s[0]), float(current_m_s[1]))
-        h = 1.0 / self.substep_hz
-        for _ in range(max(1, int(round(dt_s * self.substep_hz)))):
-            los = math.atan2(carrot[1] - self.eta[1], carrot[0] - self.eta[0])   # line of sight
-            e = float(wrap_angle(los - self.eta[2]))
-            self._e_int = float(np.clip(self._e_int + e * h, -1.0, 1.0))
-            delta = p.heading_kp * e + p.heading_ki * self._e_int - p.heading_kd * self.nu[2]
-            if abs(delta) > p.delta_max_rad:
-                delta = math.copysign(p.delta_max_rad, delta)
-                self._e_int -= e * h               # anti-windup: hold the integral while saturated
-            ev = self.speed_setpoint - self.nu[0]
-            self._speed_int = float(np.clip(self._speed_int + ev * h, -5.0, 5.0))
-            rpm_ff = self.rpm_for_speed_cached()
-            self.rpm = float(np.clip(rpm_ff + p.speed_kp * ev + p.speed_ki * self._speed_int, 0.0, p.rpm_max))
-            self.delta = delta
-            self._rk4(h, delta, self.rpm, cur)
+        carrot = self.p.carrot_m
+        x, y = float(self._s[0]), float(self._s[1])
+        _k.guided(self._P, self._s, self._ctl, x + carrot * math.cos(course_rad), y + carrot * math.sin(course_rad),
+                  float(current_m_s[0]), float(current_m_s[1]), max(1, int(round(dt_s * self.substep_hz))),
+                  1.0 / self.substep_hz, self.speed_setpoint, self.rpm_for_speed_cached())
         return self.xy
 
     def rpm_for_speed_cached(self) -> float:
@@ -267,6 +188,27 @@ class AUV3DOF:
             self._rpm_ff = self.rpm_for_speed(self.speed_setpoint)
             self._rpm_ff_for = self.speed_setpoint
         return self._rpm_ff
+
+
+def pack_params(p: AUVParams, auv: "AUV3DOF") -> np.ndarray:
+    """The parameter array of the compiled kernels (indices in _auv_kernels)."""
+    P = np.zeros(_k.N_PARAMS)
+    P[_k.M11], P[_k.M22], P[_k.M66] = auv._mdiag
+    P[_k.M_A11], P[_k.M_A22] = auv._m_a11, auv._m_a22
+    P[_k.DRAG_K] = -0.5 * RHO * auv.S * auv.CD0          # quadratic axial drag 1/2 rho S CD_0 u|u|
+    P[_k.T_SURGE], P[_k.T_SWAY], P[_k.T_YAW] = p.T_surge_s, p.T_sway_s, p.T_yaw_s
+    if p.actuator not in ("rudder", "thrust_vector"):
+        raise ValueError(f"AUVParams.actuator must be 'rudder' or 'thrust_vector'; got {p.actuator!r}")
+    P[_k.THRUST_VECTOR] = float(p.actuator == "thrust_vector")
+    P[_k.RUDDER_Q] = 0.5 * RHO * p.rudder_area_m2 * p.rudder_cl      # times U_r^2: the rudder's lift per rad
+    P[_k.DELTA_MAX] = p.delta_max_rad
+    P[_k.PROP_D], P[_k.THRUST_DEDUCTION], P[_k.WAKE] = p.propeller_diameter_m, p.thrust_deduction, p.wake_factor
+    P[_k.KT0], P[_k.KT_MAX], P[_k.J_MAX], P[_k.RPM_MAX] = p.kt0, p.kt_max, p.j_max, p.rpm_max
+    P[_k.HEADING_KP], P[_k.HEADING_KI], P[_k.HEADING_KD] = p.heading_kp, p.heading_ki, p.heading_kd
+    P[_k.SPEED_KP], P[_k.SPEED_KI] = p.speed_kp, p.speed_ki
+    P[_k.HALF_LENGTH] = p.a
+    P[_k.CROSSFLOW_K] = -0.5 * RHO * p.crossflow_cd * p.diameter_m
+    return P
 
 
 def steady_turn_radius(params: AUVParams, rpm: float, delta_rad: float, seconds: float = 200.0,

@@ -6,12 +6,21 @@ commanded direction every step.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+TWO_PI = 2.0 * math.pi
 
 
 def wrap_angle(a):
     """Angle(s) wrapped to (-pi, pi]."""
     return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+
+
+def wrap_angle_scalar(a: float) -> float:
+    """wrap_angle for one float, in plain Python (the per-step path); the same formula."""
+    return math.pi - (math.pi - a) % TWO_PI
 
 
 class KinematicVehicle:
@@ -21,10 +30,18 @@ class KinematicVehicle:
                  max_turn_rate_rad_s: float | None = None) -> None:
         if speed_m_s < 0:
             raise ValueError(f"speed_m_s must be >= 0; got {speed_m_s}")
-        self.xy = np.array(xy, dtype=float).reshape(2)
+        self.x, self.y = (float(v) for v in np.asarray(xy, dtype=float).reshape(2))
         self.heading = float(heading_rad)
         self.speed_m_s = float(speed_m_s)
         self.max_turn_rate_rad_s = max_turn_rate_rad_s
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.array([self.x, self.y])
+
+    @property
+    def speed(self) -> float:
+        return self.speed_m_s
 
     @property
     def velocity(self) -> np.ndarray:
@@ -32,10 +49,11 @@ class KinematicVehicle:
 
     def step(self, dt_s: float, course_rad: float, current_m_s=(0.0, 0.0)) -> np.ndarray:
         """Turn towards course_rad (rate-limited), move for dt_s, drift with the current; returns xy."""
-        error = float(wrap_angle(course_rad - self.heading))
+        error = wrap_angle_scalar(course_rad - self.heading)
         if self.max_turn_rate_rad_s is not None:
             limit = self.max_turn_rate_rad_s * dt_s
             error = min(max(error, -limit), limit)
-        self.heading = float(wrap_angle(self.heading + error))
-        self.xy = self.xy + dt_s * (self.velocity + np.asarray(current_m_s, dtype=float))
-        return self.xy.copy()
+        h = self.heading = wrap_angle_scalar(self.heading + error)
+        self.x += dt_s * (self.speed_m_s * math.cos(h) + current_m_s[0])
+        self.y += dt_s * (self.speed_m_s * math.sin(h) + current_m_s[1])
+        return self.xy
