@@ -27,6 +27,7 @@ CASES = {
     "GP, paper settings": [],
     "GP, reference settings": ["control.alpha_seek=40", "estimator.window=150"],
     "LSQ, paper settings": ["estimator.kind=lsq"],
+    "GP, paper settings, AUV3DOF SAM-like": ["vehicle.kind=auv3dof", "vehicle.model=sam"],
 }
 KEYS = ("reached_front", "end_reason", "tracking_rms", "tracking_p95", "gradient_median_rad", "gradient_p95_rad",
         "front_distance_mean_m", "steps", "steps_per_second")
@@ -42,8 +43,9 @@ def main() -> None:
     kernel = prepare_kernel(base, args.data_dir, world)
     print(f"kernel: variance {kernel.variance:.3f}, l = {kernel.lengthscales_m[0]:.0f} m, {kernel.lengthscales_m[1]:.0f} m")
     tmp = Path(tempfile.mkdtemp(prefix="bloomtrack-accept-"))
-    print("| case | seed | reached | end | RMS | p95 | grad median (rad) | grad p95 (rad) | front dist mean (m) | steps | steps/s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| case | seed | reached | end | RMS | RMS settled | p95 | grad median (rad) | grad p95 (rad) |"
+          " front dist mean (m) | steps | steps/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, overrides in CASES.items():
         rows = []
         for seed in range(args.seeds):
@@ -53,10 +55,12 @@ def main() -> None:
             m = compute_metrics(read_log(res.logdir))
             rows.append(m)
             print(f"| {name} | {seed} | {m['reached_front']} | {m['end_reason']} | {m['tracking_rms']:.4f} | "
-                  f"{m['tracking_p95']:.4f} | {m['gradient_median_rad']:.3f} | {m['gradient_p95_rad']:.3f} | "
+                  f"{m['tracking_rms_settled']:.4f} | {m['tracking_p95']:.4f} | {m['gradient_median_rad']:.3f} | {m['gradient_p95_rad']:.3f} | "
                   f"{m['front_distance_mean_m']:.1f} | {m['steps']} | {m['steps_per_second']:.0f} |", flush=True)
-        mean = {k: float(np.mean([r[k] for r in rows])) for k in ("tracking_rms", "gradient_median_rad")}
-        print(f"| {name} | mean | | | {mean['tracking_rms']:.4f} | | {mean['gradient_median_rad']:.3f} | | | | |")
+        mean = {k: float(np.mean([r[k] for r in rows]))
+                for k in ("tracking_rms", "tracking_rms_settled", "gradient_median_rad")}
+        print(f"| {name} | mean | | | {mean['tracking_rms']:.4f} | {mean['tracking_rms_settled']:.4f} | | "
+              f"{mean['gradient_median_rad']:.3f} | | | | |")
 
 
 if __name__ == "__main__":

@@ -41,14 +41,19 @@ def test_weighted_moving_average():
     assert f.update(4.0) == pytest.approx(0.2 * 2 + 0.3 * 3 + 0.5 * 4)
 
 
-def test_low_pass_gradient_smooths_and_stays_unit():
+def test_low_pass_gradient_is_the_papers_recursive_filter():
     lp = LowPassGradient(alpha=0.97)
-    g0 = lp.update([2.0, 0.0])
+    g0 = lp.update([2.0, 0.0])                                  # the first input, made unit
     np.testing.assert_allclose(g0, [1.0, 0.0])
-    g1 = lp.update([0.0, 5.0])
-    assert np.linalg.norm(g1) == pytest.approx(1.0)
-    assert np.arctan2(g1[1], g1[0]) == pytest.approx(np.arctan2(0.03, 0.97), rel=1e-9)
-    np.testing.assert_allclose(lp.update([0.0, 0.0]), g1)       # a zero gradient keeps the last one
+    g1 = lp.update([0.0, 5.0])                                  # 0.97 g0 + 0.03 unit(input), not renormalised
+    np.testing.assert_allclose(g1, [0.97, 0.03], rtol=1e-12)
+    g2 = lp.update([0.0, 0.1])
+    np.testing.assert_allclose(g2, [0.97 * 0.97, 0.97 * 0.03 + 0.03], rtol=1e-12)
+    np.testing.assert_allclose(lp.update([0.0, 0.0]), g2)       # a zero gradient keeps the last one
+    np.testing.assert_allclose(lp.update([np.nan, 1.0]), g2)    # so does a non-finite one
+    for _ in range(2000):                                       # a steady input: g converges to it
+        g = lp.update([0.0, 3.0])
+    np.testing.assert_allclose(g, [0.0, 1.0], atol=1e-12)
 
 
 def test_kinematic_vehicle_turn_rate_and_step():

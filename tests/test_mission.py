@@ -118,11 +118,20 @@ def test_metrics_on_a_hand_made_log(tmp_path):
     assert m["tracking_rms"] == pytest.approx(0.1)
     assert m["tracking_mean"] == pytest.approx(0.0, abs=1e-12)
     assert m["tracking_max"] == pytest.approx(0.1)
+    assert m["tracking_rms_settled"] == pytest.approx(0.1)     # from the first sign change: all +-0.1
     assert m["gradient_median_rad"] == pytest.approx(0.2)
     assert m["gradient_max_rad"] == pytest.approx(1.0)
     assert m["front_distance_mean_m"] == pytest.approx(np.mean(2.0 * np.arange(4, 10)))
     assert m["path_length_m"] == pytest.approx(9.0)
     assert m["steps_per_second"] == pytest.approx(5.0)
+
+
+def test_settled_errors_start_at_the_first_crossing_of_the_reference():
+    from bloomtrack.metrics import settled
+
+    np.testing.assert_array_equal(settled(np.array([-0.3, -0.2, np.nan, -0.1, 0.05, -0.05])), [0.05, -0.05])
+    np.testing.assert_array_equal(settled(np.array([0.2, 0.1, 0.0, 0.1])), [0.0, 0.1])
+    assert settled(np.array([-0.3, -0.2])).size == 0                 # never reached the reference
 
 
 def test_log_is_cf_trajectory_netcdf(tmp_path):

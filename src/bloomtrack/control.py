@@ -3,7 +3,8 @@
 u_seek   = alpha_seek (delta_ref - delta) g          (towards the front along the gradient)
 u_follow = alpha_follow R(follow_side * 90 deg) g     (along the front)
 u        = u_seek + u_follow, scaled to the commanded speed
-with g the low-pass filtered unit gradient and delta the filtered measurement.  On the front
+with g the low-pass filtered unit gradient and delta the filtered measurement.  Only g's direction
+matters: the sum is scaled to the speed.  On the front
 (delta = delta_ref) only follow acts; off it, seek grows with the distance in concentration.
 """
 
@@ -82,7 +83,14 @@ class WeightedMovingAverage:
 
 
 class LowPassGradient:
-    """First-order low-pass on unit gradients: g <- unit(alpha g + (1 - alpha) g_new) (paper alpha 0.97)."""
+    """First-order low-pass on unit gradients (the paper's direction filter, alpha 0.97):
+
+        g(t) = alpha g(t - 1) + (1 - alpha) unit(grad(t))
+
+    g is not renormalised, as in the paper and the reference code: when the direction turns, g
+    shortens, so the new direction weighs more until it settles.  (Renormalising every step makes a
+    slower filter; on the paper's mission it raised the tracking RMS from 0.020 to 0.027.)
+    """
 
     def __init__(self, alpha: float = 0.97) -> None:
         if not 0.0 <= alpha < 1.0:
@@ -92,7 +100,7 @@ class LowPassGradient:
 
     @property
     def value(self) -> np.ndarray | None:
-        """The filtered unit gradient, None before the first usable input."""
+        """The filtered gradient g (norm <= 1), None before the first usable input."""
         return None if self._g is None else np.array(self._g)
 
     def update(self, gradient) -> np.ndarray:
@@ -107,8 +115,7 @@ class LowPassGradient:
         if self._g is not None:
             a, b = self.alpha, 1.0 - self.alpha
             mx, my = a * self._g[0] + b * gx, a * self._g[1] + b * gy
-            m = math.hypot(mx, my)
-            if m > 0:
-                gx, gy = mx / m, my / m
+            if mx != 0.0 or my != 0.0:         # exactly opposite inputs cancel: keep the new direction
+                gx, gy = mx, my
         self._g = (gx, gy)
         return self._g

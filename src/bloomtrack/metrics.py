@@ -1,7 +1,9 @@
 """Mission metrics, from a log alone (bloomtrack.missionlog.read_log).
 
 While tracking (phase == track):
-- tracking error d - delta_ref with d the true chlorophyll at the vehicle: RMS, mean, p95 and max of |.|
+- tracking error d - delta_ref with d the true chlorophyll at the vehicle: RMS, mean, p95 and max of |.|;
+  also the RMS once settled, from the first crossing of delta_ref on (tracking starts at 0.95
+  delta_ref, so the approach to the front is part of the plain RMS)
 - gradient angle error between the estimated and the true gradient: median, p95, max (rad)
 - distance to the delta_ref front: mean and p95 (m)
 Over the whole mission: time to reach the front (first step tracking), path length, steps, wall
@@ -26,6 +28,16 @@ def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     bad = ~np.all(np.isfinite(a), axis=1) | ~np.all(np.isfinite(b), axis=1)
     bad |= (np.hypot(*a.T) == 0) | (np.hypot(*b.T) == 0)
     return np.where(bad, np.nan, out)
+
+
+def settled(err: np.ndarray) -> np.ndarray:
+    """The tracking errors from the first crossing of the reference on (sign change or zero); empty if none."""
+    finite = np.flatnonzero(np.isfinite(err))
+    if finite.size == 0:
+        return err[:0]
+    first = np.sign(err[finite[0]])
+    crossed = np.flatnonzero(np.isfinite(err) & (np.sign(err) != first))
+    return err[crossed[0]:] if crossed.size else err[:0]
 
 
 def _stat(fn, values: np.ndarray) -> float:
@@ -62,6 +74,7 @@ def compute_metrics(ds: xr.Dataset) -> dict:
         "tracking_mean": _stat(np.mean, err),
         "tracking_p95": _stat(lambda v: np.percentile(v, 95), abs_err),
         "tracking_max": _stat(np.max, abs_err),
+        "tracking_rms_settled": _stat(lambda v: np.sqrt(np.mean(v ** 2)), settled(err)),
         "gradient_median_rad": _stat(np.median, angle),
         "gradient_p95_rad": _stat(lambda v: np.percentile(v, 95), angle),
         "gradient_max_rad": _stat(np.max, angle),

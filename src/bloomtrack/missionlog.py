@@ -34,7 +34,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "chl_measured": ("mg m-3", "measured chlorophyll-a"),
     "chl_filtered": ("mg m-3", "filtered chlorophyll-a (weighted moving average)"),
     "chl_true": ("mg m-3", "true chlorophyll-a at the position"),
-    "grad_est_x": ("mg m-4", "estimated gradient, east (filtered unit vector times raw norm)"),
+    "grad_est_x": ("mg m-4", "estimated gradient, east (the filtered direction at the raw estimate's norm)"),
     "grad_est_y": ("mg m-4", "estimated gradient, north"),
     "grad_true_x": ("mg m-4", "true gradient, east"),
     "grad_true_y": ("mg m-4", "true gradient, north"),

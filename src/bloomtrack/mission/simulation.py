@@ -236,8 +236,8 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
                 dx, dy, r[c["seek_x"]], r[c["seek_y"]], r[c["follow_x"]], r[c["follow_y"]] = \
                     law.command_xy(filtered, ux, uy)
                 course = math.atan2(dy, dx)
-                norm = math.hypot(gx, gy)
-                r[c["grad_est_x"]], r[c["grad_est_y"]] = ux * norm, uy * norm
+                scale = math.hypot(gx, gy) / math.hypot(ux, uy)     # the filtered direction at the raw norm
+                r[c["grad_est_x"]], r[c["grad_est_y"]] = ux * scale, uy * scale
             r[c["time"]] = t
             r[c["x"]], r[c["y"]] = xy
             r[c["nav_x"]], r[c["nav_y"]] = fix

@@ -202,7 +202,7 @@ class TrackFront(_Node):
         gf = self.lowpass.update(g)
         out = self.law.command(b.filtered, gf, self.speed)
         b.course = math.atan2(out.direction[1], out.direction[0])
-        b.seek, b.follow, b.grad_filtered = out.seek, out.follow, gf * math.hypot(g[0], g[1])
+        b.seek, b.follow, b.grad_filtered = out.seek, out.follow, gf * (math.hypot(g[0], g[1]) / math.hypot(gf[0], gf[1]))
         return Status.RUNNING
 
 
