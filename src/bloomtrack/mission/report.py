@@ -16,6 +16,7 @@ METRIC_LABELS = [
     ("reached_front", "front reached", ""),
     ("time_to_front_s", "time to the front", "s"),
     ("tracking_rms", "tracking error RMS (chl - delta_ref)", "mg m-3"),
+    ("tracking_rms_settled", "the same from the first crossing of delta_ref", "mg m-3"),
     ("tracking_p95", "tracking error p95 of |.|", "mg m-3"),
     ("tracking_max", "tracking error max of |.|", "mg m-3"),
     ("gradient_median_rad", "gradient angle error, median", "rad"),
