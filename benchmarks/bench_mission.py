@@ -21,6 +21,7 @@ import numpy as np
 from bloomtrack.gp.training import KernelFit
 from bloomtrack.mission import load_config, run_mission
 from bloomtrack.mission.simulation import load_world
+from bloomtrack.missionlog import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
@@ -74,6 +75,13 @@ def main() -> None:
     print(f"first {args.naive_steps} steps: bloomtrack {ours.wall_time_s:.2f} s, sklearn-refit loop {t_naive:.2f} s"
           f" -> {t_naive / ours.wall_time_s:.1f}x per step (tracking starts at about step 1800)")
     print(f"whole-mission estimate for the naive loop: {t_naive / naive.steps * res.steps:.0f} s")
+    per_step = {}
+    for label, r in (("bloomtrack", ours), ("naive", naive)):
+        ds = read_log(r.logdir)
+        c = ds["compute_s"].values[ds["phase"].values == 1]
+        per_step[label] = float(np.median(c)) if c.size else float("nan")
+    print(f"median compute time of a tracking step (window full): bloomtrack {per_step['bloomtrack'] * 1e6:.0f} us, "
+          f"naive {per_step['naive'] * 1e6:.0f} us -> {per_step['naive'] / per_step['bloomtrack']:.0f}x")
     auv = load_config(ROOT / "configs" / "paper_mission.toml", ["vehicle.kind=auv3dof"])
     r = run_mission(auv, tmp / "auv", data_dir=args.data_dir, world=world, kernel=KERNEL)
     print(f"GP mission, AUV3DOF (SAM-like, RK4 at {auv['vehicle']['substep_hz']:.0f} Hz): {r.steps} steps in "
