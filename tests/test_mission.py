@@ -261,3 +261,13 @@ def test_a_start_on_land_ends_at_once_with_its_reason(real_files, tmp_path):
     metrics = write_report(tmp_path / "log", tmp_path / "rep", data_dir=olci.parent)
     assert metrics["steps"] == 0 and not metrics["reached_front"]
     assert "No step was logged" in (tmp_path / "rep" / "report.md").read_text()
+
+
+def test_stop_bounds_fire_on_the_right_side():
+    from bloomtrack.mission.simulation import _bound_reached
+
+    bounds = [("max_lat", 61.64, True, True), ("min_lon", 20.5, False, False)]
+    assert _bound_reached(bounds, 21.0, 61.60) is None
+    assert _bound_reached(bounds, 21.0, 61.64) == "max_lat"
+    assert _bound_reached(bounds, 20.4, 61.60) == "min_lon"
+    assert _bound_reached([], 0.0, 90.0) is None

@@ -106,6 +106,15 @@ def prepare_kernel(cfg: dict, data_dir: Path | None, world: Field,
                         workers=min(2, d["training_starts"]), frame=frame, progress=progress)
 
 
+def _bound_reached(bounds: list, lon: float, lat: float) -> str | None:
+    """The name of the first stop bound (name, value, is_lat, is_max) that (lon, lat) reaches, or None."""
+    for name, value, is_lat, is_max in bounds:
+        v = lat if is_lat else lon
+        if (v >= value) if is_max else (v <= value):
+            return name
+    return None
+
+
 def _truth_block(world: Field, rows: np.ndarray, delta_ref: float) -> None:
     """Fill the truth columns of a block of rows in place (vectorised)."""
     xy = rows[:, [_COL["x"], _COL["y"]]]
@@ -249,10 +258,7 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
             r[c["phase"]] = phase
             vehicle.step(dt, course, steady_current or current_vector(env, t))
             if bounds:
-                lon, lat = to_lonlat(*vehicle.xy)
-                hit = next((name for name, value, is_lat, is_max in bounds
-                            if ((lat if is_lat else lon) >= value if is_max else (lat if is_lat else lon) <= value)),
-                           None)
+                hit = _bound_reached(bounds, *to_lonlat(*vehicle.xy))
                 if hit:
                     end_reason = f"reached stop.{hit} = {stop[hit]}"
                     r[c["compute_s"]] = time.perf_counter() - tic
