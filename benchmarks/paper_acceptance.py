@@ -2,8 +2,10 @@
 
 17 April 2021, the 300 m OLCI day as the world, start 61.492 N 20.925 E heading east, stop at
 61.64 N, kinematic vehicle, seeds 0-2: GP with the paper's settings (alpha_seek 10, n = 200), GP with
-the reference code's settings (alpha_seek 40, n = 150), and LSQ (n = 20) with the paper's settings.
-The kernel is trained once on the three low-res days before (bloomtrack train) and shared.
+the reference code's settings (alpha_seek 40, n = 150), LSQ (n = 20) with the paper's settings, and
+GP with the paper's settings on the AUV3DOF SAM-like vehicle.
+The kernel is trained once on the three low-res days before (bloomtrack train) and shared.  A last
+case feeds the true gradient to the same loop: the floor that the law and its filters set.
 
 Run:  python benchmarks/paper_acceptance.py [--data-dir ../shared/data/cmems_pori_2021-04]
 """
@@ -28,7 +30,22 @@ CASES = {
     "GP, reference settings": ["control.alpha_seek=40", "estimator.window=150"],
     "LSQ, paper settings": ["estimator.kind=lsq"],
     "GP, paper settings, AUV3DOF SAM-like": ["vehicle.kind=auv3dof", "vehicle.model=sam"],
+    "true gradient (oracle), paper settings": [],
 }
+ORACLE = "true gradient (oracle), paper settings"
+
+
+class TrueGradient:
+    """A diagnostic estimator: the world's true gradient at the vehicle, once `window` samples are in.
+
+    It shows the floor that the law and its filters set with perfect gradient information."""
+
+    def __init__(self, world, window: int) -> None:
+        self.world, self.window, self.n = world, window, 0
+
+    def update(self, xy, value):
+        self.n += 1
+        return self.world.gradient(np.asarray(xy, dtype=float)) if self.n >= self.window else None
 KEYS = ("reached_front", "end_reason", "tracking_rms", "tracking_p95", "gradient_median_rad", "gradient_p95_rad",
         "front_distance_mean_m", "steps", "steps_per_second")
 
@@ -46,12 +63,13 @@ def main() -> None:
     print("| case | seed | reached | end | RMS | RMS settled | p95 | grad median (rad) | grad p95 (rad) |"
           " front dist mean (m) | steps | steps/s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, overrides in CASES.items():
+    for case_no, (name, overrides) in enumerate(CASES.items()):
         rows = []
         for seed in range(args.seeds):
             cfg = load_config(ROOT / "configs" / "paper_mission.toml", overrides + [f"run.seed={seed}"])
-            res = run_mission(cfg, tmp / f"{name[:3]}{len(overrides)}_{seed}", data_dir=args.data_dir, world=world,
-                              kernel=kernel if cfg["estimator"]["kind"] == "gp" else None)
+            est = TrueGradient(world, cfg["estimator"]["window"]) if name == ORACLE else None
+            res = run_mission(cfg, tmp / f"case{case_no}_seed{seed}", data_dir=args.data_dir, world=world,
+                              kernel=kernel if cfg["estimator"]["kind"] == "gp" else None, estimator=est)
             m = compute_metrics(read_log(res.logdir))
             rows.append(m)
             print(f"| {name} | {seed} | {m['reached_front']} | {m['end_reason']} | {m['tracking_rms']:.4f} | "
