@@ -37,11 +37,9 @@ class FrontTrackingLaw:
             raise ValueError(f"follow_side must be +1 or -1; got {self.follow_side}")
 
     def components(self, measurement: float, unit_gradient: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        g = np.asarray(unit_gradient, dtype=float)
-        seek = self.alpha_seek * (self.delta_ref - measurement) * g
-        s = self.follow_side
-        follow = self.alpha_follow * np.array([-s * g[1], s * g[0]])   # R(s * 90 deg) g
-        return seek, follow
+        """(seek, follow) as arrays (east, north)."""
+        _, _, sx, sy, fx, fy = self.command_xy(measurement, float(unit_gradient[0]), float(unit_gradient[1]))
+        return np.array([sx, sy]), np.array([fx, fy])
 
     def command(self, measurement: float, unit_gradient: np.ndarray, speed_m_s: float) -> LawOutput:
         """The law's course and velocity for a measurement (mg m-3) and a unit gradient."""
@@ -80,6 +78,13 @@ class WeightedMovingAverage:
         buf.append(float(value))
         w = self._w[len(self._w) - len(buf):]
         return sum(wi * vi for wi, vi in zip(w, buf)) / sum(w)
+
+
+def at_norm(vx: float, vy: float, norm: float) -> tuple[float, float]:
+    """(vx, vy) rescaled to length `norm`: the logged estimate is the filtered direction at the raw
+    estimate's norm.  A zero vector stays zero."""
+    n = math.hypot(vx, vy)
+    return (vx * norm / n, vy * norm / n) if n > 0 else (0.0, 0.0)
 
 
 class LowPassGradient:

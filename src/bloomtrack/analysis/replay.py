@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..control import LowPassGradient
+from ..control import LowPassGradient, at_norm
 from ..estimators import GPGradientEstimator, LSQGradientEstimator
 from ..metrics import angle_between
 from ..missionlog import COLUMNS, MissionLogWriter, log_meta, read_log
@@ -176,7 +176,7 @@ def replay(logdir: str | Path, outdir: str | Path, *, map_path=None, day=None, s
 
 
 def _estimates(P: np.ndarray, v: np.ndarray, kernel, noise_std: float, window: int = 200, filter_from: int = 0):
-    """GP and LSQ gradient estimates at every sample, low-pass filtered as on board (unit x raw norm).
+    """GP and LSQ gradient estimates at every sample, low-pass filtered as on board (control.at_norm).
 
     The low-pass starts at sample `filter_from`, where tracking started on board (the filter's
     memory, 1 / (1 - 0.97) = 33 samples, makes its output depend on where it started).
@@ -191,7 +191,7 @@ def _estimates(P: np.ndarray, v: np.ndarray, kernel, noise_std: float, window: i
         for k in range(len(v)):
             raw = est.update(P[k], v[k])
             if raw is not None and k >= filter_from:
-                g[k] = lp.update(raw) * np.hypot(*raw)
+                g[k] = at_norm(*lp.update_xy(float(raw[0]), float(raw[1])), float(np.hypot(*raw)))
         out[name] = g
     return out
 

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..control import FrontTrackingLaw, LowPassGradient, WeightedMovingAverage
+from ..control import FrontTrackingLaw, LowPassGradient, WeightedMovingAverage, at_norm
 from ..data.loader import open_chlorophyll
 from ..estimators import GPGradientEstimator, LSQGradientEstimator
 from ..field import Field
@@ -245,8 +245,7 @@ def _run_mission(cfg: dict, outdir: str | Path, *, data_dir: Path | None = None,
                 dx, dy, r[c["seek_x"]], r[c["seek_y"]], r[c["follow_x"]], r[c["follow_y"]] = \
                     law.command_xy(filtered, ux, uy)
                 course = math.atan2(dy, dx)
-                scale = math.hypot(gx, gy) / math.hypot(ux, uy)     # the filtered direction at the raw norm
-                r[c["grad_est_x"]], r[c["grad_est_y"]] = ux * scale, uy * scale
+                r[c["grad_est_x"]], r[c["grad_est_y"]] = at_norm(ux, uy, math.hypot(gx, gy))
             r[c["time"]] = t
             r[c["x"]], r[c["y"]] = xy
             r[c["nav_x"]], r[c["nav_y"]] = fix

@@ -29,6 +29,8 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from ..control import at_norm
+
 NS = "/mission"
 
 
@@ -202,7 +204,7 @@ class TrackFront(_Node):
         gf = self.lowpass.update(g)
         out = self.law.command(b.filtered, gf, self.speed)
         b.course = math.atan2(out.direction[1], out.direction[0])
-        b.seek, b.follow, b.grad_filtered = out.seek, out.follow, gf * (math.hypot(g[0], g[1]) / math.hypot(gf[0], gf[1]))
+        b.seek, b.follow, b.grad_filtered = out.seek, out.follow, np.array(at_norm(gf[0], gf[1], math.hypot(g[0], g[1])))
         return Status.RUNNING
 
 
