@@ -6,6 +6,7 @@ naive estimator (refit scikit-learn's GaussianProcessRegressor on the window eve
 reference code does) over the first `--naive-steps` steps; the ratio is per step.
 
 Run:  python benchmarks/bench_mission.py [--data-dir ../shared/data/cmems_pori_2021-04] [--naive-steps 3000]
+          [--repeats 3]
 """
 
 from __future__ import annotations
@@ -59,13 +60,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--naive-steps", type=int, default=3000)
+    ap.add_argument("--repeats", type=int, default=3, help="runs of the whole kinematic GP mission")
     args = ap.parse_args()
     cfg = load_config(ROOT / "configs" / "paper_mission.toml")
     world = load_world(cfg, args.data_dir)
     tmp = Path(tempfile.mkdtemp(prefix="bloomtrack-bench-"))
-    res = run_mission(cfg, tmp / "gp", data_dir=args.data_dir, world=world, kernel=KERNEL)
-    print(f"GP mission, kinematic vehicle: {res.steps} steps in {res.wall_time_s:.1f} s "
-          f"= {res.steps / res.wall_time_s:.0f} steps/s ({res.end_reason})")
+    walls = []
+    for run in range(args.repeats):
+        res = run_mission(cfg, tmp / f"gp{run}", data_dir=args.data_dir, world=world, kernel=KERNEL)
+        walls.append(res.wall_time_s)
+    print(f"GP mission, kinematic vehicle: {res.steps} steps in {walls[0]:.1f} s "
+          f"= {res.steps / walls[0]:.0f} steps/s ({res.end_reason}); the first run in this process, which"
+          f" includes numba's one-time start-up (about 0.5 s)")
+    if len(walls) > 1:
+        print(f"  the same mission again, {len(walls) - 1} more runs: "
+              + ", ".join(f"{w:.1f} s" for w in walls[1:]) + f" (best {res.steps / min(walls[1:]):.0f} steps/s)")
     short = load_config(ROOT / "configs" / "paper_mission.toml", [f"stop.duration_s={args.naive_steps}"])
     ours = run_mission(short, tmp / "gp_short", data_dir=args.data_dir, world=world, kernel=KERNEL)
     t0 = time.perf_counter()

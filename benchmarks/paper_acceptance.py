@@ -5,9 +5,12 @@
 the reference code's settings (alpha_seek 40, n = 150), LSQ (n = 20) with the paper's settings, and
 GP with the paper's settings on the AUV3DOF SAM-like vehicle.
 The kernel is trained once on the three low-res days before (bloomtrack train) and shared.  A last
-case feeds the true gradient to the same loop: the floor that the law and its filters set.
+case feeds the true gradient to the same loop: what the law and its filters do with a perfect
+gradient.  `--bearings` adds a table of GP and oracle against the start bearing (seed 0): how much
+of the plain RMS (measured from engagement at 0.95 delta_ref) is the approach the start sets.
 
 Run:  python benchmarks/paper_acceptance.py [--data-dir ../shared/data/cmems_pori_2021-04]
+          [--bearings 90 110 135 157]
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--bearings", type=float, nargs="*", default=[],
+                    help="start bearings (deg) for the GP-vs-oracle approach table; none skips it")
     args = ap.parse_args()
     base = load_config(ROOT / "configs" / "paper_mission.toml", ["data.training_starts=10"])
     world = load_world(base, args.data_dir)
@@ -63,7 +68,7 @@ def main() -> None:
     print("| case | seed | reached | end | RMS | RMS settled | p95 | grad median (rad) | grad p95 (rad) |"
           " front dist mean (m) | steps | steps/s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for case_no, (name, overrides) in enumerate(CASES.items()):
+    for case_no, (name, overrides) in enumerate(CASES.items() if args.seeds > 0 else ()):
         rows = []
         for seed in range(args.seeds):
             cfg = load_config(ROOT / "configs" / "paper_mission.toml", overrides + [f"run.seed={seed}"])
@@ -79,6 +84,37 @@ def main() -> None:
                 for k in ("tracking_rms", "tracking_rms_settled", "gradient_median_rad")}
         print(f"| {name} | mean | | | {mean['tracking_rms']:.4f} | {mean['tracking_rms_settled']:.4f} | | "
               f"{mean['gradient_median_rad']:.3f} | | | | |")
+    if args.bearings:
+        bearing_table(args, world, kernel, tmp)
+
+
+def bearing_table(args, world, kernel, tmp: Path) -> None:
+    """GP (paper settings) and the oracle from the same start point on other start bearings, seed 0.
+
+    The approach share is the part of the squared tracking error from engagement (0.95 delta_ref)
+    to the first crossing of delta_ref, and how long that took."""
+    print("\n| start bearing (deg) | true gradient at engagement (deg from east) | GP RMS | GP settled |"
+          " GP approach share | oracle RMS | oracle settled | oracle approach share |")
+    print("|---|---|---|---|---|---|---|---|")
+    for bearing in args.bearings:
+        cells = []
+        for kind in ("gp", "oracle"):
+            cfg = load_config(ROOT / "configs" / "paper_mission.toml", [f"start.bearing_deg={bearing}"])
+            est = TrueGradient(world, cfg["estimator"]["window"]) if kind == "oracle" else None
+            res = run_mission(cfg, tmp / f"bearing{bearing:g}_{kind}", data_dir=args.data_dir, world=world,
+                              kernel=kernel, estimator=est)
+            ds = read_log(res.logdir)
+            m = compute_metrics(ds)
+            err = ds["chl_true"].values - cfg["control"]["delta_ref"]
+            track = np.flatnonzero(ds["phase"].values == 1)
+            engage = track[0]
+            crossed = engage + int(np.argmax(err[engage:] >= 0))
+            sq = err[track] ** 2
+            share = float(np.nansum(err[engage:crossed] ** 2) / np.nansum(sq))   # before the first crossing
+            g = (float(ds["grad_true_x"].values[engage]), float(ds["grad_true_y"].values[engage]))
+            cells.append((m["tracking_rms"], m["tracking_rms_settled"], f"{100 * share:.0f} % in {crossed - engage} s"))
+        print(f"| {bearing:g} | {np.degrees(np.arctan2(g[1], g[0])):.0f} | "
+              + " | ".join(f"{r:.4f} | {s:.4f} | {n}" for r, s, n in cells) + " |", flush=True)
 
 
 if __name__ == "__main__":
