@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bloomtrack.metrics import compute_metrics
+from bloomtrack.metrics import compute_metrics, settled
 from bloomtrack.missionlog import read_log
 from bloomtrack.mission import load_config, run_mission
-from bloomtrack.mission.simulation import load_world, prepare_kernel
+from bloomtrack.mission.simulation import PHASES, load_world, prepare_kernel
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
@@ -105,14 +105,14 @@ def bearing_table(args, world, kernel, tmp: Path) -> None:
                               kernel=kernel, estimator=est)
             ds = read_log(res.logdir)
             m = compute_metrics(ds)
-            err = ds["chl_true"].values - cfg["control"]["delta_ref"]
-            track = np.flatnonzero(ds["phase"].values == 1)
-            engage = track[0]
-            crossed = engage + int(np.argmax(err[engage:] >= 0))
-            sq = err[track] ** 2
-            share = float(np.nansum(err[engage:crossed] ** 2) / np.nansum(sq))   # before the first crossing
+            track = ds["phase"].values == PHASES["track"]
+            err = ds["chl_true"].values[track] - cfg["control"]["delta_ref"]
+            on_front = settled(err)          # the same first crossing as tracking_rms_settled
+            share = 1.0 - float(np.nansum(on_front ** 2) / np.nansum(err ** 2))
+            engage = int(np.flatnonzero(track)[0])
             g = (float(ds["grad_true_x"].values[engage]), float(ds["grad_true_y"].values[engage]))
-            cells.append((m["tracking_rms"], m["tracking_rms_settled"], f"{100 * share:.0f} % in {crossed - engage} s"))
+            seconds_before = (len(err) - len(on_front)) / cfg["sensor"]["rate_hz"]
+            cells.append((m["tracking_rms"], m["tracking_rms_settled"], f"{100 * share:.0f} % in {seconds_before:.0f} s"))
         print(f"| {bearing:g} | {np.degrees(np.arctan2(g[1], g[0])):.0f} | "
               + " | ".join(f"{r:.4f} | {s:.4f} | {n}" for r, s, n in cells) + " |", flush=True)
 
