@@ -54,10 +54,10 @@ def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_ste
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
     gp = SlidingWindowGP(kernel, 1e-3, window=n)
-    gp.push(P[0], v[0])                      # compile the numba loops (cached on disk) before timing
+    gp.push(P[0], v[0])  # compile the numba loops (cached on disk) before timing
     gp.push(P[1], v[1])
     gp.reset()
-    for i in range(n):                       # fill the window first: steady state is what a mission sees
+    for i in range(n):  # fill the window first: steady state is what a mission sees
         gp.push(P[i], v[i])
     steps = len(P) - n
     t0 = time.perf_counter()
@@ -67,8 +67,9 @@ def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_ste
         ours[k] = gp.gradient(P[i])
     t_ours = (time.perf_counter() - t0) / steps
 
-    sk_kernel = ConstantKernel(kernel.variance, "fixed") * Matern(list(kernel.lengthscales), nu=1.5,
-                                                                  length_scale_bounds="fixed")
+    sk_kernel = ConstantKernel(kernel.variance, "fixed") * Matern(
+        list(kernel.lengthscales), nu=1.5, length_scale_bounds="fixed"
+    )
     worst = 0.0
     t0 = time.perf_counter()
     with warnings.catch_warnings():
@@ -79,9 +80,11 @@ def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_ste
             g = (kernel.grad_first(P[i][None], P[lo:i])[0] * gpr.alpha_[:, None]).sum(axis=0)
             worst = max(worst, abs(np.angle(complex(*ours[k]) / complex(*g))))
     t_ref = (time.perf_counter() - t0) / ref_steps
-    print(f"  n = {n}: SlidingWindowGP {t_ours * 1e6:7.1f} us/step   sklearn refit {t_ref * 1e6:8.1f} us/step"
-          f"   ratio {t_ref / t_ours:5.1f}x   (max angle difference {worst:.1e} rad over {ref_steps} steps;"
-          f" {gp.rebuilds} rebuilds, {gp.jitter_events} jitter events)")
+    print(
+        f"  n = {n}: SlidingWindowGP {t_ours * 1e6:7.1f} us/step   sklearn refit {t_ref * 1e6:8.1f} us/step"
+        f"   ratio {t_ref / t_ours:5.1f}x   (max angle difference {worst:.1e} rad over {ref_steps} steps;"
+        f" {gp.rebuilds} rebuilds, {gp.jitter_events} jitter events)"
+    )
 
 
 def bench_rebuild_period(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
@@ -104,17 +107,23 @@ def bench_rebuild_period(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int)
 
 def bench_training(days, frame, n_starts: int) -> None:
     rows = []
-    for label, kwargs in (("analytic gradient, 1 worker", dict(workers=1)),
-                          ("analytic gradient, 2 workers", dict(workers=2)),
-                          ("finite differences, 2 workers", dict(workers=2, analytic_gradient=False))):
+    for label, kwargs in (
+        ("analytic gradient, 1 worker", dict(workers=1)),
+        ("analytic gradient, 2 workers", dict(workers=2)),
+        ("finite differences, 2 workers", dict(workers=2, analytic_gradient=False)),
+    ):
         fit = train_kernel(days, 1e-3, n_starts=n_starts, seed=0, frame=frame, **kwargs)
         evals = sum(s.evaluations for s in fit.starts)
         rows.append((label, fit))
-        print(f"  {label:30s} {fit.wall_time_s:7.1f} s   best NLL {fit.nll:12.4f}   {evals:5d} evaluations"
-              f"   variance {fit.variance:7.3f}  l = {fit.lengthscales_m[0]:7.0f} m, {fit.lengthscales_m[1]:7.0f} m")
+        print(
+            f"  {label:30s} {fit.wall_time_s:7.1f} s   best NLL {fit.nll:12.4f}   {evals:5d} evaluations"
+            f"   variance {fit.variance:7.3f}  l = {fit.lengthscales_m[0]:7.0f} m, {fit.lengthscales_m[1]:7.0f} m"
+        )
     a1, a2, fd = (f for _, f in rows)
-    print(f"  speed-up 1 -> 2 workers {a1.wall_time_s / a2.wall_time_s:.2f}x; analytic vs finite differences "
-          f"(2 workers each) {fd.wall_time_s / a2.wall_time_s:.2f}x; NLL analytic - FD = {a2.nll - fd.nll:+.2e}")
+    print(
+        f"  speed-up 1 -> 2 workers {a1.wall_time_s / a2.wall_time_s:.2f}x; analytic vs finite differences "
+        f"(2 workers each) {fd.wall_time_s / a2.wall_time_s:.2f}x; NLL analytic - FD = {a2.nll - fd.nll:+.2e}"
+    )
 
 
 def main() -> None:
@@ -129,7 +138,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     world = Field.from_dataarray(high, day=day)
     P, v = vehicle_track(world, 1200 if args.quick else 3000, rng)
-    kernel = Matern32(54.0, (12_700.0, 12_200.0))   # about what training finds on the low-res set
+    kernel = Matern32(54.0, (12_700.0, 12_200.0))  # about what training finds on the low-res set
     print("online gradient (push + gradient per step, steady state):")
     for n in (150, 200):
         bench_online(kernel, P, v, n, ref_steps=100 if args.quick else 300)

@@ -1,9 +1,13 @@
-"""Benchmark of the whole mission loop (prints its figures; not a test).
+"""Benchmark of the whole mission engine (prints its figures; not a test).
 
-The paper's real-data GP mission (17 April 2021, kinematic vehicle, about 42 000 steps to 61.64 N):
-whole-mission wall time and steps per second, side by side with the same loop driven by the
-naive estimator (refit scikit-learn's GaussianProcessRegressor on the window every step, as the
-reference code does) over the first `--naive-steps` steps; the ratio is per step.
+The paper's real-data GP mission (17 April 2021, kinematic vehicle, about 43 700 steps to 61.64 N)
+run by the tracker core through the simulation driver, side by side in one process with the same
+engine driven by the naive estimator: scikit-learn's GaussianProcessRegressor refitted on the window
+at every step, as the reference code does, over the first `--naive-steps` steps (the whole mission
+with --naive-steps 0; about 2.5 minutes).  Ratios, not seconds, are the figures to compare: the
+machine is shared and its speed varies by 2x.  Also: the log writer's share of the mission's wall
+time (journal, truth columns, the NetCDF at the end), the median compute time of a tracking step
+in the core, AUV3DOF and LSQ missions.
 
 Run:  python benchmarks/bench_mission.py [--data-dir ../shared/data/cmems_pori_2021-04] [--naive-steps 3000]
           [--repeats 3]
@@ -20,14 +24,19 @@ from pathlib import Path
 import numpy as np
 
 from bloomtrack.gp.training import KernelFit
-from bloomtrack.mission import load_config, run_mission
-from bloomtrack.mission.simulation import load_world
+from bloomtrack.mission import build_estimator, load_config, load_world, simulate
 from bloomtrack.missionlog import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
-KERNEL = KernelFit(variance=54.009, lengthscales_m=(12_731.0, 12_156.0), lengthscales_deg=None, nll=0.0,
-                   noise_std=1e-3, n_points_per_day=[])
+KERNEL = KernelFit(
+    variance=54.009,
+    lengthscales_m=(12_731.0, 12_156.0),
+    lengthscales_deg=None,
+    nll=0.0,
+    noise_std=1e-3,
+    n_points_per_day=[],
+)
 
 
 class SklearnRefitEstimator:
@@ -36,68 +45,90 @@ class SklearnRefitEstimator:
     def __init__(self, kernel, noise_std: float, window: int) -> None:
         from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
-        self.kernel, self.noise_var, self.window = kernel, noise_std ** 2, window
-        self.sk = ConstantKernel(kernel.variance, "fixed") * Matern(list(kernel.lengthscales), nu=1.5,
-                                                                    length_scale_bounds="fixed")
+        self.kernel, self.noise_var, self.window = kernel, noise_std**2, window
+        self.sk = ConstantKernel(kernel.variance, "fixed") * Matern(
+            list(kernel.lengthscales), nu=1.5, length_scale_bounds="fixed"
+        )
         self.P, self.y = [], []
 
-    def update(self, xy, value):
+    def step(self, x, y, value):
         from sklearn.gaussian_process import GaussianProcessRegressor
 
-        self.P.append(np.asarray(xy, dtype=float))
+        self.P.append(np.array([x, y]))
         self.y.append(float(value))
-        self.P, self.y = self.P[-self.window:], self.y[-self.window:]
+        self.P, self.y = self.P[-self.window :], self.y[-self.window :]
         if len(self.P) < self.window:
             return None
-        P, y = np.array(self.P[:-1]), np.array(self.y[:-1])
+        P, yv = np.array(self.P[:-1]), np.array(self.y[:-1])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            gpr = GaussianProcessRegressor(self.sk, alpha=self.noise_var, optimizer=None).fit(P, y)
-        return (self.kernel.grad_first(self.P[-1][None], P)[0] * gpr.alpha_[:, None]).sum(axis=0)
+            gpr = GaussianProcessRegressor(self.sk, alpha=self.noise_var, optimizer=None).fit(P, yv)
+        g = (self.kernel.grad_first(self.P[-1][None], P)[0] * gpr.alpha_[:, None]).sum(axis=0)
+        return float(g[0]), float(g[1])
+
+
+def median_tracking_compute(logdir: Path) -> float:
+    ds = read_log(logdir)
+    c = ds["compute_s"].values[ds["phase"].values == 1]
+    return float(np.median(c)) if c.size else float("nan")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
-    ap.add_argument("--naive-steps", type=int, default=3000)
+    ap.add_argument("--naive-steps", type=int, default=3000, help="steps of the naive run (0: the whole mission)")
     ap.add_argument("--repeats", type=int, default=3, help="runs of the whole kinematic GP mission")
     args = ap.parse_args()
     cfg = load_config(ROOT / "configs" / "paper_mission.toml")
     world = load_world(cfg, args.data_dir)
     tmp = Path(tempfile.mkdtemp(prefix="bloomtrack-bench-"))
-    walls = []
+    runs = []
     for run in range(args.repeats):
-        res = run_mission(cfg, tmp / f"gp{run}", data_dir=args.data_dir, world=world, kernel=KERNEL)
-        walls.append(res.wall_time_s)
-    print(f"GP mission, kinematic vehicle: {res.steps} steps in {walls[0]:.1f} s "
-          f"= {res.steps / walls[0]:.0f} steps/s ({res.end_reason}); the first run in this process, which"
-          f" includes numba's one-time start-up (about 0.5 s)")
-    if len(walls) > 1:
-        print(f"  the same mission again, {len(walls) - 1} more runs: "
-              + ", ".join(f"{w:.1f} s" for w in walls[1:]) + f" (best {res.steps / min(walls[1:]):.0f} steps/s)")
-    short = load_config(ROOT / "configs" / "paper_mission.toml", [f"stop.duration_s={args.naive_steps}"])
-    ours = run_mission(short, tmp / "gp_short", data_dir=args.data_dir, world=world, kernel=KERNEL)
+        runs.append(simulate(cfg, world, build_estimator(cfg, KERNEL, world), tmp / f"gp{run}", kernel=KERNEL))
+    res = runs[-1]
+    walls = [r.wall_time_s for r in runs]
+    best = min(walls[1:]) if len(walls) > 1 else walls[0]
+    print(
+        f"GP mission, kinematic vehicle: {res.steps} steps ({res.end_reason}); wall time "
+        + ", ".join(f"{w:.2f} s" for w in walls)
+        + f" (the first in this process includes numba's start-up); "
+        f"best {res.steps / best:.0f} steps/s"
+    )
+    logs = [r.extra["log_s"] / r.wall_time_s for r in runs[1:] or runs]
+    print(
+        f"  the log writer (journal, truth columns, NetCDF at the end): {100 * min(logs):.1f} %-"
+        f"{100 * max(logs):.1f} % of the mission's wall time"
+    )
+    n = args.naive_steps
+    short = cfg if n == 0 else load_config(ROOT / "configs" / "paper_mission.toml", [f"limits.max_time_s={n - 1}"])
+    ours = simulate(short, world, build_estimator(short, KERNEL, world), tmp / "gp_short", kernel=KERNEL)
     t0 = time.perf_counter()
-    naive = run_mission(short, tmp / "naive", data_dir=args.data_dir, world=world, kernel=KERNEL,
-                        estimator=SklearnRefitEstimator(KERNEL.kernel, 1e-3, 200))
+    naive = simulate(short, world, SklearnRefitEstimator(KERNEL.kernel, 1e-3, 200), tmp / "naive")
     t_naive = time.perf_counter() - t0
-    print(f"first {args.naive_steps} steps: bloomtrack {ours.wall_time_s:.2f} s, sklearn-refit loop {t_naive:.2f} s"
-          f" -> {t_naive / ours.wall_time_s:.1f}x per step (tracking starts at about step 1800)")
-    print(f"whole-mission estimate for the naive loop: {t_naive / naive.steps * res.steps:.0f} s")
-    per_step = {}
-    for label, r in (("bloomtrack", ours), ("naive", naive)):
-        ds = read_log(r.logdir)
-        c = ds["compute_s"].values[ds["phase"].values == 1]
-        per_step[label] = float(np.median(c)) if c.size else float("nan")
-    print(f"median compute time of a tracking step (window full): bloomtrack {per_step['bloomtrack'] * 1e6:.0f} us, "
-          f"naive {per_step['naive'] * 1e6:.0f} us -> {per_step['naive'] / per_step['bloomtrack']:.0f}x")
+    per_step_naive = t_naive / naive.steps
+    whole_naive = per_step_naive * res.steps if n else t_naive
+    print(
+        f"the same engine with the naive estimator (sklearn refit every step), {naive.steps} steps: {t_naive:.1f} s; "
+        f"bloomtrack {ours.wall_time_s:.2f} s for the same steps -> {t_naive / ours.wall_time_s:.1f}x"
+    )
+    print(
+        f"whole mission: naive {'measured' if n == 0 else 'estimated from those steps'} {whole_naive:.0f} s, "
+        f"bloomtrack {best:.2f} s (best of the repeats) -> {whole_naive / best:.0f}x"
+    )
+    ours_c, naive_c = median_tracking_compute(ours.logdir), median_tracking_compute(naive.logdir)
+    print(
+        f"median compute time of a tracking step in the core (window full): bloomtrack {ours_c * 1e6:.0f} us, "
+        f"naive {naive_c * 1e6:.0f} us -> {naive_c / ours_c:.0f}x"
+    )
     auv = load_config(ROOT / "configs" / "paper_mission.toml", ["vehicle.kind=auv3dof"])
-    r = run_mission(auv, tmp / "auv", data_dir=args.data_dir, world=world, kernel=KERNEL)
-    print(f"GP mission, AUV3DOF (SAM-like, RK4 at {auv['vehicle']['substep_hz']:.0f} Hz): {r.steps} steps in "
-          f"{r.wall_time_s:.1f} s = {r.steps / r.wall_time_s:.0f} steps/s ({r.end_reason})")
+    r = simulate(auv, world, build_estimator(auv, KERNEL, world), tmp / "auv", kernel=KERNEL)
+    print(
+        f"GP mission, AUV3DOF (SAM-like, RK4 at {auv.vehicle.substep_hz:.0f} Hz): {r.steps} steps in "
+        f"{r.wall_time_s:.2f} s = {r.steps / r.wall_time_s:.0f} steps/s ({r.end_reason})"
+    )
     lsq = load_config(ROOT / "configs" / "paper_mission.toml", ["estimator.kind=lsq"])
-    r = run_mission(lsq, tmp / "lsq", data_dir=args.data_dir, world=world)
-    print(f"LSQ mission: {r.steps} steps in {r.wall_time_s:.1f} s = {r.steps / r.wall_time_s:.0f} steps/s")
+    r = simulate(lsq, world, build_estimator(lsq, None, world), tmp / "lsq")
+    print(f"LSQ mission: {r.steps} steps in {r.wall_time_s:.2f} s = {r.steps / r.wall_time_s:.0f} steps/s")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,9 @@ OLCI_FILE = REAL_DATA_DIR / "finland_ocean_color_14_04_17_04.nc"
 @pytest.fixture(scope="session")
 def real_files():
     if not (MODEL_FILE.exists() and OLCI_FILE.exists()):
-        pytest.skip(f"real CMEMS test data not found in {REAL_DATA_DIR} (it lives in ../shared/data beside the project)")
+        pytest.skip(
+            f"real CMEMS test data not found in {REAL_DATA_DIR} (it lives in ../shared/data beside the project)"
+        )
     return MODEL_FILE, OLCI_FILE
 
 

@@ -6,15 +6,21 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bloomtrack.gp.training import KernelFit
-from bloomtrack.mission.bt_simulation import run_bt_mission
-from bloomtrack.mission.plan import PlanError, plan_from_dict
+from bloomtrack.logschema import BRANCHES, REASONS
+from bloomtrack.mission import build_estimator, load_world, simulate
+from bloomtrack.mission.plan import PlanError, apply_plan, validate_route
 from bloomtrack.mission.scenario import synthetic_config
-from bloomtrack.mission.simulation import load_world
-from bloomtrack.missionlog import log_meta, read_log
+from bloomtrack.missionlog import log_events, log_meta, read_log
 
-KERNEL = KernelFit(variance=186.7, lengthscales_m=(16_633.0, 10_697.0), lengthscales_deg=None, nll=0.0,
-                   noise_std=1e-3, n_points_per_day=[])
-START = [21.04, 61.4051]                       # about 1.5 km west of the synthetic front
+KERNEL = KernelFit(
+    variance=186.7,
+    lengthscales_m=(16_633.0, 10_697.0),
+    lengthscales_deg=None,
+    nll=0.0,
+    noise_std=1e-3,
+    n_points_per_day=[],
+)
+START = [21.04, 61.4051]  # about 1.5 km west of the synthetic front
 EAST = [21.2, 61.4051]
 AREA = [[20.5, 61.25], [21.3, 61.25], [21.3, 61.65], [20.5, 61.65]]
 
@@ -25,26 +31,37 @@ def scenario(tmp_path_factory):
     return cfg, load_world(cfg, None)
 
 
-def fly(scenario, tmp_path, plan=None, limits=None, faults=None, sanity=None, name="log", kind="gp"):
+def fly(scenario, tmp_path, plan=None, limits=None, faults=None, sanity=None, name="log", kind="gp", environment=None):
     cfg, world = scenario
-    cfg = dict(cfg, estimator=dict(cfg["estimator"], kind=kind))
-    raw = {"plan": {"waypoints": [START, EAST], "area": AREA, **(plan or {})},
-           "limits": {"max_time_s": 2400.0, **(limits or {})}, "faults": faults or {}}
+    cfg = cfg.set({"estimator.kind": kind})
+    raw = {
+        "plan": {"waypoints": [START, EAST], "area": AREA, **(plan or {})},
+        "limits": {"max_time_s": 2400.0, **(limits or {})},
+        "faults": faults or {},
+    }
     if sanity:
         raw["sanity"] = sanity
-    reason, steps = run_bt_mission(cfg, plan_from_dict(raw), tmp_path / name, world=world, kernel=KERNEL)
+    if environment:
+        raw["environment"] = environment
+    cfg = apply_plan(raw, cfg)
+    validate_route(cfg, world.chart())  # a start or waypoint on land: rejected before anything runs
+    res = simulate(cfg, world, build_estimator(cfg, KERNEL, world), tmp_path / name, kernel=KERNEL)
     ds = read_log(tmp_path / name)
     meta = log_meta(ds)
-    return reason, ds, meta
+    return res.end_reason, ds, meta
 
 
 def reasons_at(ds, meta):
-    return np.array([meta["reasons"][str(int(c))] for c in ds["reason_code"].values])
+    """The reason code's name at each step (the CF flag meanings)."""
+    return np.array([REASONS[int(c)] for c in ds["reason_code"].values])
+
+
+def event_texts(ds, code_name):
+    return [(e["t"], e["text"]) for e in log_events(ds) if e["code"] == REASONS.index(code_name)]
 
 
 def branch_names(ds, meta):
-    inv = {v: k for k, v in meta["branches"].items()}
-    return np.array([inv[int(b)] for b in ds["branch"].values])
+    return np.array([BRANCHES[int(b)] for b in ds["branch"].values])
 
 
 def test_waypoints_lead_to_the_front_and_tracking_engages(scenario, tmp_path):
@@ -55,34 +72,35 @@ def test_waypoints_lead_to_the_front_and_tracking_engages(scenario, tmp_path):
     assert abs(ds["chl_filtered"].values[first_track] - 0.95 * 7.45) < 0.5
     track = br == "track"
     assert np.percentile(np.abs(ds["chl_true"].values[track][300:] - 7.45), 95) < 0.2
-    assert reason == "abort: mission time limit reached"
+    assert reason == "time limit reached (limits.max_time_s = 2400)"
 
 
 def test_nan_samples_for_5_s_are_skipped_and_tracking_goes_on(scenario, tmp_path):
     reason, ds, meta = fly(scenario, tmp_path, faults={"chl_nan": [[1800.0, 1805.0]]})
     r, br, t = reasons_at(ds, meta), branch_names(ds, meta), ds["time"].values
-    nan_steps = t[r == "NaN chlorophyll sample skipped"]
+    nan_steps = t[r == "nan_sample_skipped"]
     np.testing.assert_array_equal(nan_steps, np.arange(1800.0, 1805.0))
+    assert [text for _, text in event_texts(ds, "nan_sample_skipped")] == ["NaN chlorophyll sample skipped"] * 5
     assert br[t == 1799.0][0] == "track" and np.all(br[(t >= 1800) & (t < 1900)] == "track")
-    assert "stuck" not in reason and reason == "abort: mission time limit reached"
+    assert "stuck" not in reason and reason == "time limit reached (limits.max_time_s = 2400)"
 
 
 def test_stuck_sensor_for_60_s_aborts_with_its_reason(scenario, tmp_path):
     reason, ds, meta = fly(scenario, tmp_path, faults={"chl_stuck": [[1500.0, 1700.0]]})
     assert reason == "abort: stuck chlorophyll sensor"
     t_end = ds["time"].values[-1]
-    assert 1555.0 <= t_end <= 1561.0                  # 60 s of identical readings
+    assert 1555.0 <= t_end <= 1561.0  # 60 s of identical readings
     assert branch_names(ds, meta)[-1] == "abort"
 
 
 def test_gps_dropout_of_30_s_dead_reckons_without_abort(scenario, tmp_path):
     reason, ds, meta = fly(scenario, tmp_path, faults={"gps_dropout": [[1200.0, 1230.0]]})
     r = reasons_at(ds, meta)
-    assert (r == "no GPS fix: dead reckoning").sum() == 30
+    assert (r == "no_gps_fix_dead_reckoning").sum() == 30
     assert ds["fix_age"].values.max() == pytest.approx(30.0)
-    assert reason == "abort: mission time limit reached"   # no abort for the dropout
+    assert reason.startswith("time limit reached")  # no abort for the dropout
     nav_err = np.hypot(ds["nav_x"].values - ds["x"].values, ds["nav_y"].values - ds["y"].values)
-    assert nav_err.max() < 1e-6                              # no current, no GPS noise: dead reckoning is exact
+    assert nav_err.max() < 1e-6  # no current, no GPS noise: dead reckoning is exact
 
 
 def test_a_long_gps_dropout_aborts(scenario, tmp_path):
@@ -91,19 +109,26 @@ def test_a_long_gps_dropout_aborts(scenario, tmp_path):
 
 
 def test_gps_jump_is_rejected_and_a_spike_skipped(scenario, tmp_path):
-    reason, ds, meta = fly(scenario, tmp_path, faults={"gps_jump": [[1000.0, 200.0, 0.0]], "chl_spike": [[1900.0, 60.0]]})
+    reason, ds, meta = fly(
+        scenario, tmp_path, faults={"gps_jump": [[1000.0, 200.0, 0.0]], "chl_spike": [[1900.0, 60.0]]}
+    )
     r, t = reasons_at(ds, meta), ds["time"].values
-    assert r[t == 1000.0][0] == "GPS fix rejected (jump): dead reckoning"
-    assert r[t == 1900.0][0] == "chlorophyll spike 60 skipped"
-    assert reason == "abort: mission time limit reached"
+    assert r[t == 1000.0][0] == "gps_fix_rejected_dead_reckoning"
+    assert r[t == 1900.0][0] == "spike_sample_skipped"
+    assert event_texts(ds, "spike_sample_skipped") == [(1900.0, "chlorophyll spike 60 skipped")]
+    assert reason.startswith("time limit reached")
 
 
 def test_leaving_the_polygon_aborts(scenario, tmp_path):
     small = [[21.0, 61.39], [21.12, 61.39], [21.12, 61.42], [21.0, 61.42]]
-    reason, ds, meta = fly(scenario, tmp_path, plan={"area": small, "waypoints": [], "start": START,
-                                                     "bearing_deg": 90.0}, limits={"max_time_s": 8000.0})
+    reason, ds, meta = fly(
+        scenario,
+        tmp_path,
+        plan={"area": small, "waypoints": [], "start": START, "bearing_deg": 90.0},
+        limits={"max_time_s": 8000.0},
+    )
     assert reason == "abort: left the operating area"
-    assert "track" in set(branch_names(ds, meta))          # it left while following the front
+    assert "track" in set(branch_names(ds, meta))  # it left while following the front
 
 
 def test_a_waypoint_on_land_rejects_the_plan_before_it_starts(scenario, tmp_path):
@@ -115,24 +140,40 @@ def test_a_waypoint_on_land_rejects_the_plan_before_it_starts(scenario, tmp_path
 
 
 def test_a_current_at_1_5_times_the_speed_ends_by_the_limits(scenario, tmp_path):
-    reason, ds, meta = fly(scenario, tmp_path, faults={"current": [1.5, 270.0, 0.0]}, limits={"max_time_s": 6000.0})
-    assert reason.startswith("abort:") and not reason.startswith("error")
-    limits = ("abort: left the operating area", "abort: left the data (off the grid)", "abort: mission time limit reached")
-    assert reason in limits and len(meta["traceback"]) == 0
-    assert ds["x"].values[-1] < ds["x"].values[0] - 1000      # swept west by the current it cannot stem
+    reason, ds, meta = fly(
+        scenario,
+        tmp_path,
+        environment={"current_m_s": 1.5, "current_bearing_deg": 270.0},
+        limits={"max_time_s": 6000.0},
+    )
+    limits = (
+        "abort: left the operating area",
+        "abort: left the chart (off the data's grid)",
+        "left the data (off the grid, land or cloud)",
+        "time limit reached (limits.max_time_s = 6000)",
+    )
+    assert reason in limits and "traceback" not in meta
+    assert ds["x"].values[-1] < ds["x"].values[0] - 1000  # swept west by the current it cannot stem
 
 
 def test_no_front_the_mission_ends_by_its_plan(scenario, tmp_path):
-    reason, ds, meta = fly(scenario, tmp_path, plan={"delta_ref": 500.0, "waypoints": [START, [21.1, 61.4051]]},
-                           limits={"max_time_s": 6000.0})
+    reason, ds, meta = fly(
+        scenario,
+        tmp_path,
+        plan={"delta_ref": 500.0, "waypoints": [START, [21.1, 61.4051]]},
+        limits={"max_time_s": 6000.0},
+    )
     assert reason == "plan complete: surfaced at the last waypoint"
     assert "track" not in set(branch_names(ds, meta))
 
 
 def test_return_to_start(scenario, tmp_path):
-    reason, ds, meta = fly(scenario, tmp_path, plan={"delta_ref": 500.0, "end_action": "return_to_start",
-                                                     "waypoints": [START, [21.07, 61.4051]]},
-                           limits={"max_time_s": 6000.0})
+    reason, ds, meta = fly(
+        scenario,
+        tmp_path,
+        plan={"delta_ref": 500.0, "end_action": "return_to_start", "waypoints": [START, [21.07, 61.4051]]},
+        limits={"max_time_s": 6000.0},
+    )
     assert reason == "plan complete: returned to the start and surfaced"
     end = np.array([ds["x"].values[-1], ds["y"].values[-1]])
     start = np.array([ds["x"].values[0], ds["y"].values[0]])
@@ -140,36 +181,58 @@ def test_return_to_start(scenario, tmp_path):
 
 
 def test_plan_validation_names_field_and_value():
-    with pytest.raises(PlanError, match=r"plan\.end_action = 'dive'"):
-        plan_from_dict({"plan": {"start": START, "end_action": "dive"}})
-    with pytest.raises(PlanError, match=r"limits\.energy_wh = -5"):
-        plan_from_dict({"plan": {"start": START}, "limits": {"energy_wh": -5}})
-    with pytest.raises(PlanError, match=r"unknown fault faults\.laser"):
-        plan_from_dict({"plan": {"start": START}, "faults": {"laser": [[1, 2]]}})
-    with pytest.raises(PlanError, match=r"plan\.waypoints = \[\[1, 2, 3\]\]"):
-        plan_from_dict({"plan": {"waypoints": [[1, 2, 3]]}})
+    from bloomtrack.mission import MissionConfig
+
+    cfg = MissionConfig()
+    with pytest.raises(PlanError, match=r"plan\.end_action = 'dive' is out of range"):
+        apply_plan({"plan": {"start": START, "end_action": "dive"}}, cfg)
+    with pytest.raises(PlanError, match=r"limits\.energy_wh = -5 is out of range"):
+        apply_plan({"plan": {"start": START}, "limits": {"energy_wh": -5}}, cfg)
+    with pytest.raises(PlanError, match=r"unknown key faults\.laser"):
+        apply_plan({"plan": {"start": START}, "faults": {"laser": [[1, 2]]}}, cfg)
+    with pytest.raises(
+        PlanError, match=r"plan\.waypoints = \[\[1, 2, 3\]\] is out of range; expected a list of \[lon, lat\]"
+    ):
+        apply_plan({"plan": {"waypoints": [[1, 2, 3]]}}, cfg)
+    with pytest.raises(PlanError, match=r"faults\.current = .* is set in \[environment\]"):
+        apply_plan({"plan": {"start": START}, "faults": {"current": [0.1, 90.0, 0.0]}}, cfg)
+    with pytest.raises(PlanError, match=r"plan\.delta_ref = -1 is out of range"):
+        apply_plan({"plan": {"start": START, "delta_ref": -1}}, cfg)
 
 
-intervals = st.lists(st.tuples(st.floats(0, 900), st.floats(1, 120)).map(lambda p: [p[0], p[0] + p[1]]),
-                     max_size=2)
+intervals = st.lists(st.tuples(st.floats(0, 900), st.floats(1, 120)).map(lambda p: [p[0], p[0] + p[1]]), max_size=2)
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(nan=intervals, stuck=intervals, dropout=intervals,
-       spike=st.lists(st.tuples(st.floats(0, 900), st.floats(-50, 400)).map(list), max_size=2),
-       jump=st.lists(st.tuples(st.floats(0, 900), st.floats(-500, 500), st.floats(-500, 500)).map(list), max_size=2),
-       current=st.tuples(st.floats(0, 2), st.floats(0, 359), st.sampled_from([0.0, 600.0])).map(list),
-       wp=st.lists(st.tuples(st.floats(20.95, 21.15), st.floats(61.3, 61.5)).map(list), min_size=0, max_size=3),
-       kind=st.sampled_from(["gp", "lsq"]))
-def test_every_mission_ends_with_a_logged_reason(scenario, tmp_path_factory, nan, stuck, dropout, spike, jump,
-                                                 current, wp, kind):
+@given(
+    nan=intervals,
+    stuck=intervals,
+    dropout=intervals,
+    spike=st.lists(st.tuples(st.floats(0, 900), st.floats(-50, 400)).map(list), max_size=2),
+    jump=st.lists(st.tuples(st.floats(0, 900), st.floats(-500, 500), st.floats(-500, 500)).map(list), max_size=2),
+    current=st.tuples(st.floats(0, 2), st.floats(0, 359), st.sampled_from([None, 600.0])),
+    wp=st.lists(st.tuples(st.floats(20.95, 21.15), st.floats(61.3, 61.5)).map(list), min_size=0, max_size=3),
+    kind=st.sampled_from(["gp", "lsq"]),
+)
+def test_every_mission_ends_with_a_logged_reason(
+    scenario, tmp_path_factory, nan, stuck, dropout, spike, jump, current, wp, kind
+):
     tmp = tmp_path_factory.mktemp("prop")
-    faults = {"chl_nan": nan, "chl_stuck": stuck, "gps_dropout": dropout, "chl_spike": spike, "gps_jump": jump,
-              "current": current}
+    faults = {"chl_nan": nan, "chl_stuck": stuck, "gps_dropout": dropout, "chl_spike": spike, "gps_jump": jump}
+    env = {"current_m_s": current[0], "current_bearing_deg": current[1]}
+    if current[2] is not None:
+        env["tidal_period_s"] = current[2]
     try:
-        reason, ds, meta = fly(scenario, tmp, plan={"waypoints": [START] + wp}, faults=faults,
-                               limits={"max_time_s": 900.0}, kind=kind)
-    except PlanError as exc:               # a drawn waypoint on land: rejected up front, with its name
+        reason, ds, meta = fly(
+            scenario,
+            tmp,
+            plan={"waypoints": [START] + wp},
+            faults=faults,
+            limits={"max_time_s": 900.0},
+            kind=kind,
+            environment=env,
+        )
+    except PlanError as exc:  # a drawn waypoint on land: rejected up front, with its name
         assert "plan.waypoints[" in str(exc)
         return
     assert reason and not reason.startswith("error"), (reason, meta.get("traceback"))
@@ -185,12 +248,13 @@ def test_cli_show_tree_and_plan_mission(tmp_path):
     r = runner.invoke(app, ["mission", "--show-tree"])
     assert r.exit_code == 0 and "front tracking" in r.output and "Emergency" in r.output
     plan = tmp_path / "plan.toml"
-    plan.write_text(f"[plan]\nwaypoints = [{START}, {EAST}]\n[limits]\nmax_time_s = 900.0\n"
-                    "[faults]\nchl_nan = [[100.0, 103.0]]\n")
+    plan.write_text(
+        f"[plan]\nwaypoints = [{START}, {EAST}]\n[limits]\nmax_time_s = 900.0\n[faults]\nchl_nan = [[100.0, 103.0]]\n"
+    )
     out = tmp_path / "run"
     r = runner.invoke(app, ["mission", "--plan", str(plan), "-o", str(out), "--set", "estimator.kind=lsq"])
     assert r.exit_code == 0, r.output
-    assert "mission time limit reached" in " ".join(r.output.split())
+    assert "time limit reached (limits.max_time_s = 900)" in " ".join(r.output.split())
     assert (out / "branches.png").exists() and (out / "metrics.json").exists()
     bad = tmp_path / "bad.toml"
     bad.write_text("[plan]\nwaypoints = [[21.04, 61.4051], [21.45, 61.45]]\n")
@@ -205,15 +269,18 @@ def test_front_lost_falls_back_to_the_plan_and_engages_again(scenario, tmp_path)
     br = branch_names(ds, meta)
     switches = np.flatnonzero((br[1:] == "plan") & (br[:-1] == "track"))
     assert len(switches) >= 3
-    assert br[switches[0] + 2] == "track"                    # found again right after
+    assert br[switches[0] + 2] == "track"  # found again right after
 
 
-@pytest.mark.parametrize("limits, expected", [
-    ({"energy_wh": 2.0, "hotel_w": 15.0, "drag_w_per_m3s3": 10.0}, "abort: energy budget spent"),
-    ({"max_distance_from_start_m": 500.0}, "abort: too far from the start"),
-])
+@pytest.mark.parametrize(
+    "limits, expected",
+    [
+        ({"energy_wh": 2.0, "hotel_w": 15.0, "drag_w_per_m3s3": 10.0}, "abort: energy budget spent"),
+        ({"max_distance_from_start_m": 500.0}, "abort: too far from the start"),
+    ],
+)
 def test_energy_and_distance_limits(scenario, tmp_path, limits, expected):
     reason, ds, meta = fly(scenario, tmp_path, limits=limits)
     assert reason == expected
-    if "energy_wh" in limits:     # 25 W for 2 Wh: 288 s
+    if "energy_wh" in limits:  # 25 W for 2 Wh: 288 s
         assert ds["time"].values[-1] == pytest.approx(2.0 / 25.0 * 3600.0, abs=2.0)

@@ -9,14 +9,14 @@ def test_on_the_front_only_follow_acts():
     law = FrontTrackingLaw(alpha_seek=10, alpha_follow=1, delta_ref=7.45)
     out = law.command(7.45, np.array([1.0, 0.0]), speed_m_s=1.0)
     np.testing.assert_allclose(out.seek, [0.0, 0.0])
-    np.testing.assert_allclose(out.follow, [0.0, 1.0])           # R(+90 deg) east = north
+    np.testing.assert_allclose(out.follow, [0.0, 1.0])  # R(+90 deg) east = north
     np.testing.assert_allclose(out.direction, [0.0, 1.0])
     np.testing.assert_allclose(out.velocity, [0.0, 1.0])
 
 
 def test_off_the_front_seek_dominates_and_points_the_right_way():
     law = FrontTrackingLaw(alpha_seek=10, alpha_follow=1, delta_ref=7.45)
-    below = law.command(5.0, np.array([0.0, 1.0]), speed_m_s=2.0)   # low side: go up the gradient
+    below = law.command(5.0, np.array([0.0, 1.0]), speed_m_s=2.0)  # low side: go up the gradient
     assert np.linalg.norm(below.seek) > 10 * np.linalg.norm(below.follow)
     assert below.direction[1] > 0.99 and np.linalg.norm(below.velocity) == pytest.approx(2.0)
     above = law.command(10.0, np.array([0.0, 1.0]), speed_m_s=1.0)  # high side: go down it
@@ -43,22 +43,25 @@ def test_weighted_moving_average():
 
 def test_low_pass_gradient_is_the_papers_recursive_filter():
     lp = LowPassGradient(alpha=0.97)
-    g0 = lp.update([2.0, 0.0])                                  # the first input, made unit
+    g0 = lp.update([2.0, 0.0])  # the first input, made unit
     np.testing.assert_allclose(g0, [1.0, 0.0])
-    g1 = lp.update([0.0, 5.0])                                  # 0.97 g0 + 0.03 unit(input), not renormalised
+    g1 = lp.update([0.0, 5.0])  # 0.97 g0 + 0.03 unit(input), not renormalised
     np.testing.assert_allclose(g1, [0.97, 0.03], rtol=1e-12)
     g2 = lp.update([0.0, 0.1])
     np.testing.assert_allclose(g2, [0.97 * 0.97, 0.97 * 0.03 + 0.03], rtol=1e-12)
-    np.testing.assert_allclose(lp.update([0.0, 0.0]), g2)       # a zero gradient keeps the last one
-    np.testing.assert_allclose(lp.update([np.nan, 1.0]), g2)    # so does a non-finite one
-    for _ in range(2000):                                       # a steady input: g converges to it
+    np.testing.assert_allclose(lp.update([0.0, 0.0]), g2)  # a zero gradient keeps the last one
+    np.testing.assert_allclose(lp.update([np.nan, 1.0]), g2)  # so does a non-finite one
+    for _ in range(2000):  # a steady input: g converges to it
         g = lp.update([0.0, 3.0])
     np.testing.assert_allclose(g, [0.0, 1.0], atol=1e-12)
 
 
 def test_kinematic_vehicle_turn_rate_and_step():
     v = KinematicVehicle((0.0, 0.0), 0.0, speed_m_s=1.0)
-    np.testing.assert_allclose(v.step(1.0, np.pi / 2), [0.0, 1.0], atol=1e-12)   # unlimited: turns at once
+    v.step(1.0, np.pi / 2)
+    np.testing.assert_allclose(v.xy, [0.0, 1.0], atol=1e-12)  # unlimited: turns at once
+    v.step(2.0, np.pi / 2, speed_m_s=0.5)
+    np.testing.assert_allclose(v.position, (0.0, 2.0), atol=1e-12)  # a new speed from this step on
     lim = KinematicVehicle((0.0, 0.0), 0.0, speed_m_s=1.0, max_turn_rate_rad_s=np.radians(10))
     lim.step(1.0, np.pi / 2)
     assert lim.heading == pytest.approx(np.radians(10))

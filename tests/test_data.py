@@ -103,8 +103,15 @@ def test_bad_units_are_named(tmp_path):
 def test_units_are_converted(tmp_path):
     da = open_chlorophyll(_write(tmp_path / "kg.nc", units="kg m-3"))
     assert np.allclose(da.values, 1e6)
-    for text, factor in [("mg m-3", 1), ("milligram m^-3", 1), ("mg/m3", 1), ("ug/L", 1), ("µg l-1", 1),
-                         ("g m-3", 1e3), ("mg/l", 1e3)]:
+    for text, factor in [
+        ("mg m-3", 1),
+        ("milligram m^-3", 1),
+        ("mg/m3", 1),
+        ("ug/L", 1),
+        ("µg l-1", 1),
+        ("g m-3", 1e3),
+        ("mg/l", 1e3),
+    ]:
         assert units_factor_to_mg_m3(text) == pytest.approx(factor), text
 
 

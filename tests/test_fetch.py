@@ -5,8 +5,13 @@ import xarray as xr
 from bloomtrack.data import fetch as fetch_mod
 from bloomtrack.data.fetch import FetchError, SubsetRequest, fetch_subset
 
-REQ = SubsetRequest("cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olci-300m_P1D", "CHL",
-                    (20.6, 61.35, 21.8, 62.1), "2021-04-14", "2021-04-17")
+REQ = SubsetRequest(
+    "cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olci-300m_P1D",
+    "CHL",
+    (20.6, 61.35, 21.8, 62.1),
+    "2021-04-14",
+    "2021-04-17",
+)
 
 
 @pytest.fixture
@@ -17,8 +22,13 @@ def creds(monkeypatch):
 
 def _good_download(**kw):
     ds = xr.Dataset(
-        {"CHL": (("time", "lat", "lon"), np.full((1, 2, 2), 3.0),
-                 {"units": "mg m-3", "standard_name": "mass_concentration_of_chlorophyll_a_in_sea_water"})},
+        {
+            "CHL": (
+                ("time", "lat", "lon"),
+                np.full((1, 2, 2), 3.0),
+                {"units": "mg m-3", "standard_name": "mass_concentration_of_chlorophyll_a_in_sea_water"},
+            )
+        },
         coords={"time": [np.datetime64("2021-04-14")], "lat": [61.4, 61.5], "lon": [20.7, 20.8]},
     )
     ds.to_netcdf(f"{kw['output_directory']}/{kw['output_filename']}")
@@ -59,7 +69,8 @@ def test_interrupted_download_leaves_nothing(tmp_path, monkeypatch, creds):
 def test_download_of_something_else_is_refused(tmp_path, monkeypatch, creds):
     def wrong(**kw):
         xr.Dataset({"thetao": (("time",), [1.0])}, coords={"time": [np.datetime64("2021-04-14")]}).to_netcdf(
-            f"{kw['output_directory']}/{kw['output_filename']}")
+            f"{kw['output_directory']}/{kw['output_filename']}"
+        )
 
     monkeypatch.setattr(fetch_mod, "_toolbox_subset", wrong)
     with pytest.raises(Exception, match="no chlorophyll-a variable"):

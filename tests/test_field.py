@@ -34,10 +34,13 @@ def test_gradient_matches_finite_differences_of_value():
     rng = np.random.default_rng(1)
     pts = rng.uniform(-10_000, 10_000, (300, 2))
     h = 0.05
-    fd = np.stack([
-        (field.value(pts + [h, 0]) - field.value(pts - [h, 0])) / (2 * h),
-        (field.value(pts + [0, h]) - field.value(pts - [0, h])) / (2 * h),
-    ], axis=-1)
+    fd = np.stack(
+        [
+            (field.value(pts + [h, 0]) - field.value(pts - [h, 0])) / (2 * h),
+            (field.value(pts + [0, h]) - field.value(pts - [0, h])) / (2 * h),
+        ],
+        axis=-1,
+    )
     g = field.gradient(pts)
     scale = np.abs(g).max()
     # away from cell edges (where the bilinear gradient jumps) the two agree closely
@@ -102,8 +105,9 @@ def test_real_olci_front_on_17_april(real_files):
 
 
 def test_scalar_fast_path_equals_the_array_path():
-    field = Field(_analytic_image(lambda x, y: np.where(x > 5000, np.nan, 7 + np.sin(x / 900.0) * np.cos(y / 700.0))),
-                  frame=FRAME)
+    field = Field(
+        _analytic_image(lambda x, y: np.where(x > 5000, np.nan, 7 + np.sin(x / 900.0) * np.cos(y / 700.0))), frame=FRAME
+    )
     pts = np.random.default_rng(5).uniform(-25_000, 25_000, (500, 2))
     vec = field.value(pts)
     scal = np.array([field.value_at(x, y) for x, y in pts])

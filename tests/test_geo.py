@@ -19,9 +19,9 @@ def test_origin_and_axes():
     x, y = frame.to_xy(21.0, 61.5)
     assert abs(x) < 1e-6 and abs(y) < 1e-6
     x, y = frame.to_xy(21.1, 61.5)
-    assert x > 5000 and abs(y) < 100       # east is +x
+    assert x > 5000 and abs(y) < 100  # east is +x
     x, y = frame.to_xy(21.0, 61.6)
-    assert abs(x) < 1e-6 and y > 11_000    # north is +y
+    assert abs(x) < 1e-6 and y > 11_000  # north is +y
 
 
 def test_distances_agree_with_geod_within_0_1_percent_over_50_km():

@@ -11,8 +11,9 @@ KERNEL = Matern32(3.5, (800.0, 1300.0))
 
 
 def sk_kernel(k: Matern32):
-    return ConstantKernel(k.variance, "fixed") * Matern(length_scale=list(k.lengthscales), nu=1.5,
-                                                        length_scale_bounds="fixed")
+    return ConstantKernel(k.variance, "fixed") * Matern(
+        length_scale=list(k.lengthscales), nu=1.5, length_scale_bounds="fixed"
+    )
 
 
 def test_kernel_equals_sklearn():
@@ -59,18 +60,18 @@ def test_summed_nll_and_gradient_equal_sklearn():
     noise = 0.05
     days = _days(noise=noise)
     theta = np.log([2.0, 1000.0, 700.0])
-    ours, grad = summed_nll_and_grad(theta, days, noise ** 2)
+    ours, grad = summed_nll_and_grad(theta, days, noise**2)
     ref, ref_grad = 0.0, np.zeros(3)
     free = ConstantKernel(1.0) * Matern(length_scale=[1.0, 1.0], nu=1.5)
     for X, y in days:
-        gpr = GaussianProcessRegressor(free, alpha=noise ** 2, optimizer=None).fit(X, y)
+        gpr = GaussianProcessRegressor(free, alpha=noise**2, optimizer=None).fit(X, y)
         lml, g = gpr.log_marginal_likelihood(theta, eval_gradient=True)
         ref -= lml
         ref_grad -= g
     assert ours == pytest.approx(ref, rel=1e-6)
     np.testing.assert_allclose(grad, ref_grad, rtol=1e-6)
-    assert summed_nll(theta, days, noise ** 2) == pytest.approx(ours, rel=1e-10)
-    nll1, _ = day_nll_and_grad(theta, *days[0], noise ** 2)
+    assert summed_nll(theta, days, noise**2) == pytest.approx(ours, rel=1e-10)
+    nll1, _ = day_nll_and_grad(theta, *days[0], noise**2)
     assert nll1 < ours
 
 
@@ -89,7 +90,7 @@ def test_training_recovers_the_generating_kernel_and_roundtrips_json(tmp_path):
         for sign in (-1, 1):
             off = theta.copy()
             off[j] += sign * 0.05
-            assert summed_nll(off, days, 0.02 ** 2) >= fit.nll - 1e-6
+            assert summed_nll(off, days, 0.02**2) >= fit.nll - 1e-6
     path = fit.save(tmp_path / "k.json")
     back = KernelFit.load(path)
     assert back.variance == fit.variance and back.lengthscales_m == fit.lengthscales_m
@@ -123,11 +124,10 @@ def test_training_days_from_real_low_res(real_files):
         training_days(da, "2021-04-15", days_before=3)
 
 
-@pytest.mark.skipif(_fpenv._LIBM is None,
-                    reason="flush-to-zero is set through glibc on x86-64 Linux only")
+@pytest.mark.skipif(_fpenv._LIBM is None, reason="flush-to-zero is set through glibc on x86-64 Linux only")
 def test_flush_to_zero_block_flushes_subnormals_and_restores_the_environment():
     tiny = np.array([1e-300])
-    assert (tiny * 1e-10)[0] > 0.0                 # IEEE default: a subnormal, not zero
+    assert (tiny * 1e-10)[0] > 0.0  # IEEE default: a subnormal, not zero
     assert not _fpenv.flush_to_zero_active()
     with _fpenv.flush_to_zero():
         assert _fpenv.flush_to_zero_active()

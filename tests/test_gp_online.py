@@ -10,8 +10,10 @@ NOISE = 1e-3
 
 
 def sk_fit(kernel, X, y):
-    k = ConstantKernel(kernel.variance, "fixed") * Matern(list(kernel.lengthscales), nu=1.5, length_scale_bounds="fixed")
-    return GaussianProcessRegressor(k, alpha=NOISE ** 2, optimizer=None).fit(X, y)
+    k = ConstantKernel(kernel.variance, "fixed") * Matern(
+        list(kernel.lengthscales), nu=1.5, length_scale_bounds="fixed"
+    )
+    return GaussianProcessRegressor(k, alpha=NOISE**2, optimizer=None).fit(X, y)
 
 
 def KERNEL_GRAD(kernel, x, P):
@@ -31,8 +33,11 @@ def field(p):
     return 5.0 + 3.0 * np.tanh((p[:, 0] - 0.5 * p[:, 1]) / 150.0)
 
 
-@pytest.mark.parametrize("window, rebuild_every, angle_tol", [(50, None, 1e-6), (40, 39, 1e-6), (40, 10 ** 9, 1e-5)],
-                         ids=["default-rebuilds", "longest-period", "never-rebuilt"])
+@pytest.mark.parametrize(
+    "window, rebuild_every, angle_tol",
+    [(50, None, 1e-6), (40, 39, 1e-6), (40, 10**9, 1e-5)],
+    ids=["default-rebuilds", "longest-period", "never-rebuilt"],
+)
 def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuild_every, angle_tol):
     """Default: drops from a short N segment between rebuilds; longest period: N grows to the whole
     window.  Never rebuilt: every drop is a rank-one update of all the rows after the oldest, so the
@@ -42,18 +47,18 @@ def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuil
     gp = SlidingWindowGP(kernel, NOISE, window=window, rebuild_every=rebuild_every)
     P = track(2000, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))
-    h = 0.2    # five-point central stencil: truncation O((h / l)^4), round-off ~1e-12 / h
+    h = 0.2  # five-point central stencil: truncation O((h / l)^4), round-off ~1e-12 / h
     worst_mean, worst_angle, worst_fd_angle, flat_steps = 0.0, 0.0, 0.0, 0
     for i in range(len(P)):
         gp.push(P[i], y[i])
         lo = max(0, i + 1 - window)
-        np.testing.assert_array_equal(gp.positions, P[lo:i + 1])
+        np.testing.assert_array_equal(gp.positions, P[lo : i + 1])
         probe = P[i] + rng.normal(0, 20.0, (3, 2))
-        ref = sk_fit(kernel, P[lo:i + 1], y[lo:i + 1]).predict(probe)
+        ref = sk_fit(kernel, P[lo : i + 1], y[lo : i + 1]).predict(probe)
         worst_mean = max(worst_mean, np.max(np.abs(gp.mean(probe) - ref) / np.abs(ref)))
         if i - lo >= 2:
             g = gp.gradient(P[i])
-            sk = sk_fit(kernel, P[lo:i], y[lo:i])      # the window without the newest sample
+            sk = sk_fit(kernel, P[lo:i], y[lo:i])  # the window without the newest sample
             x = P[i]
             # reference 1: sklearn's fitted alpha with the kernel's x-derivative (checked against finite
             # differences in test_gp_kernel_training): valid everywhere, also on top of earlier samples
@@ -68,15 +73,16 @@ def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuil
             # central finite difference of sklearn's predicted mean
             if np.min(np.linalg.norm(P[lo:i] - x, axis=1)) > 2.0:
                 e = np.eye(2) * h
-                pts = np.array([x + 2 * e[0], x + e[0], x - e[0], x - 2 * e[0],
-                                x + 2 * e[1], x + e[1], x - e[1], x - 2 * e[1]])
+                pts = np.array(
+                    [x + 2 * e[0], x + e[0], x - e[0], x - 2 * e[0], x + 2 * e[1], x + e[1], x - e[1], x - 2 * e[1]]
+                )
                 m = sk.predict(pts).reshape(2, 4)
                 g_fd = (-m[:, 0] + 8 * m[:, 1] - 8 * m[:, 2] + m[:, 3]) / (12 * h)
                 worst_fd_angle = max(worst_fd_angle, abs(np.angle(complex(*g) / complex(*g_fd))))
     assert worst_mean < 1e-8
     assert worst_angle < angle_tol
     assert worst_fd_angle < angle_tol
-    assert gp.rebuilds > 0 if rebuild_every != 10 ** 9 else gp.rebuilds == 0
+    assert gp.rebuilds > 0 if rebuild_every != 10**9 else gp.rebuilds == 0
     assert 0 < flat_steps < 100
 
 

@@ -30,15 +30,16 @@ def test_training_on_low_res_finishes_every_start(low_res_fit):
     assert fit.nll == min(s.nll for s in fit.starts)
     assert np.isfinite(fit.nll)
     # length scales of kilometres to tens of kilometres, as the model's smooth fields have
-    assert all(2_000 < l < 60_000 for l in fit.lengthscales_m)
+    assert all(2_000 < length < 60_000 for length in fit.lengthscales_m)
     assert fit.lengthscales_deg is not None and 0.02 < fit.lengthscales_deg[0] < 1.0
 
 
 def test_reconstruction_of_17_april_with_the_low_res_kernel(low_res_fit, real_files):
     _, olci = real_files
     whole = day_slice(open_chlorophyll(olci), "2021-04-17")
-    frame = LocalFrame.centred_on(float(whole.lon.min()), float(whole.lon.max()),
-                                  float(whole.lat.min()), float(whole.lat.max()))
+    frame = LocalFrame.centred_on(
+        float(whole.lon.min()), float(whole.lon.max()), float(whole.lat.min()), float(whole.lat.max())
+    )
     rec = reconstruct_day(whole, low_res_fit.kernel, frame, fraction=0.1, noise_std=1e-3, seed=0, with_std=False)
     assert rec.median_relative_error <= 0.15
     off = day_slice(open_chlorophyll(olci, bbox=OFFSHORE_BBOX), "2021-04-17")
@@ -49,13 +50,43 @@ def test_reconstruction_of_17_april_with_the_low_res_kernel(low_res_fit, real_fi
 def test_train_and_fit_cli_on_the_synthetic_scenario(synthetic_scenario, tmp_path):
     runner = CliRunner()
     kernel = tmp_path / "k.json"
-    r = runner.invoke(app, ["train", "--data", str(synthetic_scenario.model_path), "--day", synthetic_scenario.mission_day,
-                            "--points", "150", "--starts", "2", "--workers", "1", "-o", str(kernel)])
+    r = runner.invoke(
+        app,
+        [
+            "train",
+            "--data",
+            str(synthetic_scenario.model_path),
+            "--day",
+            synthetic_scenario.mission_day,
+            "--points",
+            "150",
+            "--starts",
+            "2",
+            "--workers",
+            "1",
+            "-o",
+            str(kernel),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "start 2/2" in r.output and "summed NLL" in r.output and kernel.exists()
     png = tmp_path / "rec.png"
-    r = runner.invoke(app, ["fit", "--data", str(synthetic_scenario.l3_path), "--day", synthetic_scenario.mission_day,
-                            "--kernel", str(kernel), "--fraction", "0.05", "-o", str(png)])
+    r = runner.invoke(
+        app,
+        [
+            "fit",
+            "--data",
+            str(synthetic_scenario.l3_path),
+            "--day",
+            synthetic_scenario.mission_day,
+            "--kernel",
+            str(kernel),
+            "--fraction",
+            "0.05",
+            "-o",
+            str(png),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "average relative error" in r.output and png.exists() and png.stat().st_size > 20_000
     r = runner.invoke(app, ["train", "--data", str(synthetic_scenario.model_path), "--day", "2024-05-02"])

@@ -18,10 +18,18 @@ from bloomtrack.gp.training import KernelFit
 from bloomtrack.mission.scenario import synthetic_config
 
 BIN = Path(sys.executable).parent
-KERNEL = kernel_payload(KernelFit(variance=186.7, lengthscales_m=(16_633.0, 10_697.0), lengthscales_deg=None,
-                                  nll=0.0, noise_std=1e-3, n_points_per_day=[]))
+KERNEL = kernel_payload(
+    KernelFit(
+        variance=186.7,
+        lengthscales_m=(16_633.0, 10_697.0),
+        lengthscales_deg=None,
+        nll=0.0,
+        noise_std=1e-3,
+        n_points_per_day=[],
+    )
+)
 # the synthetic scenario's start is about 4.3 km from the front; start closer so short runs track it
-NEAR_FRONT = ["start.lon=21.04", "stop.duration_s=1500"]
+NEAR_FRONT = ["start.lon=21.04", "limits.max_time_s=1500"]
 METRICS = ["tracking_rms", "gradient_median_rad", "front_distance_mean_m", "steps", "path_length_m"]
 
 
@@ -42,8 +50,10 @@ def test_dask_local_cluster_gives_the_same_rows_as_one_by_one(base, tmp_path):
 
     specs = grid([0.001, 0.05], ["gp", "lsq"], 2)
     serial = run_sweep(base, specs, tmp_path / "serial", kernel=KERNEL, data_dir=None, duration_s=None)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         dask = run_sweep(base, specs, tmp_path / "dask", kernel=KERNEL, data_dir=None, duration_s=None, client=client)
     assert len(serial) == len(dask) == 8
     assert set(dask["worker_pid"]) != {os.getpid()} and dask["worker_pid"].nunique() >= 1
@@ -53,27 +63,28 @@ def test_dask_local_cluster_gives_the_same_rows_as_one_by_one(base, tmp_path):
     pd.testing.assert_frame_equal(a[["run_id"] + METRICS], b[["run_id"] + METRICS])
     assert a["reached_front"].all()
     # the measurement filter is off in the study: filtered == measured in the configs that ran
-    assert sweep_mod.run_config(base, specs[0], None)["control"]["measurement_weights"] == []
+    study = sweep_mod.study_config(base, None)
+    assert sweep_mod.run_config(study, specs[0]).control.measurement_weights == ()
 
 
 def test_a_failing_run_is_recorded_and_the_others_complete(base, tmp_path, monkeypatch):
     real = sweep_mod.run_one
 
-    def flaky(cfg, spec, kernel, data_dir, keep_log):
+    def flaky(cfg, spec, rid, kernel, data_dir, keep_log):
         if spec.seed == 1 and spec.noise_std == 0.05:
-            cfg = dict(cfg, data=dict(cfg["data"], world="/nonexistent/world.nc"))
-        return real(cfg, spec, kernel, data_dir, keep_log)
+            cfg = cfg.set({"data.world": "/nonexistent/world.nc"})
+        return real(cfg, spec, rid, kernel, data_dir, keep_log)
 
     monkeypatch.setattr(sweep_mod, "run_one", flaky)
     df = run_sweep(base, grid([0.001, 0.05], ["lsq"], 2), tmp_path / "out", kernel=None, data_dir=None, duration_s=300)
     bad = df[df["status"] == "error"]
-    assert list(bad["run_id"]) == ["lsq_noise0.05_seed1"]
+    assert len(bad) == 1 and bad["run_id"].iloc[0].startswith("lsq_noise0.05_seed1_")
     assert "no such data file" in bad["error"].iloc[0] and "world.nc" in bad["error"].iloc[0]
-    assert (df[df["run_id"] != "lsq_noise0.05_seed1"]["status"] == "ok").all() and len(df) == 4
+    assert (df[df["status"] != "error"]["status"] == "ok").all() and len(df) == 4
 
 
 def test_leaving_the_data_early_is_its_own_status(base, tmp_path):
-    cfg = dict(base, start=dict(base["start"], bearing_deg=270.0, lon=20.45))   # west, off the grid soon
+    cfg = base.set({"start.bearing_deg": 270.0, "start.lon": 20.45})  # west, off the grid soon
     df = run_sweep(cfg, grid([0.001], ["lsq"], 1), tmp_path / "out", kernel=None, data_dir=None, duration_s=8000)
     assert df["status"].iloc[0] == "left_data" and "left the data" in df["error"].iloc[0]
 
@@ -83,20 +94,42 @@ def test_summary_and_comparison_on_known_rows():
     for noise in (0.001, 0.1):
         for est, level in (("gp", 0.1), ("lsq", 0.3)):
             for seed, jitter in enumerate((-0.01, 0.0, 0.01)):
-                rows.append({"run_id": f"{est}{noise}{seed}", "noise_std": noise, "estimator": est, "seed": seed,
-                             "status": "ok", "tracking_rms": 0.02, "gradient_median_rad": level + jitter})
+                rows.append(
+                    {
+                        "run_id": f"{est}{noise}{seed}",
+                        "noise_std": noise,
+                        "estimator": est,
+                        "seed": seed,
+                        "status": "ok",
+                        "tracking_rms": 0.02,
+                        "gradient_median_rad": level + jitter,
+                    }
+                )
     df = pd.DataFrame(rows)
     s = summarise(df)
     gp = s[(s["estimator"] == "gp") & (s["noise_std"] == 0.001)].iloc[0]
     assert gp["gradient_median_rad_mean"] == pytest.approx(0.1)
-    half = 4.302652729911275 * 0.01 / np.sqrt(3)      # t(0.975, 2) * sd / sqrt(n)
+    half = 4.302652729911275 * 0.01 / np.sqrt(3)  # t(0.975, 2) * sd / sqrt(n)
     assert gp["gradient_median_rad_hi"] - 0.1 == pytest.approx(half)
     cmp = compare_gp_lsq(df)
     assert cmp["gp_lower_95"].all() and (cmp["p_value"] < 0.01).all()
 
 
-SWEEP_CMD = ["sweep", "--estimators", "lsq", "--noise", "0.001,0.002,0.005,0.01,0.02,0.05", "--seeds", "2",
-             "--duration", "2000s", "--workers", "1", "--set", "start.lon=21.04"]
+SWEEP_CMD = [
+    "sweep",
+    "--estimators",
+    "lsq",
+    "--noise",
+    "0.001,0.002,0.005,0.01,0.02,0.05",
+    "--seeds",
+    "2",
+    "--duration",
+    "2000s",
+    "--workers",
+    "1",
+    "--set",
+    "start.lon=21.04",
+]
 
 
 def test_kill_and_resume_does_every_run_once(tmp_path):
@@ -107,7 +140,7 @@ def test_kill_and_resume_does_every_run_once(tmp_path):
     deadline = time.time() + 120
     while time.time() < deadline and len(list(runs.glob("*.parquet")) if runs.exists() else []) < 3:
         time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGKILL)           # the sweep and its Dask workers, at once
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its Dask workers, at once
     proc.wait()
     first = {p.name: p.stat().st_mtime_ns for p in runs.glob("*.parquet")}
     assert 3 <= len(first) < 12, "the sweep should have been killed part-way"
@@ -116,10 +149,28 @@ def test_kill_and_resume_does_every_run_once(tmp_path):
     assert f"{len(first)} already done" in r.output
     after = {p.name: p.stat().st_mtime_ns for p in runs.glob("*.parquet")}
     assert len(after) == 12
-    assert all(after[name] == mtime for name, mtime in first.items())   # finished runs were not redone
+    assert all(after[name] == mtime for name, mtime in first.items())  # finished runs were not redone
     df = collect(out)
     assert df["run_id"].is_unique and len(df) == 12 and (df["status"] == "ok").all()
-    assert not list(runs.glob(".*.part"))                # a half-written row of the killed start is cleared
+    assert not list(runs.glob(".*.part"))  # a half-written row of the killed start is cleared
+    # the same folder with other settings: refused up front, saying what differs; nothing is touched
+    for other, differs in (
+        (["--duration", "1000s"], "limits.max_time_s 2000.0 here vs 1000.0 asked"),
+        (["--set", "control.alpha_seek=40"], "control.alpha_seek 10.0 here vs 40.0 asked"),
+    ):
+        args = [*SWEEP_CMD, "-o", str(out)]
+        if other[0] == "--duration":
+            args[args.index("--duration") + 1] = other[1]
+        else:
+            args += other
+        r = CliRunner().invoke(app, args)
+        assert r.exit_code == 2 and "holds a study with other settings" in r.output, r.output
+        assert differs in " ".join(r.output.split())
+    assert {p.name: p.stat().st_mtime_ns for p in runs.glob("*.parquet")} == after
+    import json
+
+    record = json.loads((out / "sweep.json").read_text())
+    assert sorted(record["runs"]) == sorted(df["run_id"]) and record["config"]["limits"]["max_time_s"] == 2000.0
 
 
 def _free_port() -> int:
@@ -131,10 +182,16 @@ def _free_port() -> int:
 def test_remote_scheduler_on_localhost(tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
-    sched = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                              "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    worker = subprocess.Popen([str(BIN / "dask"), "worker", address, "--nthreads", "1", "--nworkers", "1",
-                               "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sched = subprocess.Popen(
+        [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    worker = subprocess.Popen(
+        [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         from distributed import Client
 
@@ -148,8 +205,24 @@ def test_remote_scheduler_on_localhost(tmp_path):
                 pass
             time.sleep(0.5)
         out = tmp_path / "remote"
-        r = CliRunner().invoke(app, ["sweep", "--estimators", "lsq", "--noise", "0.001,0.05", "--seeds", "1",
-                                     "--duration", "600s", "--scheduler", address, "-o", str(out)])
+        r = CliRunner().invoke(
+            app,
+            [
+                "sweep",
+                "--estimators",
+                "lsq",
+                "--noise",
+                "0.001,0.05",
+                "--seeds",
+                "1",
+                "--duration",
+                "600s",
+                "--scheduler",
+                address,
+                "-o",
+                str(out),
+            ],
+        )
         assert r.exit_code == 0, r.output
         assert f"scheduler {address} (1 workers)" in " ".join(r.output.split())
         df = collect(out)

@@ -13,13 +13,19 @@ from bloomtrack.data import open_chlorophyll
 from bloomtrack.field import Field
 from bloomtrack.gp.training import KernelFit
 from bloomtrack.metrics import compute_metrics
-from bloomtrack.mission import load_config, run_mission
+from bloomtrack.mission import load_config, run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.trial import ScaledMapWorld
 
 ROOT = Path(__file__).resolve().parents[1]
-LOW_RES_KERNEL = KernelFit(variance=54.009, lengthscales_m=(12_731.0, 12_156.0), lengthscales_deg=None,
-                           nll=0.0, noise_std=1e-3, n_points_per_day=[])
+LOW_RES_KERNEL = KernelFit(
+    variance=54.009,
+    lengthscales_m=(12_731.0, 12_156.0),
+    lengthscales_deg=None,
+    nll=0.0,
+    noise_std=1e-3,
+    n_points_per_day=[],
+)
 ORIGIN = (20.789894104, 61.418712616)
 ANCHOR = (20.7921, 61.4207)
 START = (18.72, 59.31)
@@ -37,8 +43,8 @@ def test_coordinate_chain_on_hand_computed_points(map_field):
     vlon, vlat = w.real_to_virtual(*START)
     assert (vlon, vlat) == pytest.approx(ANCHOR, abs=1e-12)
     mlon, mlat = w.real_to_map(*START)
-    assert mlon == pytest.approx(20.789894104 + 0.002205896 * 100, abs=1e-9)    # 21.0104837
-    assert mlat == pytest.approx(61.418712616 + 0.001987384 * 100, abs=1e-9)    # 61.6174510
+    assert mlon == pytest.approx(20.789894104 + 0.002205896 * 100, abs=1e-9)  # 21.0104837
+    assert mlat == pytest.approx(61.418712616 + 0.001987384 * 100, abs=1e-9)  # 61.6174510
     # 0.0001 deg east of the start at sea is 0.01 deg east on the map
     mlon2, mlat2 = w.real_to_map(START[0] + 1e-4, START[1])
     assert mlon2 - mlon == pytest.approx(0.01, rel=1e-9) and mlat2 == pytest.approx(mlat, abs=1e-12)
@@ -57,8 +63,13 @@ def test_trial_gradient_matches_finite_differences(map_field):
     rng = np.random.default_rng(0)
     pts = rng.uniform(-80, 80, (200, 2))
     h = 1e-3
-    fd = np.stack([(w.value(pts + [h, 0]) - w.value(pts - [h, 0])) / (2 * h),
-                   (w.value(pts + [0, h]) - w.value(pts - [0, h])) / (2 * h)], axis=-1)
+    fd = np.stack(
+        [
+            (w.value(pts + [h, 0]) - w.value(pts - [h, 0])) / (2 * h),
+            (w.value(pts + [0, h]) - w.value(pts - [0, h])) / (2 * h),
+        ],
+        axis=-1,
+    )
     g = w.gradient(pts)
     ok = np.all(np.isfinite(fd), axis=1) & np.all(np.isfinite(g), axis=1)
     close = np.abs(fd[ok] - g[ok]).max(axis=1) < 1e-3 * np.abs(g[ok]).max()
@@ -69,21 +80,21 @@ def test_trial_gradient_matches_finite_differences(map_field):
 def trial_log(real_files, tmp_path_factory):
     _, olci = real_files
     cfg = load_config(ROOT / "configs" / "field_trial.toml")
-    out = tmp_path_factory.mktemp("trial") / "log"
-    res = run_mission(cfg, out, data_dir=olci.parent, kernel=LOW_RES_KERNEL)
-    return res, out, olci.parent
+    out = tmp_path_factory.mktemp("trial")
+    res = run_pipeline(cfg, out, data_dir=olci.parent, kernel=LOW_RES_KERNEL, report=False).mission
+    return res, res.logdir, olci.parent
 
 
 def test_field_trial_under_the_papers_conditions(trial_log):
     res, logdir, _ = trial_log
-    assert res.steps == 660 and res.end_reason == "duration reached"        # 11 minutes at 1 Hz
+    assert res.steps == 661 and res.end_reason == "time limit reached (limits.max_time_s = 660)"  # 11 min at 1 Hz
     ds = read_log(logdir)
     m = compute_metrics(ds)
     assert m["reached_front"]
-    assert 40 < m["path_length_m"] < 90                                    # 0.1 m/s with a 0.02 m/s current
+    assert 40 < m["path_length_m"] < 90  # 0.1 m/s with a 0.02 m/s current
     assert np.isfinite(m["front_distance_max_m"]) and np.isfinite(m["gradient_median_rad"])
     gps_err = np.hypot(ds["nav_x"].values - ds["x"].values, ds["nav_y"].values - ds["y"].values)
-    assert 0.8 < np.sqrt(np.mean(gps_err ** 2)) / np.sqrt(2) < 1.2          # GPS noise 1 m per axis
+    assert 0.8 < np.sqrt(np.mean(gps_err**2)) / np.sqrt(2) < 1.2  # GPS noise 1 m per axis
 
 
 def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
@@ -91,17 +102,26 @@ def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
     original = compute_metrics(read_log(logdir))
     ros = tmp_path / "ros"
     paths = export_rostopics(logdir, ros, prefix="sam_2022-07-18")
-    assert {p.name for p in ros.iterdir()} >= {"sam_2022-07-18-algae_tracking-chlorophyll_sampling.csv",
-                                              "sam_2022-07-18-dr-lat_lon.csv", "replay.toml"}
+    assert {p.name for p in ros.iterdir()} >= {
+        "sam_2022-07-18-algae_tracking-chlorophyll_sampling.csv",
+        "sam_2022-07-18-dr-lat_lon.csv",
+        "replay.toml",
+    }
     header = paths["chlorophyll_sampling"].read_text().splitlines()[0]
     assert header == "Time,header.seq,header.stamp.secs,header.stamp.nsecs,header.frame_id,lat,lon,sample"
     kernel = tmp_path / "k.json"
     LOW_RES_KERNEL.save(kernel)
     m = replay(ros, tmp_path / "out", kernel_path=kernel, data_dir=data_dir)
-    for key in ("tracking_rms", "gradient_median_rad", "front_distance_mean_m", "front_distance_max_m",
-                "path_length_m", "tracking_p95"):
+    for key in (
+        "tracking_rms",
+        "gradient_median_rad",
+        "front_distance_mean_m",
+        "front_distance_max_m",
+        "path_length_m",
+        "tracking_p95",
+    ):
         assert m[key] == pytest.approx(original[key], rel=0.01), key
-    assert m["onboard_vs_gp"]["median_rad"] < 1e-3          # the GP recomputed here is the one on board
+    assert m["onboard_vs_gp"]["median_rad"] < 1e-3  # the GP recomputed here is the one on board
     assert (tmp_path / "out" / "overview.png").exists()
     own = replay(logdir, tmp_path / "own", data_dir=data_dir)
     assert own["tracking_rms"] == pytest.approx(original["tracking_rms"], rel=1e-6)
@@ -149,9 +169,9 @@ def test_nan_samples_warn_with_counts(ros_dir, trial_log, tmp_path):
     df = pd.read_csv(f)
     df.loc[[5, 6, 7], "sample"] = np.nan
     df.to_csv(f, index=False)
-    with pytest.warns(UserWarning, match=r"3 of 660 chlorophyll samples are NaN"):
+    with pytest.warns(UserWarning, match=r"3 of 661 chlorophyll samples are NaN"):
         m = replay(ros_dir, tmp_path / "o", data_dir=data_dir)
-    assert m["nan_samples"] == 3 and m["steps"] == 660
+    assert m["nan_samples"] == 3 and m["steps"] == 661
 
 
 def test_cli_replay_and_export(trial_log, tmp_path):

@@ -1,54 +1,144 @@
-"""The `bloomtrack` command.  Thin: it parses, calls the library, prints."""
+"""The `bloomtrack` command.  Thin: it parses, calls the library, prints plain text.
+
+Every command reports bad input as one line `error: ...` (exit code 2), never a traceback; user data
+(paths, keys, values) is printed as it is, never read as markup.
+"""
 
 from __future__ import annotations
 
+import functools
+import time
 from pathlib import Path
-from typing import Optional
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from .data.loader import DataError
+from .mission.config import MissionConfigError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Find and follow algal-bloom fronts with an AUV, using CMEMS chlorophyll as prior.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Find and follow algal-bloom fronts with an AUV, using CMEMS chlorophyll as prior.",
+)
 data_app = typer.Typer(no_args_is_help=True, help="Inspect and plot chlorophyll NetCDF files.")
 app.add_typer(data_app, name="data")
-console = Console()
+console = Console(highlight=False)
+# bad input, named: one line, exit code 2
+INPUT_ERRORS = (
+    DataError,
+    MissionConfigError,
+    ValueError,
+    FileNotFoundError,
+    NotADirectoryError,
+    PermissionError,
+    IsADirectoryError,
+)
 
 
-def _fail(exc: Exception) -> None:
-    console.print(f"[bold red]error:[/] {exc}", soft_wrap=True)
+def _say(text: str) -> None:
+    """Print plain text: user data (paths, keys, values) is never read as markup."""
+    console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+
+def _fail(exc: BaseException) -> None:
+    console.print(f"error: {exc}", markup=False, highlight=False, soft_wrap=True, style="bold red")
     raise typer.Exit(code=2)
 
 
-@data_app.command("info")
+def _table(title: str, header, rows) -> None:
+    """An aligned plain-text table."""
+    rows = [tuple(str(c) for c in r) for r in rows]
+    cols = list(zip(*([tuple(header)] + rows))) if header else list(zip(*rows))
+    widths = [max(len(c) for c in col) for col in cols]
+    _say(title)
+    for k, r in enumerate(([tuple(header)] if header else []) + rows):
+        _say("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+        if header and k == 0:
+            _say("  " + "  ".join("-" * w for w in widths))
+
+
+def command(typer_app: typer.Typer, name: str):
+    """A CLI command whose bad input (INPUT_ERRORS) ends as one line of error."""
+
+    def wrap(fn):
+        @functools.wraps(fn)
+        def run(*args, **kwargs):
+            try:
+                return fn(*args, **kwargs)
+            except INPUT_ERRORS as exc:
+                _fail(exc)
+
+        return typer_app.command(name)(run)
+
+    return wrap
+
+
+class mission_progress:
+    """A progress bar towards the mission's nearest planned end in a terminal; a plain line every 10 % otherwise."""
+
+    def __init__(self) -> None:
+        self.bar = None
+        self.last_decile = -1
+
+    def __enter__(self):
+        if console.is_terminal:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(
+                TextColumn("mission"),
+                BarColumn(),
+                TextColumn("{task.percentage:>3.0f} %"),
+                TimeRemainingColumn(),
+                console=console,
+                transient=True,
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("mission", total=1.0)
+        return self.tick
+
+    def tick(self, t: float, fraction: float) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=fraction)
+        elif int(fraction * 10) > self.last_decile:
+            self.last_decile = int(fraction * 10)
+            _say(f"mission {100 * fraction:.0f} % ({t:.0f} s simulated)")
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+
+def _mission_config(config: Path | None, out: Path, overrides: list[str], plan: Path | None):
+    from .mission.config import load_config
+    from .mission.scenario import synthetic_config
+
+    if config is None:
+        _say(f"no config given: the built-in synthetic scenario, written to {out / 'scenario'}")
+        return synthetic_config(out, overrides=overrides, plan=plan)
+    return load_config(config, overrides, plan=plan)
+
+
+CONFIG = typer.Argument(None, help="mission TOML; none: the built-in synthetic scenario")
+SET = typer.Option([], "--set", help="SECTION.KEY=VALUE, repeatable (TOML values)")
+DATA_DIR = typer.Option(None, "--data-dir", help="where the config's data file names are")
+
+
+@command(data_app, "info")
 def data_info(paths: list[Path] = typer.Argument(..., help="CMEMS chlorophyll NetCDF file(s)")) -> None:
     """Times, bbox, grid spacing in m, NaN fraction per day and value range of each file."""
-    from .data.loader import open_chlorophyll, summary
+    from .data.loader import describe, open_chlorophyll, summary
 
     for path in paths:
-        try:
-            s = summary(open_chlorophyll(path))
-        except DataError as exc:
-            _fail(exc)
-        table = Table(title=f"{path.name}  ({s['product']})", show_header=False)
-        w, so, e, n = s["bbox"]
-        table.add_row("grid (time, lat, lon)", " x ".join(map(str, s["shape"])))
-        table.add_row("bbox (W, S, E, N)", f"{w:.4f}, {so:.4f}, {e:.4f}, {n:.4f} deg")
-        table.add_row("spacing lon x lat", f"{s['spacing_deg'][0]:.5f} x {s['spacing_deg'][1]:.5f} deg = "
-                      f"{s['spacing_m'][0]:.0f} m x {s['spacing_m'][1]:.0f} m")
-        table.add_row("value range", f"{s['value_range'][0]:.3g} .. {s['value_range'][1]:.3g} {s['units']}")
-        for t, frac in zip(s["times"], s["nan_fraction"]):
-            table.add_row(f"  {t}", f"NaN (land/cloud) {100 * frac:.1f} %")
-        console.print(table)
+        s = summary(open_chlorophyll(path))
+        _table(f"{path.name}  ({s['product']})", None, describe(s))
 
 
-@data_app.command("plot")
+@command(data_app, "plot")
 def data_plot(
     path: Path = typer.Argument(..., help="chlorophyll NetCDF file"),
-    time: str = typer.Option(..., "--time", help="the day to draw, e.g. 2021-04-17"),
+    time_: str = typer.Option(..., "--time", help="the day to draw, e.g. 2021-04-17"),
     level: float = typer.Option(7.45, "--level", help="front level (mg m-3) drawn in black"),
     out: Path = typer.Option(Path("map.png"), "-o", "--out", help="output PNG"),
 ) -> None:
@@ -58,51 +148,47 @@ def data_plot(
     from .data.loader import day_slice, open_chlorophyll
     from .plots import plot_chlorophyll_map
 
-    try:
-        da = open_chlorophyll(path)
-        image = day_slice(da, time)
-    except DataError as exc:
-        _fail(exc)
+    da = open_chlorophyll(path)
+    image = day_slice(da, time_)
     land = np.all(np.isnan(da.values), axis=0)
-    written = plot_chlorophyll_map(image, out, land_mask=land, level=level,
-                                   title=f"{path.name}: chlorophyll-a, {time}")
-    console.print(f"wrote {written}")
+    _say(f"wrote {plot_chlorophyll_map(image, out, land_mask=land, level=level, title=f'{path.name}: {time_}')}")
 
 
-@app.command("synth")
-def synth(outdir: Path = typer.Argument(..., help="directory for the two NetCDF files"),
-          seed: int = typer.Option(0, "--seed", help="random seed; the same seed gives the same files")) -> None:
+@command(app, "synth")
+def synth(
+    outdir: Path = typer.Argument(..., help="directory for the two NetCDF files"),
+    seed: int = typer.Option(0, "--seed", help="random seed; the same seed gives the same files"),
+) -> None:
     """Write the synthetic default scenario (model + 300 m L3 files, 4 days) into OUTDIR."""
     from .data.synthetic import generate
 
     scen = generate(outdir, seed=seed)
-    console.print(f"wrote {scen.model_path}\nwrote {scen.l3_path}")
-    console.print(f"days {', '.join(scen.days)}; mission day {scen.mission_day}; "
-                  f"start {scen.start_lat:.4f} N {scen.start_lon:.4f} E")
+    _say(
+        f"wrote {scen.model_path}\nwrote {scen.l3_path}\ndays {', '.join(scen.days)}; mission day "
+        f"{scen.mission_day}; start {scen.start_lat:.4f} N {scen.start_lon:.4f} E"
+    )
 
 
-@app.command("fetch")
+@command(app, "fetch")
 def fetch(
-    dataset_id: str = typer.Argument(..., help="CMEMS dataset id, e.g. cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olci-300m_P1D"),
+    dataset_id: str = typer.Argument(
+        ..., help="CMEMS dataset id, e.g. cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olci-300m_P1D"
+    ),
     variable: str = typer.Option("CHL", "--variable", help="variable name in the dataset"),
     bbox: str = typer.Option(..., "--bbox", help="west,south,east,north in degrees"),
     start: str = typer.Option(..., "--start", help="first day (ISO)"),
     end: str = typer.Option(..., "--end", help="last day (ISO)"),
-    cache: Optional[Path] = typer.Option(None, "--cache", help="cache directory (default ~/.cache/bloomtrack)"),
+    cache: Path | None = typer.Option(None, "--cache", help="cache directory (default ~/.cache/bloomtrack)"),
     overwrite: bool = typer.Option(False, "--overwrite", help="download again even if cached"),
 ) -> None:
     """Download a CMEMS subset with the copernicusmarine toolbox (extra 'cmems') into the cache."""
     from .data.fetch import DEFAULT_CACHE, SubsetRequest, fetch_subset, parse_bbox
 
-    try:
-        req = SubsetRequest(dataset_id=dataset_id, variable=variable, bbox=parse_bbox(bbox), start=start, end=end)
-        path = fetch_subset(req, cache or DEFAULT_CACHE, overwrite=overwrite)
-    except DataError as exc:
-        _fail(exc)
-    console.print(f"cached {path}")
+    req = SubsetRequest(dataset_id=dataset_id, variable=variable, bbox=parse_bbox(bbox), start=start, end=end)
+    _say(f"cached {fetch_subset(req, cache or DEFAULT_CACHE, overwrite=overwrite)}")
 
 
-@app.command("train")
+@command(app, "train")
 def train(
     data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF with the days before the mission"),
     day: str = typer.Option(..., "--day", help="the mission day; training uses the days before it"),
@@ -119,366 +205,253 @@ def train(
 
     from .data.loader import open_chlorophyll
     from .gp.training import train_kernel, training_days
+    from .outputs import check_output_file
 
-    try:
-        da = open_chlorophyll(data)
-        days, frame, labels = training_days(da, day, days_before=days_before, n_points=points, seed=seed)
-    except (DataError, ValueError) as exc:
-        _fail(exc)
+    check_output_file(out)
+    days, frame, labels = training_days(
+        open_chlorophyll(data), day, days_before=days_before, n_points=points, seed=seed
+    )
     n_workers = workers or min(starts, os.cpu_count() or 1)
-    console.print(f"training on {', '.join(labels)}: {points} points a day, {starts} starts, {n_workers} workers")
+    _say(f"training on {', '.join(labels)}: {points} points a day, {starts} starts, {n_workers} workers")
 
-    def progress(k: int, n: int, res) -> None:
-        console.print(f"  start {k}/{n}: nll {res.nll:.3f} after {res.evaluations} evaluations "
-                      f"({res.wall_time_s:.1f} s){'' if res.success else ' [not converged: ' + res.message + ']'}")
+    def progress(k: int, n: int, r) -> None:
+        _say(
+            f"  start {k}/{n}: nll {r.nll:.3f} after {r.evaluations} evaluations ({r.wall_time_s:.1f} s)"
+            + ("" if r.success else f" (not converged: {r.message})")
+        )
 
     fit = train_kernel(days, noise_std, n_starts=starts, seed=seed, workers=n_workers, frame=frame, progress=progress)
     fit.save(out)
     lon_deg, lat_deg = fit.lengthscales_deg
-    table = Table(title="Matern 3/2 kernel (maximum likelihood)")
-    for col in ("", "variance", "l_east (lon)", "l_north (lat)"):
-        table.add_column(col)
-    table.add_row("metres", f"{fit.variance:.4f}", f"{fit.lengthscales_m[0]:.0f} m", f"{fit.lengthscales_m[1]:.0f} m")
-    table.add_row("degrees", f"{fit.variance:.4f}", f"{lon_deg:.4f} deg", f"{lat_deg:.4f} deg")
-    console.print(table)
-    console.print(f"summed NLL {fit.nll:.3f}; wall time {fit.wall_time_s:.1f} s; wrote {out}")
+    _table(
+        "Matern 3/2 kernel (maximum likelihood)",
+        ("", "variance", "l_east (lon)", "l_north (lat)"),
+        [
+            ("metres", f"{fit.variance:.4f}", f"{fit.lengthscales_m[0]:.0f} m", f"{fit.lengthscales_m[1]:.0f} m"),
+            ("degrees", f"{fit.variance:.4f}", f"{lon_deg:.4f} deg", f"{lat_deg:.4f} deg"),
+        ],
+    )
+    _say(f"summed NLL {fit.nll:.3f}; wall time {fit.wall_time_s:.1f} s; wrote {out}")
 
 
-@app.command("fit")
+@command(app, "fit")
 def fit_check(
     data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF holding the day to reconstruct"),
     day: str = typer.Option(..., "--day"),
     kernel_path: Path = typer.Option(..., "--kernel", help="kernel JSON from 'bloomtrack train'"),
     fraction: float = typer.Option(0.1, "--fraction", help="share of water cells used as samples"),
     noise_std: float = typer.Option(1e-3, "--noise-std"),
-    bbox: Optional[str] = typer.Option(None, "--bbox", help="west,south,east,north: restrict to this region"),
+    bbox: str | None = typer.Option(None, "--bbox", help="west,south,east,north: restrict to this region"),
     seed: int = typer.Option(0, "--seed"),
     out: Path = typer.Option(Path("reconstruction.png"), "-o", "--out"),
 ) -> None:
     """The paper's reconstruction check: scattered noisy samples of DAY predict the rest of it."""
-    from .data.fetch import parse_bbox
-    from .data.loader import day_slice, open_chlorophyll
-    from .geo import LocalFrame
-    from .gp.reconstruction import plot_reconstruction, reconstruct_day
-    from .gp.training import KernelFit
+    from .gp.reconstruction import reconstruct_file
 
-    try:
-        fit = KernelFit.load(kernel_path)
-        da = open_chlorophyll(data, bbox=parse_bbox(bbox) if bbox else None)
-        image = day_slice(da, day)
-    except (DataError, ValueError, FileNotFoundError) as exc:
-        _fail(exc)
-    frame = LocalFrame.centred_on(float(da.lon.min()), float(da.lon.max()), float(da.lat.min()), float(da.lat.max()))
-    rec = reconstruct_day(image, fit.kernel, frame, fraction=fraction, noise_std=noise_std, seed=seed)
-    plot_reconstruction(rec, out)
-    console.print(f"{rec.n_train} samples, {rec.n_test} held-out water cells")
-    console.print(f"average relative error |pred - truth| / truth: {100 * rec.mean_relative_error:.1f} % "
-                  f"(median {100 * rec.median_relative_error:.1f} %)")
-    console.print(f"wrote {out}")
+    rec = reconstruct_file(data, day, kernel_path, out, fraction=fraction, noise_std=noise_std, bbox=bbox, seed=seed)
+    _say(
+        f"{rec.n_train} samples, {rec.n_test} held-out water cells\naverage relative error |pred - truth| / truth: "
+        f"{100 * rec.mean_relative_error:.1f} % (median {100 * rec.median_relative_error:.1f} %)\nwrote {out}"
+    )
 
 
-@app.command("mission")
+@command(app, "mission")
 def mission(
-    config: Optional[Path] = typer.Argument(None, help="mission TOML; none: the built-in synthetic scenario"),
+    config: Path | None = CONFIG,
     out: Path = typer.Option(Path("out/mission"), "-o", "--out", help="output directory"),
-    overrides: list[str] = typer.Option([], "--set", help="SECTION.KEY=VALUE, repeatable (TOML values)"),
-    data_dir: Optional[Path] = typer.Option(None, "--data-dir", help="where the config's data file names are"),
-    plan_path: Optional[Path] = typer.Option(None, "--plan", help="a mission plan (TOML/JSON): run it with the behaviour tree"),
+    overrides: list[str] = SET,
+    data_dir: Path | None = DATA_DIR,
+    plan: Path | None = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) merged over the config"),
     show_tree: bool = typer.Option(False, "--show-tree", help="print the behaviour tree and exit"),
 ) -> None:
-    """Run a mission end to end: kernel, simulation, log, metrics, figures, report."""
-    import time
+    """Run a mission end to end: kernel, simulation by the tracker core and its tree, log, metrics, figures, report."""
+    from .mission.pipeline import run_pipeline
+    from .mission.report import METRIC_LABELS, _fmt
 
     if show_tree:
-        from .mission.tree import ascii_tree, build_tree
-        from .mission.plan import plan_from_dict
+        from .mission.core import Route
+        from .mission.tree import ascii_tree, build
 
-        demo = plan_from_dict({"plan": {"start": [0.0, 0.0]}})
-        root = build_tree(plan=demo, law=None, lowpass=None, estimator=None, wma=None, speed_m_s=1.0, dt=1.0,
-                          engage_fraction=0.95, waypoints_xy=[], start_xy=(0.0, 0.0), bearing_rad=0.0)
-        console.print(ascii_tree(root), markup=False, highlight=False)
-        raise typer.Exit(0)
-
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from .mission.config import MissionConfigError, load_config
-    from .mission.report import METRIC_LABELS, _fmt, write_report
-    from .mission.scenario import synthetic_config
-    from .mission.simulation import load_world, prepare_kernel, run_mission
-
+        _say(ascii_tree(build("/show-tree", "surface", Route([], 0.0, 20.0), (0.0, 0.0))))
+        return
     t0 = time.perf_counter()
-    try:
-        if config is None:
-            console.print(f"no config given: the built-in synthetic scenario, written to {out / 'scenario'}")
-            cfg = synthetic_config(out, overrides=overrides)
+    cfg = _mission_config(config, out, overrides, plan)
+
+    def on_kernel(stage: str, payload) -> None:
+        if stage == "start":
+            _say(f"kernel: {cfg.data.kernel or f'training on the {cfg.data.days_before} days before {cfg.data.day}'}")
+        elif stage == "fit":
+            k, n, r = payload
+            _say(f"  start {k}/{n}: nll {r.nll:.2f} ({r.wall_time_s:.1f} s)")
         else:
-            cfg = load_config(config, overrides)
-        world = load_world(cfg, data_dir)
-    except (MissionConfigError, DataError) as exc:
-        _fail(exc)
-    kernel = None
-    if cfg["estimator"]["kind"] == "gp":
-        console.print("kernel: " + (cfg["data"]["kernel"] or f"training on the {cfg['data']['days_before']} days "
-                                    f"before {cfg['data']['day']} ({cfg['data']['training_starts']} starts)"))
-        try:
-            kernel = prepare_kernel(cfg, data_dir, world, progress=lambda k, n, r: console.print(
-                f"  start {k}/{n}: nll {r.nll:.2f} ({r.wall_time_s:.1f} s)"))
-        except (DataError, ValueError, FileNotFoundError) as exc:
-            _fail(exc)
-        console.print(f"  variance {kernel.variance:.3f}, length scales {kernel.lengthscales_m[0]:.0f} m, "
-                      f"{kernel.lengthscales_m[1]:.0f} m")
-        kernel.save(out / "kernel.json")
-    log_dir = out / "log"
-    plan = None
-    if plan_path is not None:
-        from .mission.bt_simulation import run_bt_mission
-        from .mission.plan import load_plan
+            _say(
+                f"  variance {payload.variance:.3f}, length scales {payload.lengthscales_m[0]:.0f} m, "
+                f"{payload.lengthscales_m[1]:.0f} m"
+            )
 
-        try:
-            plan = load_plan(plan_path)
-        except MissionConfigError as exc:
-            _fail(exc)
-    total = plan.limits["max_time_s"] if plan is not None else cfg["stop"]["duration_s"]
-    with Progress(TextColumn("mission"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated"),
-                  TimeRemainingColumn(), console=console, transient=True) as bar:
-        task = bar.add_task("mission", total=total)
-        tick = lambda t, _total: bar.update(task, completed=t)  # noqa: E731
-        t_run = time.perf_counter()
-        if plan is not None:
-            try:
-                end_reason, steps = run_bt_mission(cfg, plan, log_dir, world=world, kernel=kernel, progress=tick)
-            except MissionConfigError as exc:
-                _fail(exc)
-        else:
-            result = run_mission(cfg, log_dir, data_dir=data_dir, world=world, kernel=kernel, progress=tick)
-            end_reason, steps = result.end_reason, result.steps
-    console.print(f"mission ended after {steps} steps: {end_reason} ({time.perf_counter() - t_run:.1f} s wall time)")
-    metrics = write_report(log_dir, out, data_dir=data_dir)
-    table = Table(title="mission metrics")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    table.add_column("units")
-    for key, label, units in METRIC_LABELS:
-        table.add_row(label, _fmt(metrics.get(key)), units)
-    console.print(table)
-    console.print(f"wrote {out}/metrics.json, report.md, overview.png, zooms.png, timeseries.png and the log in "
-                  f"{log_dir} (total {time.perf_counter() - t0:.1f} s)")
+    with mission_progress() as tick:
+        res = run_pipeline(cfg, out, data_dir=data_dir, on_kernel=on_kernel, progress=tick)
+    _say(
+        f"mission ended after {res.mission.steps} steps: {res.mission.end_reason} "
+        f"({res.mission.wall_time_s:.1f} s wall time)"
+    )
+    _table(
+        "mission metrics",
+        ("metric", "value", "units"),
+        [(label, _fmt(res.metrics.get(key)), units) for key, label, units in METRIC_LABELS],
+    )
+    written = ", ".join(["metrics.json", "report.md"] + [p.name for p in res.figures.values()])
+    _say(f"wrote {written} in {out} and the log in {out / 'log'} (total {time.perf_counter() - t0:.1f} s)")
 
 
-@app.command("report")
+@command(app, "report")
 def report(
     log: Path = typer.Argument(..., help="a mission log directory"),
-    out: Optional[Path] = typer.Option(None, "-o", "--out", help="output directory (default: the log's parent)"),
-    data_dir: Optional[Path] = typer.Option(None, "--data-dir", help="where to find the world file"),
+    out: Path | None = typer.Option(None, "-o", "--out", help="output directory (default: the log's parent)"),
+    data_dir: Path | None = typer.Option(None, "--data-dir", help="where to find the world file"),
 ) -> None:
     """Recompute metrics and figures from any mission log."""
     from .mission.report import write_report
 
-    try:
-        metrics = write_report(log, out or log.parent, data_dir=data_dir)
-    except (FileNotFoundError, ValueError) as exc:
-        _fail(exc)
+    metrics, _ = write_report(log, out or log.parent, data_dir=data_dir)
     for k, v in metrics.items():
-        console.print(f"{k}: {v}")
+        _say(f"{k}: {v}")
 
 
-@app.command("sweep")
+@command(app, "export")
+def export(
+    log: Path = typer.Argument(..., help="a mission log directory"),
+    out: Path = typer.Argument(..., help="the file to write: .csv, .parquet or .arrow"),
+) -> None:
+    """Write a mission log as CSV, Parquet or an Arrow IPC file (units in the column metadata)."""
+    from .missionlog import export_log
+
+    _say(f"wrote {export_log(log, out)}")
+
+
+@command(app, "sweep")
 def sweep(
-    config: Optional[Path] = typer.Argument(None, help="mission TOML; none: the built-in synthetic scenario"),
-    noise: str = typer.Option("0.001,0.002,0.005,0.01,0.02,0.05,0.1", "--noise", help="sensor noise levels (mg m-3)"),
+    config: Path | None = CONFIG,
+    noise: str = typer.Option("0.001,0.002,0.005,0.01,0.02,0.05,0.1", "--noise", help="sensor noise levels"),
     estimators: str = typer.Option("gp,lsq", "--estimators"),
     seeds: int = typer.Option(10, "--seeds", min=1),
     duration: str = typer.Option("6h", "--duration", help="simulated duration per run: 6h, 90min, 3600s"),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler"),
+    scheduler: str | None = typer.Option(None, "--scheduler", help="address of a running Dask scheduler"),
     workers: int = typer.Option(0, "--workers", help="LocalCluster workers (0: one per core)"),
     out: Path = typer.Option(Path("results"), "-o", "--out"),
-    overrides: list[str] = typer.Option([], "--set", help="SECTION.KEY=VALUE for the base config"),
-    data_dir: Optional[Path] = typer.Option(None, "--data-dir"),
-    keep_logs: bool = typer.Option(False, "--keep-logs", help="keep every run's mission log under OUT/logs"),
+    overrides: list[str] = SET,
+    data_dir: Path | None = DATA_DIR,
+    keep_logs: bool = typer.Option(False, "--keep-logs", help="keep every run's log in OUT/logs"),
 ) -> None:
     """GP vs LSQ over sensor noise: one mission per (noise, estimator, seed), on Dask, resumable."""
-    import os
-
-    try:
-        import distributed  # noqa: F401
-        import pyarrow  # noqa: F401
-    except ImportError as exc:
-        _fail(RuntimeError(f"the sweep needs Dask and Parquet support ({exc.name} is missing): "
-                           "pip install 'bloomtrack[distributed]'"))
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from .analysis.sweep import done_run_ids, grid, kernel_payload, parse_duration, run_sweep
-    from .mission.config import MissionConfigError, load_config
-    from .mission.scenario import synthetic_config
-    from .mission.simulation import load_world, prepare_kernel
+    from .analysis.sweep import Cluster, SweepError, already_done, grid, parse_duration, run_sweep, study_kernel
+    from .mission.pipeline import load_world
 
     try:
         noise_levels = [float(v) for v in noise.split(",") if v.strip()]
         kinds = [e.strip() for e in estimators.split(",") if e.strip()]
-        bad = [k for k in kinds if k not in ("gp", "lsq")]
-        if bad or not noise_levels:
-            raise ValueError(f"--estimators must be gp and/or lsq (got {bad}); --noise needs numbers")
+        if not noise_levels or any(k not in ("gp", "lsq") for k in kinds):
+            raise ValueError(f"--estimators must be gp and/or lsq (got {kinds}); --noise needs numbers (got {noise!r})")
         duration_s = parse_duration(duration)
-        cfg = synthetic_config(out, overrides=overrides) if config is None else load_config(config, overrides)
+        cfg = _mission_config(config, out, overrides, None)
         world = load_world(cfg, data_dir)
-    except (MissionConfigError, DataError, ValueError) as exc:
+        specs = grid(noise_levels, kinds, seeds)
+        kernel = study_kernel(cfg, out, data_dir, world, _say) if "gp" in kinds else None
+        already = already_done(cfg, specs, out, kernel, duration_s)
+    except SweepError as exc:
         _fail(exc)
-    specs = grid(noise_levels, kinds, seeds)
-    kernel = None
-    if "gp" in kinds:
-        kernel_file = out / "kernel.json"
-        from .gp.training import KernelFit
+    with Cluster(scheduler, workers) as cluster:
+        _say(
+            f"{len(specs)} runs ({len(noise_levels)} noise levels x {len(kinds)} estimators x {seeds} seeds, "
+            f"{duration_s:.0f} s each) on {cluster.where}; {already} already done in {out}"
+        )
+        t0 = time.perf_counter()
 
-        if kernel_file.exists():
-            fit = KernelFit.load(kernel_file)
-            console.print(f"kernel: {kernel_file} (from an earlier start of this sweep)")
-        else:
-            console.print("kernel: " + (cfg["data"]["kernel"] or "training on the days before the mission day, "
-                                        "once for the whole sweep"))
-            fit = prepare_kernel(cfg, data_dir, world)
-            fit.save(kernel_file)
-        kernel = kernel_payload(fit)
-    client = None
-    cluster = None
-    if scheduler:
-        from distributed import Client
+        def progress(done: int, total: int, row: dict) -> None:
+            if row:
+                status = row.get("status", "")
+                error = str(row.get("error", "") or "").splitlines()[:1]
+                _say(
+                    f"run {done}/{total}: {row['run_id']} {status}"
+                    + (f": {error[0]}" if status != "ok" and error else "")
+                )
 
-        client = Client(scheduler, timeout="20s")
-        where = f"scheduler {scheduler} ({len(client.scheduler_info()['workers'])} workers)"
-    else:
-        from distributed import Client, LocalCluster
-
-        n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
-        where = f"a LocalCluster of {n} worker processes"
-    already = len(done_run_ids(out) & {s.run_id for s in specs})
-    console.print(f"{len(specs)} runs ({len(noise_levels)} noise levels x {len(kinds)} estimators x {seeds} seeds, "
-                  f"{duration_s:.0f} s each) on {where}; {already} already done in {out}")
-    try:
-        with Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
-                      TimeRemainingColumn(), console=console) as bar:
-            task = bar.add_task("sweep", total=len(specs), completed=already)
-            failed = []
-
-            def progress(done: int, total: int, row: dict) -> None:
-                bar.update(task, completed=done)
-                if row and row.get("status") != "ok":
-                    failed.append(row)
-
-            import time
-
-            t0 = time.perf_counter()
-            table = run_sweep(cfg, specs, out, kernel=kernel, data_dir=str(data_dir) if data_dir else None,
-                              duration_s=duration_s, client=client, keep_logs=keep_logs, progress=progress)
-            wall = time.perf_counter() - t0
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    for row in failed:
-        console.print(f"[yellow]{row['run_id']}: {row['status']}[/] {str(row.get('error', '')).splitlines()[0]}",
-                      soft_wrap=True)
-    console.print(f"{len(table)} runs in {out}/runs ({(table['status'] == 'ok').sum()} ok); this start took "
-                  f"{wall:.1f} s. Next: bloomtrack sweep-report {out}")
+        table = run_sweep(
+            cfg,
+            specs,
+            out,
+            kernel=kernel,
+            data_dir=str(data_dir) if data_dir else None,
+            duration_s=duration_s,
+            client=cluster.client,
+            keep_logs=keep_logs,
+            progress=progress,
+        )
+    _say(
+        f"{len(table)} runs in {out}/runs ({(table['status'] == 'ok').sum()} ok); this start took "
+        f"{time.perf_counter() - t0:.1f} s. Next: bloomtrack sweep-report {out}"
+    )
 
 
-@app.command("sweep-report")
+@command(app, "sweep-report")
 def sweep_report(results: Path = typer.Argument(..., help="a sweep output directory")) -> None:
     """Mean and 95 % interval per noise level and estimator, the GP-vs-LSQ test, and the two figures."""
-    from .analysis.sweep import collect, compare_gp_lsq, plot_sweep, summarise
+    from .analysis.sweep import write_study_report
 
-    try:
-        df = collect(results)
-    except FileNotFoundError as exc:
-        _fail(exc)
-    summary = summarise(df)
-    summary.to_csv(results / "summary.csv", index=False)
-    table = Table(title=f"sweep {results}: mean [95 % interval] over seeds, successful runs")
-    for col in ("noise", "estimator", "runs", "tracking RMS (mg m-3)", "gradient median (rad)"):
-        table.add_column(col)
-    for _, r in summary.iterrows():
-        table.add_row(f"{r['noise_std']:g}", r["estimator"], str(r["runs"]),
-                      f"{r['tracking_rms_mean']:.4f} [{r['tracking_rms_lo']:.4f}, {r['tracking_rms_hi']:.4f}]",
-                      f"{r['gradient_median_rad_mean']:.3f} [{r['gradient_median_rad_lo']:.3f}, "
-                      f"{r['gradient_median_rad_hi']:.3f}]")
-    console.print(table)
-    cmp = compare_gp_lsq(df)
-    if not cmp.empty:
-        cmp.to_csv(results / "gp_vs_lsq.csv", index=False)
-        t2 = Table(title="is GP's gradient error lower than LSQ's? (one-sided Welch t-test, 95 %)")
-        for col in ("noise", "GP mean (rad)", "LSQ mean (rad)", "p", "GP lower"):
-            t2.add_column(col)
-        for _, r in cmp.iterrows():
-            t2.add_row(f"{r['noise_std']:g}", f"{r['gp_mean']:.3f}", f"{r['lsq_mean']:.3f}", f"{r['p_value']:.2g}",
-                       "yes" if r["gp_lower_95"] else "no")
-        console.print(t2)
-    bad = df[df["status"] != "ok"]
-    if len(bad):
-        console.print(f"{len(bad)} run(s) not ok: " + ", ".join(f"{r.run_id} ({r.status})" for r in bad.itertuples()),
-                      soft_wrap=True)
-    figures = plot_sweep(summary, results)
-    console.print("wrote " + ", ".join(str(p) for p in figures.values()) + f", {results / 'summary.csv'}")
+    rep = write_study_report(results)
+    for title, header, rows in rep["tables"]:
+        _table(title, header, rows)
+    if rep["not_ok"]:
+        _say(f"{len(rep['not_ok'])} run(s) not ok: " + ", ".join(rep["not_ok"]))
+    _say("wrote " + ", ".join(str(p) for p in rep["written"]))
 
 
-@app.command("export-rostopics")
+@command(app, "export-rostopics")
 def export_rostopics_cmd(
     log: Path = typer.Argument(..., help="a field-trial mission log directory"),
     outdir: Path = typer.Argument(..., help="where to write the topic CSV files"),
-    prefix: str = typer.Option("bloomtrack", "--prefix", help="file name prefix (the bag's name)"),
-) -> None:
+    prefix: str = typer.Option("bloomtrack", "--prefix", help="file name prefix"),
+):
     """Write a simulated field trial in the SMaRC ROS-topic CSV layout, with a replay.toml sidecar."""
-    from .analysis.replay import ReplayError, export_rostopics
+    from .analysis.replay import export_rostopics
 
-    try:
-        paths = export_rostopics(log, outdir, prefix=prefix)
-    except (ReplayError, FileNotFoundError) as exc:
-        _fail(exc)
-    for p in paths.values():
-        console.print(f"wrote {p}")
+    for p in export_rostopics(log, outdir, prefix=prefix).values():
+        _say(f"wrote {p}")
 
 
-@app.command("replay")
+@command(app, "replay")
 def replay_cmd(
     logdir: Path = typer.Argument(..., help="a mission log, or a directory of ROS-topic CSV files"),
     out: Path = typer.Option(Path("out/replay"), "-o", "--out"),
-    map_path: Optional[Path] = typer.Option(None, "--map", help="the chlorophyll map (else replay.toml)"),
-    day: Optional[str] = typer.Option(None, "--day"),
-    scale: Optional[float] = typer.Option(None, "--scale"),
-    origin: Optional[str] = typer.Option(None, "--origin", help="lon,lat of the scaling origin"),
-    kernel: Optional[Path] = typer.Option(None, "--kernel", help="kernel JSON (map scale) for the GP recompute"),
-    data_dir: Optional[Path] = typer.Option(None, "--data-dir"),
+    map_path: Path | None = typer.Option(None, "--map", help="the chlorophyll map (else replay.toml)"),
+    day: str | None = typer.Option(None, "--day"),
+    scale: float | None = typer.Option(None, "--scale"),
+    origin: str | None = typer.Option(None, "--origin", help="lon,lat of the scaling origin"),
+    kernel: Path | None = typer.Option(None, "--kernel", help="kernel JSON (map scale) for the GP"),
+    data_dir: Path | None = DATA_DIR,
 ) -> None:
     """Recompute a recorded mission: true field and gradient, GP and LSQ estimates, metrics, figures."""
     import warnings
 
-    from .analysis.replay import ReplayError, replay
+    from .analysis.replay import replay
 
     org = None
     if origin:
-        try:
-            org = tuple(float(v) for v in origin.split(","))
-            assert len(org) == 2
-        except (ValueError, AssertionError):
-            _fail(ValueError(f"--origin {origin!r}: expected lon,lat"))
+        org = tuple(float(v) for v in origin.split(","))
+        if len(org) != 2:
+            raise ValueError(f"--origin {origin!r}: expected lon,lat")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        try:
-            metrics = replay(logdir, out, map_path=map_path, day=day, scale=scale, origin=org, kernel_path=kernel,
-                             data_dir=data_dir)
-        except (ReplayError, DataError, FileNotFoundError) as exc:
-            _fail(exc)
+        metrics = replay(
+            logdir, out, map_path=map_path, day=day, scale=scale, origin=org, kernel_path=kernel, data_dir=data_dir
+        )
     for w in caught:
-        if not issubclass(w.category, DeprecationWarning):    # a library's deprecations are not the data's
-            console.print(f"[yellow]warning:[/] {w.message}", soft_wrap=True)
+        if not issubclass(w.category, DeprecationWarning):  # a library's deprecations are not the data's
+            _say(f"warning: {w.message}")
     for k, v in metrics.items():
-        console.print(f"{k}: {v}", soft_wrap=True)
-    console.print(f"wrote {out}/metrics.json, comparison.json, figures and the recomputed log in {out}/log")
+        _say(f"{k}: {v}")
+    _say(f"wrote {out}/metrics.json, comparison.json, figures and the recomputed log in {out}/log")
 
 
 def main() -> None:  # pragma: no cover
     app()
-
-
-if __name__ == "__main__":  # pragma: no cover
-    main()

@@ -19,10 +19,10 @@ import numpy as np
 
 @dataclass(frozen=True)
 class LawOutput:
-    direction: np.ndarray    # unit vector of the commanded course (east, north)
-    seek: np.ndarray         # seek component (before scaling)
-    follow: np.ndarray       # follow component (before scaling)
-    velocity: np.ndarray     # direction * speed (m/s)
+    direction: np.ndarray  # unit vector of the commanded course (east, north)
+    seek: np.ndarray  # seek component (before scaling)
+    follow: np.ndarray  # follow component (before scaling)
+    velocity: np.ndarray  # direction * speed (m/s)
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ class FrontTrackingLaw:
     alpha_seek: float = 10.0
     alpha_follow: float = 1.0
     delta_ref: float = 7.45
-    follow_side: int = 1     # +1: follow = R(+90 deg) g, the bloom (higher chl) on the right; -1: on the left
+    follow_side: int = 1  # +1: follow = R(+90 deg) g, the bloom (higher chl) on the right; -1: on the left
 
     def __post_init__(self) -> None:
         if self.follow_side not in (1, -1):
@@ -45,15 +45,16 @@ class FrontTrackingLaw:
         """The law's course and velocity for a measurement (mg m-3) and a unit gradient."""
         dx, dy, sx, sy, fx, fy = self.command_xy(measurement, float(unit_gradient[0]), float(unit_gradient[1]))
         direction = np.array([dx, dy])
-        return LawOutput(direction=direction, seek=np.array([sx, sy]), follow=np.array([fx, fy]),
-                         velocity=direction * speed_m_s)
+        return LawOutput(
+            direction=direction, seek=np.array([sx, sy]), follow=np.array([fx, fy]), velocity=direction * speed_m_s
+        )
 
     def command_xy(self, measurement: float, gx: float, gy: float) -> tuple[float, float, float, float, float, float]:
         """command() in plain floats (the mission's per-step path): (direction, seek, follow), each (east, north)."""
         k = self.alpha_seek * (self.delta_ref - measurement)
         sx, sy = k * gx, k * gy
         a = self.alpha_follow * self.follow_side
-        fx, fy = -a * gy, a * gx                                      # R(s * 90 deg) g
+        fx, fy = -a * gy, a * gx  # R(s * 90 deg) g
         ux, uy = sx + fx, sy + fy
         norm = math.hypot(ux, uy)
         if norm > 0:
@@ -70,14 +71,22 @@ class WeightedMovingAverage:
             raise ValueError(f"weights must be non-negative with a positive sum; got {weights}")
         self.weights = w / w.sum()
         self._w = [float(v) for v in self.weights]
+        self._full_sum = sum(self._w)
         self._buf: deque[float] = deque(maxlen=len(self._w))
 
     def update(self, value: float) -> float:
         """The filtered value; while fewer than len(weights) values are in, the newest weights renormalised."""
         buf = self._buf
         buf.append(float(value))
-        w = self._w[len(self._w) - len(buf):]
-        return sum(wi * vi for wi, vi in zip(w, buf)) / sum(w)
+        if len(buf) == len(self._w):
+            w, total = self._w, self._full_sum
+        else:
+            w = self._w[len(self._w) - len(buf) :]
+            total = sum(w)
+        acc = 0.0
+        for wi, vi in zip(w, buf):
+            acc += wi * vi
+        return acc / total
 
 
 def at_norm(vx: float, vy: float, norm: float) -> tuple[float, float]:
@@ -120,7 +129,7 @@ class LowPassGradient:
         if self._g is not None:
             a, b = self.alpha, 1.0 - self.alpha
             mx, my = a * self._g[0] + b * gx, a * self._g[1] + b * gy
-            if mx != 0.0 or my != 0.0:         # exactly opposite inputs cancel: keep the new direction
+            if mx != 0.0 or my != 0.0:  # exactly opposite inputs cancel: keep the new direction
                 gx, gy = mx, my
         self._g = (gx, gy)
         return self._g

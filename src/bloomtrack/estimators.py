@@ -1,4 +1,5 @@
-"""Gradient estimators behind one small interface: update(xy, value) -> gradient, or None while filling.
+"""Gradient estimators behind one small interface: update(xy, value) -> gradient, or None while filling;
+step(x, y, value) -> (gx, gy) or None is the same in plain floats (the tracker core's per-step path).
 
 - GPGradientEstimator: the gradient of the sliding-window GP's posterior mean (paper eqs. 9-10).
 - LSQGradientEstimator: the least-squares baseline, a plane a x + b y + c fitted to the last n
@@ -21,6 +22,8 @@ class GradientEstimator(Protocol):
 
     def update(self, xy, value: float) -> np.ndarray | None: ...
 
+    def step(self, x: float, y: float, value: float) -> tuple[float, float] | None: ...
+
 
 class GPGradientEstimator:
     """GP mean gradient from the last `window` samples; None until the window is full."""
@@ -30,10 +33,12 @@ class GPGradientEstimator:
         self.gp = SlidingWindowGP(kernel, noise_std, window=self.window)
 
     def update(self, xy, value: float) -> np.ndarray | None:
-        self.gp.push(xy, value)
-        if not self.gp.is_full:
-            return None
-        return self.gp.gradient(xy)
+        g = self.step(float(xy[0]), float(xy[1]), float(value))
+        return None if g is None else np.array(g)
+
+    def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
+        g = self.gp.push_gradient(x, y, value)
+        return g if self.gp.is_full else None
 
 
 class LSQGradientEstimator:
@@ -47,6 +52,10 @@ class LSQGradientEstimator:
         self._v = np.zeros(self.window)
         self._count = 0
 
+    def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
+        g = self.update((x, y), value)
+        return None if g is None else (float(g[0]), float(g[1]))
+
     def update(self, xy, value: float) -> np.ndarray | None:
         k = self._count % self.window
         self._xy[k] = xy
@@ -54,12 +63,12 @@ class LSQGradientEstimator:
         self._count += 1
         if self._count < self.window:
             return None
-        X = self._xy - self._xy.mean(axis=0)       # centring removes c and keeps the system well scaled
+        X = self._xy - self._xy.mean(axis=0)  # centring removes c and keeps the system well scaled
         v = self._v - self._v.mean()
         sxx, sxy, syy = float(X[:, 0] @ X[:, 0]), float(X[:, 0] @ X[:, 1]), float(X[:, 1] @ X[:, 1])
         sxv, syv = float(X[:, 0] @ v), float(X[:, 1] @ v)
         det = sxx * syy - sxy * sxy
-        if det > 1e-10 * (sxx + syy) ** 2:              # the 2 x 2 normal equations, by Cramer's rule
+        if det > 1e-10 * (sxx + syy) ** 2:  # the 2 x 2 normal equations, by Cramer's rule
             return np.array([(syy * sxv - sxy * syv) / det, (sxx * syv - sxy * sxv) / det])
         # samples (nearly) on a line: the across-track slope is undetermined; minimum-norm solution
         coef, *_ = np.linalg.lstsq(X, v, rcond=None)

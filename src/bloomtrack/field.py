@@ -19,8 +19,8 @@ import xarray as xr
 from numba import njit
 from scipy.spatial import cKDTree
 
-from .geo import LocalFrame, lonlat_jacobian
-
+from .chart import LandChart
+from .geo import JacobianGrid, LocalFrame, as_points
 
 _EDGE_TOLERANCE_DEG = 1e-9
 
@@ -29,7 +29,7 @@ _EDGE_TOLERANCE_DEG = 1e-9
 class FrontLine:
     """One polyline of a level set, in the local frame (m) and in lon/lat (deg)."""
 
-    xy: np.ndarray      # (M, 2) metres east, north
+    xy: np.ndarray  # (M, 2) metres east, north
     lonlat: np.ndarray  # (M, 2) degrees
 
     @property
@@ -37,20 +37,12 @@ class FrontLine:
         return float(np.sum(np.hypot(*np.diff(self.xy, axis=0).T)))
 
 
-def _as_points(xy) -> tuple[np.ndarray, bool]:
-    pts = np.asarray(xy, dtype=float)
-    single = pts.ndim == 1
-    pts = np.atleast_2d(pts)
-    if pts.shape[-1] != 2:
-        raise ValueError(f"points must have shape (2,) or (N, 2); got {np.shape(xy)}")
-    return pts, single
-
-
 class Field:
     """Chlorophyll (mg m-3) on a regular lon/lat grid, evaluated at points of a LocalFrame."""
 
-    def __init__(self, image: xr.DataArray, frame: LocalFrame | None = None,
-                 land_mask: np.ndarray | None = None) -> None:
+    def __init__(
+        self, image: xr.DataArray, frame: LocalFrame | None = None, land_mask: np.ndarray | None = None
+    ) -> None:
         if set(image.dims) != {"lat", "lon"}:
             raise ValueError(f"Field needs a (lat, lon) image; got dims {image.dims}")
         image = image.transpose("lat", "lon")
@@ -60,7 +52,7 @@ class Field:
             raise ValueError("Field needs at least a 2 x 2 grid")
         if np.any(np.diff(self.lon) <= 0) or np.any(np.diff(self.lat) <= 0):
             raise ValueError("Field grid coordinates must be strictly ascending")
-        self.values = np.asarray(image.values, dtype=float)          # (n_lat, n_lon)
+        self.values = np.asarray(image.values, dtype=float)  # (n_lat, n_lon)
         self.attrs = dict(image.attrs)
         self.time = image["time"].values if "time" in image.coords else None
         self.frame = frame or LocalFrame.centred_on(self.lon[0], self.lon[-1], self.lat[0], self.lat[-1])
@@ -68,10 +60,13 @@ class Field:
         if self.land_mask is not None and self.land_mask.shape != self.values.shape:
             raise ValueError(f"land_mask shape {self.land_mask.shape} != grid shape {self.values.shape}")
         self._fronts: dict[float, tuple[list[FrontLine], object]] = {}
+        self._chart: LandChart | None = None
+        self._jacobian: JacobianGrid | None = None
 
     @classmethod
-    def from_dataarray(cls, da: xr.DataArray, day=None, frame: LocalFrame | None = None,
-                       with_land_mask: bool = True) -> "Field":
+    def from_dataarray(
+        cls, da: xr.DataArray, day=None, frame: LocalFrame | None = None, with_land_mask: bool = True
+    ) -> Field:
         """A Field from a canonical (time, lat, lon) DataArray: one day, land = NaN on every day."""
         from .data.loader import day_slice
 
@@ -83,11 +78,15 @@ class Field:
         return cls(image, frame=frame, land_mask=land)
 
     # ------------------------------------------------------------------ interpolation core
-    def _locate(self, pts: np.ndarray):
-        lon, lat = self.frame.to_lonlat(pts[:, 0], pts[:, 1])
-        eps = _EDGE_TOLERANCE_DEG   # points on the border (after a projection round trip) count as inside
-        inside = ((lon >= self.lon[0] - eps) & (lon <= self.lon[-1] + eps)
-                  & (lat >= self.lat[0] - eps) & (lat <= self.lat[-1] + eps))
+    def _locate(self, pts: np.ndarray, lonlat=None):
+        lon, lat = self.frame.to_lonlat(pts[:, 0], pts[:, 1]) if lonlat is None else lonlat
+        eps = _EDGE_TOLERANCE_DEG  # points on the border (after a projection round trip) count as inside
+        inside = (
+            (lon >= self.lon[0] - eps)
+            & (lon <= self.lon[-1] + eps)
+            & (lat >= self.lat[0] - eps)
+            & (lat <= self.lat[-1] + eps)
+        )
         i = np.minimum(np.maximum(np.searchsorted(self.lon, lon, side="right") - 1, 0), self.lon.size - 2)
         j = np.minimum(np.maximum(np.searchsorted(self.lat, lat, side="right") - 1, 0), self.lat.size - 2)
         dlon = self.lon[i + 1] - self.lon[i]
@@ -107,27 +106,37 @@ class Field:
 
     def value(self, xy) -> np.ndarray:
         """Chlorophyll (mg m-3) at points xy (metres); NaN off the grid or next to a NaN cell."""
-        pts, single = _as_points(xy)
+        pts, single = as_points(xy)
         i, j, tx, ty, _, _, inside = self._locate(pts)
         v00, v10, v01, v11 = self._corners(i, j)
         out = (1 - tx) * (1 - ty) * v00 + tx * (1 - ty) * v10 + (1 - tx) * ty * v01 + tx * ty * v11
         out = np.where(inside, out, np.nan)
         return out[0] if single else out
 
-    def gradient_lonlat(self, xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(dv/dlon, dv/dlat) in mg m-3 per degree at points xy, and the inside mask."""
-        pts, _ = _as_points(xy)
-        i, j, tx, ty, dlon, dlat, inside = self._locate(pts)
+    def gradient_lonlat(self, xy, lonlat=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dv/dlon, dv/dlat) in mg m-3 per degree at points xy (their lon/lat if known), and the inside mask."""
+        pts, _ = as_points(xy)
+        i, j, tx, ty, dlon, dlat, inside = self._locate(pts, lonlat)
         v00, v10, v01, v11 = self._corners(i, j)
         dv_dlon = ((1 - ty) * (v10 - v00) + ty * (v11 - v01)) / dlon
         dv_dlat = ((1 - tx) * (v01 - v00) + tx * (v11 - v10)) / dlat
         return dv_dlon, dv_dlat, inside
 
-    def gradient(self, xy) -> np.ndarray:
-        """True gradient (mg m-3 per m, east and north) at points xy; NaN where value is NaN."""
-        pts, single = _as_points(xy)
-        dv_dlon, dv_dlat, inside = self.gradient_lonlat(pts)
-        dlon_dx, dlon_dy, dlat_dx, dlat_dy = lonlat_jacobian(self.frame, pts[:, 0], pts[:, 1])
+    def jacobian(self, x, y):
+        """d(lon, lat)/d(x, y) at points of the frame (geo.JacobianGrid over this grid)."""
+        if self._jacobian is None:
+            gx, gy = self.grid_xy()
+            self._jacobian = JacobianGrid(
+                self.frame, (float(np.min(gx)), float(np.max(gx))), (float(np.min(gy)), float(np.max(gy)))
+            )
+        return self._jacobian(x, y)
+
+    def gradient(self, xy, lonlat=None) -> np.ndarray:
+        """True gradient (mg m-3 per m, east and north) at points xy; NaN where value is NaN.
+        lonlat: the points' (lon, lat) when the caller has them."""
+        pts, single = as_points(xy)
+        dv_dlon, dv_dlat, inside = self.gradient_lonlat(pts, lonlat)
+        dlon_dx, dlon_dy, dlat_dx, dlat_dy = self.jacobian(pts[:, 0], pts[:, 1])
         g = np.stack([dv_dlon * dlon_dx + dv_dlat * dlat_dx, dv_dlon * dlon_dy + dv_dlat * dlat_dy], axis=-1)
         g[~inside] = np.nan
         return g[0] if single else g
@@ -142,7 +151,7 @@ class Field:
         With a land mask (cells NaN on every day of the source) clouds do not count as land;
         without one, any NaN counts as not water.
         """
-        pts, single = _as_points(xy)
+        pts, single = as_points(xy)
         if self.land_mask is None:
             out = np.isfinite(self.value(pts))
         else:
@@ -151,6 +160,24 @@ class Field:
             j = np.clip(np.rint(np.interp(lat, self.lat, np.arange(self.lat.size))).astype(int), 0, self.lat.size - 1)
             on_grid = (lon >= self.lon[0]) & (lon <= self.lon[-1]) & (lat >= self.lat[0]) & (lat <= self.lat[-1])
             out = on_grid & ~self.land_mask[j, i]
+        return out[0] if single else out
+
+    def land(self) -> np.ndarray:
+        """The land cells: the land mask, or without one every NaN cell of the image."""
+        return self.land_mask if self.land_mask is not None else ~np.isfinite(self.values)
+
+    def chart(self) -> LandChart:
+        """The land as the vehicle's chart: distance to land on this grid (no chlorophyll values)."""
+        if self._chart is None:
+            self._chart = LandChart(self.lon, self.lat, self.land(), self.grid_spacing_m())
+        return self._chart
+
+    def distance_to_land(self, xy) -> np.ndarray:
+        """Metres to the nearest land cell (nearest-cell look-up; 0 on land); NaN off the grid."""
+        pts, single = as_points(xy)
+        lon, lat = self.frame.to_lonlat(pts[:, 0], pts[:, 1])
+        chart = self.chart()
+        out = np.array([chart.distance_to_land(a, b) for a, b in zip(lon.tolist(), lat.tolist())])
         return out[0] if single else out
 
     # ------------------------------------------------------------------ grid helpers
@@ -172,8 +199,9 @@ class Field:
     def _front_index(self, level: float):
         key = float(level)
         if key not in self._fronts:
-            gen = contourpy.contour_generator(self.lon, self.lat, np.ma.masked_invalid(self.values),
-                                              line_type=contourpy.LineType.Separate)
+            gen = contourpy.contour_generator(
+                self.lon, self.lat, np.ma.masked_invalid(self.values), line_type=contourpy.LineType.Separate
+            )
             lines = []
             for seg in gen.lines(key):
                 if len(seg) < 2:
@@ -181,12 +209,12 @@ class Field:
                 x, y = self.frame.to_xy(seg[:, 0], seg[:, 1])
                 lines.append(FrontLine(xy=np.column_stack([x, y]), lonlat=np.asarray(seg, dtype=float)))
             lines.sort(key=lambda line: -line.length_m)
-            self._fronts[key] = (lines, _SegmentIndex.build(lines, max_seg_m=0.25 * min(self.grid_spacing_m())))
+            self._fronts[key] = (lines, SegmentIndex.build(lines, max_seg_m=0.25 * min(self.grid_spacing_m())))
         return self._fronts[key]
 
     def distance_to_front(self, xy, level: float) -> np.ndarray:
         """Distance (m) from points xy to the nearest point of the level set; inf if there is none."""
-        pts, single = _as_points(xy)
+        pts, single = as_points(xy)
         index = self._front_index(level)[1]
         d = index.distance(pts) if index is not None else np.full(len(pts), np.inf)
         d = np.where(np.all(np.isfinite(pts), axis=1), d, np.nan)
@@ -203,20 +231,24 @@ def _bilinear_at(lon_axis, lat_axis, values, lon, lat, eps):
     j = min(max(np.searchsorted(lat_axis, lat, side="right") - 1, 0), ny - 2)
     tx = min(max((lon - lon_axis[i]) / (lon_axis[i + 1] - lon_axis[i]), 0.0), 1.0)
     ty = min(max((lat - lat_axis[j]) / (lat_axis[j + 1] - lat_axis[j]), 0.0), 1.0)
-    return ((1 - tx) * (1 - ty) * values[j, i] + tx * (1 - ty) * values[j, i + 1]
-            + (1 - tx) * ty * values[j + 1, i] + tx * ty * values[j + 1, i + 1])
+    return (
+        (1 - tx) * (1 - ty) * values[j, i]
+        + tx * (1 - ty) * values[j, i + 1]
+        + (1 - tx) * ty * values[j + 1, i]
+        + tx * ty * values[j + 1, i + 1]
+    )
 
 
-class _SegmentIndex:
+class SegmentIndex:
     """Exact point-to-polyline distance, accelerated by a KD-tree on densified vertices."""
 
     def __init__(self, verts: np.ndarray, seg_ok: np.ndarray) -> None:
         self.verts = verts
-        self.seg_ok = seg_ok            # seg_ok[k]: verts[k] -> verts[k+1] is a segment
+        self.seg_ok = seg_ok  # seg_ok[k]: verts[k] -> verts[k+1] is a segment
         self.tree = cKDTree(verts)
 
     @classmethod
-    def build(cls, lines: list[FrontLine], max_seg_m: float) -> "_SegmentIndex | None":
+    def build(cls, lines: list[FrontLine], max_seg_m: float) -> SegmentIndex | None:
         if not lines:
             return None
         chunks, ok = [], []
@@ -252,7 +284,7 @@ def _nearest_segment_distance(q, idx, verts, seg_ok):
         px, py = q[n, 0], q[n, 1]
         best = np.inf
         for v in idx[n]:
-            for s in (v - 1, v):                  # the segments before and after the vertex
+            for s in (v - 1, v):  # the segments before and after the vertex
                 if s < 0 or s >= n_seg or not seg_ok[s]:
                     continue
                 ax, ay = verts[s, 0], verts[s, 1]

@@ -31,14 +31,13 @@ class LocalFrame:
         if not (-90.0 < self.lat0 < 90.0) or not (-180.0 <= self.lon0 <= 360.0):
             raise ValueError(f"LocalFrame origin out of range: lat0={self.lat0}, lon0={self.lon0}")
         crs = pyproj.CRS.from_proj4(
-            f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 "
-            "+ellps=WGS84 +units=m +no_defs"
+            f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
         )
         object.__setattr__(self, "_fwd", pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True))
         object.__setattr__(self, "_inv", pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
 
     @classmethod
-    def centred_on(cls, lon_min: float, lon_max: float, lat_min: float, lat_max: float) -> "LocalFrame":
+    def centred_on(cls, lon_min: float, lon_max: float, lat_min: float, lat_max: float) -> LocalFrame:
         """The default frame: origin at the centre of a lon/lat bounding box."""
         return cls(lat0=0.5 * (lat_min + lat_max), lon0=0.5 * (lon_min + lon_max))
 
@@ -65,6 +64,10 @@ class LocalFrame:
         object.__setattr__(self, "_last", (x, y, lon, lat))
         return lon, lat
 
+    def to_xy_scalar(self, lon: float, lat: float) -> tuple[float, float]:
+        """One lon/lat point to (x, y) as Python floats (no array round trip)."""
+        return self._fwd.transform(float(lon), float(lat))
+
     def metres_per_degree(self) -> tuple[float, float]:
         """Metres per degree of longitude and of latitude at the origin (for reporting scales)."""
         geod = pyproj.Geod(ellps="WGS84")
@@ -72,6 +75,16 @@ class LocalFrame:
         _, _, dx = geod.inv(self.lon0 - d / 2, self.lat0, self.lon0 + d / 2, self.lat0)
         _, _, dy = geod.inv(self.lon0, self.lat0 - d / 2, self.lon0, self.lat0 + d / 2)
         return dx / d, dy / d
+
+
+def as_points(xy) -> tuple[np.ndarray, bool]:
+    """Points as an (N, 2) float array, and whether a single (2,) point was given."""
+    pts = np.asarray(xy, dtype=float)
+    single = pts.ndim == 1
+    pts = np.atleast_2d(pts)
+    if pts.shape[-1] != 2:
+        raise ValueError(f"points must have shape (2,) or (N, 2); got {np.shape(xy)}")
+    return pts, single
 
 
 def lonlat_jacobian(frame: LocalFrame, x: np.ndarray, y: np.ndarray, step_m: float = 1.0):
@@ -95,3 +108,46 @@ def lonlat_jacobian(frame: LocalFrame, x: np.ndarray, y: np.ndarray, step_m: flo
     dlon_dy = ((lon[2] - lon[3]) / (2 * h)).reshape(shape)
     dlat_dy = ((lat[2] - lat[3]) / (2 * h)).reshape(shape)
     return dlon_dx, dlon_dy, dlat_dx, dlat_dy
+
+
+class JacobianGrid:
+    """lonlat_jacobian on a regular grid of the frame, bilinearly interpolated (a field's many truth look-ups).
+
+    The frame's Jacobian is smooth at the scale of the Earth: with nodes every `spacing_m` (500 m) the
+    interpolation error is about (spacing / R)^2 / 8 ~ 1e-9 relative, the size of the central
+    differences' own round-off; at four pyproj transforms a point fewer, it is five times faster.
+    Points outside the grid get the central differences directly.
+    """
+
+    def __init__(
+        self, frame: LocalFrame, x_range: tuple[float, float], y_range: tuple[float, float], spacing_m: float = 500.0
+    ) -> None:
+        self.frame = frame
+        self.h = float(spacing_m)
+        self.x0, self.y0 = float(x_range[0]) - self.h, float(y_range[0]) - self.h
+        nx = int(np.ceil((x_range[1] - self.x0) / self.h)) + 2
+        ny = int(np.ceil((y_range[1] - self.y0) / self.h)) + 2
+        gx, gy = np.meshgrid(self.x0 + self.h * np.arange(nx), self.y0 + self.h * np.arange(ny))
+        self.nodes = np.stack(lonlat_jacobian(frame, gx, gy))  # (4, ny, nx)
+        self.nx, self.ny = nx, ny
+
+    def __call__(self, x: np.ndarray, y: np.ndarray):
+        """(dlon_dx, dlon_dy, dlat_dx, dlat_dy) at points (x, y), as lonlat_jacobian."""
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        fx = (x - self.x0) / self.h
+        fy = (y - self.y0) / self.h
+        inside = (fx >= 0) & (fx < self.nx - 1) & (fy >= 0) & (fy < self.ny - 1)
+        i = np.where(inside, fx, 0).astype(int)
+        j = np.where(inside, fy, 0).astype(int)
+        tx, ty = np.where(inside, fx - i, 0.0), np.where(inside, fy - j, 0.0)
+        n = self.nodes
+        out = (
+            (1 - tx) * (1 - ty) * n[:, j, i]
+            + tx * (1 - ty) * n[:, j, i + 1]
+            + (1 - tx) * ty * n[:, j + 1, i]
+            + tx * ty * n[:, j + 1, i + 1]
+        )
+        if not inside.all():
+            out[:, ~inside] = np.stack(lonlat_jacobian(self.frame, x[~inside], y[~inside]))
+        return out[0], out[1], out[2], out[3]

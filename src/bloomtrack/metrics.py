@@ -12,12 +12,12 @@ time and steps per second of wall time.
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import xarray as xr
 
-TRACK = 1
+from .logschema import PHASE
+
+TRACK = PHASE.track
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -37,7 +37,7 @@ def settled(err: np.ndarray) -> np.ndarray:
         return err[:0]
     first = np.sign(err[finite[0]])
     crossed = np.flatnonzero(np.isfinite(err) & (np.sign(err) != first))
-    return err[crossed[0]:] if crossed.size else err[:0]
+    return err[crossed[0] :] if crossed.size else err[:0]
 
 
 def _stat(fn, values: np.ndarray) -> float:
@@ -47,11 +47,11 @@ def _stat(fn, values: np.ndarray) -> float:
 
 def compute_metrics(ds: xr.Dataset) -> dict:
     """The metrics dict that `bloomtrack report` and `bloomtrack mission` write to metrics.json."""
-    meta = json.loads(ds.attrs.get("meta", "{}"))
-    delta_ref = float(meta.get("config", {}).get("control", {}).get("delta_ref", 7.45))
     phase = ds["phase"].values
     tracking = phase == TRACK
-    err = ds["chl_true"].values[tracking] - delta_ref
+    # the reference in force at each step (the operator may change it), else the log's attribute
+    ref = ds["delta_ref"].values if "delta_ref" in ds else np.full(ds.sizes["obs"], float(ds.attrs["delta_ref"]))
+    err = ds["chl_true"].values[tracking] - ref[tracking]
     g_est = np.column_stack([ds["grad_est_x"].values, ds["grad_est_y"].values])[tracking]
     g_true = np.column_stack([ds["grad_true_x"].values, ds["grad_true_y"].values])[tracking]
     angle = angle_between(g_est, g_true)
@@ -70,17 +70,17 @@ def compute_metrics(ds: xr.Dataset) -> dict:
         "reached_front": bool(first_track.size > 0),
         "time_to_front_s": float(t[first_track[0]]) if first_track.size else None,
         "tracking_steps": int(tracking.sum()),
-        "tracking_rms": _stat(lambda v: np.sqrt(np.mean(v ** 2)), err),
+        "tracking_rms": _stat(lambda v: np.sqrt(np.mean(v**2)), err),
         "tracking_mean": _stat(np.mean, err),
         "tracking_p95": _stat(lambda v: np.percentile(v, 95), abs_err),
         "tracking_max": _stat(np.max, abs_err),
-        "tracking_rms_settled": _stat(lambda v: np.sqrt(np.mean(v ** 2)), settled(err)),
+        "tracking_rms_settled": _stat(lambda v: np.sqrt(np.mean(v**2)), settled(err)),
         "gradient_median_rad": _stat(np.median, angle),
         "gradient_p95_rad": _stat(lambda v: np.percentile(v, 95), angle),
         "gradient_max_rad": _stat(np.max, angle),
         "front_distance_mean_m": _stat(np.mean, dist),
         "front_distance_p95_m": _stat(lambda v: np.percentile(v, 95), dist),
-        "front_distance_max_m": _stat(np.max, dist),     # the overshoot of the field trials
+        "front_distance_max_m": _stat(np.max, dist),  # the overshoot of the field trials
         "path_length_m": path,
         "wall_time_s": wall,
         "steps_per_second": steps / wall if wall and np.isfinite(wall) and wall > 0 else float("nan"),

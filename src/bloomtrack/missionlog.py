@@ -1,18 +1,25 @@
-"""The mission log: written as the mission goes, readable after a crash.
+"""The mission log: written as the mission goes, readable after a crash (columns in logschema.py).
 
 A log is a directory:
-- ``log.csv``: one line per step, appended in blocks and flushed to the operating system at least
-  every ``flush_every_s`` simulated seconds, so a mission killed with SIGKILL leaves every record up
-  to its last flush (a torn last line is dropped on reading, with a warning);
-- ``meta.json``: the mission config, the seed, the kernel and the columns with their units,
-  written before the first step;
-- ``trajectory.nc``: on completion, a CF-1.8 "trajectory" NetCDF of the whole log that xarray opens.
-`read_log` reads the NetCDF when it is there and the CSV otherwise.
+- ``log.f64``: the journal: rows of float64 in the column order of ``meta.json`` (little-endian,
+  row after row), appended at each flush (the driver flushes at least every ``run.flush_every_s``
+  of mission time).  A mission killed with SIGKILL leaves every row up to its last flush; a row cut
+  short is dropped on reading, with a warning.  ``numpy.fromfile(path, "<f8").reshape(-1, ncols)``
+  reads it; appending raw rows costs microseconds (an Arrow record batch of 60 rows cost 250 us,
+  measured);
+- ``events.jsonl``: one line per logged event (time, reason code, its text), flushed with the batches;
+- ``meta.json``: every setting in force, the kernel, the frame, the code tables, written before
+  the first step and completed at the end;
+- ``trajectory.nc``: on completion, a CF-1.8 "trajectory" NetCDF of the whole log (coded columns
+  with flag_values / flag_meanings; delta_ref and dt as attributes) that xarray opens.
+`read_log` reads the NetCDF when it is there and the journal otherwise; `export_log` writes it as CSV,
+Parquet or an Arrow IPC file for other tools.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import warnings
 from pathlib import Path
@@ -20,189 +27,252 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-# name -> (units, long name).  The order is the CSV's column order.
-COLUMNS: dict[str, tuple[str, str]] = {
-    "time": ("s", "time since mission start"),
-    "lon": ("degrees_east", "longitude"),
-    "lat": ("degrees_north", "latitude"),
-    "x": ("m", "position east of the frame origin"),
-    "y": ("m", "position north of the frame origin"),
-    "nav_x": ("m", "position the estimator used, east (GPS fix or dead reckoning)"),
-    "nav_y": ("m", "position the estimator used, north"),
-    "heading": ("rad", "heading, counter-clockwise from east"),
-    "speed": ("m s-1", "speed over ground"),
-    "chl_measured": ("mg m-3", "measured chlorophyll-a"),
-    "chl_filtered": ("mg m-3", "filtered chlorophyll-a (weighted moving average)"),
-    "chl_true": ("mg m-3", "true chlorophyll-a at the position"),
-    "grad_est_x": ("mg m-4", "estimated gradient, east (the filtered direction at the raw estimate's norm)"),
-    "grad_est_y": ("mg m-4", "estimated gradient, north"),
-    "grad_true_x": ("mg m-4", "true gradient, east"),
-    "grad_true_y": ("mg m-4", "true gradient, north"),
-    "front_dist": ("m", "distance to the delta_ref front (true field)"),
-    "seek_x": ("1", "seek component, east"),
-    "seek_y": ("1", "seek component, north"),
-    "follow_x": ("1", "follow component, east"),
-    "follow_y": ("1", "follow component, north"),
-    "phase": ("1", "mission phase code (see meta.json phases)"),
-    "compute_s": ("s", "wall time spent computing the step"),
-}
+from .logschema import N_COLUMNS, NAMES, column_attrs, tables
+
+STREAM = "log.f64"
+EVENTS = "events.jsonl"
+
+
+def _json_default(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, Path):
+        return str(v)
+    return str(v)
+
+
+def _clean(v):
+    """JSON-safe data: NaN and inf become null (strict JSON parsers reject bare NaN)."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    return v
+
+
+def dumps(obj, **kw) -> str:
+    """json.dumps that writes null for NaN/inf and never emits non-standard JSON."""
+    return json.dumps(_clean(json.loads(json.dumps(obj, default=_json_default))), allow_nan=False, **kw)
+
+
+class StepLog:
+    """A driver's log: one row a step (`add`), written to the journal in blocks.
+
+    A block is written once it spans `block_rows` steps (flush_every_s of mission time) and at least
+    `min_wall_s` of wall time has passed since the last one (or it holds `max_rows`): a mission in real
+    time is written every flush_every_s, a fast simulation in blocks of thousands of rows, whose
+    vectorised truth columns cost a few microseconds a row instead of ten (numpy's per-call costs on
+    60-row blocks).  fill(rows), if given, completes a block before it is written (the truth columns)."""
+
+    def __init__(
+        self, writer: MissionLogWriter, block_rows: int, fill=None, min_wall_s: float = 0.25, max_rows: int = 20_000
+    ) -> None:
+        import time
+
+        self.writer = writer
+        self.block_rows = max(1, int(block_rows))
+        self.max_rows = max(self.block_rows, int(max_rows))
+        self.fill = fill
+        self.min_wall_s = min_wall_s
+        self.rows: list[tuple] = []
+        self.steps = 0
+        self._clock = time.perf_counter
+        self._last = self._clock()
+
+    def add(self, row: tuple) -> None:
+        """One step's row: logschema.DRIVER_COLUMNS values + the Decision's column fields + (compute_s,)."""
+        rows = self.rows
+        rows.append(row)
+        self.steps += 1
+        n = len(rows)
+        if n >= self.block_rows and (n >= self.max_rows or self._clock() - self._last >= self.min_wall_s):
+            self.flush()
+
+    def flush(self) -> None:
+        if self.rows:
+            block = np.array(self.rows, dtype=float)
+            if self.fill is not None:
+                self.fill(block)
+            self.writer.write(block)
+            self.rows = []
+        self._last = self._clock()
 
 
 class MissionLogWriter:
-    """Append-only mission log.  Use as a context manager; `finish()` writes the NetCDF."""
+    """Append-only mission log: `write(rows)` appends a batch and flushes it; `finish()` writes the NetCDF."""
 
-    def __init__(self, logdir: str | Path, meta: dict, *, flush_every_s: float = 60.0, fsync: bool = False,
-                 columns: dict[str, tuple[str, str]] = COLUMNS) -> None:
+    def __init__(self, logdir: str | Path, meta: dict, *, fsync: bool = False) -> None:
         self.dir = Path(logdir)
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.columns = list(columns)
-        self.units = columns
-        self.flush_every_s = float(flush_every_s)
         self.fsync = fsync
-        meta = dict(meta, columns={k: {"units": u, "long_name": n} for k, (u, n) in columns.items()})
-        (self.dir / "meta.json").write_text(json.dumps(meta, indent=2, default=str))
-        self._csv = open(self.dir / "log.csv", "w", buffering=1 << 16)
-        self._csv.write(",".join(self.columns) + "\n")
-        self._row_format = ",".join(["%.17g"] * len(self.columns)) + "\n"
-        self._block: list[np.ndarray] = []
-        self._written: list[np.ndarray] = []     # what the CSV holds (%.17g round-trips), for trajectory.nc
-        self._last_flush_t = -np.inf
+        self.meta = dict(meta, columns={n: column_attrs(n) for n in NAMES}, **tables())
+        (self.dir / "meta.json").write_text(dumps(self.meta, indent=2))
+        self._sink = open(self.dir / STREAM, "wb")
+        self._events = open(self.dir / EVENTS, "w")
+        self._written: list[np.ndarray] = []
         self.rows_written = 0
-        self.meta = meta
 
-    def append(self, row: np.ndarray) -> None:
-        """One record: values in the order of `columns` (a float array)."""
-        self._block.append(row)
-        t = row[0]
-        if t - self._last_flush_t >= self.flush_every_s:
-            self.flush()
-            self._last_flush_t = t
-
-    def append_rows(self, rows: np.ndarray) -> None:
-        """A block of records (n, len(columns)), written at the next flush."""
-        self._block.append(np.asarray(rows, dtype=float))
-
-    def flush(self) -> None:
-        if self._block:
-            block = np.vstack(self._block)
-            fmt = self._row_format
-            # %.17g: doubles round-trip exactly; formatting Python floats is faster than np.savetxt
-            self._csv.write("".join([fmt % tuple(r) for r in block.tolist()]))
-            self._written.append(block)
-            self.rows_written += len(block)
-            self._block = []
-        self._csv.flush()
+    def write(self, rows: np.ndarray) -> None:
+        """Append rows (n, len(COLUMNS)) to the journal and flush them to the operating system."""
+        rows = np.asarray(rows, dtype="<f8")
+        if len(rows):
+            rows = np.ascontiguousarray(rows)
+            self._sink.write(rows.data)
+            self._written.append(rows.copy())
+            self.rows_written += len(rows)
+        self._events.flush()
+        self._sink.flush()
         if self.fsync:
-            os.fsync(self._csv.fileno())
+            os.fsync(self._sink.fileno())
+
+    def event(self, t: float, code: int, text: str) -> None:
+        self._events.write(dumps({"t": t, "code": int(code), "text": text}) + "\n")
+
+    def all_rows(self) -> np.ndarray:
+        return np.vstack(self._written) if self._written else np.empty((0, N_COLUMNS))
 
     def finish(self, end_reason: str, extra_attrs: dict | None = None, extra_meta: dict | None = None) -> Path:
-        """Flush, close the CSV and write trajectory.nc; returns its path."""
-        self.flush()
-        self._csv.close()
-        meta = json.loads((self.dir / "meta.json").read_text())
-        meta["end_reason"] = end_reason
-        meta.update(extra_meta or {})
-        (self.dir / "meta.json").write_text(json.dumps(meta, indent=2, default=str))
-        rows = np.vstack(self._written) if self._written else np.empty((0, len(self.columns)))
-        ds = _to_dataset(rows, meta)
-        ds.attrs["end_reason"] = end_reason
-        for k, v in (extra_attrs or {}).items():
-            ds.attrs[k] = v
+        """Close the stream, complete meta.json and write trajectory.nc; returns its path."""
+        self.close()
+        self.meta["end_reason"] = end_reason
+        self.meta.update(extra_meta or {})
+        self.meta.update({k: v for k, v in (extra_attrs or {}).items()})
+        (self.dir / "meta.json").write_text(dumps(self.meta, indent=2))
+        ds = to_dataset(self.all_rows(), self.meta, events=read_events(self.dir))
         tmp = self.dir / ".trajectory.nc.part"
         ds.to_netcdf(tmp)
         os.replace(tmp, self.dir / "trajectory.nc")
         return self.dir / "trajectory.nc"
 
     def close(self) -> None:
-        if not self._csv.closed:
-            self.flush()
-            self._csv.close()
+        if not self._sink.closed:
+            self._sink.close()
+            self._events.close()
 
-    def __enter__(self) -> "MissionLogWriter":
+    def __enter__(self) -> MissionLogWriter:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
 
-def _ends_with_newline(path: Path) -> bool:
-    with open(path, "rb") as f:
-        if f.seek(0, os.SEEK_END) == 0:
-            return False
-        f.seek(-1, os.SEEK_END)
-        return f.read(1) == b"\n"
+# ------------------------------------------------------------------------------------------ reading
+def _read_stream(path: Path, columns: list[str]) -> np.ndarray:
+    """The journal's rows; a row cut short by a crash is dropped with a warning."""
+    if columns != list(NAMES):
+        raise ValueError(
+            f"{path}: columns {columns[:4]}... do not match this version's log columns {list(NAMES)[:4]}..."
+        )
+    data = np.fromfile(path, dtype="<f8")
+    whole = len(data) // len(NAMES) * len(NAMES)
+    if whole != len(data):
+        warnings.warn(f"{path}: dropped a row cut short (the mission stopped while writing)", stacklevel=3)
+    return data[:whole].reshape(-1, len(NAMES)).astype(float)
 
 
-def _read_csv(path: Path, columns: list[str]) -> np.ndarray:
-    """The log's rows; a line cut short by a crash (no newline, or too few fields) is dropped with a warning."""
-    try:        # a complete log (it ends with a newline): numpy's C parser
-        if not _ends_with_newline(path):
-            raise ValueError("torn last line")
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")        # an empty body warns: take the careful path
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        with open(path) as f:
-            header = f.readline().rstrip("\n").split(",")
-        if header == columns and data.shape[1] == len(columns):
-            return data
-    except (ValueError, UserWarning):
-        pass
-    text = path.read_text()
-    lines = text.split("\n")
-    header = lines[0].split(",")
-    if header != columns:
-        raise ValueError(f"{path}: header {header[:4]}... does not match the log columns {columns[:4]}...")
-    torn = 0
-    if not text.endswith("\n") and len(lines) > 1 and lines[-1]:
-        lines, torn = lines[:-1], 1           # the line being written when the mission stopped
-    body = [ln for ln in lines[1:] if ln]
-    good = []
-    for ln in body:
-        parts = ln.split(",")
-        if len(parts) != len(columns):
-            torn += 1
+def read_events(logdir: str | Path) -> list[dict]:
+    """The events file's records (a line cut short by a crash is dropped)."""
+    path = Path(logdir) / EVENTS
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
             continue
-        good.append(parts)
-    if torn:
-        warnings.warn(f"{path}: dropped {torn} torn line(s) (the mission stopped while writing)", stacklevel=3)
-    return np.array(good, dtype=float).reshape(-1, len(columns))
+    return out
 
 
-def _to_dataset(rows: np.ndarray, meta: dict) -> xr.Dataset:
-    cols = list(meta["columns"])
+def to_dataset(rows: np.ndarray, meta: dict, events: list[dict] | None = None) -> xr.Dataset:
+    """The log as a CF-1.8 trajectory Dataset (dim obs)."""
     data = {}
-    for i, name in enumerate(cols):
+    for i, name in enumerate(NAMES):
         if name == "time":
             continue
-        attrs = dict(meta["columns"][name])
-        data[name] = (("obs",), rows[:, i], attrs)
-    ds = xr.Dataset(data, coords={"time": (("obs",), rows[:, 0], dict(meta["columns"]["time"]))})
+        data[name] = (("obs",), rows[:, i], column_attrs(name))
+    ds = xr.Dataset(data, coords={"time": (("obs",), rows[:, 0], column_attrs("time"))})
     ds["lon"].attrs["standard_name"] = "longitude"
     ds["lat"].attrs["standard_name"] = "latitude"
-    day = str(meta.get("config", {}).get("data", {}).get("day", "") or "1970-01-01")[:10]
+    cfg = meta.get("config", {})
+    day = str(cfg.get("data", {}).get("day", "") or "1970-01-01")[:10]
     ds["time"].attrs["standard_name"] = "time"
-    ds["time"].attrs["units"] = f"seconds since {day}T00:00:00Z"   # the mission starts at 00:00 UTC of its day
+    ds["time"].attrs["units"] = f"seconds since {day}T00:00:00Z"  # the mission starts at 00:00 UTC of its day
     ds["trajectory"] = ((), 0, {"cf_role": "trajectory_id"})
-    ds.attrs.update(Conventions="CF-1.8", featureType="trajectory",
-                    title="bloomtrack mission log", meta=json.dumps(meta, default=str))
+    delta_ref = cfg.get("control", {}).get("delta_ref")
+    ds.attrs.update(
+        Conventions="CF-1.8",
+        featureType="trajectory",
+        title="bloomtrack mission log",
+        meta=dumps(meta),
+        events=dumps(events or []),
+        delta_ref=float(delta_ref) if delta_ref is not None else np.nan,
+        dt_s=float(meta.get("dt_s", np.nan)),
+        end_reason=str(meta.get("end_reason", "")),
+    )
+    for key in ("wall_time_s", "steps"):
+        if key in meta and meta[key] is not None:
+            ds.attrs[key] = meta[key]
     return ds
 
 
 def read_log(logdir: str | Path) -> xr.Dataset:
-    """A mission log as an xarray Dataset (dim obs), from trajectory.nc or, after a crash, log.csv."""
+    """A mission log as an xarray Dataset (dim obs), from trajectory.nc or, after a crash, the stream."""
     d = Path(logdir)
     nc = d / "trajectory.nc"
     if nc.exists():
-        with xr.open_dataset(nc, decode_times=False) as ds:   # time stays seconds since the start
+        with xr.open_dataset(nc, decode_times=False) as ds:  # time stays seconds since the start
             return ds.load()
-    meta_path, csv = d / "meta.json", d / "log.csv"
-    if not meta_path.exists() or not csv.exists():
-        raise FileNotFoundError(f"{d}: not a mission log (needs trajectory.nc, or meta.json and log.csv)")
+    meta_path, stream = d / "meta.json", d / STREAM
+    if not meta_path.exists() or not stream.exists():
+        raise FileNotFoundError(f"{d}: not a mission log (needs trajectory.nc, or meta.json and {STREAM})")
     meta = json.loads(meta_path.read_text())
-    ds = _to_dataset(_read_csv(csv, list(meta["columns"])), meta)
-    ds.attrs["end_reason"] = meta.get("end_reason", "incomplete: no trajectory.nc (the mission did not finish)")
-    return ds
+    meta.setdefault("end_reason", "incomplete: no trajectory.nc (the mission did not finish)")
+    return to_dataset(_read_stream(stream, list(meta["columns"])), meta, events=read_events(d))
 
 
 def log_meta(ds: xr.Dataset) -> dict:
     return json.loads(ds.attrs.get("meta", "{}"))
+
+
+def log_events(ds: xr.Dataset) -> list[dict]:
+    return json.loads(ds.attrs.get("events", "[]"))
+
+
+def export_log(logdir: str | Path, out: str | Path) -> Path:
+    """The log in another format, by out's suffix: .csv (%.17g, doubles round-trip), .parquet or .arrow
+    (Arrow IPC file), with the units in the column metadata."""
+    ds = read_log(logdir)
+    out = Path(out)
+    rows = np.column_stack([ds["time"].values] + [ds[n].values for n in NAMES[1:]]).reshape(-1, len(NAMES))
+    tmp = out.with_name("." + out.name + ".part")
+    if out.suffix == ".csv":
+        with open(tmp, "w") as f:
+            f.write(",".join(NAMES) + "\n")
+            fmt = ",".join(["%.17g"] * len(NAMES)) + "\n"
+            f.write("".join(fmt % tuple(r) for r in rows.tolist()))
+    elif out.suffix in (".parquet", ".arrow"):
+        import pyarrow as pa
+
+        fields = [
+            pa.field(n, pa.float64(), metadata={k: json.dumps(v) for k, v in column_attrs(n).items()}) for n in NAMES
+        ]
+        table = pa.table(
+            [pa.array(rows[:, i]) for i in range(len(NAMES))],
+            schema=pa.schema(fields, metadata={"meta": ds.attrs.get("meta", "{}")}),
+        )
+        if out.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            pq.write_table(table, tmp)
+        else:
+            with pa.ipc.new_file(tmp, table.schema) as w:
+                w.write_table(table)
+    else:
+        raise ValueError(f"{out}: unknown export format {out.suffix!r}; expected .csv, .parquet or .arrow")
+    os.replace(tmp, out)
+    return out

@@ -18,8 +18,14 @@ LAND_GREY = "#8c8c8c"
 CLOUD_COLOUR = "#f2f2f2"
 
 
-def draw_chlorophyll_map(ax, image: xr.DataArray, land_mask: np.ndarray | None = None,
-                         level: float | None = 7.45, vmin: float | None = None, vmax: float | None = None):
+def draw_chlorophyll_map(
+    ax,
+    image: xr.DataArray,
+    land_mask: np.ndarray | None = None,
+    level: float | None = 7.45,
+    vmin: float | None = None,
+    vmax: float | None = None,
+):
     """Draw one (lat, lon) chlorophyll image on ax; returns the colour mesh (for a colour bar)."""
     values = np.asarray(image.transpose("lat", "lon").values, dtype=float)
     lon, lat = image["lon"].values, image["lat"].values
@@ -33,8 +39,14 @@ def draw_chlorophyll_map(ax, image: xr.DataArray, land_mask: np.ndarray | None =
     if cloud.any():
         ax.pcolormesh(lon, lat, np.where(cloud, 1.0, np.nan), cmap=ListedColormap([CLOUD_COLOUR]), shading="nearest")
     ax.pcolormesh(lon, lat, np.where(land, 1.0, np.nan), cmap=ListedColormap([LAND_GREY]), shading="nearest")
-    mesh = ax.pcolormesh(lon, lat, np.ma.masked_invalid(values), cmap=cmocean.cm.algae,
-                         norm=LogNorm(vmin=max(vmin, 1e-3), vmax=max(vmax, vmin * 1.01)), shading="nearest")
+    mesh = ax.pcolormesh(
+        lon,
+        lat,
+        np.ma.masked_invalid(values),
+        cmap=cmocean.cm.algae,
+        norm=LogNorm(vmin=max(vmin, 1e-3), vmax=max(vmax, vmin * 1.01)),
+        shading="nearest",
+    )
     if level is not None and np.nanmin(values) < level < np.nanmax(values):
         ax.contour(lon, lat, np.ma.masked_invalid(values), levels=[level], colors="black", linewidths=1.0)
     ax.set_xlabel("longitude (deg E)")
@@ -49,8 +61,14 @@ def draw_chlorophyll_map(ax, image: xr.DataArray, land_mask: np.ndarray | None =
     return mesh
 
 
-def plot_chlorophyll_map(image: xr.DataArray, out: str | Path, *, land_mask: np.ndarray | None = None,
-                         level: float | None = 7.45, title: str | None = None) -> Path:
+def plot_chlorophyll_map(
+    image: xr.DataArray,
+    out: str | Path,
+    *,
+    land_mask: np.ndarray | None = None,
+    level: float | None = 7.45,
+    title: str | None = None,
+) -> Path:
     """Write a one-panel chlorophyll map with a colour bar in mg m-3 to out (PNG)."""
     fig, ax = plt.subplots(figsize=(7, 7), constrained_layout=True)
     mesh = draw_chlorophyll_map(ax, image, land_mask=land_mask, level=level)
@@ -78,8 +96,9 @@ def _track(ds):
     return ds["lon"].values, ds["lat"].values
 
 
-def plot_mission_overview(ds: xr.Dataset, image: xr.DataArray | None, out: Path, level: float,
-                          land_mask: np.ndarray | None = None, bbox=None) -> Path:
+def plot_mission_overview(
+    ds: xr.Dataset, image: xr.DataArray | None, out: Path, level: float, land_mask: np.ndarray | None = None, bbox=None
+) -> Path:
     """Field (cmocean algae), front black, trajectory red, start star, end square."""
     fig, ax = plt.subplots(figsize=(8, 7), constrained_layout=True)
     lon, lat = _track(ds)
@@ -120,7 +139,7 @@ def _quiver_panel(ax, ds, idx, pairs, image, level, land_mask, unit: bool = True
     scale_lat = np.cos(np.radians(c_lat))
     mags = np.concatenate([np.hypot(ux[q], uy[q]) for ux, uy, _, _ in pairs])
     biggest = float(np.max(mags[np.isfinite(mags)])) if not unit and np.isfinite(mags).any() else 1.0
-    for (ux, uy, colour, label) in pairs:
+    for ux, uy, colour, label in pairs:
         u, v = ux[q], uy[q]
         norm = np.hypot(u, v) if unit else np.full(len(q), biggest)
         norm[norm == 0] = np.nan
@@ -141,13 +160,29 @@ def plot_mission_zooms(ds: xr.Dataset, image, out: Path, level: float, land_mask
     idx = np.arange(max(tracking[0], mid - span // 2), min(tracking[-1] + 1, mid + span // 2))
     fig, axes = plt.subplots(1, 2, figsize=(13, 6), constrained_layout=True)
     v = lambda n: ds[n].values  # noqa: E731
-    _quiver_panel(axes[0], ds, idx, [(v("grad_true_x"), v("grad_true_y"), "black", "true gradient"),
-                                     (v("grad_est_x"), v("grad_est_y"), "orange", "estimated gradient")],
-                  image, level, land_mask)
+    _quiver_panel(
+        axes[0],
+        ds,
+        idx,
+        [
+            (v("grad_true_x"), v("grad_true_y"), "black", "true gradient"),
+            (v("grad_est_x"), v("grad_est_y"), "orange", "estimated gradient"),
+        ],
+        image,
+        level,
+        land_mask,
+    )
     axes[0].set_title("gradient: true vs estimated")
-    _quiver_panel(axes[1], ds, idx, [(v("seek_x"), v("seek_y"), "blue", "seek"),
-                                     (v("follow_x"), v("follow_y"), "magenta", "follow")],
-                  image, level, land_mask, unit=False)
+    _quiver_panel(
+        axes[1],
+        ds,
+        idx,
+        [(v("seek_x"), v("seek_y"), "blue", "seek"), (v("follow_x"), v("follow_y"), "magenta", "follow")],
+        image,
+        level,
+        land_mask,
+        unit=False,
+    )
     axes[1].set_title("control law: seek and follow (to scale)")
     return _save(fig, out)
 
@@ -185,8 +220,8 @@ def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
     return _save(fig, out)
 
 
-def plot_branch_timeline(ds: xr.Dataset, branches: dict, reasons: dict, out: Path) -> Path:
-    """The behaviour tree's active branch over time, with the logged events."""
+def plot_branch_timeline(ds: xr.Dataset, branches: dict, events: list[dict], out: Path) -> Path:
+    """The behaviour tree's active branch over time, with the first of each kind of logged event."""
     t_h = ds["time"].values / 3600.0
     br = ds["branch"].values
     fig, ax = plt.subplots(figsize=(11, 3.2), constrained_layout=True)
@@ -195,11 +230,22 @@ def plot_branch_timeline(ds: xr.Dataset, branches: dict, reasons: dict, out: Pat
         sel = br == code
         if sel.any():
             ax.scatter(t_h[sel], np.full(sel.sum(), code), s=4, marker="|", color=colours.get(name, "k"), label=name)
-    codes = ds["reason_code"].values
-    for code in np.unique(codes[codes > 0]):
-        first = np.flatnonzero(codes == code)[0]
-        ax.annotate(reasons.get(str(int(code)), "?"), (t_h[first], br[first]), xytext=(0, 12),
-                    textcoords="offset points", fontsize=7, rotation=20, color="tab:red")
+    seen = set()
+    t_all = ds["time"].values
+    for ev in events:
+        if ev["code"] in seen or not len(t_all):
+            continue
+        seen.add(ev["code"])
+        k = min(int(np.searchsorted(t_all, ev["t"])), len(t_all) - 1)
+        ax.annotate(
+            ev["text"],
+            (ev["t"] / 3600.0, br[k]),
+            xytext=(0, 12),
+            textcoords="offset points",
+            fontsize=7,
+            rotation=20,
+            color="tab:red",
+        )
     ax.set_yticks(list(branches.values()), list(branches.keys()))
     ax.set_xlabel("time (h)")
     ax.set_title("behaviour tree: active branch")

@@ -1,43 +1,74 @@
-"""Simulated sensors: chlorophyll-a (the Field plus Gaussian noise) and GPS (position plus noise)."""
+"""Simulated sensors with noise and faults: the chlorophyll fluorometer and the GPS (config.Faults).
+
+The chlorophyll reading is the true value + N(0, noise_std^2), then the faults: a stuck reading
+(frozen at its first value in the interval), single spikes, NaN intervals.  The GPS fix is the true
+position + N(0, noise_std_m^2) per axis, none during a dropout, shifted by (dx, dy) at a jump.
+Every draw comes from the Generator passed in, so the same seed gives the same readings.
+"""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .field import Field
+
+def _within(t: float, intervals) -> bool:
+    return any(a <= t < b for a, b in intervals)
 
 
 class ChlorophyllSensor:
-    """Chlorophyll at the vehicle's position (mg m-3) + N(0, noise_std^2); NaN where the field has none."""
+    """read(t, true) -> the measured chlorophyll (mg m-3)."""
 
-    def __init__(self, field: Field, noise_std: float = 1e-3, rng: np.random.Generator | None = None) -> None:
+    def __init__(self, noise_std: float, rng: np.random.Generator, faults=None, dt_s: float = 1.0) -> None:
         if noise_std < 0:
             raise ValueError(f"noise_std must be >= 0; got {noise_std}")
-        self.field = field
         self.noise_std = float(noise_std)
-        self.rng = rng if rng is not None else np.random.default_rng()
+        self._normal = rng.standard_normal
+        self.nan, self.spikes, self.stuck = (
+            (faults.chl_nan, faults.chl_spike, faults.chl_stuck) if faults else ((), (), ())
+        )
+        self.faulty = bool(self.nan or self.spikes or self.stuck)
+        self.half_dt = 0.5 * dt_s
+        self._stuck_value: float | None = None
 
-    def truth(self, xy) -> float:
-        return self.field.value_at(xy[0], xy[1])
-
-    def measure(self, xy) -> tuple[float, float]:
-        """(measured, true) chlorophyll at xy."""
-        true = self.truth(xy)
-        return true + self.noise_std * float(self.rng.standard_normal()), true
+    def read(self, t: float, true: float) -> float:
+        measured = true + self.noise_std * float(self._normal())
+        if not self.faulty:
+            return measured
+        if self.stuck:
+            if _within(t, self.stuck):
+                if self._stuck_value is None:
+                    self._stuck_value = measured
+                measured = self._stuck_value
+            else:
+                self._stuck_value = None
+        for ts, value in self.spikes:
+            if abs(ts - t) < self.half_dt:
+                measured = float(value)
+        if self.nan and _within(t, self.nan):
+            measured = math.nan
+        return measured
 
 
 class GPS:
-    """Position fix = true position + N(0, noise_std_m^2) per axis."""
+    """fix(t, x, y) -> (east, north) in metres, or None during a dropout."""
 
-    def __init__(self, noise_std_m: float = 0.0, rng: np.random.Generator | None = None) -> None:
+    def __init__(self, noise_std_m: float, rng: np.random.Generator, faults=None, dt_s: float = 1.0) -> None:
         if noise_std_m < 0:
             raise ValueError(f"noise_std_m must be >= 0; got {noise_std_m}")
         self.noise_std_m = float(noise_std_m)
-        self.rng = rng if rng is not None else np.random.default_rng()
+        self._normal = rng.standard_normal
+        self.dropouts, self.jumps = (faults.gps_dropout, faults.gps_jump) if faults else ((), ())
+        self.half_dt = 0.5 * dt_s
 
-    def fix(self, xy) -> tuple[float, float]:
-        """(east, north) in metres."""
-        if self.noise_std_m == 0.0:
-            return float(xy[0]), float(xy[1])
-        n = self.rng.standard_normal(2)
-        return float(xy[0]) + self.noise_std_m * float(n[0]), float(xy[1]) + self.noise_std_m * float(n[1])
+    def fix(self, t: float, x: float, y: float) -> tuple[float, float] | None:
+        if self.noise_std_m:
+            n = self.noise_std_m
+            x, y = x + n * float(self._normal()), y + n * float(self._normal())
+        if self.dropouts and _within(t, self.dropouts):
+            return None
+        for tj, jx, jy in self.jumps:
+            if abs(tj - t) < self.half_dt:
+                x, y = x + jx, y + jy
+        return x, y

@@ -7,7 +7,7 @@ Two inputs:
   `*-algae_tracking-chlorophyll_sampling.csv`  Time, header.*, lat, lon, sample
   `*-algae_tracking-gradient.csv`              Time, header.*, lat, lon, x, y   (unit gradient on board)
   `*-algae_tracking-lat_lon_offset.csv`        Time, header.*, position.latitude, position.longitude, position.altitude
-                                               (degrees from the GPS position to the virtual one: virtual = GPS - offset)
+                                               (degrees from GPS to the virtual position: virtual = GPS - offset)
   `*-dr-lat_lon.csv`                           Time, latitude, longitude, altitude (the navigation track)
 Samples and gradients carry real GPS positions; the map lookup uses the virtual position on the
 scaled map (bloomtrack.trial).  The replay recomputes, at every sample, the true field and gradient,
@@ -27,17 +27,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..control import LowPassGradient, at_norm
-from ..estimators import GPGradientEstimator, LSQGradientEstimator
+from ..logschema import COL, N_COLUMNS, NAMES, PHASE
 from ..metrics import angle_between
-from ..missionlog import COLUMNS, MissionLogWriter, log_meta, read_log
+from ..missionlog import MissionLogWriter, dumps, log_meta, read_log
 
 HEADER = ["header.seq", "header.stamp.secs", "header.stamp.nsecs", "header.frame_id"]
 TOPICS = {
     "chlorophyll_sampling": ("algae_tracking-chlorophyll_sampling", ["Time", *HEADER, "lat", "lon", "sample"]),
     "gradient": ("algae_tracking-gradient", ["Time", *HEADER, "lat", "lon", "x", "y"]),
-    "lat_lon_offset": ("algae_tracking-lat_lon_offset",
-                       ["Time", *HEADER, "position.latitude", "position.longitude", "position.altitude"]),
+    "lat_lon_offset": (
+        "algae_tracking-lat_lon_offset",
+        ["Time", *HEADER, "position.latitude", "position.longitude", "position.altitude"],
+    ),
     "dr": ("dr-lat_lon", ["Time", "latitude", "longitude", "altitude"]),
 }
 
@@ -51,11 +52,26 @@ class TrialGeometry:
     map_path: Path
     day: str
     scale: float
-    origin: tuple[float, float] | None       # lon, lat; None: the map's south-west corner
+    origin: tuple[float, float] | None  # lon, lat; None: the map's south-west corner
     delta_ref: float = 7.45
     kernel: Path | None = None
     noise_std: float = 1e-3
     window: int = 200
+    map_at_export: Path | None = None
+
+    def find_map(self, data_dir: Path | None) -> Path:
+        """The map file: as given if it exists, else its name in data_dir, else where it was at export."""
+        tried = []
+        for p in (self.map_path, (Path(data_dir) / self.map_path.name) if data_dir else None, self.map_at_export):
+            if p is None:
+                continue
+            tried.append(str(p))
+            if p.exists():
+                return p
+        raise ReplayError(
+            f"the replay's map {self.map_path.name} was not found (looked at {', '.join(tried)}); "
+            "give --map or --data-dir"
+        )
 
 
 # ---------------------------------------------------------------------------------- export
@@ -66,8 +82,12 @@ def _unix_start(meta: dict) -> float:
 
 def _stamp_columns(t_unix: np.ndarray, frame_id: str) -> dict:
     secs = np.floor(t_unix).astype(np.int64)
-    return {"header.seq": np.arange(len(t_unix)), "header.stamp.secs": secs,
-            "header.stamp.nsecs": np.round((t_unix - secs) * 1e9).astype(np.int64), "header.frame_id": frame_id}
+    return {
+        "header.seq": np.arange(len(t_unix)),
+        "header.stamp.secs": secs,
+        "header.stamp.nsecs": np.round((t_unix - secs) * 1e9).astype(np.int64),
+        "header.frame_id": frame_id,
+    }
 
 
 def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloomtrack") -> dict[str, Path]:
@@ -77,12 +97,14 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
     cfg = meta.get("config", {})
     tr = cfg.get("trial", {})
     if not tr.get("enabled"):
-        raise ReplayError(f"{logdir}: not a field-trial log (trial.enabled is false): there is no virtual position to export")
+        raise ReplayError(
+            f"{logdir}: not a field-trial log (trial.enabled is false): there is no virtual position to export"
+        )
     from ..geo import LocalFrame
 
     frame = LocalFrame(*meta["frame_origin"])
     t_unix = _unix_start(meta) + ds["time"].values
-    glon, glat = frame.to_lonlat(ds["nav_x"].values, ds["nav_y"].values)    # what GPS gave the estimator
+    glon, glat = frame.to_lonlat(ds["nav_x"].values, ds["nav_y"].values)  # what GPS gave the estimator
     offset = (cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"])
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
@@ -103,17 +125,34 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
     gx, gy = ds["grad_est_x"].values, ds["grad_est_y"].values
     norm = np.hypot(gx, gy)
     has = np.isfinite(norm) & (norm > 0)
-    write("gradient", "map", {"lat": glat, "lon": glon, "x": gx / np.where(has, norm, 1), "y": gy / np.where(has, norm, 1)},
-          keep=has)
-    write("lat_lon_offset", "map", {"position.latitude": np.full(len(t_unix), offset[1]),
-                                    "position.longitude": np.full(len(t_unix), offset[0]),
-                                    "position.altitude": np.zeros(len(t_unix))})
+    write(
+        "gradient",
+        "map",
+        {"lat": glat, "lon": glon, "x": gx / np.where(has, norm, 1), "y": gy / np.where(has, norm, 1)},
+        keep=has,
+    )
+    write(
+        "lat_lon_offset",
+        "map",
+        {
+            "position.latitude": np.full(len(t_unix), offset[1]),
+            "position.longitude": np.full(len(t_unix), offset[0]),
+            "position.altitude": np.zeros(len(t_unix)),
+        },
+    )
     tlon, tlat = frame.to_lonlat(ds["x"].values, ds["y"].values)
     write("dr", "", {"latitude": tlat, "longitude": tlon, "altitude": np.zeros(len(t_unix))})
-    sidecar = {"map": str(Path(meta.get("world", ""))), "day": cfg["data"]["day"], "scale": tr["scale"],
-               "delta_ref": cfg["control"]["delta_ref"], "noise_std": cfg["sensor"]["noise_std"],
-               "window": cfg["estimator"]["window"]}
-    if np.isfinite(tr.get("origin_lat", np.nan)):
+    world = Path(meta.get("world", ""))
+    sidecar = {
+        "map": world.name,
+        "map_at_export": str(world.resolve()),
+        "day": cfg["data"]["day"],
+        "scale": tr["scale"],
+        "delta_ref": cfg["control"]["delta_ref"],
+        "noise_std": cfg["sensor"]["noise_std"],
+        "window": cfg["estimator"]["window"],
+    }
+    if tr.get("origin_lat") is not None:
         sidecar.update(origin_lat=tr["origin_lat"], origin_lon=tr["origin_lon"])
     (out / "replay.toml").write_text("\n".join(f"{k} = {json.dumps(v)}" for k, v in sidecar.items()) + "\n")
     paths["sidecar"] = out / "replay.toml"
@@ -152,101 +191,153 @@ def load_geometry(logdir: Path, overrides: dict) -> TrialGeometry:
         if key not in raw:
             raise ReplayError(f"{logdir}: the replay needs '{key}' (from the command line or {side})")
     origin = (raw["origin_lon"], raw["origin_lat"]) if "origin_lat" in raw else None
-    return TrialGeometry(map_path=Path(raw["map"]), day=str(raw["day"]), scale=float(raw["scale"]), origin=origin,
-                         delta_ref=float(raw.get("delta_ref", 7.45)),
-                         kernel=Path(raw["kernel"]) if raw.get("kernel") else None,
-                         noise_std=float(raw.get("noise_std", 1e-3)), window=int(raw.get("window", 200)))
+    return TrialGeometry(
+        map_path=Path(raw["map"]),
+        day=str(raw["day"]),
+        scale=float(raw["scale"]),
+        origin=origin,
+        delta_ref=float(raw.get("delta_ref", 7.45)),
+        kernel=Path(raw["kernel"]) if raw.get("kernel") else None,
+        noise_std=float(raw.get("noise_std", 1e-3)),
+        window=int(raw.get("window", 200)),
+        map_at_export=Path(raw["map_at_export"]) if raw.get("map_at_export") else None,
+    )
 
 
 # ---------------------------------------------------------------------------------- replay
-def replay(logdir: str | Path, outdir: str | Path, *, map_path=None, day=None, scale=None, origin=None,
-           kernel_path=None, data_dir: Path | None = None) -> dict:
+def replay(
+    logdir: str | Path,
+    outdir: str | Path,
+    *,
+    map_path=None,
+    day=None,
+    scale=None,
+    origin=None,
+    kernel_path=None,
+    data_dir: Path | None = None,
+) -> dict:
     """Recompute a recorded mission; writes a mission log, metrics.json, figures and comparison.json."""
     logdir, outdir = Path(logdir), Path(outdir)
     if not logdir.is_dir():
         raise ReplayError(f"{logdir}: no such log directory")
     if (logdir / "meta.json").exists():
         return _replay_own(logdir, outdir, data_dir=data_dir, kernel_path=kernel_path)
-    over = {"map": str(map_path) if map_path else None, "day": day, "scale": scale,
-            "kernel": str(kernel_path) if kernel_path else None}
+    over = {
+        "map": str(map_path) if map_path else None,
+        "day": day,
+        "scale": scale,
+        "kernel": str(kernel_path) if kernel_path else None,
+    }
     if origin is not None:
         over.update(origin_lon=origin[0], origin_lat=origin[1])
     geo = load_geometry(logdir, over)
     return _replay_ros(logdir, outdir, geo, data_dir)
 
 
-def _estimates(P: np.ndarray, v: np.ndarray, kernel, noise_std: float, window: int = 200, filter_from: int = 0):
-    """GP and LSQ gradient estimates at every sample, low-pass filtered as on board (control.at_norm).
+def _recompute(cfg, messages, kernel, frame) -> dict:
+    """This project's tracker (GP with the mission-scale kernel, and LSQ) fed the recorded messages, with
+    no chart (it recomputes; it does not fly): its decisions per step, as decisions_table arrays."""
+    from ..mission.core import TrackerCore
+    from ..mission.pipeline import estimator_for
+    from ..mission.replay import decisions_table, replay_messages
 
-    The low-pass starts at sample `filter_from`, where tracking started on board (the filter's
-    memory, 1 / (1 - 0.97) = 33 samples, makes its output depend on where it started).
-    """
     out = {}
-    for name, est in (("gp", GPGradientEstimator(kernel.kernel, noise_std, window) if kernel is not None else None),
-                      ("lsq", LSQGradientEstimator())):
-        if est is None:
+    for kind in ("gp", "lsq"):
+        if kind == "gp" and kernel is None:
             continue
-        lp = LowPassGradient(0.97)
-        g = np.full((len(v), 2), np.nan)
-        for k in range(len(v)):
-            raw = est.update(P[k], v[k])
-            if raw is not None and k >= filter_from:
-                g[k] = at_norm(*lp.update_xy(float(raw[0]), float(raw[1])), float(np.hypot(*raw)))
-        out[name] = g
+        c = cfg.set({"estimator.kind": kind}, "replay")
+        core = TrackerCore(c, estimator_for(c, kernel), None, frame)
+        try:
+            out[kind] = decisions_table(replay_messages(core, messages))
+        finally:
+            core.close()
     return out
 
 
 def _compare(onboard: np.ndarray, recomputed: np.ndarray) -> dict:
     a = angle_between(onboard, recomputed)
     a = a[np.isfinite(a)]
-    return {"samples": int(a.size), "median_rad": float(np.median(a)) if a.size else None,
-            "p95_rad": float(np.percentile(a, 95)) if a.size else None}
+    return {
+        "samples": int(a.size),
+        "median_rad": float(np.median(a)) if a.size else None,
+        "p95_rad": float(np.percentile(a, 95)) if a.size else None,
+    }
+
+
+_GRAD = 1 + NAMES[COL.nav_x :].index("grad_est_x")  # the gradient's place in a decisions_table row
+
+
+def _comparisons(rows: np.ndarray, recomputed: dict, steps: np.ndarray) -> dict:
+    """Angles between the recorded gradient and each recomputed one (at the steps both have one), and
+    between each recomputed one and the true gradient.  steps[k]: the row of the k-th recomputed step."""
+    onboard = rows[:, [COL.grad_est_x, COL.grad_est_y]]
+    true_g = rows[:, [COL.grad_true_x, COL.grad_true_y]]
+    extra = {}
+    for kind, table in recomputed.items():
+        g = np.full((len(rows), 2), np.nan)
+        n = min(len(table), len(steps))
+        g[steps[:n]] = table[:n, _GRAD : _GRAD + 2]
+        extra[f"onboard_vs_{kind}"] = _compare(onboard, g)
+        extra[f"{kind}_gradient_error_median_rad"] = _compare(g, true_g)["median_rad"]
+    return extra
 
 
 def _write_outputs(outdir: Path, rows: np.ndarray, meta: dict, extra: dict, data_dir) -> dict:
     from ..mission.report import write_report
 
     writer = MissionLogWriter(outdir / "log", meta)
-    writer.append_rows(rows)
-    writer.finish(meta.get("end_reason", "replayed"), {"wall_time_s": float("nan")})
-    metrics = write_report(outdir / "log", outdir, data_dir=data_dir)
-    (outdir / "comparison.json").write_text(json.dumps(extra, indent=2))
+    writer.write(rows)
+    writer.finish(meta.get("end_reason", "replayed"), {"wall_time_s": float("nan"), "steps": len(rows)})
+    metrics, _ = write_report(outdir / "log", outdir, data_dir=data_dir)
+    (outdir / "comparison.json").write_text(dumps(extra, indent=2))
     metrics.update(extra)
     return metrics
 
 
+def _rows_of(ds) -> np.ndarray:
+    """A log's columns as an array (n, len(NAMES)); columns it lacks are NaN."""
+    n = ds.sizes["obs"]
+    return np.column_stack(
+        [ds["time"].values] + [ds[c].values if c in ds else np.full(n, np.nan) for c in NAMES[1:]]
+    ).reshape(n, N_COLUMNS)
+
+
 def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
+    """One of this project's logs: truth recomputed from the world, the tracker re-run on the logged inputs."""
     from ..gp.training import KernelFit
-    from ..mission.simulation import load_world, trial_kernel
+    from ..mission.config import from_dict
+    from ..mission.pipeline import load_world, mission_kernel
+    from ..mission.replay import messages_from_log
+    from ..mission.simulate import truth_block
 
     ds = read_log(logdir)
     meta = log_meta(ds)
-    cfg = meta["config"]
+    cfg = from_dict(meta["config"], f"{logdir}/meta.json")
     world = load_world(cfg, data_dir)
-    rows = np.column_stack([ds[c].values if c in ds else np.full(ds.sizes["obs"], np.nan) for c in COLUMNS])
-    rows[:, 0] = ds["time"].values
-    from ..mission.simulation import _truth_block
-
-    col = {c: i for i, c in enumerate(COLUMNS)}
-    rows[:, col["chl_true"]] = world.value(rows[:, [col["x"], col["y"]]])
-    _truth_block(world, rows, cfg["control"]["delta_ref"])
-    kernel = None
-    if kernel_path or meta.get("kernel"):
-        kernel = KernelFit.load(kernel_path) if kernel_path else KernelFit(
-            variance=meta["kernel"]["variance"], lengthscales_m=tuple(meta["kernel"]["lengthscales_m"]),
-            lengthscales_deg=None, nll=0.0, noise_std=cfg["sensor"]["noise_std"], n_points_per_day=[])
-        if kernel_path and cfg.get("trial", {}).get("enabled"):
-            kernel = trial_kernel(kernel, world)
-    P = rows[:, [col["nav_x"], col["nav_y"]]]
-    v = rows[:, col["chl_measured"]]
-    ok = np.isfinite(v) & np.all(np.isfinite(P), axis=1)
-    track = rows[:, col["phase"]][ok] == 1
-    est = _estimates(P[ok], v[ok], kernel, cfg["sensor"]["noise_std"], cfg["estimator"]["window"],
-                     filter_from=int(np.argmax(track)) if track.any() else len(track))
-    onboard = rows[:, [col["grad_est_x"], col["grad_est_y"]]][ok]
-    true_g = rows[:, [col["grad_true_x"], col["grad_true_y"]]][ok]
-    extra = {f"onboard_vs_{k}": _compare(onboard, g) for k, g in est.items()}
-    extra.update({f"{k}_gradient_error_median_rad": _compare(g, true_g)["median_rad"] for k, g in est.items()})
+    logged = _rows_of(ds)
+    rows = logged.copy()
+    rows[:, COL.chl_true] = world.value(rows[:, [COL.x, COL.y]])
+    truth_block(world, rows)
+    kernel = None  # at the mission's scale: the log's own, or --kernel (map scale) shrunk for a trial
+    if kernel_path:
+        kernel = mission_kernel(cfg, KernelFit.load(kernel_path), world)
+    elif meta.get("kernel"):
+        kernel = KernelFit(
+            variance=meta["kernel"]["variance"],
+            lengthscales_m=tuple(meta["kernel"]["lengthscales_m"]),
+            lengthscales_deg=None,
+            nll=0.0,
+            noise_std=cfg.sensor.noise_std,
+            n_points_per_day=[],
+        )
+    recomputed = _recompute(cfg, messages_from_log(ds), kernel, world.frame)
+    extra = _comparisons(rows, recomputed, np.arange(len(rows)))
+    same = recomputed.get(cfg.estimator.kind)
+    if same is not None:
+        cols = [COL.time] + list(range(COL.nav_x, COL.delta_ref + 1))
+        extra["decisions_reproduced"] = bool(
+            same.shape == (len(logged), len(cols)) and np.array_equal(same, logged[:, cols], equal_nan=True)
+        )
     return _write_outputs(outdir, rows, meta, extra, data_dir)
 
 
@@ -254,7 +345,10 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dic
     from ..data.loader import open_chlorophyll
     from ..field import Field
     from ..gp.training import KernelFit
-    from ..mission.simulation import _truth_block, resolve, trial_kernel
+    from ..mission.config import MissionConfig
+    from ..mission.messages import Fix, Sample
+    from ..mission.pipeline import resolve, scaled_kernel
+    from ..mission.simulate import truth_block
     from ..trial import ScaledMapWorld
 
     samples = _read_topic(logdir, "chlorophyll_sampling")
@@ -264,9 +358,13 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dic
     v_all = samples["sample"].to_numpy(dtype=float)
     nan = ~np.isfinite(v_all)
     if nan.any():
-        warnings.warn(f"{logdir}: {int(nan.sum())} of {len(v_all)} chlorophyll samples are NaN; "
-                      "they are kept in the log but not given to the estimators", stacklevel=2)
-    map_field = Field.from_dataarray(open_chlorophyll(resolve(str(geo.map_path), data_dir)), day=geo.day)
+        warnings.warn(
+            f"{logdir}: {int(nan.sum())} of {len(v_all)} chlorophyll samples are NaN; "
+            "they are kept in the log but not given to the estimators",
+            stacklevel=2,
+        )
+    map_file = geo.find_map(data_dir)
+    map_field = Field.from_dataarray(open_chlorophyll(map_file), day=geo.day)
     origin = geo.origin or (float(map_field.lon[0]), float(map_field.lat[0]))
     t = samples["Time"].to_numpy(dtype=float)
     # the offset in force at each sample (the latest message at or before it, else the first)
@@ -280,45 +378,72 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dic
     world = ScaledMapWorld(map_field, geo.scale, origin, anchor, start)
     if np.ptp(off_lon) > 0 or np.ptp(off_lat) > 0:
         warnings.warn(f"{logdir}: the lat_lon_offset changes during the log; positions use the first one", stacklevel=2)
-    gx, gy = world.frame.to_xy(glon, glat)                       # where GPS put each sample
+    gx, gy = world.frame.to_xy(glon, glat)  # where GPS put each sample
     # the navigation track at the sample times: the vehicle's best position, where the truth is taken
     dt_ = dr["Time"].to_numpy(dtype=float)
-    x, y = world.frame.to_xy(np.interp(t, dt_, dr["longitude"].to_numpy(dtype=float)),
-                             np.interp(t, dt_, dr["latitude"].to_numpy(dtype=float)))
+    x, y = world.frame.to_xy(
+        np.interp(t, dt_, dr["longitude"].to_numpy(dtype=float)),
+        np.interp(t, dt_, dr["latitude"].to_numpy(dtype=float)),
+    )
     n = len(t)
-    col = {c: i for i, c in enumerate(COLUMNS)}
-    rows = np.full((n, len(COLUMNS)), np.nan)
-    rows[:, col["time"]] = t - t[0]
-    rows[:, col["x"]], rows[:, col["y"]] = x, y
-    rows[:, col["nav_x"]], rows[:, col["nav_y"]] = gx, gy
-    rows[:, col["chl_measured"]] = v_all
-    rows[:, col["chl_filtered"]] = v_all
-    rows[:, col["chl_true"]] = world.value(np.column_stack([x, y]))
+    rows = np.full((n, N_COLUMNS), np.nan)
+    rows[:, COL.time] = t - t[0]
+    rows[:, COL.x], rows[:, COL.y] = x, y
+    rows[:, COL.nav_x], rows[:, COL.nav_y] = gx, gy
+    rows[:, COL.chl_measured] = v_all
+    rows[:, COL.chl_filtered] = v_all
+    rows[:, COL.chl_true] = world.value(np.column_stack([x, y]))
     # the on-board gradient, matched to the sample with the same time stamp (else the latest before)
     gt = grads["Time"].to_numpy(dtype=float)
     gi = np.searchsorted(gt, t, side="right") - 1
     has = gi >= 0
     gxy = np.full((n, 2), np.nan)
     gxy[has] = grads[["x", "y"]].to_numpy(dtype=float)[gi[has]]
-    rows[:, col["grad_est_x"]], rows[:, col["grad_est_y"]] = gxy[:, 0], gxy[:, 1]
-    rows[:, col["phase"]] = np.where(has, 1, 0)            # tracking once the vehicle publishes gradients
-    _truth_block(world, rows, geo.delta_ref)
+    rows[:, COL.grad_est_x], rows[:, COL.grad_est_y] = gxy[:, 0], gxy[:, 1]
+    rows[:, COL.phase] = np.where(has, PHASE.track, PHASE.seek)  # tracking once the vehicle publishes gradients
+    rows[:, COL.delta_ref] = geo.delta_ref
+    truth_block(world, rows)
     kernel = None
     if geo.kernel is not None:
-        kernel = trial_kernel(KernelFit.load(resolve(str(geo.kernel), data_dir)), world)
-    ok = np.isfinite(v_all)
-    first = np.flatnonzero(has[ok])
-    est = _estimates(np.column_stack([gx, gy])[ok], v_all[ok], kernel, geo.noise_std, geo.window,
-                     filter_from=int(first[0]) if first.size else int(ok.sum()))
-    extra = {f"onboard_vs_{k}": _compare(gxy[ok], g) for k, g in est.items()}
-    true_g = rows[:, [col["grad_true_x"], col["grad_true_y"]]][ok]
-    extra.update({f"{k}_gradient_error_median_rad": _compare(g, true_g)["median_rad"] for k, g in est.items()})
+        kernel = scaled_kernel(KernelFit.load(resolve(str(geo.kernel), data_dir)), world.metres_ratio())
+    cfg = MissionConfig().set(
+        {
+            "control.delta_ref": geo.delta_ref,
+            "sensor.noise_std": geo.noise_std,
+            "estimator.window": geo.window,
+            "start.lon": start[0],
+            "start.lat": start[1],
+            "control.measurement_weights": [],
+            "limits.max_time_s": float(t[-1] - t[0] + 10.0),
+            "limits.max_fix_age_s": 1e9,
+            "limits.max_sample_gap_s": 1e9,
+        },
+        "replay",
+    )
+    messages = []
+    for k in range(n):
+        messages += [Fix(rows[k, COL.time], x[k], y[k]), Sample(rows[k, COL.time], v_all[k], gx[k], gy[k])]
+    recomputed = _recompute(cfg, messages, kernel, world.frame)
+    extra = _comparisons(rows, recomputed, np.arange(n))
     extra["nan_samples"] = int(nan.sum())
-    meta = {"config": {"control": {"delta_ref": geo.delta_ref}, "data": {"day": geo.day},
-                       "trial": {"enabled": True, "scale": geo.scale, "origin_lon": origin[0], "origin_lat": origin[1],
-                                 "anchor_lon": anchor[0], "anchor_lat": anchor[1]},
-                       "start": {"lon": start[0], "lat": start[1]}, "estimator": {"kind": "recorded"},
-                       "vehicle": {"kind": "recorded"}, "sensor": {"noise_std": geo.noise_std}, "run": {"seed": None}},
-            "world": str(resolve(str(geo.map_path), data_dir)), "frame_origin": [world.frame.lat0, world.frame.lon0],
-            "source": str(logdir), "end_reason": "replayed from ROS-topic CSV"}
+    meta = {
+        "config": cfg.set(
+            {
+                "trial.enabled": True,
+                "trial.scale": geo.scale,
+                "trial.origin_lon": origin[0],
+                "trial.origin_lat": origin[1],
+                "trial.anchor_lon": anchor[0],
+                "trial.anchor_lat": anchor[1],
+                "data.day": geo.day,
+                "data.world": str(map_file),
+            },
+            "replay",
+        ).to_dict(),
+        "world": str(map_file),
+        "frame_origin": [world.frame.lat0, world.frame.lon0],
+        "source": str(logdir),
+        "end_reason": "replayed from ROS-topic CSV",
+        "dt_s": float(np.median(np.diff(t))) if n > 1 else 1.0,
+    }
     return _write_outputs(outdir, rows, meta, extra, data_dir)

@@ -9,26 +9,37 @@
 - Each finished run is written at once as its own Parquet file (temporary file, then rename), so a
   sweep that is killed and started again skips what is done and completes the rest; `collect`
   reads them back as one table.
+- A run's identity is its full config and kernel (a hash in its id and file name): a folder holds
+  one study.  Starting a study with other settings in a folder that holds one is refused, with the
+  settings that differ; `sweep.json` always describes the runs in the folder.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
 import tempfile
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pandas as pd
 
+from ..mission.config import MissionConfig, from_dict
+from ..missionlog import dumps
+
 RUNS_DIR = "runs"
 SPEC_FILE = "sweep.json"
+
+
+class SweepError(ValueError):
+    """A sweep that cannot start as asked; the message says why."""
 
 
 @dataclass(frozen=True)
@@ -38,15 +49,20 @@ class RunSpec:
     seed: int
 
     @property
-    def run_id(self) -> str:
+    def name(self) -> str:
         return f"{self.estimator}_noise{self.noise_std:.6g}_seed{self.seed}"
 
 
 def kernel_payload(fit) -> dict:
     """The parts of a KernelFit a worker needs (no per-start records), as plain data."""
-    return {"variance": fit.variance, "lengthscales_m": tuple(fit.lengthscales_m),
-            "lengthscales_deg": fit.lengthscales_deg, "nll": fit.nll, "noise_std": fit.noise_std,
-            "n_points_per_day": list(fit.n_points_per_day)}
+    return {
+        "variance": fit.variance,
+        "lengthscales_m": tuple(fit.lengthscales_m),
+        "lengthscales_deg": fit.lengthscales_deg,
+        "nll": fit.nll,
+        "noise_std": fit.noise_std,
+        "n_points_per_day": list(fit.n_points_per_day),
+    }
 
 
 def parse_duration(text: str) -> float:
@@ -62,8 +78,8 @@ def parse_duration(text: str) -> float:
         value = float(t) * scale
     except ValueError:
         raise ValueError(f"duration {text!r}: expected a number with h, min, s or d, e.g. 6h") from None
-    if value <= 0:
-        raise ValueError(f"duration {text!r} must be positive")
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"duration {text!r} must be a positive finite time")
     return value
 
 
@@ -71,44 +87,68 @@ def grid(noise_levels, estimators, seeds: int) -> list[RunSpec]:
     return [RunSpec(float(n), str(e), int(s)) for n in noise_levels for e in estimators for s in range(seeds)]
 
 
-def run_config(base: dict, spec: RunSpec, duration_s: float | None) -> dict:
-    """The mission config of one run: noise, estimator and seed set, the measurement filter off."""
-    cfg = json.loads(json.dumps(base))
-    cfg["sensor"]["noise_std"] = spec.noise_std
-    cfg["estimator"]["kind"] = spec.estimator
-    cfg["run"]["seed"] = spec.seed
-    cfg["control"]["measurement_weights"] = []
+def study_config(base: MissionConfig, duration_s: float | None) -> MissionConfig:
+    """The study's common config: the measurement filter off, the duration capped."""
+    values = {"control.measurement_weights": []}
     if duration_s is not None:
-        cfg["stop"]["duration_s"] = float(duration_s)
-    return cfg
+        values["limits.max_time_s"] = float(duration_s)
+    return base.set(values, "sweep")
+
+
+def run_config(study: MissionConfig, spec: RunSpec) -> MissionConfig:
+    """One run's config: the study's with noise, estimator and seed set."""
+    return study.set(
+        {"sensor.noise_std": spec.noise_std, "estimator.kind": spec.estimator, "run.seed": spec.seed}, "sweep"
+    )
+
+
+def identity(cfg: MissionConfig, kernel: dict | None) -> str:
+    """A short hash of everything a run depends on: its config and (for GP) its kernel."""
+    text = dumps({"config": cfg.to_dict(), "kernel": kernel}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
+def run_id(study: MissionConfig, spec: RunSpec, kernel: dict | None) -> str:
+    cfg = run_config(study, spec)
+    return f"{spec.name}_{identity(cfg, kernel if spec.estimator == 'gp' else None)}"
 
 
 @lru_cache(maxsize=4)
-def _world(world_path: str, day: str):
-    """One Field per worker process and world file: loading it is most of a short run's set-up."""
-    from ..data.loader import open_chlorophyll
-    from ..field import Field
+def _world(key: str, data_dir: str | None):
+    """One world per worker process and world config: loading it is most of a short run's set-up."""
+    from ..mission.pipeline import load_world
 
-    return Field.from_dataarray(open_chlorophyll(world_path), day=day)
+    return load_world(from_dict(json.loads(key)), Path(data_dir) if data_dir else None)
 
 
-def run_one(cfg: dict, spec: RunSpec, kernel: dict | None, data_dir: str | None, keep_log: str | None) -> dict:
+def run_one(
+    cfg: MissionConfig, spec: RunSpec, rid: str, kernel: dict | None, data_dir: str | None, keep_log: str | None
+) -> dict:
     """One mission; returns its result row (never raises: failures are rows with status 'error')."""
     from ..gp.training import KernelFit
     from ..metrics import compute_metrics
+    from ..mission.pipeline import build_estimator
+    from ..mission.simulate import simulate
     from ..missionlog import read_log
-    from ..mission.simulation import resolve, run_mission
 
-    row = {"run_id": spec.run_id, "noise_std": spec.noise_std, "estimator": spec.estimator, "seed": spec.seed,
-           "duration_s": cfg["stop"]["duration_s"], "worker_pid": os.getpid()}
+    row = {
+        "run_id": rid,
+        "noise_std": spec.noise_std,
+        "estimator": spec.estimator,
+        "seed": spec.seed,
+        "duration_s": cfg.limits.max_time_s,
+        "worker_pid": os.getpid(),
+    }
     t0 = time.perf_counter()
-    logdir = Path(keep_log) / spec.run_id if keep_log else Path(tempfile.mkdtemp(prefix="bloomtrack-run-"))
+    logdir = Path(keep_log) / rid if keep_log else Path(tempfile.mkdtemp(prefix="bloomtrack-run-"))
     try:
-        world = _world(str(resolve(cfg["data"]["world"], Path(data_dir) if data_dir else None)), cfg["data"]["day"])
+        d = cfg.to_dict()
+        world = _world(
+            json.dumps({"data": d["data"], "trial": d["trial"], "start": d["start"]}, sort_keys=True), data_dir
+        )
         fit = KernelFit(**kernel) if kernel is not None else None
-        res = run_mission(cfg, logdir, world=world, kernel=fit)
-        metrics = compute_metrics(read_log(logdir))
-        row.update(metrics)
+        res = simulate(cfg, world, build_estimator(cfg, fit, world), logdir, kernel=fit)
+        row.update(compute_metrics(read_log(logdir)))
         left_early = res.end_reason.startswith("left the data")
         row["status"] = "left_data" if left_early else "ok"
         row["error"] = res.end_reason if left_early else ""
@@ -145,26 +185,82 @@ def collect(out: str | Path) -> pd.DataFrame:
     return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
 
 
-def run_sweep(base: dict, specs: list[RunSpec], out: str | Path, *, kernel: dict | None, data_dir: str | None,
-              duration_s: float | None, client=None, keep_logs: bool = False,
-              progress: Callable[[int, int, dict], None] | None = None) -> pd.DataFrame:
+def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += _differences(va, vb, f"{prefix}{k}.")
+        elif va != vb:
+            out.append(f"{prefix}{k} {json.dumps(vb)} here vs {json.dumps(va)} asked")
+    return out
+
+
+def check_folder(out: Path, record: dict) -> None:
+    """Refuse a study in a folder that holds another (different config or kernel), saying what differs."""
+    spec = out / SPEC_FILE
+    if not spec.exists():
+        stray = done_run_ids(out)
+        if stray:
+            raise SweepError(f"{out}: holds {len(stray)} run(s) but no {SPEC_FILE}; use another -o")
+        return
+    old = json.loads(spec.read_text())
+    if old.get("study_id") == record["study_id"]:
+        return
+    diff = _differences(
+        {"config": record["config"], "kernel": record["kernel"]},
+        {"config": old.get("config"), "kernel": old.get("kernel")},
+    )
+    raise SweepError(
+        f"{out}: holds a study with other settings ({'; '.join(diff[:6]) or 'unknown'}): "
+        "use another -o, or delete the folder to start again"
+    )
+
+
+def run_sweep(
+    base: MissionConfig,
+    specs: list[RunSpec],
+    out: str | Path,
+    *,
+    kernel: dict | None,
+    data_dir: str | None,
+    duration_s: float | None,
+    client=None,
+    keep_logs: bool = False,
+    progress: Callable[[int, int, dict], None] | None = None,
+) -> pd.DataFrame:
     """Run every spec not already done in out, on the Dask client (or in this process if None)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    spec_record = {"base": base, "runs": [s.run_id for s in specs], "duration_s": duration_s}
-    (out / SPEC_FILE).write_text(json.dumps(spec_record, indent=2, default=str))
-    for stale in (out / RUNS_DIR).glob(".*.parquet.part"):    # a row being written when a start was killed
+    study = study_config(base, duration_s)
+    ids = {s: run_id(study, s, kernel) for s in specs}
+    record = {
+        "study_id": identity(study, kernel),
+        "config": study.to_dict(),
+        "kernel": kernel,
+        "duration_s": duration_s,
+        "runs": sorted(ids.values()),
+    }
+    check_folder(out, record)
+    old = json.loads((out / SPEC_FILE).read_text()) if (out / SPEC_FILE).exists() else {}
+    record["runs"] = sorted(set(old.get("runs", [])) | set(ids.values()))
+    (out / SPEC_FILE).write_text(dumps(record, indent=2))
+    for stale in (out / RUNS_DIR).glob(".*.parquet.part"):  # a row being written when a start was killed
         stale.unlink(missing_ok=True)
     done = done_run_ids(out)
-    todo = [s for s in specs if s.run_id not in done]
+    todo = [s for s in specs if ids[s] not in done]
     keep = str(out / "logs") if keep_logs else None
     total, finished = len(specs), len(specs) - len(todo)
     if progress:
         progress(finished, total, {})
-    needs = {s.run_id: (run_config(base, s, duration_s), s) for s in todo}
+
+    def job(s: RunSpec):
+        return run_config(study, s), s, ids[s]
+
     if client is None:
-        for cfg, s in needs.values():
-            row = run_one(cfg, s, kernel if s.estimator == "gp" else None, data_dir, keep)
+        for s in todo:
+            cfg, s, rid = job(s)
+            row = run_one(cfg, s, rid, kernel if s.estimator == "gp" else None, data_dir, keep)
             _write_row(out, row)
             finished += 1
             if progress:
@@ -173,21 +269,90 @@ def run_sweep(base: dict, specs: list[RunSpec], out: str | Path, *, kernel: dict
         from distributed import as_completed
 
         kernel_future = client.scatter(kernel, broadcast=True) if kernel is not None else None
-        futures = {client.submit(run_one, cfg, s, kernel_future if s.estimator == "gp" else None, data_dir, keep,
-                                 key=f"bloomtrack-{s.run_id}-{time.time_ns()}", pure=False): s
-                   for cfg, s in needs.values()}
+        futures = {}
+        for s in todo:
+            cfg, s, rid = job(s)
+            fut = client.submit(
+                run_one,
+                cfg,
+                s,
+                rid,
+                kernel_future if s.estimator == "gp" else None,
+                data_dir,
+                keep,
+                key=f"bloomtrack-{rid}-{time.time_ns()}",
+                pure=False,
+            )
+            futures[fut] = (s, rid)
         for fut in as_completed(list(futures)):
-            s = futures[fut]
+            s, rid = futures[fut]
             try:
                 row = fut.result()
-            except Exception as exc:    # the worker itself failed (killed, out of memory): record it, carry on
-                row = {"run_id": s.run_id, "noise_std": s.noise_std, "estimator": s.estimator, "seed": s.seed,
-                       "status": "error", "error": f"worker failure: {type(exc).__name__}: {exc}"}
+            except Exception as exc:  # the worker itself failed (killed, out of memory): record it, carry on
+                row = {
+                    "run_id": rid,
+                    "noise_std": s.noise_std,
+                    "estimator": s.estimator,
+                    "seed": s.seed,
+                    "status": "error",
+                    "error": f"worker failure: {type(exc).__name__}: {exc}",
+                }
             _write_row(out, row)
             finished += 1
             if progress:
                 progress(finished, total, row)
     return collect(out)
+
+
+def already_done(
+    base: MissionConfig, specs: list[RunSpec], out: Path, kernel: dict | None, duration_s: float | None
+) -> int:
+    """How many of the specs have a finished run in out (with these exact settings); refuses (SweepError) a
+    folder that holds a study with other settings."""
+    study = study_config(base, duration_s)
+    if Path(out).exists():
+        check_folder(Path(out), {"study_id": identity(study, kernel), "config": study.to_dict(), "kernel": kernel})
+    return len(done_run_ids(out) & {run_id(study, s, kernel) for s in specs})
+
+
+def study_kernel(cfg: MissionConfig, out: Path, data_dir: Path | None, world, say: Callable[[str], None]) -> dict:
+    """The study's kernel: out/kernel.json from an earlier start, else the config's kernel or one trained once."""
+    from ..gp.training import KernelFit
+    from ..mission.pipeline import prepare_kernel
+
+    kernel_file = out / "kernel.json"
+    if kernel_file.exists():
+        say(f"kernel: {kernel_file} (from an earlier start of this sweep)")
+        return kernel_payload(KernelFit.load(kernel_file))
+    say("kernel: " + (cfg.data.kernel or "training on the days before the mission day, once for the whole sweep"))
+    fit = prepare_kernel(cfg, data_dir, world)
+    fit.save(kernel_file)
+    return kernel_payload(fit)
+
+
+class Cluster:
+    """A Dask client: on a running scheduler, or on a LocalCluster of one worker process per core."""
+
+    def __init__(self, scheduler: str | None = None, workers: int = 0) -> None:
+        from distributed import Client, LocalCluster
+
+        self.cluster = None
+        if scheduler:
+            self.client = Client(scheduler, timeout="20s")
+            self.where = f"scheduler {scheduler} ({len(self.client.scheduler_info()['workers'])} workers)"
+        else:
+            n = workers or os.cpu_count() or 1
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+            self.client = Client(self.cluster)
+            self.where = f"a LocalCluster of {n} worker processes"
+
+    def __enter__(self) -> Cluster:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
 
 
 # ---------------------------------------------------------------------------------- the report
@@ -221,10 +386,67 @@ def compare_gp_lsq(df: pd.DataFrame, metric: str = "gradient_median_rad") -> pd.
             p = float(stats.ttest_ind(gp, lsq, equal_var=False, alternative="less").pvalue)
         else:
             p = np.nan
-        rows.append({"noise_std": noise, "gp_mean": float(np.mean(gp)) if len(gp) else np.nan,
-                     "lsq_mean": float(np.mean(lsq)) if len(lsq) else np.nan, "p_value": p,
-                     "gp_lower_95": bool(p < 0.05) if np.isfinite(p) else False})
+        rows.append(
+            {
+                "noise_std": noise,
+                "gp_mean": float(np.mean(gp)) if len(gp) else np.nan,
+                "lsq_mean": float(np.mean(lsq)) if len(lsq) else np.nan,
+                "p_value": p,
+                "gp_lower_95": bool(p < 0.05) if np.isfinite(p) else False,
+            }
+        )
     return pd.DataFrame(rows)
+
+
+def write_study_report(results: str | Path) -> dict:
+    """summary.csv, gp_vs_lsq.csv and the two figures of a sweep folder; returns its tables as text
+    ({"tables": [(title, header, rows)], "not_ok": [...], "written": [paths]})."""
+    results = Path(results)
+    df = collect(results)
+    summary = summarise(df)
+    summary.to_csv(results / "summary.csv", index=False)
+    rows = [
+        (
+            f"{r['noise_std']:g}",
+            r["estimator"],
+            str(r["runs"]),
+            f"{r['tracking_rms_mean']:.4f} [{r['tracking_rms_lo']:.4f}, {r['tracking_rms_hi']:.4f}]",
+            f"{r['gradient_median_rad_mean']:.3f} "
+            f"[{r['gradient_median_rad_lo']:.3f}, {r['gradient_median_rad_hi']:.3f}]",
+        )
+        for _, r in summary.iterrows()
+    ]
+    tables = [
+        (
+            f"sweep {results}: mean [95 % interval] over seeds, successful runs",
+            ("noise", "estimator", "runs", "tracking RMS (mg m-3)", "gradient median (rad)"),
+            rows,
+        )
+    ]
+    written = [results / "summary.csv"]
+    cmp = compare_gp_lsq(df)
+    if not cmp.empty:
+        cmp.to_csv(results / "gp_vs_lsq.csv", index=False)
+        written.append(results / "gp_vs_lsq.csv")
+        tables.append(
+            (
+                "is GP's gradient error lower than LSQ's? (one-sided Welch t-test, 95 %)",
+                ("noise", "GP mean (rad)", "LSQ mean (rad)", "p", "GP lower"),
+                [
+                    (
+                        f"{r['noise_std']:g}",
+                        f"{r['gp_mean']:.3f}",
+                        f"{r['lsq_mean']:.3f}",
+                        f"{r['p_value']:.2g}",
+                        "yes" if r["gp_lower_95"] else "no",
+                    )
+                    for _, r in cmp.iterrows()
+                ],
+            )
+        )
+    bad = df[df["status"] != "ok"]
+    written += list(plot_sweep(summary, results).values())
+    return {"tables": tables, "not_ok": [f"{r.run_id} ({r.status})" for r in bad.itertuples()], "written": written}
 
 
 def plot_sweep(summary: pd.DataFrame, out: Path) -> dict[str, Path]:
@@ -235,16 +457,24 @@ def plot_sweep(summary: pd.DataFrame, out: Path) -> dict[str, Path]:
     import matplotlib.pyplot as plt
 
     figures = {}
-    for metric, ylabel, name in (("tracking_rms", "tracking error RMS (mg m$^{-3}$)", "tracking_error_vs_noise.png"),
-                                 ("gradient_median_rad", "gradient error, median (rad)", "gradient_error_vs_noise.png")):
+    for metric, ylabel, name in (
+        ("tracking_rms", "tracking error RMS (mg m$^{-3}$)", "tracking_error_vs_noise.png"),
+        ("gradient_median_rad", "gradient error, median (rad)", "gradient_error_vs_noise.png"),
+    ):
         fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
         for est, colour in (("gp", "tab:blue"), ("lsq", "tab:orange")):
             g = summary[(summary["estimator"] == est) & np.isfinite(summary[f"{metric}_mean"])]
             if g.empty:
                 continue
             ax.plot(g["noise_std"], g[f"{metric}_mean"], "o-", color=colour, label=est.upper())
-            ax.fill_between(g["noise_std"], g[f"{metric}_lo"], g[f"{metric}_hi"], color=colour, alpha=0.25,
-                            label=f"{est.upper()} 95 % interval")
+            ax.fill_between(
+                g["noise_std"],
+                g[f"{metric}_lo"],
+                g[f"{metric}_hi"],
+                color=colour,
+                alpha=0.25,
+                label=f"{est.upper()} 95 % interval",
+            )
         if ax.lines:
             ax.set_xscale("log")
         else:

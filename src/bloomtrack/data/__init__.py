@@ -13,6 +13,13 @@ from .loader import (
 )
 
 __all__ = [
-    "CoverageError", "DataError", "DataFileNotFoundError", "NoChlorophyllVariableError",
-    "UnitsError", "day_slice", "open_chlorophyll", "summary", "units_factor_to_mg_m3",
+    "CoverageError",
+    "DataError",
+    "DataFileNotFoundError",
+    "NoChlorophyllVariableError",
+    "UnitsError",
+    "day_slice",
+    "open_chlorophyll",
+    "summary",
+    "units_factor_to_mg_m3",
 ]

@@ -29,14 +29,13 @@ class FetchError(DataError):
 class SubsetRequest:
     dataset_id: str
     variable: str
-    bbox: tuple[float, float, float, float]   # west, south, east, north (deg)
-    start: str                                 # ISO date or datetime
+    bbox: tuple[float, float, float, float]  # west, south, east, north (deg)
+    start: str  # ISO date or datetime
     end: str
 
     def filename(self) -> str:
         w, s, e, n = self.bbox
-        return (f"{self.dataset_id}_{self.variable}_{w:.3f}_{s:.3f}_{e:.3f}_{n:.3f}_"
-                f"{self.start[:10]}_{self.end[:10]}.nc")
+        return f"{self.dataset_id}_{self.variable}_{w:.3f}_{s:.3f}_{e:.3f}_{n:.3f}_{self.start[:10]}_{self.end[:10]}.nc"
 
 
 def _toolbox_subset(**kwargs) -> None:
@@ -44,9 +43,7 @@ def _toolbox_subset(**kwargs) -> None:
     try:
         import copernicusmarine
     except ImportError as exc:  # pragma: no cover - depends on the optional extra
-        raise FetchError(
-            "the Copernicus Marine toolbox is not installed: pip install 'bloomtrack[cmems]'"
-        ) from exc
+        raise FetchError("the Copernicus Marine toolbox is not installed: pip install 'bloomtrack[cmems]'") from exc
     copernicusmarine.subset(**kwargs)
 
 
@@ -55,8 +52,13 @@ def have_credentials(credentials_file: Path = CREDENTIAL_FILE) -> bool:
     return all(os.environ.get(v) for v in CREDENTIAL_ENV) or Path(credentials_file).is_file()
 
 
-def fetch_subset(request: SubsetRequest, cache_dir: str | os.PathLike = DEFAULT_CACHE, *,
-                 overwrite: bool = False, credentials_file: Path = CREDENTIAL_FILE) -> Path:
+def fetch_subset(
+    request: SubsetRequest,
+    cache_dir: str | os.PathLike = DEFAULT_CACHE,
+    *,
+    overwrite: bool = False,
+    credentials_file: Path = CREDENTIAL_FILE,
+) -> Path:
     """Download one subset into cache_dir and return its path; a cached file is reused."""
     w, s, e, n = request.bbox
     if not (w < e and s < n):
@@ -77,10 +79,16 @@ def fetch_subset(request: SubsetRequest, cache_dir: str | os.PathLike = DEFAULT_
         tmp_name = final.name + ".part"
         try:
             _toolbox_subset(
-                dataset_id=request.dataset_id, variables=[request.variable],
-                minimum_longitude=w, maximum_longitude=e, minimum_latitude=s, maximum_latitude=n,
-                start_datetime=request.start, end_datetime=request.end,
-                output_directory=str(tmpdir), output_filename=tmp_name,
+                dataset_id=request.dataset_id,
+                variables=[request.variable],
+                minimum_longitude=w,
+                maximum_longitude=e,
+                minimum_latitude=s,
+                maximum_latitude=n,
+                start_datetime=request.start,
+                end_datetime=request.end,
+                output_directory=str(tmpdir),
+                output_filename=tmp_name,
             )
         except FetchError:
             raise
@@ -92,7 +100,7 @@ def fetch_subset(request: SubsetRequest, cache_dir: str | os.PathLike = DEFAULT_
         tmp = tmpdir / tmp_name
         if not tmp.exists():
             raise FetchError(f"download of {request.dataset_id} reported success but wrote no file")
-        open_chlorophyll(tmp)          # refuse to cache something that is not chlorophyll
+        open_chlorophyll(tmp)  # refuse to cache something that is not chlorophyll
         os.replace(tmp, final)
         return final
     finally:
@@ -109,4 +117,3 @@ def parse_bbox(text: str) -> tuple[float, float, float, float]:
     if len(values) != 4:
         raise FetchError(f"bbox {text!r}: expected four numbers 'west,south,east,north'")
     return values  # type: ignore[return-value]
-

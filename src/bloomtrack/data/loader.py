@@ -24,8 +24,16 @@ DEPTH_NAMES = ("depth", "deptht", "z", "lev")
 CANONICAL_UNITS = "mg m-3"
 # Source attributes worth carrying along (product id, resolution, platform ...).
 KEPT_ATTRS = (
-    "cmems_product_id", "title", "grid_resolution", "platform", "sensor", "product_level",
-    "institution", "source", "timeliness", "product_version",
+    "cmems_product_id",
+    "title",
+    "grid_resolution",
+    "platform",
+    "sensor",
+    "product_level",
+    "institution",
+    "source",
+    "timeliness",
+    "product_version",
 )
 
 
@@ -50,8 +58,14 @@ class UnitsError(DataError):
 
 
 _MASS_FACTOR_TO_MG = {
-    "kg": 1e6, "kilogram": 1e6, "g": 1e3, "gram": 1e3, "mg": 1.0, "milligram": 1.0,
-    "ug": 1e-3, "microgram": 1e-3,
+    "kg": 1e6,
+    "kilogram": 1e6,
+    "g": 1e3,
+    "gram": 1e3,
+    "mg": 1.0,
+    "milligram": 1.0,
+    "ug": 1e-3,
+    "microgram": 1e-3,
 }
 _VOLUME_FACTOR_TO_M3 = {"m3": 1.0, "m-3": 1.0, "l": 1e-3, "l-1": 1e-3}
 _UNITS_RE = re.compile(r"^(kilogram|kg|gram|g|milligram|mg|microgram|ug)s?(?:/|\.|)(m3|m-3|l|l-1)$")
@@ -117,7 +131,9 @@ def _canonicalise(ds: xr.Dataset, path: Path) -> xr.DataArray:
     da = da.rename({lat: "lat", lon: "lon"}).transpose("time", "lat", "lon")
     units = da.attrs.get("units")
     if units is None:
-        raise UnitsError(f"{path}: variable {var!r} has no 'units' attribute; expected a concentration such as 'mg m-3'")
+        raise UnitsError(
+            f"{path}: variable {var!r} has no 'units' attribute; expected a concentration such as 'mg m-3'"
+        )
     try:
         factor = units_factor_to_mg_m3(str(units))
     except UnitsError as exc:
@@ -162,12 +178,18 @@ def coverage_text(da: xr.DataArray) -> str:
 def _select_bbox(da: xr.DataArray, bbox: Sequence[float], where: str) -> xr.DataArray:
     west, south, east, north = (float(v) for v in bbox)
     if not (west < east and south < north):
-        raise ValueError(f"bbox must be (west, south, east, north) with west < east and south < north; got {tuple(bbox)}")
+        raise ValueError(
+            f"bbox must be (west, south, east, north) with west < east and south < north; got {tuple(bbox)}"
+        )
     half_dlon = 0.5 * float(np.median(np.diff(da.lon.values))) if da.lon.size > 1 else 0.0
     half_dlat = 0.5 * float(np.median(np.diff(da.lat.values))) if da.lat.size > 1 else 0.0
     lon, lat = da.lon.values, da.lat.values
-    if (west < lon.min() - half_dlon or east > lon.max() + half_dlon
-            or south < lat.min() - half_dlat or north > lat.max() + half_dlat):
+    if (
+        west < lon.min() - half_dlon
+        or east > lon.max() + half_dlon
+        or south < lat.min() - half_dlat
+        or north > lat.max() + half_dlat
+    ):
         raise CoverageError(
             f"{where}: bbox (west={west}, south={south}, east={east}, north={north}) is outside the "
             f"coverage: {coverage_text(da)}"
@@ -228,8 +250,10 @@ def open_chlorophyll(
     else:
         ref = arrays[0]
         for p, a in zip(paths[1:], arrays[1:]):
-            if a.lat.size != ref.lat.size or a.lon.size != ref.lon.size or not (
-                np.allclose(a.lat.values, ref.lat.values) and np.allclose(a.lon.values, ref.lon.values)
+            if (
+                a.lat.size != ref.lat.size
+                or a.lon.size != ref.lon.size
+                or not (np.allclose(a.lat.values, ref.lat.values) and np.allclose(a.lon.values, ref.lon.values))
             ):
                 raise DataError(f"{p}: grid differs from {paths[0]}; files must share one lat/lon grid")
         da = xr.concat(arrays, dim="time").sortby("time")
@@ -270,3 +294,20 @@ def summary(da: xr.DataArray) -> dict:
         "value_range": (float(finite.min()), float(finite.max())) if finite.size else (float("nan"), float("nan")),
         "units": da.attrs.get("units", ""),
     }
+
+
+def describe(s: dict) -> list[tuple[str, str]]:
+    """summary() as (label, text) rows for `bloomtrack data info`."""
+    w, so, e, n = s["bbox"]
+    rows = [
+        ("grid (time, lat, lon)", " x ".join(map(str, s["shape"]))),
+        ("bbox (W, S, E, N)", f"{w:.4f}, {so:.4f}, {e:.4f}, {n:.4f} deg"),
+        (
+            "spacing lon x lat",
+            f"{s['spacing_deg'][0]:.5f} x {s['spacing_deg'][1]:.5f} deg = "
+            f"{s['spacing_m'][0]:.0f} m x {s['spacing_m'][1]:.0f} m",
+        ),
+        ("value range", f"{s['value_range'][0]:.3g} .. {s['value_range'][1]:.3g} {s['units']}"),
+    ]
+    rows += [(f"  {t}", f"NaN (land/cloud) {100 * frac:.1f} %") for t, frac in zip(s["times"], s["nan_fraction"])]
+    return rows

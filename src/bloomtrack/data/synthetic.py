@@ -25,11 +25,11 @@ from scipy.ndimage import gaussian_filter
 from ..geo import LocalFrame
 from .loader import CHL_STANDARD_NAME
 
-ORIGIN_LAT, ORIGIN_LON = 61.45, 20.95    # centre of the synthetic scene
-HALF_EXTENT_M = 30_000.0                 # the scene is 60 km x 60 km
+ORIGIN_LAT, ORIGIN_LON = 61.45, 20.95  # centre of the synthetic scene
+HALF_EXTENT_M = 30_000.0  # the scene is 60 km x 60 km
 FIRST_DAY = np.datetime64("2024-05-01")
 N_DAYS = 4
-LOW_CHL, HIGH_CHL = 2.0, 28.0            # offshore and bloom plateaus (mg m-3)
+LOW_CHL, HIGH_CHL = 2.0, 28.0  # offshore and bloom plateaus (mg m-3)
 FRONT_WIDTH_M = 1_500.0
 MODEL_FILE = "synthetic_model_chl_daily.nc"
 L3_FILE = "synthetic_olci_l3_chl_300m_daily.nc"
@@ -46,7 +46,7 @@ class SyntheticScenario:
     mission_day: str
     start_lon: float
     start_lat: float
-    start_heading_deg: float   # math convention: counter-clockwise from east
+    start_heading_deg: float  # math convention: counter-clockwise from east
 
 
 def _coast_x_m(y: np.ndarray) -> np.ndarray:
@@ -55,8 +55,11 @@ def _coast_x_m(y: np.ndarray) -> np.ndarray:
 
 def _front_offset_m(y: np.ndarray, day: int) -> np.ndarray:
     """Distance of the front from the coast (m), meandering and drifting with the day."""
-    return (12_000.0 + 2_500.0 * np.sin(2 * np.pi * y / 18_000.0 + 0.35 * day)
-            + 1_000.0 * np.sin(2 * np.pi * y / 7_000.0 + 0.6 * day))
+    return (
+        12_000.0
+        + 2_500.0 * np.sin(2 * np.pi * y / 18_000.0 + 0.35 * day)
+        + 1_000.0 * np.sin(2 * np.pi * y / 7_000.0 + 0.6 * day)
+    )
 
 
 def _texture(rng: np.random.Generator, shape, sigma_cells: float, n_days: int, std: float) -> np.ndarray:
@@ -122,16 +125,34 @@ def generate(outdir: str | os.PathLike, seed: int = 0, cloud_fraction=CLOUD_FRAC
             cloud_noise = gaussian_filter(rng.standard_normal(xh.shape), 6.0)
             chl_h[d][cloud_noise > np.quantile(cloud_noise[~land_h], 1.0 - frac)] = np.nan
     l3 = xr.Dataset(
-        {"CHL": (("time", "lat", "lon"), chl_h.astype(np.float32), {
-            "standard_name": CHL_STANDARD_NAME, "long_name": "Chlorophyll a concentration",
-            "units": "milligram m^-3", "type": "surface", "valid_min": 0.01, "valid_max": 300.0})},
-        coords={"time": ("time", days.astype("datetime64[ns]"), {"standard_name": "time", "axis": "T"}),
-                "lat": ("lat", lat_h.astype(np.float32), {"units": "degrees_north", "standard_name": "latitude"}),
-                "lon": ("lon", lon_h.astype(np.float32), {"units": "degrees_east", "standard_name": "longitude"})},
-        attrs={"title": "bloomtrack synthetic L3 chlorophyll-a, 300 m daily (OLCI-like)",
-               "cmems_product_id": "SYNTHETIC_BLOOMTRACK_L3_300M", "grid_resolution": " 0.3 km",
-               "product_level": "L3", "platform": "synthetic", "Conventions": "CF-1.6",
-               "source": f"bloomtrack.data.synthetic seed={seed}"},
+        {
+            "CHL": (
+                ("time", "lat", "lon"),
+                chl_h.astype(np.float32),
+                {
+                    "standard_name": CHL_STANDARD_NAME,
+                    "long_name": "Chlorophyll a concentration",
+                    "units": "milligram m^-3",
+                    "type": "surface",
+                    "valid_min": 0.01,
+                    "valid_max": 300.0,
+                },
+            )
+        },
+        coords={
+            "time": ("time", days.astype("datetime64[ns]"), {"standard_name": "time", "axis": "T"}),
+            "lat": ("lat", lat_h.astype(np.float32), {"units": "degrees_north", "standard_name": "latitude"}),
+            "lon": ("lon", lon_h.astype(np.float32), {"units": "degrees_east", "standard_name": "longitude"}),
+        },
+        attrs={
+            "title": "bloomtrack synthetic L3 chlorophyll-a, 300 m daily (OLCI-like)",
+            "cmems_product_id": "SYNTHETIC_BLOOMTRACK_L3_300M",
+            "grid_resolution": " 0.3 km",
+            "product_level": "L3",
+            "platform": "synthetic",
+            "Conventions": "CF-1.6",
+            "source": f"bloomtrack.data.synthetic seed={seed}",
+        },
     )
 
     # coarse "model" daily means: same scene, smoothed, on a 1/60 x 1/36 degree grid
@@ -141,17 +162,34 @@ def generate(outdir: str | os.PathLike, seed: int = 0, cloud_fraction=CLOUD_FRAC
     chl_c = np.exp(np.stack([_log_chl(xc, yc, d) for d in range(N_DAYS)]) + tex_c)
     chl_c[:, land_c] = np.nan
     model = xr.Dataset(
-        {"chl": (("time", "depth", "lat", "lon"), chl_c[:, None].astype(np.float32), {
-            "standard_name": CHL_STANDARD_NAME, "long_name": "Chlorophyll_a_Concentration",
-            "units": "mg m-3"})},
-        coords={"time": ("time", (days + np.timedelta64(12, "h")).astype("datetime64[ns]"),
-                         {"standard_name": "time", "axis": "T"}),
-                "depth": ("depth", np.array([1.0], np.float32), {"units": "m", "positive": "down", "standard_name": "depth"}),
-                "lat": ("lat", lat_c.astype(np.float32), {"units": "degrees_north", "standard_name": "latitude"}),
-                "lon": ("lon", lon_c.astype(np.float32), {"units": "degrees_east", "standard_name": "longitude"})},
-        attrs={"title": "bloomtrack synthetic biogeochemical model daily means",
-               "cmems_product_id": "SYNTHETIC_BLOOMTRACK_MODEL", "grid_resolution": "1 min lat x 1 min 40 s lon",
-               "Conventions": "CF-1.6", "source": f"bloomtrack.data.synthetic seed={seed}"},
+        {
+            "chl": (
+                ("time", "depth", "lat", "lon"),
+                chl_c[:, None].astype(np.float32),
+                {"standard_name": CHL_STANDARD_NAME, "long_name": "Chlorophyll_a_Concentration", "units": "mg m-3"},
+            )
+        },
+        coords={
+            "time": (
+                "time",
+                (days + np.timedelta64(12, "h")).astype("datetime64[ns]"),
+                {"standard_name": "time", "axis": "T"},
+            ),
+            "depth": (
+                "depth",
+                np.array([1.0], np.float32),
+                {"units": "m", "positive": "down", "standard_name": "depth"},
+            ),
+            "lat": ("lat", lat_c.astype(np.float32), {"units": "degrees_north", "standard_name": "latitude"}),
+            "lon": ("lon", lon_c.astype(np.float32), {"units": "degrees_east", "standard_name": "longitude"}),
+        },
+        attrs={
+            "title": "bloomtrack synthetic biogeochemical model daily means",
+            "cmems_product_id": "SYNTHETIC_BLOOMTRACK_MODEL",
+            "grid_resolution": "1 min lat x 1 min 40 s lon",
+            "Conventions": "CF-1.6",
+            "source": f"bloomtrack.data.synthetic seed={seed}",
+        },
     )
     model_path, l3_path = outdir / MODEL_FILE, outdir / L3_FILE
     _atomic_to_netcdf(model, model_path, {"chl": {"_FillValue": fill, "zlib": True}})
@@ -160,7 +198,11 @@ def generate(outdir: str | os.PathLike, seed: int = 0, cloud_fraction=CLOUD_FRAC
     # A start about 4 km offshore of the front at y = -5 km, heading east towards the coast.
     start_lon, start_lat = frame.to_lonlat(2_000.0, -5_000.0)
     return SyntheticScenario(
-        model_path=model_path, l3_path=l3_path,
-        days=tuple(str(d) for d in days), mission_day=str(days[-1]),
-        start_lon=float(start_lon), start_lat=float(start_lat), start_heading_deg=0.0,
+        model_path=model_path,
+        l3_path=l3_path,
+        days=tuple(str(d) for d in days),
+        mission_day=str(days[-1]),
+        start_lon=float(start_lon),
+        start_lat=float(start_lat),
+        start_heading_deg=0.0,
     )

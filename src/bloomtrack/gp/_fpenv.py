@@ -14,7 +14,7 @@ import ctypes.util
 import platform
 from contextlib import contextmanager
 
-_FTZ_DAZ = 0x8040          # MXCSR bits 15 (flush to zero) and 6 (denormals are zero)
+_FTZ_DAZ = 0x8040  # MXCSR bits 15 (flush to zero) and 6 (denormals are zero)
 
 
 class _FEnv(ctypes.Structure):

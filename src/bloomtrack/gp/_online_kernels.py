@@ -23,7 +23,7 @@ from numba import njit
 INV_L0, INV_L1, VARIANCE, M0, M1, DIAG, MIN_PIVOT2, NOISE_VAR, GRAD0, GRAD1 = range(10)
 M, R, PUSHES, JITTER, REBUILD_EVERY = range(5)
 
-_FAST = {"reassoc", "contract"}   # reassociation lets the dot products vectorise; NaN semantics kept
+_FAST = {"reassoc", "contract"}  # reassociation lets the dot products vectorise; NaN semantics kept
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -128,7 +128,7 @@ def delete_row(L, Py, slot, m, k):
                 lij = (L[b + i, b + j] + sj * x[i]) * inv_c
                 L[b + i, b + j] = lij
                 x[i] = cj * x[i] - sj * lij
-        for i in range(k, m - 1):                # rows after k move up one and their columns after k left one
+        for i in range(k, m - 1):  # rows after k move up one and their columns after k left one
             for j in range(k):
                 L[i, j] = L[i + 1, j]
             for j in range(k, i + 1):
@@ -150,7 +150,7 @@ def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value):
     cap = L.shape[0]
     m = st[M]
     r = st[R]
-    if m == cap:                                 # the oldest is the last of R (or the first of N if R is empty)
+    if m == cap:  # the oldest is the last of R (or the first of N if R is empty)
         k = r - 1 if r > 0 else 0
         delete_row(L, Py, slot, m, k)
         m -= 1
@@ -194,7 +194,7 @@ def reorder_for_rebuild(Py, slot, st):
     """Reorder the held samples as R = all but the newest, newest first, then the newest (st[R] = m - 1)."""
     m = st[M]
     r = st[R]
-    chrono = np.empty(m, dtype=np.int64)        # buffer indices, oldest first: R reversed, then N
+    chrono = np.empty(m, dtype=np.int64)  # buffer indices, oldest first: R reversed, then N
     for i in range(r):
         chrono[i] = r - 1 - i
     for i in range(r, m):

@@ -46,7 +46,7 @@ class Matern32:
         return np.log([self.variance, *self.lengthscales])
 
     @classmethod
-    def from_theta(cls, theta) -> "Matern32":
+    def from_theta(cls, theta) -> Matern32:
         v, l0, l1 = np.exp(np.asarray(theta, dtype=float))
         return cls(v, (l0, l1))
 
@@ -74,7 +74,7 @@ class Matern32:
         A = np.atleast_2d(np.asarray(A, dtype=float))
         B = np.atleast_2d(np.asarray(B, dtype=float))
         r = self._r(A, B)
-        m = 3.0 / np.square(np.asarray(self.lengthscales))      # diagonal of M (eq. 2)
+        m = 3.0 / np.square(np.asarray(self.lengthscales))  # diagonal of M (eq. 2)
         diff = A[:, None, :] - B[None, :, :]
         return -self.variance * _exp_neg(r)[..., None] * diff * m
 
@@ -94,14 +94,14 @@ class Matern32:
         Written in place: large temporaries cost page faults, which dominate on 1000-point days.
         """
         m0, m1 = 3.0 / np.square(np.asarray(self.lengthscales))
-        d0 = np.multiply(sq0, m0, out=sq0 if overwrite else None)     # 3 (a0 - b0)^2 / l0^2
+        d0 = np.multiply(sq0, m0, out=sq0 if overwrite else None)  # 3 (a0 - b0)^2 / l0^2
         d1 = np.multiply(sq1, m1, out=sq1 if overwrite else None)
         r = d0 + d1
         np.sqrt(r, out=r)
         e = _exp_neg(r)
         e *= self.variance
         r += 1.0
-        r *= e                                     # K = variance (1 + r) e^-r
+        r *= e  # K = variance (1 + r) e^-r
         d0 *= e
         d1 *= e
         return r, (r, d0, d1)

@@ -33,8 +33,14 @@ from .kernels import SQRT3, Matern32
 class SlidingWindowGP:
     """GP posterior over the most recent `window` samples (positions in metres, values in mg m-3)."""
 
-    def __init__(self, kernel: Matern32, noise_std: float, window: int = 200,
-                 rebuild_every: int | None = None, min_pivot_rel: float = 1e-12) -> None:
+    def __init__(
+        self,
+        kernel: Matern32,
+        noise_std: float,
+        window: int = 200,
+        rebuild_every: int | None = None,
+        min_pivot_rel: float = 1e-12,
+    ) -> None:
         if window < 2:
             raise ValueError(f"window must be >= 2; got {window}")
         if noise_std < 0:
@@ -45,18 +51,30 @@ class SlidingWindowGP:
         # rebuild period: a rebuild costs ~n^3/3 flops once, a drop ~|N|^2 each push; 50 is the fastest at
         # n = 150 and 200 on this machine (benchmarks/bench_gp.py --rebuild-sweep)
         self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(50, cap // 2))
-        self._noise_var = self.noise_std ** 2
+        self._noise_var = self.noise_std**2
         self._diag = kernel.variance + self._noise_var
         self._min_pivot2 = max(min_pivot_rel * self._diag, 1e-300)
-        inv = SQRT3 / np.asarray(kernel.lengthscales, dtype=float)        # sqrt(3) / l
-        m_diag = 3.0 / np.square(np.asarray(kernel.lengthscales, dtype=float))   # diagonal of M (eq. 2)
-        self._fp = np.array([inv[0], inv[1], kernel.variance, m_diag[0], m_diag[1], self._diag,
-                             self._min_pivot2, self._noise_var, 0.0, 0.0])
+        inv = SQRT3 / np.asarray(kernel.lengthscales, dtype=float)  # sqrt(3) / l
+        m_diag = 3.0 / np.square(np.asarray(kernel.lengthscales, dtype=float))  # diagonal of M (eq. 2)
+        self._fp = np.array(
+            [
+                inv[0],
+                inv[1],
+                kernel.variance,
+                m_diag[0],
+                m_diag[1],
+                self._diag,
+                self._min_pivot2,
+                self._noise_var,
+                0.0,
+                0.0,
+            ]
+        )
         self._st = np.array([0, 0, 0, 0, self.rebuild_every], dtype=np.int64)
-        self._Py = np.zeros((cap, 3))            # x, y, value by buffer index
-        self._L = np.eye(cap)                    # C order: a row left of the diagonal is contiguous
+        self._Py = np.zeros((cap, 3))  # x, y, value by buffer index
+        self._L = np.eye(cap)  # C order: a row left of the diagonal is contiguous
         self._work = np.zeros((4, cap))
-        self._K_slots = np.zeros((cap, cap))     # kernel matrix by slot (push count mod window)
+        self._K_slots = np.zeros((cap, cap))  # kernel matrix by slot (push count mod window)
         self._slot = np.zeros(cap, dtype=np.int64)
         self.rebuilds = 0
         self._rebuild_jitter = 0
@@ -109,10 +127,20 @@ class SlidingWindowGP:
     def push(self, x, y: float) -> None:
         """Add one sample at position x (2,), dropping the oldest when the window is full."""
         x0, x1 = float(x[0]), float(x[1])
-        if _k.push_sample(self._L, self._Py, self._slot, self._K_slots, self._work, self._fp, self._st,
-                          x0, x1, float(y)):
+        if _k.push_sample(
+            self._L, self._Py, self._slot, self._K_slots, self._work, self._fp, self._st, x0, x1, float(y)
+        ):
             self.rebuild()
         self._grad_at = (x0, x1)
+
+    def push_gradient(self, x0: float, x1: float, y: float) -> tuple[float, float]:
+        """push((x0, x1), y) and the mean gradient there from the samples before it (eqs. 9-10), in plain
+        floats: one compiled call (the mission's per-step path)."""
+        if _k.push_sample(self._L, self._Py, self._slot, self._K_slots, self._work, self._fp, self._st, x0, x1, y):
+            self.rebuild()
+        self._grad_at = (x0, x1)
+        fp = self._fp
+        return float(fp[_k.GRAD0]), float(fp[_k.GRAD1])
 
     def rebuild(self) -> None:
         """Refactorise from the kernel matrix, samples reordered R (older, reversed) then the newest.
@@ -154,7 +182,7 @@ class SlidingWindowGP:
         """
         x0, x1 = float(x[0]), float(x[1])
         if self._grad_at == (x0, x1):
-            return self._fp[_k.GRAD0:].copy()
+            return self._fp[_k.GRAD0 :].copy()
         m = self.m - 1
         if m < 1:
             return np.zeros(2)
@@ -165,9 +193,9 @@ class SlidingWindowGP:
         m = self.m
         z = np.zeros(self.window)
         z[:m] = self._Py[:m, 2]
-        LT = self._L.T                          # Fortran-ordered view of L^T (upper triangular)
+        LT = self._L.T  # Fortran-ordered view of L^T (upper triangular)
         z = blas.dtrsv(LT, z, lower=0, trans=1)  # L z = y
-        return blas.dtrsv(LT, z, lower=0)[:m]    # L^T alpha = z
+        return blas.dtrsv(LT, z, lower=0)[:m]  # L^T alpha = z
 
     def mean(self, X) -> np.ndarray:
         """Posterior mean (eq. 4) at points X (N, 2) from all samples in the window."""

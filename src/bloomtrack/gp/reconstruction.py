@@ -21,11 +21,11 @@ from .regression import GPRegressor
 
 @dataclass
 class Reconstruction:
-    image: xr.DataArray          # the truth (lat, lon)
-    mean: np.ndarray             # predicted mean on the grid (NaN off water)
-    std: np.ndarray              # predicted std on the grid
-    train_mask: np.ndarray       # cells used as samples
-    relative_error: np.ndarray   # |pred - truth| / truth on held-out cells, NaN elsewhere
+    image: xr.DataArray  # the truth (lat, lon)
+    mean: np.ndarray  # predicted mean on the grid (NaN off water)
+    std: np.ndarray  # predicted std on the grid
+    train_mask: np.ndarray  # cells used as samples
+    relative_error: np.ndarray  # |pred - truth| / truth on held-out cells, NaN elsewhere
     n_train: int
     n_test: int
 
@@ -38,8 +38,16 @@ class Reconstruction:
         return float(np.nanmedian(self.relative_error))
 
 
-def reconstruct_day(image: xr.DataArray, kernel: Matern32, frame: LocalFrame, *, fraction: float = 0.1,
-                    noise_std: float = 1e-3, seed: int = 0, with_std: bool = True) -> Reconstruction:
+def reconstruct_day(
+    image: xr.DataArray,
+    kernel: Matern32,
+    frame: LocalFrame,
+    *,
+    fraction: float = 0.1,
+    noise_std: float = 1e-3,
+    seed: int = 0,
+    with_std: bool = True,
+) -> Reconstruction:
     """Condition a GP on `fraction` of the water cells of image (lat, lon), predict all of them.
 
     with_std=False skips the predictive std (the costly part: a triangular solve per cell).
@@ -69,9 +77,15 @@ def reconstruct_day(image: xr.DataArray, kernel: Matern32, frame: LocalFrame, *,
     truth = values.ravel()[test]
     rel[test] = np.abs(mean[test] - truth) / truth
     shape = values.shape
-    return Reconstruction(image=image, mean=mean.reshape(shape), std=std.reshape(shape),
-                          train_mask=train_mask.reshape(shape), relative_error=rel.reshape(shape),
-                          n_train=n_train, n_test=len(test))
+    return Reconstruction(
+        image=image,
+        mean=mean.reshape(shape),
+        std=std.reshape(shape),
+        train_mask=train_mask.reshape(shape),
+        relative_error=rel.reshape(shape),
+        n_train=n_train,
+        n_test=len(test),
+    )
 
 
 def plot_reconstruction(rec: Reconstruction, out: str | Path, level: float | None = 7.45) -> Path:
@@ -97,9 +111,14 @@ def plot_reconstruction(rec: Reconstruction, out: str | Path, level: float | Non
     lon, lat = truth["lon"].values, truth["lat"].values
     for ax, data, title, cmap, norm, label in (
         (axes[1, 0], rec.std, "predicted std", "magma", None, "mg m$^{-3}$"),
-        (axes[1, 1], rec.relative_error,
-         f"relative error, held-out (mean {100 * rec.mean_relative_error:.1f} %)", "viridis",
-         LogNorm(vmin=1e-3, vmax=1.0), "|pred - truth| / truth"),
+        (
+            axes[1, 1],
+            rec.relative_error,
+            f"relative error, held-out (mean {100 * rec.mean_relative_error:.1f} %)",
+            "viridis",
+            LogNorm(vmin=1e-3, vmax=1.0),
+            "|pred - truth| / truth",
+        ),
     ):
         mesh = ax.pcolormesh(lon, lat, np.ma.masked_invalid(data), cmap=cmap, norm=norm, shading="nearest")
         ax.set_facecolor("#8c8c8c")
@@ -113,3 +132,30 @@ def plot_reconstruction(rec: Reconstruction, out: str | Path, level: float | Non
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def reconstruct_file(
+    data: str | Path,
+    day: str,
+    kernel_path: str | Path,
+    out: str | Path,
+    *,
+    fraction: float = 0.1,
+    noise_std: float = 1e-3,
+    bbox: str | None = None,
+    seed: int = 0,
+) -> Reconstruction:
+    """reconstruct_day on one day of a NetCDF file (optionally inside bbox 'W,S,E,N'), the figure written to out."""
+    from ..data.fetch import parse_bbox
+    from ..data.loader import day_slice, open_chlorophyll
+    from ..outputs import check_output_file
+    from .training import KernelFit
+
+    check_output_file(out)
+    fit = KernelFit.load(kernel_path)
+    da = open_chlorophyll(data, bbox=parse_bbox(bbox) if bbox else None)
+    image = day_slice(da, day)
+    frame = LocalFrame.centred_on(float(da.lon.min()), float(da.lon.max()), float(da.lat.min()), float(da.lat.max()))
+    rec = reconstruct_day(image, fit.kernel, frame, fraction=fraction, noise_std=noise_std, seed=seed)
+    plot_reconstruction(rec, out)
+    return rec

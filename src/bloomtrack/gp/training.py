@@ -38,14 +38,15 @@ class _Day:
     sq1: np.ndarray
 
     @classmethod
-    def prepare(cls, X: np.ndarray, y: np.ndarray) -> "_Day":
+    def prepare(cls, X: np.ndarray, y: np.ndarray) -> _Day:
         sq0 = np.subtract.outer(X[:, 0], X[:, 0])
         sq1 = np.subtract.outer(X[:, 1], X[:, 1])
         return cls(X, y, sq0 * sq0, sq1 * sq1)
 
 
-def day_nll_and_grad(theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var: float,
-                     _day: "_Day | None" = None) -> tuple[float, np.ndarray]:
+def day_nll_and_grad(
+    theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var: float, _day: _Day | None = None
+) -> tuple[float, np.ndarray]:
     """-log p(y | X, theta) of one day and its gradient w.r.t. theta = log(variance, l_0, l_1) (eq. 3).
 
     nll = 1/2 y^T (K + s^2 I)^-1 y + 1/2 log|K + s^2 I| + n/2 log 2 pi
@@ -57,7 +58,7 @@ def day_nll_and_grad(theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var:
         K, (_, dK1, dK2) = kernel.grad_theta_from_squares(_day.sq0, _day.sq1)
     else:
         K, (_, dK1, dK2) = kernel.grad_theta(X)
-    A = K.copy().T                      # symmetric: the transpose is the Fortran-ordered copy LAPACK wants
+    A = K.copy().T  # symmetric: the transpose is the Fortran-ordered copy LAPACK wants
     A[np.diag_indices_from(A)] += noise_var
     L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=1)
     if info != 0:
@@ -69,7 +70,7 @@ def day_nll_and_grad(theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var:
     if info != 0:
         return _FAILED_NLL, np.zeros(3)
     inv_diag = np.diag(Kinv).copy()
-    KinvT = Kinv.T                       # C-contiguous view: vdot without a copy (dK is symmetric)
+    KinvT = Kinv.T  # C-contiguous view: vdot without a copy (dK is symmetric)
     grad = np.empty(3)
     for j, dK in enumerate((K, dK1, dK2)):
         # tr(Kinv dK) from one triangle: twice its sum minus the diagonal counted once
@@ -110,8 +111,8 @@ def summed_nll(theta, days, noise_var: float) -> float:
 
 @dataclass
 class StartResult:
-    x0: list[float]          # starting theta
-    theta: list[float]       # optimised theta
+    x0: list[float]  # starting theta
+    theta: list[float]  # optimised theta
     nll: float
     success: bool
     iterations: int
@@ -126,13 +127,13 @@ class KernelFit:
 
     variance: float
     lengthscales_m: tuple[float, float]
-    lengthscales_deg: tuple[float, float] | None   # (lon, lat) at the frame origin, to set beside the paper
+    lengthscales_deg: tuple[float, float] | None  # (lon, lat) at the frame origin, to set beside the paper
     nll: float
     noise_std: float
     n_points_per_day: list[int]
     starts: list[StartResult] = field(default_factory=list)
     wall_time_s: float = 0.0
-    frame_origin: tuple[float, float] | None = None   # (lat0, lon0)
+    frame_origin: tuple[float, float] | None = None  # (lat0, lon0)
 
     @property
     def kernel(self) -> Matern32:
@@ -149,7 +150,7 @@ class KernelFit:
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "KernelFit":
+    def load(cls, path: str | Path) -> KernelFit:
         path = Path(path)
         try:
             d = json.loads(path.read_text())
@@ -170,7 +171,7 @@ def _bounds_and_box(days):
     X = np.vstack([X for X, _ in days])
     y = np.concatenate([y for _, y in days])
     extent = np.maximum(np.ptp(X, axis=0), 1e-12)
-    m2 = max(float(np.mean(y ** 2)), 1e-12)
+    m2 = max(float(np.mean(y**2)), 1e-12)
     lo = np.log([1e-3 * m2, 1e-3 * extent[0], 1e-3 * extent[1]])
     hi = np.log([1e3 * m2, 1e2 * extent[0], 1e2 * extent[1]])
     box_lo = np.log([0.1 * m2, 0.02 * extent[0], 0.02 * extent[1]])
@@ -197,8 +198,13 @@ def _run_start(args) -> StartResult:
     else:
         res = minimize(summed_nll, x0, args=(days, noise_var), jac=None, method="L-BFGS-B", bounds=bounds)
     return StartResult(
-        x0=[float(v) for v in x0], theta=[float(v) for v in res.x], nll=float(res.fun), success=bool(res.success),
-        iterations=int(res.nit), evaluations=int(res.nfev), message=str(res.message),
+        x0=[float(v) for v in x0],
+        theta=[float(v) for v in res.x],
+        nll=float(res.fun),
+        success=bool(res.success),
+        iterations=int(res.nit),
+        evaluations=int(res.nfev),
+        message=str(res.message),
         wall_time_s=time.perf_counter() - t0,
     )
 
@@ -253,8 +259,13 @@ def train_kernel(
         m_lon, m_lat = frame.metres_per_degree()
         ls_deg = (kernel.lengthscales[0] / m_lon, kernel.lengthscales[1] / m_lat)
     return KernelFit(
-        variance=kernel.variance, lengthscales_m=kernel.lengthscales, lengthscales_deg=ls_deg, nll=best.nll,
-        noise_std=float(noise_std), n_points_per_day=[len(y) for _, y in days], starts=results,
+        variance=kernel.variance,
+        lengthscales_m=kernel.lengthscales,
+        lengthscales_deg=ls_deg,
+        nll=best.nll,
+        noise_std=float(noise_std),
+        n_points_per_day=[len(y) for _, y in days],
+        starts=results,
         wall_time_s=time.perf_counter() - t0,
         frame_origin=(frame.lat0, frame.lon0) if frame is not None else None,
     )
@@ -284,7 +295,9 @@ def training_days(
         )
     chosen = earlier[-days_before:]
     if frame is None:
-        frame = LocalFrame.centred_on(float(da.lon.min()), float(da.lon.max()), float(da.lat.min()), float(da.lat.max()))
+        frame = LocalFrame.centred_on(
+            float(da.lon.min()), float(da.lon.max()), float(da.lat.min()), float(da.lat.max())
+        )
     lon2, lat2 = np.meshgrid(da.lon.values, da.lat.values)
     gx, gy = frame.to_xy(lon2.ravel(), lat2.ravel())
     rng = np.random.default_rng(seed)
@@ -295,7 +308,7 @@ def training_days(
         water = np.flatnonzero(np.isfinite(values))
         if len(water) == 0:
             raise ValueError(f"{da.attrs.get('source_file', 'data')}: day {day_stamps[k]} has no water cells")
-        order = water[np.lexsort((rng.random(len(water)), used[water]))]   # unused cells first, random within
+        order = water[np.lexsort((rng.random(len(water)), used[water]))]  # unused cells first, random within
         pick = order[: min(n_points, len(order))]
         used[pick] = True
         out.append((np.column_stack([gx[pick], gy[pick]]), values[pick].astype(float)))

@@ -1,4 +1,10 @@
-"""The mission config: a TOML file, validated with errors that name the key and the offending value.
+"""The mission config: frozen, typed sections; one parser for TOML files, plan files and --set overrides.
+
+Every setting has one owner and one place: a section of `MissionConfig`.  A mission TOML holds any of
+the sections below; a plan file (plan.py) holds the operator's part ([plan], [limits], [sanity],
+[faults], [environment]) and is merged over the config; `--set SECTION.KEY=VALUE` comes last.
+Errors name the source, the key and the value, and say what was expected.  "No value" is `None`
+(never a NaN or 0 sentinel): `limits.max_lat = None` is no latitude bound.
 
 Defaults are the paper's settings (delta_ref 7.45, alpha_seek 10, alpha_follow 1, 1 m/s, n = 200,
 noise 1e-3, filters [0.2, 0.3, 0.5] and 0.97, 1 Hz).  Bearings at this operator-facing edge are
@@ -7,8 +13,12 @@ compass degrees (0 = north, 90 = east); inside the library angles are radians fr
 
 from __future__ import annotations
 
-import copy
+import math
 import tomllib
+import types
+import typing
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -17,113 +27,312 @@ class MissionConfigError(ValueError):
     """A mission config that cannot be run; the message names the key and the value."""
 
 
-_NUM = (int, float)
-# section -> key -> (types, default, check or None, what the check wants)
-SCHEMA: dict[str, dict[str, tuple]] = {
-    "data": {
-        "world": (str, "", None, ""),              # chlorophyll NetCDF whose mission day is the world
-        "training": (str, "", None, ""),           # NetCDF with the days before (kernel training)
-        "day": (str, "", None, ""),                # mission day, ISO
-        "days_before": (int, 3, lambda v: v >= 1, ">= 1"),
-        "training_points": (int, 1000, lambda v: v >= 10, ">= 10"),
-        "training_starts": (int, 4, lambda v: v >= 1, ">= 1"),
-        "kernel": (str, "", None, ""),             # a kernel JSON to use instead of training
-        "synthetic_seed": (int, 0, None, ""),      # for the built-in scenario
-    },
-    "start": {
-        "lat": (_NUM, float("nan"), lambda v: -90 < v < 90, "a latitude in (-90, 90)"),
-        "lon": (_NUM, float("nan"), lambda v: -180 <= v <= 360, "a longitude"),
-        "bearing_deg": (_NUM, 90.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)"),
-    },
-    "control": {
-        "delta_ref": (_NUM, 7.45, lambda v: v > 0, "> 0"),
-        "alpha_seek": (_NUM, 10.0, lambda v: v >= 0, ">= 0"),
-        "alpha_follow": (_NUM, 1.0, lambda v: v >= 0, ">= 0"),
-        "follow_side": (int, 1, lambda v: v in (1, -1), "+1 or -1"),
-        "measurement_weights": (list, [0.2, 0.3, 0.5], lambda v: all(isinstance(w, _NUM) and w >= 0 for w in v),
-                                "a list of non-negative numbers ([] turns the filter off)"),
-        "gradient_alpha": (_NUM, 0.97, lambda v: 0 <= v < 1, "in [0, 1)"),
-        "engage_fraction": (_NUM, 0.95, lambda v: 0 < v <= 1, "in (0, 1]"),
-    },
-    "estimator": {
-        "kind": (str, "gp", lambda v: v in ("gp", "lsq"), "'gp' or 'lsq'"),
-        "window": (int, 200, lambda v: v >= 3, ">= 3"),
-        "lsq_window": (int, 20, lambda v: v >= 3, ">= 3"),
-    },
-    "sensor": {
-        "noise_std": (_NUM, 1e-3, lambda v: v >= 0, ">= 0"),
-        "rate_hz": (_NUM, 1.0, lambda v: 0 < v <= 100, "in (0, 100]"),
-        "gps_noise_m": (_NUM, 0.0, lambda v: v >= 0, ">= 0"),
-    },
-    "vehicle": {
-        "kind": (str, "kinematic", lambda v: v in ("kinematic", "auv3dof"), "'kinematic' or 'auv3dof'"),
-        "model": (str, "sam", lambda v: v in ("sam", "remus100"), "'sam' or 'remus100' (for auv3dof)"),
-        "substep_hz": (_NUM, 10.0, lambda v: 10 <= v <= 200, "in [10, 200] (RK4 substeps of auv3dof)"),
-        "carrot_m": (_NUM, 0.0, lambda v: v >= 0, ">= 0 (0: the model's default)"),
-        "speed_m_s": (_NUM, 1.0, lambda v: 0 < v <= 10, "in (0, 10]"),
-        "max_turn_rate_deg_s": (_NUM, 0.0, lambda v: v >= 0, ">= 0 (0: unlimited)"),
-    },
-    "stop": {
-        "duration_s": (_NUM, 86_400.0, lambda v: v > 0, "> 0"),
-        "max_lat": (_NUM, float("nan"), None, ""),
-        "min_lat": (_NUM, float("nan"), None, ""),
-        "max_lon": (_NUM, float("nan"), None, ""),
-        "min_lon": (_NUM, float("nan"), None, ""),
-        "on_leaving_data": (bool, True, None, ""),
-    },
-    "trial": {     # the field-trial world: the map shrunk by `scale` about `origin`, placed at the start
-        "enabled": (bool, False, None, ""),
-        "scale": (_NUM, 100.0, lambda v: v > 0, "> 0"),
-        "origin_lat": (_NUM, float("nan"), None, ""),     # NaN: the map's south-west corner
-        "origin_lon": (_NUM, float("nan"), None, ""),
-        "anchor_lat": (_NUM, float("nan"), None, ""),     # the scaled-map point the start maps to
-        "anchor_lon": (_NUM, float("nan"), None, ""),
-    },
-    "environment": {
-        "current_m_s": (_NUM, 0.0, lambda v: v >= 0, ">= 0"),
-        "current_bearing_deg": (_NUM, 0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) it flows towards"),
-        "tidal_period_s": (_NUM, 0.0, lambda v: v >= 0, ">= 0 (0: a steady current)"),
-    },
-    "run": {
-        "seed": (int, 0, None, ""),
-        "flush_every_s": (_NUM, 60.0, lambda v: 0 < v <= 60, "in (0, 60]"),
-        "fsync": (bool, False, None, ""),
-    },
+def _spec(default, check: Callable | None = None, wants: str = "", **kw):
+    """A config field: its default, a range check and what the check wants (for the error message)."""
+    factory = kw.pop("factory", None)
+    meta = {"check": check, "wants": wants}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _pos(v) -> bool:
+    return v > 0
+
+
+def _nonneg(v) -> bool:
+    return v >= 0
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    world: str = _spec("")  # chlorophyll NetCDF whose mission day is the world
+    training: str = _spec("")  # NetCDF with the days before (kernel training); "" = the world file
+    day: str = _spec("")  # mission day, ISO
+    days_before: int = _spec(3, lambda v: v >= 1, ">= 1")
+    training_points: int = _spec(1000, lambda v: v >= 10, ">= 10")
+    training_starts: int = _spec(4, lambda v: v >= 1, ">= 1")
+    kernel: str | None = _spec(None)  # a kernel JSON to use instead of training
+    synthetic_seed: int = _spec(0)  # for the built-in scenario
+
+
+@dataclass(frozen=True)
+class StartConfig:
+    lat: float | None = _spec(None, lambda v: -90 < v < 90, "a latitude in (-90, 90)")
+    lon: float | None = _spec(None, lambda v: -180 <= v <= 360, "a longitude")
+    bearing_deg: float = _spec(90.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    delta_ref: float = _spec(7.45, _pos, "> 0")  # the front's level, mg m-3 (the one owner of it)
+    alpha_seek: float = _spec(10.0, _nonneg, ">= 0")
+    alpha_follow: float = _spec(1.0, _nonneg, ">= 0")
+    follow_side: int = _spec(1, lambda v: v in (1, -1), "+1 or -1")
+    measurement_weights: tuple[float, ...] = _spec(
+        (0.2, 0.3, 0.5),
+        lambda v: all(w >= 0 for w in v) and (not v or sum(v) > 0),
+        "non-negative numbers with a positive sum ([] turns the filter off)",
+    )
+    gradient_alpha: float = _spec(0.97, lambda v: 0 <= v < 1, "in [0, 1)")
+    engage_fraction: float = _spec(0.95, lambda v: 0 < v <= 1, "in (0, 1]")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    kind: str = _spec("gp", lambda v: v in ("gp", "lsq"), "'gp' or 'lsq'")
+    window: int = _spec(200, lambda v: v >= 3, ">= 3")
+    lsq_window: int = _spec(20, lambda v: v >= 3, ">= 3")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    noise_std: float = _spec(1e-3, _nonneg, ">= 0")
+    rate_hz: float = _spec(1.0, lambda v: 0 < v <= 100, "in (0, 100]")
+    gps_noise_m: float = _spec(0.0, _nonneg, ">= 0")
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    kind: str = _spec("kinematic", lambda v: v in ("kinematic", "auv3dof"), "'kinematic' or 'auv3dof'")
+    model: str = _spec("sam", lambda v: v in ("sam", "remus100"), "'sam' or 'remus100' (for auv3dof)")
+    substep_hz: float = _spec(10.0, lambda v: 10 <= v <= 200, "in [10, 200] (RK4 substeps of auv3dof)")
+    carrot_m: float | None = _spec(None, _pos, "> 0 (none: the model's default)")
+    speed_m_s: float = _spec(1.0, lambda v: 0 < v <= 10, "in (0, 10]")
+    max_turn_rate_deg_s: float | None = _spec(None, _pos, "> 0 (none: unlimited)")
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """The operator's route: waypoints (lon, lat) or, with none, one open leg from the start on its bearing."""
+
+    waypoints: tuple[tuple[float, float], ...] = _spec(
+        (), lambda v: all(len(w) == 2 for w in v), "a list of [lon, lat]"
+    )
+    area: tuple[tuple[float, float], ...] = _spec(
+        (),
+        lambda v: all(len(w) == 2 for w in v) and (len(v) == 0 or len(v) >= 3),
+        "a polygon of at least 3 [lon, lat] vertices (or [])",
+    )
+    end_action: str = _spec("surface", lambda v: v in ("surface", "return_to_start"), "'surface' or 'return_to_start'")
+    waypoint_radius_m: float = _spec(20.0, _pos, "> 0")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """When the tracker ends the mission (safety and stop conditions); None is no such limit."""
+
+    max_time_s: float = _spec(86_400.0, _pos, "> 0 (seconds)")
+    max_lat: float | None = _spec(None, lambda v: -90 <= v <= 90, "a latitude")
+    min_lat: float | None = _spec(None, lambda v: -90 <= v <= 90, "a latitude")
+    max_lon: float | None = _spec(None, lambda v: -180 <= v <= 360, "a longitude")
+    min_lon: float | None = _spec(None, lambda v: -180 <= v <= 360, "a longitude")
+    min_land_distance_m: float = _spec(0.0, _nonneg, ">= 0")
+    max_distance_from_start_m: float | None = _spec(None, _pos, "> 0")
+    energy_wh: float | None = _spec(None, _pos, "> 0 (battery budget)")
+    hotel_w: float = _spec(15.0, _nonneg, ">= 0")
+    drag_w_per_m3s3: float = _spec(10.0, _nonneg, ">= 0")
+    max_fix_age_s: float = _spec(120.0, _pos, "> 0")
+    max_sample_gap_s: float = _spec(120.0, _pos, "> 0 (seconds without a chlorophyll sample before aborting)")
+    front_lost_s: float | None = _spec(300.0, _pos, "> 0 (none: never fall back to the plan)")
+    front_band: float = _spec(1.0, _nonneg, ">= 0 (mg m-3 around delta_ref that counts as on the front)")
+
+
+@dataclass(frozen=True)
+class Sanity:
+    """Checks of every input before the estimator sees it."""
+
+    valid_range: tuple[float, float] = _spec(
+        (0.0, 300.0), lambda v: len(v) == 2 and v[0] < v[1], "[low, high] with low < high (mg m-3)"
+    )
+    stuck_s: float = _spec(60.0, _pos, "> 0")
+    spike_window: int = _spec(15, lambda v: v >= 5, ">= 5")
+    spike_threshold: float = _spec(5.0, _pos, "> 0 (mg m-3 off the running median)")
+    gps_jump_m: float = _spec(50.0, _pos, "> 0")
+
+
+def _rows(width: int, ordered: bool = False) -> Callable:
+    """A check: every row has `width` numbers (and, ordered, rows are [t0, t1] with t0 < t1)."""
+
+    def check(v) -> bool:
+        return all(len(row) == width for row in v) and (not ordered or all(a < b for a, b in v))
+
+    return check
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Simulated faults of the sensor and of the position fix, for rehearsal and tests."""
+
+    chl_nan: tuple[tuple[float, ...], ...] = _spec((), _rows(2, True), "a list of [t0, t1] with t0 < t1 (s)")
+    chl_spike: tuple[tuple[float, ...], ...] = _spec((), _rows(2), "a list of [t, value]")
+    chl_stuck: tuple[tuple[float, ...], ...] = _spec((), _rows(2, True), "a list of [t0, t1] with t0 < t1 (s)")
+    gps_dropout: tuple[tuple[float, ...], ...] = _spec((), _rows(2, True), "a list of [t0, t1] with t0 < t1 (s)")
+    gps_jump: tuple[tuple[float, ...], ...] = _spec((), _rows(3), "a list of [t, dx_m, dy_m]")
+
+
+@dataclass(frozen=True)
+class EnvironmentConfig:
+    """The simulated sea around the vehicle: a steady current, or a tidal one reversing every half period."""
+
+    current_m_s: float = _spec(0.0, _nonneg, ">= 0")
+    current_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) it flows towards")
+    tidal_period_s: float | None = _spec(None, _pos, "> 0 (none: a steady current)")
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """The field-trial world: the map shrunk by `scale` about `origin`, placed so the start maps to `anchor`."""
+
+    enabled: bool = _spec(False)
+    scale: float = _spec(100.0, _pos, "> 0")
+    origin_lat: float | None = _spec(None, lambda v: -90 < v < 90, "a latitude (none: the map's south-west corner)")
+    origin_lon: float | None = _spec(None, lambda v: -180 <= v <= 360, "a longitude")
+    anchor_lat: float | None = _spec(None, lambda v: -90 < v < 90, "a latitude")
+    anchor_lon: float | None = _spec(None, lambda v: -180 <= v <= 360, "a longitude")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    seed: int = _spec(0)
+    flush_every_s: float = _spec(60.0, lambda v: 0 < v <= 60, "in (0, 60]")
+    fsync: bool = _spec(False)
+    stop_on_leaving_data: bool = _spec(True)  # simulation: end when the world has no value at the vehicle
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    data: DataConfig = field(default_factory=DataConfig)
+    start: StartConfig = field(default_factory=StartConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    plan: PlanConfig = field(default_factory=PlanConfig)
+    limits: Limits = field(default_factory=Limits)
+    sanity: Sanity = field(default_factory=Sanity)
+    faults: Faults = field(default_factory=Faults)
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    trial: TrialConfig = field(default_factory=TrialConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.sensor.rate_hz
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Every setting as plain TOML/JSON data (tuples as lists, None kept): what the log's metadata holds."""
+        return _plain(asdict(self))
+
+    def set(self, values: dict[str, Any], source: str = "--set") -> MissionConfig:
+        """A copy with 'section.key' -> value set, validated like a file."""
+        raw: dict[str, dict] = {}
+        for dotted, value in values.items():
+            sec, key = dotted.split(".", 1)
+            raw.setdefault(sec, {})[key] = value
+        return merge(self, raw, source)
+
+
+SECTIONS: dict[str, type] = typing.get_type_hints(MissionConfig)
+# sections that moved: a clear pointer instead of "unknown section"
+MOVED = {
+    "stop": "the stop conditions are in [limits] now (duration_s -> max_time_s; max_lat, min_lat, max_lon, "
+    "min_lon as before; on_leaving_data -> run.stop_on_leaving_data)"
 }
 
 
-def defaults() -> dict[str, dict[str, Any]]:
-    return {sec: {k: copy.deepcopy(spec[1]) for k, spec in keys.items()} for sec, keys in SCHEMA.items()}
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
 
 
-def _type_ok(value, types) -> bool:
-    if types is _NUM:
-        return isinstance(value, _NUM) and not isinstance(value, bool)
-    if types is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    return isinstance(value, types)
+def _describe(tp) -> str:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _describe(inner[0])
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if args and typing.get_origin(args[0]) is tuple:
+            return "a list of lists of numbers"
+        return "a list of numbers"
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(tp, str(tp))
 
 
-def validate(raw: dict, source: str = "config") -> dict[str, dict[str, Any]]:
-    """Merge raw over the defaults, checking every section, key, type and range."""
-    cfg = defaults()
+def _convert(value, tp, name: str, source: str):
+    """value (from TOML/JSON) as type tp, or a MissionConfigError naming it."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):  # Optional[X]
+        if value is None:
+            return None
+        inner = [a for a in typing.get_args(tp) if a is not type(None)][0]
+        return _convert(value, inner, name, source)
+    wrong = MissionConfigError(f"{source}: {name} = {value!r} has the wrong type; expected {_describe(tp)}")
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise wrong
+        if not math.isfinite(value):
+            raise MissionConfigError(f"{source}: {name} = {value!r} is not a finite number; expected {_describe(tp)}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise wrong
+        return int(value)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise wrong
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise wrong
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise wrong
+        args = typing.get_args(tp)
+        item = args[0]
+        return tuple(_convert(v, item, f"{name}[{k}]", source) for k, v in enumerate(value))
+    raise wrong  # pragma: no cover - a field type this parser does not know
+
+
+def _section(cls, current, raw: dict, sec: str, source: str):
+    if not isinstance(raw, dict):
+        raise MissionConfigError(f"{source}: [{sec}] must be a table; got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    known = [f.name for f in fields(cls)]
+    changes = {}
+    for key, value in raw.items():
+        if key not in hints:
+            raise MissionConfigError(
+                f"{source}: unknown key {sec}.{key} = {value!r}; known in [{sec}]: {', '.join(known)}"
+            )
+        v = _convert(value, hints[key], f"{sec}.{key}", source)
+        meta = next(f.metadata for f in fields(cls) if f.name == key)
+        check = meta.get("check")
+        if v is not None and check is not None and not check(v):
+            raise MissionConfigError(f"{source}: {sec}.{key} = {value!r} is out of range; expected {meta['wants']}")
+        changes[key] = v
+    return replace(current, **changes)
+
+
+def merge(cfg: MissionConfig, raw: dict, source: str) -> MissionConfig:
+    """cfg with the sections and keys of raw (a parsed TOML/JSON document) set, each checked."""
+    changes = {}
     for sec, keys in raw.items():
-        if sec not in SCHEMA:
-            raise MissionConfigError(f"{source}: unknown section [{sec}]; known: {', '.join(SCHEMA)}")
-        if not isinstance(keys, dict):
-            raise MissionConfigError(f"{source}: [{sec}] must be a table; got {keys!r}")
-        for key, value in keys.items():
-            if key not in SCHEMA[sec]:
-                raise MissionConfigError(f"{source}: unknown key {sec}.{key} = {value!r}; known in [{sec}]: "
-                                         f"{', '.join(SCHEMA[sec])}")
-            types, _, check, wants = SCHEMA[sec][key]
-            if not _type_ok(value, types):
-                want = "a number" if types is _NUM else types.__name__
-                raise MissionConfigError(f"{source}: {sec}.{key} = {value!r} has the wrong type; expected {want}")
-            if check is not None and not check(value):
-                raise MissionConfigError(f"{source}: {sec}.{key} = {value!r} is out of range; expected {wants}")
-            cfg[sec][key] = float(value) if types is _NUM else value
-    return cfg
+        if sec in MOVED:
+            raise MissionConfigError(f"{source}: [{sec}] is no longer a section: {MOVED[sec]}")
+        if sec not in SECTIONS:
+            raise MissionConfigError(f"{source}: unknown section [{sec}]; known: {', '.join(SECTIONS)}")
+        changes[sec] = _section(SECTIONS[sec], changes.get(sec, getattr(cfg, sec)), keys, sec, source)
+    return replace(cfg, **changes)
+
+
+def from_dict(raw: dict, source: str = "config") -> MissionConfig:
+    """A MissionConfig from plain data (a parsed file, or `to_dict()` from a log's metadata)."""
+    return merge(MissionConfig(), raw, source)
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
@@ -136,23 +345,45 @@ def parse_override(text: str) -> tuple[str, str, Any]:
         value = tomllib.loads(f"v = {rhs.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = rhs.strip()
+    if isinstance(value, str) and value.lower() in ("none", "null"):
+        value = None
     return sec, key, value
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> dict[str, dict[str, Any]]:
-    """Read and validate a mission TOML (None: defaults only), then apply --set overrides."""
-    raw: dict = {}
-    source = "defaults"
-    if path is not None:
-        path = Path(path)
-        source = str(path)
-        if not path.exists():
-            raise MissionConfigError(f"{path}: no such mission config")
-        try:
-            raw = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise MissionConfigError(f"{path}: not valid TOML: {exc}") from None
+def read_toml(path: str | Path, what: str = "mission config") -> dict:
+    path = Path(path)
+    if not path.exists():
+        raise MissionConfigError(f"{path}: no such {what}")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionConfigError(f"{path}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionConfigError(f"{path}: cannot be read: {exc}") from None
+
+
+def apply_overrides(cfg: MissionConfig, overrides: list[str] | None) -> MissionConfig:
+    """cfg with each 'SECTION.KEY=VALUE' of overrides set, in order."""
     for text in overrides or []:
         sec, key, value = parse_override(text)
-        raw.setdefault(sec, {})[key] = value
-    return validate(raw, source)
+        cfg = merge(cfg, {sec: {key: value}}, f"--set {text}")
+    return cfg
+
+
+def load_config(
+    path: str | Path | None = None,
+    overrides: list[str] | None = None,
+    *,
+    plan: str | Path | None = None,
+    base: MissionConfig | None = None,
+) -> MissionConfig:
+    """Read and check a mission TOML over base (default: the defaults), merge a plan file over it, then
+    the --set overrides."""
+    cfg = base or MissionConfig()
+    if path is not None:
+        cfg = merge(cfg, read_toml(path), str(path))
+    if plan is not None:
+        from .plan import load_plan
+
+        cfg = load_plan(plan, cfg)
+    return apply_overrides(cfg, overrides)

@@ -1,177 +1,172 @@
-"""The operator's mission plan (TOML or JSON): waypoints, operating area, limits, end action, faults.
+"""The operator's mission plan (TOML or JSON), merged over the mission config.
 
 ```toml
 [plan]
 waypoints = [[20.93, 61.49], [21.00, 61.50]]   # lon, lat; or start + bearing_deg and no waypoints
-start = [20.925, 61.492]                          # default: the first waypoint
-bearing_deg = 90.0                                # compass, used when there are no waypoints
+start = [20.925, 61.492]                          # default: the first waypoint       -> start.lon, start.lat
+bearing_deg = 90.0                                # compass, used when there are no waypoints -> start.bearing_deg
 area = [[20.8, 61.4], [21.3, 61.4], [21.3, 61.7], [20.8, 61.7]]   # operating polygon, lon/lat
-delta_ref = 7.45
+delta_ref = 7.45                                  # -> control.delta_ref
 end_action = "surface"                            # or "return_to_start"
 waypoint_radius_m = 20.0
 
-[limits]
+[limits]                     # any key of the config's [limits] (see config.Limits)
 max_time_s = 7200.0
 min_land_distance_m = 200.0
-max_distance_from_start_m = 20000.0
 energy_wh = 500.0            # battery budget; consumption = hotel_w + drag_w_per_m3s3 * speed^3
-hotel_w = 15.0
-drag_w_per_m3s3 = 10.0
-max_fix_age_s = 120.0
 front_lost_s = 300.0         # tracking off the front this long -> fall back to the plan
-front_band = 1.0             # mg m-3 around delta_ref that counts as "on the front"
 
-[sanity]
-valid_range = [0.0, 300.0]   # the sensor's valid range, mg m-3
-stuck_s = 60.0               # identical readings this long -> abort
-spike_window = 15            # samples in the running median
-spike_threshold = 5.0        # mg m-3 off the running median -> the sample is skipped
-gps_jump_m = 50.0            # a fix this far from dead reckoning is rejected
+[sanity]                     # any key of config.Sanity
+spike_threshold = 5.0
 
-[faults]                     # simulated faults, for rehearsal and tests
+[faults]                     # simulated faults, for rehearsal and tests (config.Faults)
 chl_nan = [[600.0, 605.0]]          # [t0, t1] intervals (s) of NaN readings
 chl_spike = [[900.0, 80.0]]         # [t, value] single spikes
 chl_stuck = [[1200.0, 1300.0]]      # [t0, t1]: the reading freezes
 gps_dropout = [[1500.0, 1530.0]]    # [t0, t1]: no fix
 gps_jump = [[1600.0, 80.0, 0.0]]    # [t, dx_m, dy_m]: one fix off by (dx, dy)
-current = [0.3, 45.0, 0.0]          # speed m/s, compass direction it flows towards, tidal period s (0: steady)
+
+[environment]                # the simulated current (config.EnvironmentConfig)
+current_m_s = 0.3
+current_bearing_deg = 45.0
 ```
-Validation errors name the field and the value.  `validate_against(plan, field)` rejects a start or
-a waypoint on land (by the data's land mask) before the mission starts.
+A plan's `start`, `bearing_deg` and `delta_ref` set the config's `start.*` and `control.delta_ref`:
+each setting has one owner.  Errors name the plan file, the field and the value.
+`validate_route(cfg, chart)` rejects a start or a waypoint on land, off the chart or outside the
+area before anything expensive runs.
 """
 
 from __future__ import annotations
 
 import json
-import tomllib
-from dataclasses import dataclass, field
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from .config import MissionConfigError
+from .config import MissionConfig, MissionConfigError, merge, read_toml
 
 
 class PlanError(MissionConfigError):
     """A mission plan that cannot be flown; the message names the field and the value."""
 
 
-def _pairs(value, name, width=2):
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PlanError(f"{name} = {value!r}: expected a list of [{', '.join(['number'] * width)}]") from None
-    if arr.size == 0:
-        return np.zeros((0, width))
-    if arr.ndim != 2 or arr.shape[1] != width or not np.all(np.isfinite(arr)):
-        raise PlanError(f"{name} = {value!r}: expected a list of [{', '.join(['number'] * width)}]")
-    return arr
+PLAN_KEYS = {"waypoints", "start", "bearing_deg", "area", "delta_ref", "end_action", "waypoint_radius_m"}
+PLAN_SECTIONS = {"plan", "limits", "sanity", "faults", "environment"}
 
 
-@dataclass
-class MissionPlan:
-    waypoints: np.ndarray                 # (K, 2) lon, lat
-    start: tuple[float, float]            # lon, lat
-    bearing_deg: float
-    area: np.ndarray                      # (P, 2) lon, lat polygon (empty: no area check)
-    delta_ref: float = 7.45
-    end_action: str = "surface"
-    waypoint_radius_m: float = 20.0
-    limits: dict = field(default_factory=dict)
-    sanity: dict = field(default_factory=dict)
-    faults: dict = field(default_factory=dict)
-
-
-LIMIT_DEFAULTS = {"max_time_s": 6 * 3600.0, "min_land_distance_m": 0.0, "max_distance_from_start_m": 1e9,
-                  "energy_wh": 1e9, "hotel_w": 15.0, "drag_w_per_m3s3": 10.0, "max_fix_age_s": 120.0,
-                  "front_lost_s": 300.0, "front_band": 1.0}
-SANITY_DEFAULTS = {"valid_range": [0.0, 300.0], "stuck_s": 60.0, "spike_window": 15, "spike_threshold": 5.0,
-                   "gps_jump_m": 50.0}
-FAULT_KEYS = {"chl_nan": 2, "chl_spike": 2, "chl_stuck": 2, "gps_dropout": 2, "gps_jump": 3}
-
-
-def plan_from_dict(raw: dict, source: str = "plan") -> MissionPlan:
-    known = {"plan", "limits", "sanity", "faults"}
+def plan_sections(raw: dict, source: str = "plan") -> dict:
+    """A plan document as config sections ([plan] start/bearing/delta_ref moved to their owners)."""
     for sec in raw:
-        if sec not in known:
-            raise PlanError(f"{source}: unknown section [{sec}]; known: {', '.join(sorted(known))}")
+        if sec not in PLAN_SECTIONS:
+            raise PlanError(f"{source}: unknown section [{sec}]; known: {', '.join(sorted(PLAN_SECTIONS))}")
     p = dict(raw.get("plan", {}))
-    plan_keys = {"waypoints", "start", "bearing_deg", "area", "delta_ref", "end_action", "waypoint_radius_m"}
     for k in p:
-        if k not in plan_keys:
-            raise PlanError(f"{source}: unknown key plan.{k} = {p[k]!r}; known: {', '.join(sorted(plan_keys))}")
-    wps = _pairs(p.get("waypoints", []), "plan.waypoints")
-    start = p.get("start")
-    if start is None:
-        if not len(wps):
-            raise PlanError(f"{source}: plan.start is required when plan.waypoints is empty")
-        start = wps[0]
-    start = _pairs([start], "plan.start")[0]
-    area = _pairs(p.get("area", []), "plan.area")
-    if 0 < len(area) < 3:
-        raise PlanError(f"{source}: plan.area = {p.get('area')!r}: a polygon needs at least 3 vertices")
-    end_action = p.get("end_action", "surface")
-    if end_action not in ("surface", "return_to_start"):
-        raise PlanError(f"{source}: plan.end_action = {end_action!r}: expected 'surface' or 'return_to_start'")
-    delta_ref = p.get("delta_ref", 7.45)
-    if not isinstance(delta_ref, (int, float)) or delta_ref <= 0:
-        raise PlanError(f"{source}: plan.delta_ref = {delta_ref!r}: expected a positive number")
-    bearing = p.get("bearing_deg", 90.0)
-    if not isinstance(bearing, (int, float)) or not 0 <= bearing < 360:
-        raise PlanError(f"{source}: plan.bearing_deg = {bearing!r}: expected a compass bearing in [0, 360)")
-
-    def merged(sec, defaults):
-        out = dict(defaults)
-        for k, v in raw.get(sec, {}).items():
-            if k not in defaults:
-                raise PlanError(f"{source}: unknown key {sec}.{k} = {v!r}; known: {', '.join(defaults)}")
-            ok = isinstance(v, list) if isinstance(defaults[k], list) else (
-                isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0)
-            if not ok:
-                raise PlanError(f"{source}: {sec}.{k} = {v!r}: expected "
-                                f"{'a list' if isinstance(defaults[k], list) else 'a non-negative number'}")
-            out[k] = v
-        return out
-
-    limits, sanity = merged("limits", LIMIT_DEFAULTS), merged("sanity", SANITY_DEFAULTS)
-    faults = {}
-    for k, v in raw.get("faults", {}).items():
-        if k == "current":
-            c = np.asarray(v, dtype=float) if isinstance(v, list) else None
-            if c is None or c.shape != (3,) or c[0] < 0:
-                raise PlanError(f"{source}: faults.current = {v!r}: expected [speed_m_s, direction_deg, tidal_period_s]")
-            faults[k] = c
-        elif k in FAULT_KEYS:
-            faults[k] = _pairs(v, f"faults.{k}", FAULT_KEYS[k])
-        else:
-            raise PlanError(f"{source}: unknown fault faults.{k} = {v!r}; known: current, {', '.join(FAULT_KEYS)}")
-    return MissionPlan(waypoints=wps, start=(float(start[0]), float(start[1])), bearing_deg=float(bearing),
-                       area=area, delta_ref=float(delta_ref), end_action=end_action,
-                       waypoint_radius_m=float(p.get("waypoint_radius_m", 20.0)),
-                       limits=limits, sanity=sanity, faults=faults)
+        if k not in PLAN_KEYS:
+            raise PlanError(f"{source}: unknown key plan.{k} = {p[k]!r}; known: {', '.join(sorted(PLAN_KEYS))}")
+    if "current" in raw.get("faults", {}):
+        raise PlanError(
+            f"{source}: faults.current = {raw['faults']['current']!r}: the current is set in "
+            "[environment] (current_m_s, current_bearing_deg, tidal_period_s)"
+        )
+    out = {sec: dict(v) for sec, v in raw.items() if sec != "plan"}
+    start = p.pop("start", None)
+    waypoints = p.get("waypoints", [])
+    first = waypoints[0] if isinstance(waypoints, list) and waypoints else None
+    if start is None and isinstance(first, (list, tuple)) and len(first) == 2:
+        start = first  # the default start: the first waypoint
+    if start is None and first is None:
+        raise PlanError(f"{source}: plan.start is required when plan.waypoints is empty")
+    if start is not None:
+        if not (isinstance(start, (list, tuple)) and len(start) == 2):
+            raise PlanError(f"{source}: plan.start = {start!r}: expected [lon, lat]")
+        out.setdefault("start", {}).update(lon=start[0], lat=start[1])
+    if "bearing_deg" in p:
+        out["start"]["bearing_deg"] = p.pop("bearing_deg")
+    if "delta_ref" in p:
+        out.setdefault("control", {})["delta_ref"] = p.pop("delta_ref")
+    p.setdefault("waypoints", [])
+    out["plan"] = p
+    return out
 
 
-def load_plan(path: str | Path) -> MissionPlan:
-    path = Path(path)
-    if not path.exists():
-        raise PlanError(f"{path}: no such mission plan")
+def apply_plan(raw: dict, cfg: MissionConfig, source: str = "plan") -> MissionConfig:
+    """cfg with a plan document merged over it; errors say 'plan.<key>' as written in the plan file."""
+    sections = plan_sections(raw, source)
     try:
-        raw = json.loads(path.read_text()) if path.suffix == ".json" else tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise PlanError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}: {exc}") from None
-    return plan_from_dict(raw, str(path))
+        return merge(cfg, sections, source)
+    except MissionConfigError as exc:
+        text = str(exc).replace("start.lon", "plan.start").replace("start.lat", "plan.start")
+        text = text.replace("start.bearing_deg", "plan.bearing_deg").replace("control.delta_ref", "plan.delta_ref")
+        raise PlanError(text) from None
 
 
-def validate_against(plan: MissionPlan, world) -> None:
-    """Reject a start or a waypoint on land, off the data or outside the area, before the mission starts."""
+def load_plan(path: str | Path, cfg: MissionConfig | None = None) -> MissionConfig:
+    """The config (default: the defaults) with the plan file at path merged over it."""
+    path = Path(path)
+    if path.suffix == ".json":
+        if not path.exists():
+            raise PlanError(f"{path}: no such mission plan")
+        try:
+            raw = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise PlanError(f"{path}: not valid JSON: {exc}") from None
+    else:
+        try:
+            raw = read_toml(path, "mission plan")
+        except MissionConfigError as exc:
+            raise PlanError(str(exc)) from None
+    if not isinstance(raw, dict):
+        raise PlanError(f"{path}: expected a table of sections ([plan], [limits], ...)")
+    return apply_plan(raw, cfg or MissionConfig(), str(path))
+
+
+def plan_document(cfg: MissionConfig) -> dict:
+    """The plan file a config corresponds to (for saving a plan drawn in the console)."""
+    d = cfg.to_dict()
+    plan = dict(
+        d["plan"],
+        start=[d["start"]["lon"], d["start"]["lat"]],
+        bearing_deg=d["start"]["bearing_deg"],
+        delta_ref=d["control"]["delta_ref"],
+    )
+    return {"plan": plan, "limits": {k: v for k, v in d["limits"].items() if v is not None}, "sanity": d["sanity"]}
+
+
+def route_points(cfg: MissionConfig) -> list[tuple[str, tuple[float, float]]]:
+    """The named points the vehicle must reach: the start and every waypoint (lon, lat)."""
+    pts = []
+    if cfg.start.lon is not None and cfg.start.lat is not None:
+        pts.append(("start", (cfg.start.lon, cfg.start.lat)))
+    pts += [(f"plan.waypoints[{k}]", (float(w[0]), float(w[1]))) for k, w in enumerate(cfg.plan.waypoints)]
+    return pts
+
+
+def validate_route(cfg: MissionConfig, chart, source: str = "plan") -> None:
+    """Reject a start or a waypoint on land, off the chart or outside plan.area, naming it."""
     from matplotlib.path import Path as Polygon
 
-    frame = world.frame
-    poly = Polygon(plan.area) if len(plan.area) else None
-    points = [("plan.start", plan.start)] + [(f"plan.waypoints[{k}]", tuple(w)) for k, w in enumerate(plan.waypoints)]
-    for name, (lon, lat) in points:
-        xy = np.array(frame.to_xy(lon, lat), dtype=float)
-        if not bool(world.is_water(xy)):
-            raise PlanError(f"{name} = [{lon}, {lat}] is on land or off the data's grid: the plan is rejected")
+    if cfg.start.lon is None or cfg.start.lat is None:
+        raise PlanError(f"{source}: no start position: set start.lat and start.lon (or plan.start)")
+    poly = Polygon(np.asarray(cfg.plan.area)) if len(cfg.plan.area) else None
+    for name, (lon, lat) in route_points(cfg):
+        shown = "plan.start" if name == "start" else name
+        where = chart.land_at_lonlat(lon, lat)
+        if where != "water":
+            what = "on land" if where == "land" else "off the chart (outside the data's grid)"
+            raise PlanError(f"{shown} = [{lon}, {lat}] is {what}: the plan is rejected")
         if poly is not None and not poly.contains_point((lon, lat)):
-            raise PlanError(f"{name} = [{lon}, {lat}] is outside plan.area: the plan is rejected")
+            raise PlanError(f"{shown} = [{lon}, {lat}] is outside plan.area: the plan is rejected")
+
+
+def with_route(cfg: MissionConfig, waypoints=None, start=None, bearing_deg=None) -> MissionConfig:
+    """A copy with a new route (console and operator commands)."""
+    plan = (
+        cfg.plan if waypoints is None else replace(cfg.plan, waypoints=tuple(tuple(map(float, w)) for w in waypoints))
+    )
+    st = cfg.start
+    if start is not None:
+        st = replace(st, lon=float(start[0]), lat=float(start[1]))
+    if bearing_deg is not None:
+        st = replace(st, bearing_deg=float(bearing_deg))
+    return replace(cfg, plan=plan, start=st)

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..data.loader import DataError, day_slice, open_chlorophyll
 from ..metrics import compute_metrics
-from ..missionlog import log_meta, read_log
+from ..missionlog import dumps, log_events, log_meta, read_log
 from ..plots import plot_branch_timeline, plot_mission_overview, plot_mission_timeseries, plot_mission_zooms
 
 METRIC_LABELS = [
@@ -37,17 +36,19 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir: Path | None = None) -> dict:
-    """Recompute metrics and figures from a log; returns the metrics."""
+def write_report(
+    logdir: str | Path, outdir: str | Path | None = None, data_dir: Path | None = None
+) -> tuple[dict, dict]:
+    """Recompute metrics and figures from a log; returns (metrics, {figure name: path}) of what was written."""
     logdir = Path(logdir)
     outdir = Path(outdir) if outdir is not None else logdir
     outdir.mkdir(parents=True, exist_ok=True)
     ds = read_log(logdir)
     meta = log_meta(ds)
     cfg = meta.get("config", {})
-    level = float(cfg.get("control", {}).get("delta_ref", 7.45))
+    level = float(ds.attrs.get("delta_ref", cfg.get("control", {}).get("delta_ref", 7.45)))
     metrics = compute_metrics(ds)
-    (outdir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    (outdir / "metrics.json").write_text(dumps(metrics, indent=2))
 
     image, land = None, None
     world = meta.get("world") or ""
@@ -66,8 +67,8 @@ def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir:
     figures = {}
     tr = cfg.get("trial", {})
     if tr.get("enabled") and ds.sizes["obs"] > 0 and image is not None:
-        ds = ds.copy()      # draw a field trial where it ran on the map: through the coordinate chain
-        origin = np.array([tr["origin_lon"], tr["origin_lat"]], dtype=float)
+        ds = ds.copy()  # draw a field trial where it ran on the map: through the coordinate chain
+        origin = np.array([tr.get("origin_lon"), tr.get("origin_lat")], dtype=float)
         if not np.all(np.isfinite(origin)):
             origin = np.array([float(image.lon[0]), float(image.lat[0])])
         offset = np.array([cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"]])
@@ -82,19 +83,23 @@ def write_report(logdir: str | Path, outdir: str | Path | None = None, data_dir:
             "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land),
             "timeseries": plot_mission_timeseries(ds, outdir / "timeseries.png", level),
         }
-        if "branch" in ds:
-            figures["branch timeline"] = plot_branch_timeline(ds, meta.get("branches", {}), meta.get("reasons", {}),
-                                                              outdir / "branches.png")
+        figures["branch timeline"] = plot_branch_timeline(
+            ds, meta.get("branches", {}), log_events(ds), outdir / "branches.png"
+        )
     lines = [
-        "# Mission report", "",
+        "# Mission report",
+        "",
         f"- log: `{logdir}`",
         f"- end: {ds.attrs.get('end_reason', '')}",
-        f"- estimator: {cfg.get('estimator', {}).get('kind', '?')}, vehicle: {cfg.get('vehicle', {}).get('kind', '?')}, "
+        f"- estimator: {cfg.get('estimator', {}).get('kind', '?')}, "
+        f"vehicle: {cfg.get('vehicle', {}).get('kind', '?')}, "
         f"noise {cfg.get('sensor', {}).get('noise_std', '?')} mg m-3, seed {cfg.get('run', {}).get('seed', '?')}",
-        "", "| metric | value | units |", "|---|---|---|",
+        "",
+        "| metric | value | units |",
+        "|---|---|---|",
     ]
     lines += [f"| {label} | {_fmt(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
-    lines += ["", "Tracking metrics are over the tracking phase; the true field is the world's bilinear interpolant.", ""]
+    lines += ["", "Tracking metrics are over the tracking phase; the true field is the world's interpolant.", ""]
     lines += [f"![{name}]({p.name})" for name, p in figures.items()] or ["No step was logged: no figures."]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
-    return metrics
+    return metrics, figures

@@ -11,11 +11,37 @@ import math
 
 from numba import njit
 
-RHO = 1026.0   # sea water density (kg m-3)
+RHO = 1026.0  # sea water density (kg m-3)
 
-(M11, M22, M66, M_A11, M_A22, DRAG_K, T_SURGE, T_SWAY, T_YAW, THRUST_VECTOR, RUDDER_Q, DELTA_MAX, PROP_D,
- THRUST_DEDUCTION, WAKE, KT0, KT_MAX, J_MAX, RPM_MAX, HEADING_KP, HEADING_KI, HEADING_KD, SPEED_KP, SPEED_KI,
- HALF_LENGTH, CROSSFLOW_K, N_PARAMS) = range(27)
+(
+    M11,
+    M22,
+    M66,
+    M_A11,
+    M_A22,
+    DRAG_K,
+    T_SURGE,
+    T_SWAY,
+    T_YAW,
+    THRUST_VECTOR,
+    RUDDER_Q,
+    DELTA_MAX,
+    PROP_D,
+    THRUST_DEDUCTION,
+    WAKE,
+    KT0,
+    KT_MAX,
+    J_MAX,
+    RPM_MAX,
+    HEADING_KP,
+    HEADING_KI,
+    HEADING_KD,
+    SPEED_KP,
+    SPEED_KI,
+    HALF_LENGTH,
+    CROSSFLOW_K,
+    N_PARAMS,
+) = range(27)
 # controller state: heading-error integral, speed-error integral, rpm, rudder/thrust angle
 E_INT, SPEED_INT, RPM, DELTA = range(4)
 
@@ -27,9 +53,9 @@ def thrust(P, rpm, U):
     D = P[PROP_D]
     if n > 0:
         Va = P[WAKE] * U
-        X = RHO * D ** 4 * (P[KT0] * n * abs(n) + (P[KT_MAX] - P[KT0]) / P[J_MAX] * (Va / D) * abs(n))
+        X = RHO * D**4 * (P[KT0] * n * abs(n) + (P[KT_MAX] - P[KT0]) / P[J_MAX] * (Va / D) * abs(n))
     else:
-        X = RHO * D ** 4 * P[KT0] * n * abs(n)
+        X = RHO * D**4 * P[KT0] * n * abs(n)
     return (1.0 - P[THRUST_DEDUCTION]) * X
 
 
@@ -42,14 +68,14 @@ def crossflow(P, vr, r):
     """
     a = P[HALF_LENGTH]
     k = P[CROSSFLOW_K]
-    if abs(r) * a < 1e-6 * max(abs(vr), 1e-9):          # r ~ 0: w is constant along the hull
-        return k * vr * abs(vr) * 2 * a, k * r * (abs(vr) * 4 * a ** 3 / 3)
+    if abs(r) * a < 1e-6 * max(abs(vr), 1e-9):  # r ~ 0: w is constant along the hull
+        return k * vr * abs(vr) * 2 * a, k * r * (abs(vr) * 4 * a**3 / 3)
     w1 = vr + a * r
     w0 = vr - a * r
     F1 = w1 * w1 * abs(w1) / 3
     F0 = w0 * w0 * abs(w0) / 3
-    G1 = w1 ** 3 * abs(w1) / 4
-    G0 = w0 ** 3 * abs(w0) / 4
+    G1 = w1**3 * abs(w1) / 4
+    G0 = w0**3 * abs(w0) / 4
     return k * (F1 - F0) / r, k * ((G1 - G0) - vr * (F1 - F0)) / (r * r)
 
 
@@ -77,13 +103,13 @@ def derivatives(P, psi, u, v, r, delta, rpm, cx, cy):
     N = N_cf - m66 / P[T_YAW] * r * fade
     T = thrust(P, rpm, U)
     a = P[HALF_LENGTH]
-    if P[THRUST_VECTOR] == 0.0:                 # tail rudder
+    if P[THRUST_VECTOR] == 0.0:  # tail rudder
         q = P[RUDDER_Q] * Ur2
-        lift = -q * delta                       # at the stern, x = -a: + delta turns the bow left
+        lift = -q * delta  # at the stern, x = -a: + delta turns the bow left
         X += T - q * delta * delta
         Y += lift
         N += -a * lift
-    else:   # thrust vector at the stern: + delta pushes the stern right, turning the bow left
+    else:  # thrust vector at the stern: + delta pushes the stern right, turning the bow left
         Y_act = -T * math.sin(delta)
         X += T * math.cos(delta)
         Y += Y_act
@@ -96,12 +122,29 @@ def derivatives(P, psi, u, v, r, delta, rpm, cx, cy):
 def rk4(P, s, h, delta, rpm, cx, cy):
     """One classical Runge-Kutta step of s = [x, y, psi, u, v, r], in place."""
     k1 = derivatives(P, s[2], s[3], s[4], s[5], delta, rpm, cx, cy)
-    k2 = derivatives(P, s[2] + 0.5 * h * k1[2], s[3] + 0.5 * h * k1[3], s[4] + 0.5 * h * k1[4],
-                     s[5] + 0.5 * h * k1[5], delta, rpm, cx, cy)
-    k3 = derivatives(P, s[2] + 0.5 * h * k2[2], s[3] + 0.5 * h * k2[3], s[4] + 0.5 * h * k2[4],
-                     s[5] + 0.5 * h * k2[5], delta, rpm, cx, cy)
-    k4 = derivatives(P, s[2] + h * k3[2], s[3] + h * k3[3], s[4] + h * k3[4], s[5] + h * k3[5],
-                     delta, rpm, cx, cy)
+    k2 = derivatives(
+        P,
+        s[2] + 0.5 * h * k1[2],
+        s[3] + 0.5 * h * k1[3],
+        s[4] + 0.5 * h * k1[4],
+        s[5] + 0.5 * h * k1[5],
+        delta,
+        rpm,
+        cx,
+        cy,
+    )
+    k3 = derivatives(
+        P,
+        s[2] + 0.5 * h * k2[2],
+        s[3] + 0.5 * h * k2[3],
+        s[4] + 0.5 * h * k2[4],
+        s[5] + 0.5 * h * k2[5],
+        delta,
+        rpm,
+        cx,
+        cy,
+    )
+    k4 = derivatives(P, s[2] + h * k3[2], s[3] + h * k3[3], s[4] + h * k3[4], s[5] + h * k3[5], delta, rpm, cx, cy)
     for i in range(6):
         s[i] = s[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
 
@@ -120,13 +163,13 @@ def guided(P, s, ctl, carrot_x, carrot_y, cx, cy, n, h, speed_setpoint, rpm_ff):
     """n substeps towards a carrot: line of sight, heading PID on delta, speed PI on rpm, then RK4."""
     two_pi = 2.0 * math.pi
     for _ in range(n):
-        los = math.atan2(carrot_y - s[1], carrot_x - s[0])          # line of sight
-        e = math.pi - (math.pi - (los - s[2])) % two_pi             # wrapped to (-pi, pi]
+        los = math.atan2(carrot_y - s[1], carrot_x - s[0])  # line of sight
+        e = math.pi - (math.pi - (los - s[2])) % two_pi  # wrapped to (-pi, pi]
         ctl[E_INT] = min(max(ctl[E_INT] + e * h, -1.0), 1.0)
         delta = P[HEADING_KP] * e + P[HEADING_KI] * ctl[E_INT] - P[HEADING_KD] * s[5]
         if abs(delta) > P[DELTA_MAX]:
             delta = math.copysign(P[DELTA_MAX], delta)
-            ctl[E_INT] -= e * h                  # anti-windup: hold the integral while saturated
+            ctl[E_INT] -= e * h  # anti-windup: hold the integral while saturated
         ev = speed_setpoint - s[3]
         ctl[SPEED_INT] = min(max(ctl[SPEED_INT] + ev * h, -5.0), 5.0)
         rpm = min(max(rpm_ff + P[SPEED_KP] * ev + P[SPEED_KI] * ctl[SPEED_INT], 0.0), P[RPM_MAX])

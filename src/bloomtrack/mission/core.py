@@ -1,0 +1,626 @@
+"""The tracker core: the software that would run on the vehicle.  Messages in, one decision per step out.
+
+Inputs (messages.py): a chlorophyll sample (with the position it was taken at, or the core's own
+navigation position), a position fix or its absence, the vehicle's heading and speed (for dead
+reckoning), and operator commands.  Output: a `Decision` per step: branch and phase, commanded
+course, speed and waypoint, the gradient estimate used, the seek and follow components, the reason
+code of the step.  The core never sees the true field; it does not know whether its world is
+simulated, recorded or real.  Drivers (simulate.py, replay, live.py) feed it and apply its decisions.
+
+One step (`step`), at the sample rate:
+  navigation     the fix if it is consistent with dead reckoning, else dead reckoning on heading and speed
+  sanity         NaN, out-of-range and spike samples are skipped; a reading stuck for stuck_s aborts
+  estimate       weighted moving average of the sample; the gradient estimator (GP or LSQ)
+  engagement     engaged once the filtered measurement reaches engage_fraction * delta_ref with a
+                 gradient; off the front (|filtered - delta_ref| > front_band) for front_lost_s -> back to the plan
+  safety         operating area, chart (off it, on land, too near land), energy, fix age, distance from
+                 start; limits that end the mission as planned: time, latitude/longitude bounds
+  tree           the behaviour tree (tree.py) picks the branch from these verdicts
+  command        the active branch's course: seek + follow law (paper eq. 12), the plan's leg, hold, stop
+The tree is ticked when one of the verdicts it reads changes (and at the first step): it is a
+function of them, so the branch is the same as ticking every step, at a fraction of the cost
+(a py_trees tick of this tree is about 100-150 us, a whole step about 10 us plus the estimator;
+`tick_every_step=True` ticks anyway, and a test checks both give the same decisions).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import deque
+from dataclasses import replace
+from typing import NamedTuple
+
+from ..control import FrontTrackingLaw, LowPassGradient, WeightedMovingAverage, at_norm
+from ..geo import LocalFrame
+from ..logschema import BRANCH, PHASE, REASON
+from .config import MissionConfig, MissionConfigError
+from .messages import Attitude, Command, Fix, Sample, Tick
+
+NAN = math.nan
+_CORE_IDS = itertools.count()
+
+
+def one_blas_thread():
+    """The context every driver steps the core in: one BLAS thread.  The GP's 200 x 200 factorisations
+    gain nothing from threads, and one thread makes the decisions the same bit for bit in every driver
+    (threaded BLAS sums in another order)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def bearing_to_math_rad(bearing_deg: float) -> float:
+    """Compass bearing (0 = north, clockwise) -> math angle (0 = east, counter-clockwise), radians."""
+    return math.radians(90.0 - bearing_deg)
+
+
+class Decision(NamedTuple):
+    """What the core decided in one step.  The fields from nav_x to delta_ref are log columns (logschema)."""
+
+    t: float
+    nav_x: float
+    nav_y: float
+    fix_age: float
+    chl_filtered: float
+    grad_raw_x: float
+    grad_raw_y: float
+    grad_est_x: float
+    grad_est_y: float
+    grad_std_along: float
+    grad_std_across: float
+    seek_x: float
+    seek_y: float
+    follow_x: float
+    follow_y: float
+    course: float  # rad, counter-clockwise from east; NaN: none (stopped)
+    speed_cmd: float  # m/s
+    wp_x: float  # the commanded waypoint (m); NaN: none
+    wp_y: float
+    phase: int
+    branch: int
+    reason_code: int
+    energy_wh: float
+    delta_ref: float
+    done: bool  # the mission is over (abort or end): the vehicle stops and surfaces
+    detail: str  # the text of the step's reason ("" for none)
+
+    @property
+    def numeric(self) -> tuple:
+        """The log-column fields, in logschema.DECISION_COLUMNS order."""
+        return self[1:24]
+
+
+# ------------------------------------------------------------------------------------------ the checks
+class Navigator:
+    """Position: the GPS fix when it agrees with dead reckoning (within gps_jump_m), else dead reckoning."""
+
+    def __init__(self, start_xy: tuple[float, float], gps_jump_m: float) -> None:
+        self.x, self.y = float(start_xy[0]), float(start_xy[1])
+        self.jump_m = float(gps_jump_m)
+        self.fix_age = 0.0
+        self.last_t: float | None = None
+
+    def update(self, t: float, fix: tuple[float, float] | None, heading: float, speed: float) -> int:
+        """Advance to time t; returns the navigation reason code (0: the fix was taken)."""
+        first = self.last_t is None
+        dt = 0.0 if first else t - self.last_t
+        self.last_t = t
+        if first:
+            dr_x, dr_y = self.x, self.y
+        else:
+            h = heading if math.isfinite(heading) else 0.0
+            s = speed if math.isfinite(speed) else 0.0
+            dr_x, dr_y = self.x + dt * s * math.cos(h), self.y + dt * s * math.sin(h)
+        if fix is not None and (first or math.hypot(fix[0] - dr_x, fix[1] - dr_y) <= self.jump_m):
+            self.x, self.y = float(fix[0]), float(fix[1])
+            self.fix_age = 0.0
+            return 0
+        self.x, self.y = dr_x, dr_y
+        self.fix_age += dt
+        return REASON.gps_fix_rejected_dead_reckoning if fix is not None else REASON.no_gps_fix_dead_reckoning
+
+
+class SampleSanity:
+    """Skips NaN, out-of-range and spike samples; a reading that does not change for stuck_s aborts."""
+
+    def __init__(
+        self, valid_range: tuple[float, float], stuck_s: float, spike_window: int, spike_threshold: float, dt_s: float
+    ) -> None:
+        self.lo, self.hi = valid_range
+        self.stuck_steps = max(2, int(round(stuck_s / dt_s)))
+        self.spike_threshold = spike_threshold
+        self.recent: deque[float] = deque(maxlen=int(spike_window))
+        self.same_count = 0
+        self.last = NAN
+        self.stuck = False
+
+    def check(self, v: float) -> tuple[int, str]:
+        """(reason code, text): 0 and '' when the sample is good."""
+        if not math.isfinite(v):
+            return REASON.nan_sample_skipped, "NaN chlorophyll sample skipped"
+        if not self.lo <= v <= self.hi:
+            return REASON.out_of_range_sample_skipped, (
+                f"chlorophyll {v:.3g} outside the valid range [{self.lo}, {self.hi}] skipped"
+            )
+        self.same_count = self.same_count + 1 if v == self.last else 1
+        self.last = v
+        if self.same_count >= self.stuck_steps:
+            self.stuck = True
+        recent = self.recent
+        if len(recent) >= 5:
+            s = sorted(recent)
+            n = len(s)
+            median = s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
+            if abs(v - median) > self.spike_threshold:
+                return REASON.spike_sample_skipped, f"chlorophyll spike {v:.3g} skipped"
+        recent.append(v)
+        return 0, ""
+
+
+class Engagement:
+    """Front tracking engages once filtered >= engage_fraction * delta_ref with a gradient; it is lost after
+    front_lost_s off the front band (None: never)."""
+
+    def __init__(self, delta_ref: float, engage_fraction: float, front_band: float, front_lost_s: float | None) -> None:
+        self.engage_fraction = engage_fraction
+        self.band = front_band
+        self.lost_s = math.inf if front_lost_s is None else front_lost_s
+        self.set_reference(delta_ref)
+        self.engaged = False
+        self.have_gradient = False
+        self.last_on_front = -math.inf
+
+    def set_reference(self, delta_ref: float) -> None:
+        self.delta_ref = delta_ref
+        self.level = self.engage_fraction * delta_ref
+
+    def update(self, t: float, filtered: float, gradient: bool) -> int:
+        if gradient:
+            self.have_gradient = True
+        on = math.isfinite(filtered)
+        if on and abs(filtered - self.delta_ref) <= self.band:
+            self.last_on_front = t
+        if not self.engaged:
+            if self.have_gradient and on and filtered >= self.level:
+                self.engaged = True
+                self.last_on_front = t
+                return REASON.front_engaged
+        elif t - self.last_on_front > self.lost_s:
+            self.engaged = False
+            return REASON.front_lost
+        return 0
+
+
+class Safety:
+    """The limits: aborts (area, chart, land, energy, fix age, distance) and planned ends (time, bounds)."""
+
+    def __init__(self, cfg: MissionConfig, chart, start_xy: tuple[float, float]) -> None:
+        lim = cfg.limits
+        self.lim = lim
+        self.chart = chart
+        self.start = start_xy
+        self.area = None
+        if len(cfg.plan.area):
+            import numpy as np
+            from matplotlib.path import Path as Polygon
+
+            self.area = Polygon(np.asarray(cfg.plan.area, dtype=float))
+        self.bounds = [
+            (name, getattr(lim, name), name.endswith("lat"), name.startswith("max"))
+            for name in ("max_lat", "min_lat", "max_lon", "min_lon")
+            if getattr(lim, name) is not None
+        ]
+        self.need_lonlat = bool(self.bounds) or self.area is not None or chart is not None
+        self.land_m = NAN
+
+    def abort(
+        self, t: float, x: float, y: float, lon: float, lat: float, fix_age: float, energy: float, sample_age: float
+    ) -> tuple[int, str]:
+        lim = self.lim
+        if self.area is not None and not self.area.contains_point((lon, lat)):
+            return REASON.left_operating_area, "left the operating area"
+        if self.chart is not None:
+            d = self.land_m = self.chart.distance_to_land(lon, lat)
+            if not math.isfinite(d):
+                return REASON.off_the_chart, "left the chart (off the data's grid)"
+            if d <= 0.0:
+                return REASON.on_land, "on land"
+            if d < lim.min_land_distance_m:
+                return REASON.too_near_land, f"too near land ({d:.0f} m < {lim.min_land_distance_m:.0f} m)"
+        if lim.energy_wh is not None and energy >= lim.energy_wh:
+            return REASON.energy_spent, "energy budget spent"
+        if fix_age > lim.max_fix_age_s:
+            return REASON.no_position_fix, f"no position fix for {fix_age:.0f} s"
+        if sample_age > lim.max_sample_gap_s:
+            return REASON.no_sample_timeout, f"no chlorophyll sample for {sample_age:.0f} s"
+        if (
+            lim.max_distance_from_start_m is not None
+            and math.hypot(x - self.start[0], y - self.start[1]) > lim.max_distance_from_start_m
+        ):
+            return REASON.too_far_from_start, "too far from the start"
+        return 0, ""
+
+    def end(self, t: float, lon: float, lat: float) -> tuple[int, str]:
+        if t >= self.lim.max_time_s:
+            return REASON.time_limit, f"time limit reached (limits.max_time_s = {self.lim.max_time_s:g})"
+        for name, value, is_lat, is_max in self.bounds:
+            v = lat if is_lat else lon
+            if (v >= value) if is_max else (v <= value):
+                return REASON.stop_bound, f"reached limits.{name} = {value:g}"
+        return 0, ""
+
+
+class Route:
+    """The plan's legs in metres: waypoints in order, or one open leg on the start bearing."""
+
+    def __init__(self, waypoints_xy: list[tuple[float, float]], bearing_rad: float, radius_m: float) -> None:
+        self.waypoints = list(waypoints_xy)
+        self.index = 0
+        self.bearing = bearing_rad
+        self.radius = radius_m
+
+    @property
+    def left(self) -> bool:
+        return not self.waypoints or self.index < len(self.waypoints)
+
+    def advance(self, x: float, y: float) -> None:
+        w = self.waypoints
+        while self.index < len(w) and math.hypot(w[self.index][0] - x, w[self.index][1] - y) <= self.radius:
+            self.index += 1
+
+    def course(self, x: float, y: float) -> tuple[float, float, float]:
+        """(course, waypoint x, waypoint y) towards the current waypoint; the bearing on an open leg."""
+        if not self.waypoints:
+            return self.bearing, NAN, NAN
+        wx, wy = self.waypoints[min(self.index, len(self.waypoints) - 1)]
+        return math.atan2(wy - y, wx - x), wx, wy
+
+
+def _finite_positive(value, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise MissionConfigError(f"{name} = {value!r}: expected a number") from None
+    if not math.isfinite(v) or v <= 0:
+        raise MissionConfigError(f"{name} = {value!r}: expected a finite number > 0")
+    return v
+
+
+# ------------------------------------------------------------------------------------------ the core
+class TrackerCore:
+    """Everything the vehicle runs: navigation, checks, estimator, filters, law and the behaviour tree.
+
+    cfg: the mission config (its control, limits, sanity, plan, start, vehicle speed, sensor rate);
+    estimator: a gradient estimator (estimators.py); chart: a LandChart or None; frame: the local frame.
+    autostart: start at once (simulation and replay); else the core waits for an operator 'start'.
+    """
+
+    def __init__(
+        self,
+        cfg: MissionConfig,
+        estimator,
+        chart,
+        frame: LocalFrame,
+        *,
+        autostart: bool = True,
+        tick_every_step: bool = False,
+    ) -> None:
+        from . import tree
+
+        if cfg.start.lon is None or cfg.start.lat is None:
+            raise MissionConfigError("the mission needs a start: start.lat and start.lon (or plan.start)")
+        self.cfg = cfg
+        self.frame = frame
+        self.estimator = estimator
+        self.chart = chart
+        ctl = cfg.control
+        self.delta_ref = ctl.delta_ref
+        self.law = FrontTrackingLaw(ctl.alpha_seek, ctl.alpha_follow, ctl.delta_ref, ctl.follow_side)
+        self.wma = WeightedMovingAverage(ctl.measurement_weights) if ctl.measurement_weights else None
+        self.lowpass = LowPassGradient(ctl.gradient_alpha)
+        sx, sy = frame.to_xy(cfg.start.lon, cfg.start.lat)
+        self.start_xy = (float(sx), float(sy))
+        wps = [tuple(float(v) for v in frame.to_xy(lon, lat)) for lon, lat in cfg.plan.waypoints]
+        self.route = Route(wps, bearing_to_math_rad(cfg.start.bearing_deg), cfg.plan.waypoint_radius_m)
+        self.heading0 = (
+            self.route.course(*self.start_xy)[0]
+            if wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0
+            else self.route.bearing
+        )
+        self.nav = Navigator(self.start_xy, cfg.sanity.gps_jump_m)
+        self.sanity = SampleSanity(
+            cfg.sanity.valid_range, cfg.sanity.stuck_s, cfg.sanity.spike_window, cfg.sanity.spike_threshold, cfg.dt_s
+        )
+        self.engagement = Engagement(ctl.delta_ref, ctl.engage_fraction, cfg.limits.front_band, cfg.limits.front_lost_s)
+        self.safety = Safety(cfg, chart, self.start_xy)
+        self.speed = cfg.vehicle.speed_m_s
+        self.lookahead_m = cfg.vehicle.carrot_m or 10.0 * self.speed
+        self.power_w = (cfg.limits.hotel_w, cfg.limits.drag_w_per_m3s3)
+        self.energy_wh = 0.0
+        self.filtered = NAN
+        self.course = self.heading0
+        self.state = "running" if autostart else "waiting"  # waiting | running | paused
+        self.operator_abort = ""
+        self.abort_text = ""
+        self.end_text = ""
+        self.end_code = 0
+        self.abort_code = 0
+        self.done = False
+        self.tick_every_step = tick_every_step
+        self.ns = f"/tracker{next(_CORE_IDS)}"
+        self.tree = tree.build(self.ns, cfg.plan.end_action, self.route, self.start_xy)
+        self.bb = tree.TreeInputs(self.ns)
+        self._inputs: tuple | None = None
+        self.branch = "idle"
+        self._tree_code, self._tree_reason = 0, ""
+        self.ticks = 0
+        self._pending_fix: tuple[float, float] | None = None
+        self._heading = NAN
+        self._speed = NAN
+        self._events: list[tuple[float, int, str]] = []
+        self._last_t: float | None = None
+        self._speed_cmd = 0.0
+        self._last_sample_t: float | None = None
+
+    # ----------------------------------------------------------------------------- messages
+    def feed(self, msg) -> Decision | None:
+        """One message: a Sample or Tick makes a step (returns its Decision); Fix, Attitude, Command return None."""
+        if isinstance(msg, Sample):
+            pos = None if math.isnan(msg.x) else (msg.x, msg.y)
+            fix, self._pending_fix = self._pending_fix, None
+            return self.step(msg.t, msg.value, fix, self._heading, self._speed, pos)
+        if isinstance(msg, Tick):
+            fix, self._pending_fix = self._pending_fix, None
+            return self.step(msg.t, None, fix, self._heading, self._speed)
+        if isinstance(msg, Fix):
+            self._pending_fix = (msg.x, msg.y)
+        elif isinstance(msg, Attitude):
+            self._heading, self._speed = msg.heading_rad, msg.speed_m_s
+        elif isinstance(msg, Command):
+            self.command(msg)
+        else:
+            raise TypeError(f"TrackerCore.feed: not a message: {msg!r}")
+        return None
+
+    def progress(self, t: float) -> float:
+        """How far the mission is towards its nearest planned end (0..1): time, or a latitude/longitude bound."""
+        frac = t / self.cfg.limits.max_time_s
+        if self.safety.bounds:
+            lon0, lat0 = self.cfg.start.lon, self.cfg.start.lat
+            lon, lat = self.frame.to_lonlat_scalar(self.nav.x, self.nav.y)
+            for _, value, is_lat, _ in self.safety.bounds:
+                v, v0 = (lat, lat0) if is_lat else (lon, lon0)
+                if value != v0:
+                    frac = max(frac, (v - v0) / (value - v0))
+        return min(max(frac, 0.0), 1.0)
+
+    def close(self) -> None:
+        """Release the tree's blackboard keys."""
+        self.bb.release()
+
+    def command(self, cmd: Command) -> tuple[bool, str]:
+        """Apply an operator command at once (the next step acts on it); returns (accepted, text)."""
+        ok, text = self._apply(cmd)
+        code = (
+            REASON.operator_refused
+            if not ok
+            else {
+                "start": REASON.operator_start,
+                "pause": REASON.operator_pause,
+                "resume": REASON.operator_resume,
+                "abort": REASON.operator_abort,
+                "set_plan": REASON.operator_plan,
+            }.get(cmd.kind, REASON.operator_set)
+        )
+        self._events.append((cmd.t, code, text))
+        return ok, text
+
+    def _apply(self, cmd: Command) -> tuple[bool, str]:
+        kind, v = cmd.kind, cmd.value
+        if self.done:
+            return False, f"{kind} refused: the mission is over"
+        if kind == "start":
+            if self.state != "waiting":
+                return False, "start refused: the mission is already started"
+            self.state = "running"
+            return True, "operator: start"
+        if kind == "pause":
+            if self.state != "running":
+                return False, f"pause refused: the mission is {self.state}"
+            self.state = "paused"
+            return True, "operator: pause (hold position)"
+        if kind == "resume":
+            if self.state != "paused":
+                return False, f"resume refused: the mission is {self.state}"
+            self.state = "running"
+            return True, "operator: resume"
+        if kind == "abort":
+            self.operator_abort = "operator abort"
+            return True, "operator: abort"
+        try:
+            if kind == "set_delta_ref":
+                d = _finite_positive(v, "delta_ref")
+                self.delta_ref = d
+                self.law = replace(self.law, delta_ref=d)
+                self.engagement.set_reference(d)
+                return True, f"operator: delta_ref = {d:g}"
+            if kind == "set_gains":
+                if not isinstance(v, dict) or not v or set(v) - {"alpha_seek", "alpha_follow"}:
+                    return False, f"set_gains refused: expected {{alpha_seek, alpha_follow}}; got {v!r}"
+                gains = {k: _finite_positive(x, k) for k, x in v.items()}
+                self.law = replace(self.law, **gains)
+                return True, "operator: " + ", ".join(f"{k} = {x:g}" for k, x in gains.items())
+            if kind == "set_plan":
+                return self._set_plan(v)
+        except MissionConfigError as exc:
+            return False, f"{kind} refused: {exc}"
+        return False, f"unknown command {kind!r}"
+
+    def _set_plan(self, waypoints) -> tuple[bool, str]:
+        from .plan import PlanError, validate_route, with_route
+
+        try:
+            pts = [(float(w[0]), float(w[1])) for w in waypoints]
+            if not pts or not all(math.isfinite(c) for p in pts for c in p):
+                raise ValueError
+        except (TypeError, ValueError, IndexError):
+            return False, f"set_plan refused: expected a list of [lon, lat]; got {waypoints!r}"
+        new = with_route(self.cfg, waypoints=pts)
+        if self.chart is not None:
+            try:
+                validate_route(replace(new, start=self.cfg.start), self.chart, "set_plan")
+            except PlanError as exc:
+                return False, f"set_plan refused: {exc}"
+        self.cfg = new
+        self.route.waypoints[:] = [tuple(float(c) for c in self.frame.to_xy(lon, lat)) for lon, lat in pts]
+        self.route.index = 0
+        self._inputs = None  # re-tick: the route changed
+        return True, f"operator: new plan of {len(pts)} waypoint(s)"
+
+    # ----------------------------------------------------------------------------- the step
+    def step(
+        self,
+        t: float,
+        chl: float | None,
+        fix: tuple[float, float] | None = None,
+        heading: float = NAN,
+        speed: float = NAN,
+        sample_xy: tuple[float, float] | None = None,
+    ) -> Decision:
+        """One step at time t (s): chl the sample (None: no sample), fix the position fix (None: none),
+        heading and speed for dead reckoning, sample_xy where the sample was taken (None: here)."""
+        if self.done:
+            raise RuntimeError("TrackerCore.step after the mission ended")
+        code, detail = 0, ""
+        if self._last_t is not None:  # energy of the interval just flown, at the speed commanded for it
+            hotel, drag = self.power_w
+            self.energy_wh += (hotel + drag * self._speed_cmd**3) * (t - self._last_t) / 3600.0
+        self._last_t = t
+        nav = self.nav
+        nav_code = nav.update(t, fix, heading, speed)
+        x, y = nav.x, nav.y
+        # sanity and estimate
+        gx = gy = NAN
+        have_grad = False
+        est = None
+        if self._last_sample_t is None:
+            self._last_sample_t = t
+        if chl is None:
+            code, detail = REASON.no_sample, "no chlorophyll sample"
+            chl = NAN
+        else:
+            self._last_sample_t = t
+            code, detail = self.sanity.check(chl)
+            if code == 0:
+                self.filtered = self.wma.update(chl) if self.wma is not None else chl
+                px, py = sample_xy if sample_xy is not None else (x, y)
+                est = self.estimator.step(px, py, chl)
+                if est is not None:
+                    gx, gy = est
+                    have_grad = True
+        if nav_code:
+            code, detail = (
+                nav_code,
+                (
+                    "GPS fix rejected (jump): dead reckoning"
+                    if nav_code == REASON.gps_fix_rejected_dead_reckoning
+                    else "no GPS fix: dead reckoning"
+                ),
+            )
+        filtered = self.filtered
+        eng = self.engagement.update(t, filtered, have_grad)
+        if eng and not code:
+            code, detail = eng, ("front engaged" if eng == REASON.front_engaged else "front lost: back to the plan")
+        # safety and limits
+        safety = self.safety
+        lon = lat = NAN
+        if safety.need_lonlat:
+            lon, lat = self.frame.to_lonlat_scalar(x, y)
+        if self.sanity.stuck:
+            self.abort_code, self.abort_text = REASON.stuck_sensor, "stuck chlorophyll sensor"
+        elif self.operator_abort:
+            self.abort_code, self.abort_text = REASON.operator_abort, self.operator_abort
+        else:
+            self.abort_code, self.abort_text = safety.abort(
+                t, x, y, lon, lat, nav.fix_age, self.energy_wh, t - self._last_sample_t
+            )
+        self.end_code, self.end_text = safety.end(t, lon, lat)
+        # the tree, when its inputs change
+        route = self.route
+        route.advance(x, y)
+        inputs = (self.abort_text, self.end_text, self.state, self.engagement.engaged, route.left)
+        if inputs != self._inputs or self.tick_every_step:
+            self._inputs = inputs
+            self.bb.write(*inputs)
+            self.tree.tick_once()
+            self.ticks += 1
+            self.branch, self._tree_code, self._tree_reason = self.bb.read()
+            inputs = (self.abort_text, self.end_text, self.state, self.engagement.engaged, route.left)
+            if inputs != self._inputs:  # the tree changed the route (return to start): tick again next step
+                self._inputs = None
+        branch = self.branch
+        # the command of the active branch
+        ex = ey = sx_ = sy_ = fx = fy = NAN
+        wx = wy = NAN
+        speed_cmd = self.speed
+        done = False
+        if branch == "track":
+            if have_grad:
+                ux, uy = self.lowpass.update_xy(gx, gy)
+                dx, dy, sx_, sy_, fx, fy = self.law.command_xy(filtered, ux, uy)
+                self.course = math.atan2(dy, dx)
+                ex, ey = at_norm(ux, uy, math.hypot(gx, gy))
+            c = self.course
+            wx, wy = x + self.lookahead_m * math.cos(c), y + self.lookahead_m * math.sin(c)
+        elif branch == "plan":
+            self.course, wx, wy = route.course(x, y)
+            if not math.isfinite(wx):
+                wx, wy = x + self.lookahead_m * math.cos(self.course), y + self.lookahead_m * math.sin(self.course)
+        elif branch in ("hold", "idle"):
+            speed_cmd = 0.0
+            wx, wy = x, y
+        else:  # abort or end: stop and surface
+            done = True
+            speed_cmd = 0.0
+            if branch == "abort":
+                code, detail = self.abort_code, f"abort: {self.abort_text}"
+            elif self.end_code:
+                code, detail = self.end_code, self.end_text
+            else:
+                code, detail = self._tree_code, self._tree_reason
+            self.done = True
+            self.course = NAN
+        if self._events:
+            if not code:
+                _, code, detail = self._events[-1]
+            self._events.clear()
+        self._speed_cmd = speed_cmd
+        return Decision(
+            t,
+            x,
+            y,
+            nav.fix_age,
+            filtered,
+            gx,
+            gy,
+            ex,
+            ey,
+            NAN,
+            NAN,
+            sx_,
+            sy_,
+            fx,
+            fy,
+            self.course,
+            speed_cmd,
+            wx,
+            wy,
+            PHASE.track if branch == "track" else PHASE.seek,
+            getattr(BRANCH, branch),
+            code,
+            self.energy_wh,
+            self.delta_ref,
+            done,
+            detail,
+        )

@@ -1,0 +1,153 @@
+"""A mission end to end, as one library call: world, kernel, estimator, simulation, metrics, figures, report.
+
+`run_pipeline(cfg, out)` is what `bloomtrack mission` runs; benchmarks and tests call it (or its
+parts: `load_world`, `prepare_kernel`, `build_estimator`, `simulate`) with the same results.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from ..data.loader import open_chlorophyll
+from ..estimators import GPGradientEstimator, LSQGradientEstimator
+from ..field import Field
+from ..gp.training import KernelFit, train_kernel, training_days
+from .config import MissionConfig, MissionConfigError
+from .simulate import MissionResult, simulate
+
+
+def resolve(path_text: str, data_dir: Path | None) -> Path:
+    """A config's data path: relative names are looked up in data_dir (when given)."""
+    p = Path(path_text)
+    if not p.is_absolute() and data_dir is not None:
+        p = Path(data_dir) / p
+    return p
+
+
+def load_world(cfg: MissionConfig, data_dir: Path | None = None):
+    """The world: the mission day's Field, or with [trial] enabled the scaled map placed at the start."""
+    if not cfg.data.world:
+        raise MissionConfigError("data.world is empty: name the chlorophyll NetCDF of the mission day")
+    da = open_chlorophyll(resolve(cfg.data.world, data_dir))
+    world = Field.from_dataarray(da, day=cfg.data.day or None)
+    tr = cfg.trial
+    if not tr.enabled:
+        return world
+    from ..trial import ScaledMapWorld
+
+    origin = (tr.origin_lon, tr.origin_lat)
+    if origin[0] is None or origin[1] is None:
+        origin = (float(world.lon[0]), float(world.lat[0]))
+    if tr.anchor_lat is None or tr.anchor_lon is None:
+        raise MissionConfigError("trial.anchor_lat and trial.anchor_lon are needed when trial.enabled")
+    if cfg.start.lon is None or cfg.start.lat is None:
+        raise MissionConfigError("a field trial needs its real start: start.lat and start.lon")
+    return ScaledMapWorld(world, tr.scale, origin, (tr.anchor_lon, tr.anchor_lat), (cfg.start.lon, cfg.start.lat))
+
+
+def prepare_kernel(cfg: MissionConfig, data_dir: Path | None, world, progress: Callable | None = None) -> KernelFit:
+    """The kernel at the map's scale: cfg.data.kernel if given, else trained on the days before the mission day."""
+    d = cfg.data
+    if d.kernel:
+        return KernelFit.load(resolve(d.kernel, data_dir))
+    train_da = open_chlorophyll(resolve(d.training or d.world, data_dir))
+    frame = getattr(world, "map", world).frame
+    days, frame, _ = training_days(
+        train_da, d.day, days_before=d.days_before, n_points=d.training_points, frame=frame, seed=cfg.run.seed
+    )
+    return train_kernel(
+        days,
+        cfg.sensor.noise_std,
+        n_starts=d.training_starts,
+        seed=cfg.run.seed,
+        workers=min(2, d.training_starts),
+        frame=frame,
+        progress=progress,
+    )
+
+
+def scaled_kernel(kernel: KernelFit, ratio: tuple[float, float]) -> KernelFit:
+    """The kernel with its length scales times (east, north) ratios."""
+    return replace(kernel, lengthscales_m=(kernel.lengthscales_m[0] * ratio[0], kernel.lengthscales_m[1] * ratio[1]))
+
+
+def mission_kernel(cfg: MissionConfig, kernel: KernelFit, world) -> KernelFit:
+    """The kernel the vehicle uses: a field trial's map kernel shrunk to the trial (length scales times
+    metres at sea per map metre)."""
+    return scaled_kernel(kernel, world.metres_ratio()) if cfg.trial.enabled else kernel
+
+
+def estimator_for(cfg: MissionConfig, kernel: KernelFit | None):
+    """The configured gradient estimator; a GP needs the kernel at the mission's scale."""
+    if cfg.estimator.kind == "gp":
+        if kernel is None:
+            raise MissionConfigError("estimator.kind = 'gp' needs a kernel (data.kernel, or training data)")
+        return GPGradientEstimator(kernel.kernel, cfg.sensor.noise_std, window=cfg.estimator.window)
+    return LSQGradientEstimator(window=cfg.estimator.lsq_window)
+
+
+def build_estimator(cfg: MissionConfig, kernel: KernelFit | None, world):
+    """The configured gradient estimator for a world, from a kernel at the map's scale."""
+    return estimator_for(cfg, mission_kernel(cfg, kernel, world) if kernel is not None else None)
+
+
+@dataclass
+class PipelineResult:
+    out: Path
+    mission: MissionResult
+    kernel: KernelFit | None
+    metrics: dict = field(default_factory=dict)
+    figures: dict = field(default_factory=dict)
+    wall_time_s: float = 0.0
+
+
+def run_pipeline(
+    cfg: MissionConfig,
+    out: str | Path,
+    *,
+    data_dir: Path | None = None,
+    world=None,
+    kernel: KernelFit | None = None,
+    estimator=None,
+    report: bool = True,
+    on_kernel: Callable[[str, object], None] | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> PipelineResult:
+    """World, kernel (trained unless given), simulation into out/log, then metrics, figures and report.
+
+    on_kernel(stage, payload) hears of the kernel: ("start", None) before training, ("fit", StartResult)
+    per start, ("done", KernelFit) at the end."""
+    from .plan import validate_route
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    world = world if world is not None else load_world(cfg, data_dir)
+    validate_route(cfg, world.chart(), "start and plan")
+    if estimator is None and cfg.estimator.kind == "gp" and kernel is None:
+        if on_kernel:
+            on_kernel("start", None)
+        kernel = prepare_kernel(
+            cfg, data_dir, world, progress=(lambda k, n, r: on_kernel("fit", (k, n, r))) if on_kernel else None
+        )
+        kernel.save(out / "kernel.json")
+        if on_kernel:
+            on_kernel("done", kernel)
+    estimator = estimator if estimator is not None else build_estimator(cfg, kernel, world)
+    result = simulate(
+        cfg,
+        world,
+        estimator,
+        out / "log",
+        kernel=mission_kernel(cfg, kernel, world) if kernel else None,
+        progress=progress,
+    )
+    res = PipelineResult(out=out, mission=result, kernel=kernel)
+    if report:
+        from .report import write_report
+
+        res.metrics, res.figures = write_report(out / "log", out, data_dir=data_dir)
+    res.wall_time_s = time.perf_counter() - t0
+    return res

@@ -1,0 +1,210 @@
+"""The simulation driver: world + sensors + faults + vehicle model around the tracker core, logged as it goes.
+
+Each step at the sample rate: the world gives the true chlorophyll at the vehicle, the sensor adds
+noise and the configured faults (NaN, spikes, a stuck reading), the GPS gives a noisy fix or none
+(dropouts, jumps); the core decides (core.py); the vehicle model flies the decision with the
+current.  The simulation ends when the core ends the mission, or (run.stop_on_leaving_data) when
+the world has no value at the vehicle: off the grid, on land or under cloud there is no truth to
+simulate.  Truth columns the step does not need (lon/lat, true gradient, distance to the front)
+are computed in vectorised blocks at each flush, off the per-step path.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..logschema import COL, DECISION_COLUMNS, REASON
+from ..missionlog import MissionLogWriter, StepLog
+from ..sensors import GPS, ChlorophyllSensor
+from ..vehicle import AUV3DOF, MODELS, KinematicVehicle
+from .config import EnvironmentConfig, MissionConfig
+from .core import Decision, TrackerCore, bearing_to_math_rad, one_blas_thread
+from .messages import Attitude, Fix, Sample
+
+assert Decision._fields[1:24] == DECISION_COLUMNS  # a log row is driver values + d[1:24] + compute
+NAN = math.nan
+
+
+@dataclass
+class MissionResult:
+    logdir: Path
+    steps: int
+    end_reason: str
+    wall_time_s: float
+    inputs: list | None = None  # the messages fed to the core (record_inputs=True)
+    decisions: list | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def current_vector(env: EnvironmentConfig, t: float) -> tuple[float, float]:
+    """(east, north) m/s of a steady current, or a tidal one reversing every half period."""
+    speed = env.current_m_s
+    if speed == 0.0:
+        return 0.0, 0.0
+    if env.tidal_period_s is not None:
+        speed *= math.cos(2 * math.pi * t / env.tidal_period_s)
+    a = bearing_to_math_rad(env.current_bearing_deg)
+    return speed * math.cos(a), speed * math.sin(a)
+
+
+def build_vehicle(cfg: MissionConfig, start_xy: tuple[float, float], heading0: float):
+    veh = cfg.vehicle
+    if veh.kind == "auv3dof":
+        from dataclasses import replace
+
+        params = MODELS[veh.model]
+        if veh.carrot_m is not None:
+            params = replace(params, carrot_m=veh.carrot_m)
+        return AUV3DOF(params, start_xy, heading0, veh.speed_m_s, substep_hz=veh.substep_hz)
+    turn = math.radians(veh.max_turn_rate_deg_s) if veh.max_turn_rate_deg_s is not None else None
+    return KinematicVehicle(start_xy, heading0, veh.speed_m_s, turn)
+
+
+def mission_meta(cfg: MissionConfig, world, kernel, core: TrackerCore, extra: dict | None = None) -> dict:
+    """Every setting in force, for the log: the config, the kernel, the frame, the tree."""
+    from .tree import ascii_tree
+
+    return {
+        "config": cfg.to_dict(),
+        "frame_origin": [world.frame.lat0, world.frame.lon0],
+        "world": world.attrs.get("source_file", ""),
+        "dt_s": cfg.dt_s,
+        "kernel": None
+        if kernel is None
+        else {"variance": kernel.variance, "lengthscales_m": list(kernel.lengthscales_m)},
+        "estimator": type(core.estimator).__name__,
+        "tree": ascii_tree(core.tree),
+        "chart": core.chart is not None,
+        **(extra or {}),
+    }
+
+
+def truth_block(world, rows: np.ndarray) -> None:
+    """Fill the truth columns of a block of rows in place (vectorised): lon/lat, true gradient, front distance."""
+    xy = rows[:, [COL.x, COL.y]]
+    lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
+    rows[:, COL.lon] = lon
+    rows[:, COL.lat] = lat
+    g = world.gradient(xy, lonlat=(lon, lat))
+    rows[:, COL.grad_true_x] = g[:, 0]
+    rows[:, COL.grad_true_y] = g[:, 1]
+    levels = rows[:, COL.delta_ref]
+    for level in np.unique(levels[np.isfinite(levels)]):
+        sel = levels == level
+        rows[sel, COL.front_dist] = world.distance_to_front(xy[sel], float(level))
+
+
+def simulate(
+    cfg: MissionConfig,
+    world,
+    estimator,
+    logdir: str | Path,
+    *,
+    kernel=None,
+    progress: Callable[[float, float], None] | None = None,
+    record_inputs: bool = False,
+    meta_extra: dict | None = None,
+    core: TrackerCore | None = None,
+) -> MissionResult:
+    """Run one simulated mission; the log goes to logdir (see missionlog).  progress(t, fraction) every
+    600 steps, fraction towards the nearest planned end (core.progress).  One BLAS thread (core.one_blas_thread):
+    threads gain nothing on 200 x 200 matrices and, on a busy machine, stall waiting for a core."""
+    with one_blas_thread():
+        return _simulate(cfg, world, estimator, Path(logdir), kernel, progress, record_inputs, meta_extra, core)
+
+
+def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core):
+    rng = np.random.default_rng(cfg.run.seed)
+    chl_rng, gps_rng = rng.spawn(2)
+    core = core or TrackerCore(cfg, estimator, world.chart(), world.frame)
+    vehicle = build_vehicle(cfg, core.start_xy, core.heading0)
+    dt = cfg.dt_s
+    sensor = ChlorophyllSensor(cfg.sensor.noise_std, chl_rng, cfg.faults, dt)
+    gps = GPS(cfg.sensor.gps_noise_m, gps_rng, cfg.faults, dt)
+    env = cfg.environment
+    steady = current_vector(env, 0.0) if env.tidal_period_s is None else None
+    n_max = int(cfg.limits.max_time_s / dt) + 2
+    writer = MissionLogWriter(logdir, mission_meta(cfg, world, kernel, core, meta_extra), fsync=cfg.run.fsync)
+    log = StepLog(writer, int(cfg.run.flush_every_s / dt), fill=lambda rows: truth_block(world, rows))
+    inputs: list | None = [] if record_inputs else None
+    decisions: list | None = [] if record_inputs else None
+    value_at, read, gps_fix = world.value_at, sensor.read, gps.fix
+    end_reason, steps = "", 0
+    log_s = 0.0  # wall time spent logging (rows, truth columns, journal, NetCDF)
+    t_wall0 = time.perf_counter()
+    traceback_text = ""
+
+    try:
+        for step in range(n_max):
+            t = step * dt
+            x, y = vehicle.position
+            true = value_at(x, y)
+            if true != true and cfg.run.stop_on_leaving_data:  # NaN: no truth here
+                end_reason = "left the data (off the grid, land or cloud)"
+                writer.event(t, REASON.left_the_data, end_reason)
+                break
+            measured = read(t, true)
+            fix = gps_fix(t, x, y)
+            heading, speed = vehicle.heading, vehicle.speed
+            tic = time.perf_counter()
+            d = core.step(t, measured, fix, heading, speed)
+            compute = time.perf_counter() - tic
+            if inputs is not None:
+                if fix is not None:
+                    inputs.append(Fix(t, fix[0], fix[1]))
+                inputs += [Attitude(t, heading, speed), Sample(t, measured)]
+                decisions.append(d)
+            tl = time.perf_counter()
+            fx, fy = fix if fix is not None else (NAN, NAN)
+            # logschema.DRIVER_COLUMNS: time x y lon lat heading speed chl_true grad_true_x grad_true_y
+            # front_dist chl_measured fix_x fix_y (lon, lat and the true gradient and front distance: truth_block)
+            log.add((t, x, y, NAN, NAN, heading, speed, true, NAN, NAN, NAN, measured, fx, fy) + d[1:24] + (compute,))
+            if d.reason_code:
+                writer.event(t, d.reason_code, d.detail)
+            log_s += time.perf_counter() - tl
+            steps = step + 1
+            if d.done:
+                end_reason = d.detail
+                break
+            vehicle.step(dt, d.course, steady or current_vector(env, t), d.speed_cmd)
+            if progress is not None and step % 600 == 0:
+                progress(t, core.progress(t))
+        else:
+            end_reason = "step budget exhausted"  # pragma: no cover - the core ends at max_time_s first
+    except Exception as exc:
+        end_reason = f"error: {type(exc).__name__}: {exc}"
+        traceback_text = traceback.format_exc(limit=8)
+        writer.event(steps * dt, REASON.error, end_reason)
+        log.flush()
+        writer.finish(
+            end_reason,
+            {"wall_time_s": time.perf_counter() - t_wall0, "steps": steps},
+            extra_meta={"traceback": traceback_text, "tree_ticks": core.ticks},
+        )
+        core.close()
+        raise
+    tl = time.perf_counter()
+    log.flush()
+    wall = time.perf_counter() - t_wall0
+    writer.finish(end_reason, {"wall_time_s": wall, "steps": steps}, extra_meta={"tree_ticks": core.ticks})
+    log_s += time.perf_counter() - tl
+    wall = time.perf_counter() - t_wall0
+    core.close()
+    if progress is not None:
+        progress(steps * dt, 1.0)
+    return MissionResult(
+        logdir=logdir,
+        steps=steps,
+        end_reason=end_reason,
+        wall_time_s=wall,
+        inputs=inputs,
+        decisions=decisions,
+        extra={"log_s": log_s},
+    )

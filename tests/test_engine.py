@@ -1,0 +1,207 @@
+"""The one mission engine: the tracker core behind every driver (simulate, replay, live), its config and log."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bloomtrack.chart import LandChart
+from bloomtrack.geo import LocalFrame
+from bloomtrack.gp.training import KernelFit
+from bloomtrack.logschema import BRANCHES, REASONS
+from bloomtrack.metrics import compute_metrics
+from bloomtrack.mission import TrackerCore, build_estimator, load_config, load_world, run_pipeline, simulate
+from bloomtrack.mission.config import from_dict
+from bloomtrack.mission.live import MessageListLink, run_live
+from bloomtrack.mission.messages import Command, Sample
+from bloomtrack.mission.plan import apply_plan
+from bloomtrack.mission.replay import decisions_table, messages_from_log, replay_messages
+from bloomtrack.mission.scenario import synthetic_config
+from bloomtrack.missionlog import MissionLogWriter, log_meta, read_log
+
+ROOT = Path(__file__).resolve().parents[1]
+KERNEL = KernelFit(
+    variance=186.7,
+    lengthscales_m=(16_633.0, 10_697.0),
+    lengthscales_deg=None,
+    nll=0.0,
+    noise_std=1e-3,
+    n_points_per_day=[],
+)
+LOW_RES_KERNEL = KernelFit(
+    variance=54.009,
+    lengthscales_m=(12_731.0, 12_156.0),
+    lengthscales_deg=None,
+    nll=0.0,
+    noise_std=1e-3,
+    n_points_per_day=[],
+)
+NEAR = [
+    "start.lon=21.04",
+    "start.lat=61.4051",
+    "start.bearing_deg=90.0",
+    "limits.max_time_s=1500",
+    "sensor.gps_noise_m=0.5",
+]
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    cfg = synthetic_config(tmp_path_factory.mktemp("engine-scenario"), overrides=NEAR)
+    return cfg, load_world(cfg)
+
+
+def fly(cfg, world, logdir, **kw):
+    return simulate(cfg, world, build_estimator(cfg, KERNEL, world), logdir, kernel=KERNEL, **kw)
+
+
+def test_a_one_leg_plan_and_the_plain_mission_fly_the_same_mission_bit_for_bit(scenario, tmp_path):
+    cfg, world = scenario
+    plain = fly(cfg, world, tmp_path / "plain")
+    plan = apply_plan(
+        {"plan": {"start": [cfg.start.lon, cfg.start.lat], "bearing_deg": cfg.start.bearing_deg}},
+        cfg.set({"start.lon": 0.0, "start.lat": 0.0, "start.bearing_deg": 0.0}),
+    )
+    assert plan == cfg  # the plan's start and bearing are the config's
+    leg = fly(plan, world, tmp_path / "leg")
+    a, b = read_log(plain.logdir), read_log(leg.logdir)
+    assert plain.steps == leg.steps == 1501
+    assert (a["branch"].values == BRANCHES.index("track")).sum() > 400
+    for name in ("x", "y", "course", "grad_est_x", "chl_measured", "branch"):
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+
+
+def test_a_plans_delta_ref_is_the_one_tracked_and_measured(scenario, tmp_path):
+    cfg, world = scenario
+    planned = apply_plan({"plan": {"start": [cfg.start.lon, cfg.start.lat], "delta_ref": 6.0}}, cfg)
+    assert planned.control.delta_ref == 6.0
+    res = fly(planned.set({"limits.max_time_s": 2500}), world, tmp_path / "log")
+    ds = read_log(res.logdir)
+    m = compute_metrics(ds)
+    track = ds["phase"].values == 1
+    assert ds.attrs["delta_ref"] == 6.0 and np.all(ds["delta_ref"].values == 6.0)
+    assert abs(np.median(ds["chl_true"].values[track][300:]) - 6.0) < 0.1
+    assert m["tracking_rms_settled"] < 0.2  # measured against 6.0, not the default 7.45
+
+
+def test_a_field_trial_config_with_a_plan_runs_to_its_end(real_files, tmp_path):
+    _, olci = real_files
+    plan = tmp_path / "trial_plan.toml"
+    plan.write_text(
+        "[plan]\nstart = [18.72, 59.31]\nbearing_deg = 45.0\n"
+        "area = [[18.70, 59.30], [18.74, 59.30], [18.74, 59.32], [18.70, 59.32]]\n"
+        "[limits]\nmax_time_s = 300.0\nmin_land_distance_m = 0.5\n[faults]\nchl_nan = [[100.0, 102.0]]\n"
+    )
+    cfg = load_config(ROOT / "configs" / "field_trial.toml", plan=plan)
+    res = run_pipeline(cfg, tmp_path / "out", data_dir=olci.parent, kernel=LOW_RES_KERNEL, report=False)
+    assert res.mission.end_reason == "time limit reached (limits.max_time_s = 300)" and res.mission.steps == 301
+    ds = read_log(res.mission.logdir)
+    codes = [REASONS[int(c)] for c in ds["reason_code"].values]
+    assert codes[100:102] == ["nan_sample_skipped"] * 2
+    assert compute_metrics(ds)["reached_front"]
+
+
+def test_the_core_fed_a_recorded_message_list_reproduces_the_simulation_exactly(scenario, tmp_path):
+    cfg, world = scenario
+    cfg = apply_plan(
+        {
+            "plan": {"waypoints": [[21.04, 61.4051], [21.2, 61.4051]]},
+            "faults": {"gps_dropout": [[700.0, 730.0]], "chl_spike": [[900.0, 40.0]]},
+        },
+        cfg,
+    )
+    sim = fly(cfg, world, tmp_path / "log", record_inputs=True)
+    # no world object: the chart (land only) from the data arrays, a fresh frame, a fresh estimator
+    chart = LandChart(world.lon.copy(), world.lat.copy(), world.land().copy(), world.grid_spacing_m())
+    frame = LocalFrame(world.frame.lat0, world.frame.lon0)
+    estimator = build_estimator(cfg, KERNEL, world)
+    del world
+    core = TrackerCore(cfg, estimator, chart, frame)
+    replayed = replay_messages(core, sim.inputs)
+    expected = decisions_table(sim.decisions)
+    assert len(replayed) == sim.steps and expected.shape == (sim.steps, 24)
+    np.testing.assert_array_equal(decisions_table(replayed), expected)
+    assert [d.detail for d in replayed] == [d.detail for d in sim.decisions]
+    # the same messages read back from the log
+    core2 = TrackerCore(cfg, build_estimator(cfg, KERNEL, scenario[1]), chart, frame)
+    np.testing.assert_array_equal(
+        decisions_table(replay_messages(core2, messages_from_log(read_log(sim.logdir)))), expected
+    )
+    # and through the live driver's interface, in process
+    core3 = TrackerCore(cfg, build_estimator(cfg, KERNEL, scenario[1]), chart, frame)
+    link = MessageListLink(sim.inputs)
+    live = run_live(core3, link, MissionLogWriter(tmp_path / "live", {"config": cfg.to_dict()}))
+    assert live.steps == sim.steps and live.end_reason == sim.end_reason
+    np.testing.assert_array_equal(decisions_table(link.sent), expected)
+    assert read_log(tmp_path / "live").sizes["obs"] == sim.steps
+
+
+def test_ticking_the_tree_every_step_decides_the_same(scenario, tmp_path):
+    cfg, world = scenario
+    cfg = apply_plan(
+        {
+            "plan": {"waypoints": [[21.04, 61.4051], [21.2, 61.4051]], "end_action": "return_to_start"},
+            "limits": {"front_band": 0.0, "front_lost_s": 20.0, "max_time_s": 1200.0},
+        },
+        cfg,
+    )
+    events = fly(cfg, world, tmp_path / "events", record_inputs=True)
+    core = TrackerCore(cfg, build_estimator(cfg, KERNEL, world), world.chart(), world.frame, tick_every_step=True)
+    every = fly(cfg, world, tmp_path / "every", record_inputs=True, core=core)
+    np.testing.assert_array_equal(decisions_table(every.decisions), decisions_table(events.decisions))
+    assert core.ticks == every.steps
+    assert log_meta(read_log(events.logdir))["tree_ticks"] < every.steps / 10  # ticked on changes only
+    br = read_log(events.logdir)["branch"].values
+    assert (np.diff(br) != 0).sum() >= 6  # tracking lost and found again, several times
+
+
+def test_every_setting_in_force_is_in_the_log(scenario, tmp_path):
+    cfg, world = scenario
+    res = fly(cfg.set({"control.alpha_seek": 12.5, "limits.energy_wh": 500.0}), world, tmp_path / "log")
+    meta = log_meta(read_log(res.logdir))
+    back = from_dict(meta["config"], "meta.json")
+    assert back == cfg.set({"control.alpha_seek": 12.5, "limits.energy_wh": 500.0})
+    assert meta["kernel"]["lengthscales_m"] == [16_633.0, 10_697.0] and meta["estimator"] == "GPGradientEstimator"
+    assert meta["frame_origin"] == [world.frame.lat0, world.frame.lon0] and meta["dt_s"] == 1.0
+    assert "front tracking" in meta["tree"] and meta["reasons"]["stuck_sensor"] == REASONS.index("stuck_sensor")
+
+
+def test_operator_commands_pause_resume_retune_and_abort(scenario):
+    cfg, world = scenario
+    core = TrackerCore(cfg, build_estimator(cfg, KERNEL, world), world.chart(), world.frame, autostart=False)
+    x, y = core.start_xy
+    d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
+    assert BRANCHES[d.branch] == "idle" and d.speed_cmd == 0.0
+    assert core.command(Command(0.5, "start")) == (True, "operator: start")
+    d = core.step(1.0, 2.0, (x, y), 0.0, 1.0)
+    assert BRANCHES[d.branch] == "plan" and d.reason_code == REASONS.index("operator_start")
+    assert core.command(Command(1.5, "pause"))[0]
+    d = core.step(2.0, 2.0, (x, y), 0.0, 1.0)
+    assert BRANCHES[d.branch] == "hold" and d.speed_cmd == 0.0
+    ok, text = core.command(Command(2.5, "set_delta_ref", float("inf")))
+    assert not ok and "expected a finite number > 0" in text
+    assert core.command(Command(2.6, "set_delta_ref", 6.5))[0] and core.command(Command(2.7, "resume"))[0]
+    ok, text = core.command(Command(2.8, "set_plan", [[21.45, 61.45]]))  # on land
+    assert not ok and "is on land" in text
+    assert core.command(Command(2.9, "set_gains", {"alpha_seek": 20.0}))[0]
+    d = core.step(3.0, 2.0, (x, y), 0.0, 1.0)
+    assert BRANCHES[d.branch] == "plan" and d.delta_ref == 6.5 and core.law.alpha_seek == 20.0
+    core.command(Command(3.5, "abort"))
+    d = core.step(4.0, 2.0, (x, y), 0.0, 1.0)
+    assert d.done and BRANCHES[d.branch] == "abort" and d.detail == "abort: operator abort"
+    assert not core.command(Command(4.5, "resume"))[0]
+    with pytest.raises(RuntimeError, match="after the mission ended"):
+        core.step(5.0, 2.0, (x, y), 0.0, 1.0)
+    core.close()
+
+
+def test_no_sample_for_too_long_aborts(scenario):
+    cfg, world = scenario
+    cfg = cfg.set({"limits.max_sample_gap_s": 30.0})
+    core = TrackerCore(cfg, build_estimator(cfg, KERNEL, world), world.chart(), world.frame)
+    x, y = core.start_xy
+    core.feed(Sample(0.0, 2.0))
+    decisions = [core.step(float(t), None, (x, y), 0.0, 0.0) for t in range(1, 32)]
+    assert REASONS[decisions[0].reason_code] == "no_sample"
+    assert decisions[-1].done and decisions[-1].detail == "abort: no chlorophyll sample for 31 s"
+    core.close()
