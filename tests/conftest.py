@@ -6,6 +6,27 @@ from pathlib import Path
 
 import pytest
 
+from bloomtrack.gp.training import KernelFit
+
+# What `bloomtrack train` finds on the low-res days before 17 April 2021 (see README); an input here.
+LOW_RES_KERNEL = KernelFit(
+    variance=54.009,
+    lengthscales_m=(12_731.0, 12_156.0),
+    lengthscales_deg=None,
+    nll=3241.22,
+    noise_std=1e-3,
+    n_points_per_day=[1000, 1000, 1000],
+)
+# A kernel of the synthetic scenario's model days (variance and length scales of its 1.5-1.9 km grid).
+SYNTHETIC_KERNEL = KernelFit(
+    variance=186.7,
+    lengthscales_m=(16_633.0, 10_697.0),
+    lengthscales_deg=None,
+    nll=0.0,
+    noise_std=1e-3,
+    n_points_per_day=[],
+)
+
 ROOT = Path(__file__).resolve().parents[1]
 REAL_DATA_DIR = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
 MODEL_FILE = REAL_DATA_DIR / "finland_forecast_14_04_17_04.nc"

@@ -5,21 +5,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.logschema import BRANCHES, REASONS
 from bloomtrack.mission import build_estimator, load_world, simulate
 from bloomtrack.mission.plan import PlanError, apply_plan, validate_route
 from bloomtrack.mission.scenario import synthetic_config
 from bloomtrack.missionlog import log_events, log_meta, read_log
+from conftest import SYNTHETIC_KERNEL
 
-KERNEL = KernelFit(
-    variance=186.7,
-    lengthscales_m=(16_633.0, 10_697.0),
-    lengthscales_deg=None,
-    nll=0.0,
-    noise_std=1e-3,
-    n_points_per_day=[],
-)
 START = [21.04, 61.4051]  # about 1.5 km west of the synthetic front
 EAST = [21.2, 61.4051]
 AREA = [[20.5, 61.25], [21.3, 61.25], [21.3, 61.65], [20.5, 61.65]]
@@ -45,7 +37,7 @@ def fly(scenario, tmp_path, plan=None, limits=None, faults=None, sanity=None, na
         raw["environment"] = environment
     cfg = apply_plan(raw, cfg)
     validate_route(cfg, world.chart())  # a start or waypoint on land: rejected before anything runs
-    res = simulate(cfg, world, build_estimator(cfg, KERNEL, world), tmp_path / name, kernel=KERNEL)
+    res = simulate(cfg, world, build_estimator(cfg, SYNTHETIC_KERNEL, world), tmp_path / name, kernel=SYNTHETIC_KERNEL)
     ds = read_log(tmp_path / name)
     meta = log_meta(ds)
     return res.end_reason, ds, meta

@@ -7,7 +7,6 @@ import pytest
 
 from bloomtrack.chart import LandChart
 from bloomtrack.geo import LocalFrame
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.logschema import BRANCHES, REASONS
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import TrackerCore, build_estimator, load_config, load_world, run_pipeline, simulate
@@ -18,24 +17,9 @@ from bloomtrack.mission.plan import apply_plan
 from bloomtrack.mission.replay import decisions_table, messages_from_log, replay_messages
 from bloomtrack.mission.scenario import synthetic_config
 from bloomtrack.missionlog import MissionLogWriter, log_meta, read_log
+from conftest import LOW_RES_KERNEL, SYNTHETIC_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
-KERNEL = KernelFit(
-    variance=186.7,
-    lengthscales_m=(16_633.0, 10_697.0),
-    lengthscales_deg=None,
-    nll=0.0,
-    noise_std=1e-3,
-    n_points_per_day=[],
-)
-LOW_RES_KERNEL = KernelFit(
-    variance=54.009,
-    lengthscales_m=(12_731.0, 12_156.0),
-    lengthscales_deg=None,
-    nll=0.0,
-    noise_std=1e-3,
-    n_points_per_day=[],
-)
 NEAR = [
     "start.lon=21.04",
     "start.lat=61.4051",
@@ -52,7 +36,7 @@ def scenario(tmp_path_factory):
 
 
 def fly(cfg, world, logdir, **kw):
-    return simulate(cfg, world, build_estimator(cfg, KERNEL, world), logdir, kernel=KERNEL, **kw)
+    return simulate(cfg, world, build_estimator(cfg, SYNTHETIC_KERNEL, world), logdir, kernel=SYNTHETIC_KERNEL, **kw)
 
 
 def test_a_one_leg_plan_and_the_plain_mission_fly_the_same_mission_bit_for_bit(scenario, tmp_path):
@@ -114,7 +98,7 @@ def test_the_core_fed_a_recorded_message_list_reproduces_the_simulation_exactly(
     # no world object: the chart (land only) from the data arrays, a fresh frame, a fresh estimator
     chart = LandChart(world.lon.copy(), world.lat.copy(), world.land().copy(), world.grid_spacing_m())
     frame = LocalFrame(world.frame.lat0, world.frame.lon0)
-    estimator = build_estimator(cfg, KERNEL, world)
+    estimator = build_estimator(cfg, SYNTHETIC_KERNEL, world)
     del world
     core = TrackerCore(cfg, estimator, chart, frame)
     replayed = replay_messages(core, sim.inputs)
@@ -123,12 +107,12 @@ def test_the_core_fed_a_recorded_message_list_reproduces_the_simulation_exactly(
     np.testing.assert_array_equal(decisions_table(replayed), expected)
     assert [d.detail for d in replayed] == [d.detail for d in sim.decisions]
     # the same messages read back from the log
-    core2 = TrackerCore(cfg, build_estimator(cfg, KERNEL, scenario[1]), chart, frame)
+    core2 = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, scenario[1]), chart, frame)
     np.testing.assert_array_equal(
         decisions_table(replay_messages(core2, messages_from_log(read_log(sim.logdir)))), expected
     )
     # and through the live driver's interface, in process
-    core3 = TrackerCore(cfg, build_estimator(cfg, KERNEL, scenario[1]), chart, frame)
+    core3 = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, scenario[1]), chart, frame)
     link = MessageListLink(sim.inputs)
     live = run_live(core3, link, MissionLogWriter(tmp_path / "live", {"config": cfg.to_dict()}))
     assert live.steps == sim.steps and live.end_reason == sim.end_reason
@@ -146,7 +130,9 @@ def test_ticking_the_tree_every_step_decides_the_same(scenario, tmp_path):
         cfg,
     )
     events = fly(cfg, world, tmp_path / "events", record_inputs=True)
-    core = TrackerCore(cfg, build_estimator(cfg, KERNEL, world), world.chart(), world.frame, tick_every_step=True)
+    core = TrackerCore(
+        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, tick_every_step=True
+    )
     every = fly(cfg, world, tmp_path / "every", record_inputs=True, core=core)
     np.testing.assert_array_equal(decisions_table(every.decisions), decisions_table(events.decisions))
     assert core.ticks == every.steps
@@ -168,7 +154,7 @@ def test_every_setting_in_force_is_in_the_log(scenario, tmp_path):
 
 def test_operator_commands_pause_resume_retune_and_abort(scenario):
     cfg, world = scenario
-    core = TrackerCore(cfg, build_estimator(cfg, KERNEL, world), world.chart(), world.frame, autostart=False)
+    core = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, autostart=False)
     x, y = core.start_xy
     d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
     assert BRANCHES[d.branch] == "idle" and d.speed_cmd == 0.0
@@ -198,7 +184,7 @@ def test_operator_commands_pause_resume_retune_and_abort(scenario):
 def test_no_sample_for_too_long_aborts(scenario):
     cfg, world = scenario
     cfg = cfg.set({"limits.max_sample_gap_s": 30.0})
-    core = TrackerCore(cfg, build_estimator(cfg, KERNEL, world), world.chart(), world.frame)
+    core = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame)
     x, y = core.start_xy
     core.feed(Sample(0.0, 2.0))
     decisions = [core.step(float(t), None, (x, y), 0.0, 0.0) for t in range(1, 32)]

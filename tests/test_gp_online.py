@@ -137,3 +137,31 @@ def test_batch_regressor_matches_sklearn_in_chunks():
     sk_mean, sk_std = sk_fit(kernel, X, y).predict(Xs, return_std=True)
     np.testing.assert_allclose(mean, sk_mean, rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(std, sk_std, rtol=1e-5, atol=1e-6)
+
+
+def test_gradient_posterior_covariance_and_a_new_noise_level():
+    """The gradient's posterior covariance at the pushed position (from the samples before it) against the
+    batch formula d2k(x, x) - G (K + s^2 I)^-1 G^T; and set_noise gives the GP of the new noise level."""
+    rng = np.random.default_rng(3)
+    kernel = Matern32(4.0, (300.0, 500.0))
+    gp = SlidingWindowGP(kernel, NOISE, window=60)
+    P = track(300, rng)
+    y = field(P) + rng.normal(0, NOISE, len(P))
+    for noise, steps in ((NOISE, range(0, 150)), (0.05, range(150, 300))):
+        if noise != NOISE:
+            gp.set_noise(noise)
+        for i in steps:
+            g = gp.push_gradient(float(P[i, 0]), float(P[i, 1]), float(y[i]))
+            if i < 60:
+                continue
+            prev = P[i - 59 : i]
+            K = kernel(prev) + noise**2 * np.eye(len(prev))
+            G = KERNEL_GRAD(kernel, P[i], prev).T  # (2, n)
+            prior = kernel.variance * np.diag(3.0 / np.square(kernel.lengthscales))
+            ref = prior - G @ np.linalg.solve(K, G.T)
+            c00, c01, c11 = gp.gradient_covariance()
+            np.testing.assert_allclose(
+                [c00, c01, c11], [ref[0, 0], ref[0, 1], ref[1, 1]], rtol=1e-5, atol=1e-9 * prior.max()
+            )
+            np.testing.assert_allclose(g, G @ np.linalg.solve(K, y[i - 59 : i]), rtol=1e-6)
+    assert gp.noise_std == 0.05

@@ -13,23 +13,14 @@ from matplotlib.image import imread
 from typer.testing import CliRunner
 
 from bloomtrack.cli import app
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.logschema import COL, N_COLUMNS, NAMES
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import MissionConfigError, load_config, run_pipeline
 from bloomtrack.mission.report import write_report
 from bloomtrack.missionlog import MissionLogWriter, export_log, read_log
+from conftest import LOW_RES_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
-# What `bloomtrack train` finds on the low-res days before 17 April 2021 (see README); an input here.
-LOW_RES_KERNEL = KernelFit(
-    variance=54.009,
-    lengthscales_m=(12_731.0, 12_156.0),
-    lengthscales_deg=None,
-    nll=3241.22,
-    noise_std=1e-3,
-    n_points_per_day=[1000, 1000, 1000],
-)
 
 
 def _write(tmp_path, text):

@@ -14,20 +14,12 @@ from typer.testing import CliRunner
 from bloomtrack.analysis import sweep as sweep_mod
 from bloomtrack.analysis.sweep import collect, compare_gp_lsq, grid, kernel_payload, run_sweep, summarise
 from bloomtrack.cli import app
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.mission.scenario import synthetic_config
+from conftest import SYNTHETIC_KERNEL
+
+KERNEL = kernel_payload(SYNTHETIC_KERNEL)
 
 BIN = Path(sys.executable).parent
-KERNEL = kernel_payload(
-    KernelFit(
-        variance=186.7,
-        lengthscales_m=(16_633.0, 10_697.0),
-        lengthscales_deg=None,
-        nll=0.0,
-        noise_std=1e-3,
-        n_points_per_day=[],
-    )
-)
 # the synthetic scenario's start is about 4.3 km from the front; start closer so short runs track it
 NEAR_FRONT = ["start.lon=21.04", "limits.max_time_s=1500"]
 METRICS = ["tracking_rms", "gradient_median_rad", "front_distance_mean_m", "steps", "path_length_m"]

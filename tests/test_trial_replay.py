@@ -11,21 +11,13 @@ from bloomtrack.analysis.replay import ReplayError, export_rostopics, replay
 from bloomtrack.cli import app
 from bloomtrack.data import open_chlorophyll
 from bloomtrack.field import Field
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import load_config, run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.trial import ScaledMapWorld
+from conftest import LOW_RES_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
-LOW_RES_KERNEL = KernelFit(
-    variance=54.009,
-    lengthscales_m=(12_731.0, 12_156.0),
-    lengthscales_deg=None,
-    nll=0.0,
-    noise_std=1e-3,
-    n_points_per_day=[],
-)
 ORIGIN = (20.789894104, 61.418712616)
 ANCHOR = (20.7921, 61.4207)
 START = (18.72, 59.31)

@@ -22,6 +22,7 @@ import json
 import math
 import os
 import warnings
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -94,7 +95,8 @@ class StepLog:
 
     def flush(self) -> None:
         if self.rows:
-            block = np.array(self.rows, dtype=float)
+            n = len(self.rows)
+            block = np.fromiter(chain.from_iterable(self.rows), dtype=float, count=n * N_COLUMNS).reshape(n, -1)
             if self.fill is not None:
                 self.fill(block)
             self.writer.write(block)
@@ -144,7 +146,7 @@ class MissionLogWriter:
         (self.dir / "meta.json").write_text(dumps(self.meta, indent=2))
         ds = to_dataset(self.all_rows(), self.meta, events=read_events(self.dir))
         tmp = self.dir / ".trajectory.nc.part"
-        ds.to_netcdf(tmp)
+        ds.to_netcdf(tmp, engine="netcdf4")
         os.replace(tmp, self.dir / "trajectory.nc")
         return self.dir / "trajectory.nc"
 

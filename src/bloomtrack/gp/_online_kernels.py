@@ -10,7 +10,8 @@ passes few arguments (numba's dispatch cost grows with each one):
 - K_slots (window, window): the kernel matrix over the held samples, by slot (rebuilds reuse it);
 - work (4, window): kernel column, c = L^-1 k, and two scratch rows;
 - fp: inv_l0, inv_l1, variance, m0, m1 (diagonal of M, eq. 2), variance + noise^2, min pivot^2,
-  noise^2; then out: the gradient at the last pushed position from the samples before it (2);
+  noise^2; then out: the gradient at the last pushed position from the samples before it (2) and
+  the entries (00, 01, 11) of W^T W, W = L^-1 G (its posterior covariance is variance M - W^T W);
 - st: m (samples held), r (length of the reversed segment R), pushes, jitter events, rebuild_every.
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 from numba import njit
 
 # indices into fp and st
-INV_L0, INV_L1, VARIANCE, M0, M1, DIAG, MIN_PIVOT2, NOISE_VAR, GRAD0, GRAD1 = range(10)
+INV_L0, INV_L1, VARIANCE, M0, M1, DIAG, MIN_PIVOT2, NOISE_VAR, GRAD0, GRAD1, WW00, WW01, WW11 = range(13)
 M, R, PUSHES, JITTER, REBUILD_EVERY = range(5)
 
 _FAST = {"reassoc", "contract"}  # reassociation lets the dot products vectorise; NaN semantics kept
@@ -43,7 +44,8 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
     """Forward-substitute [k(P, x), y, dk/dx0, dk/dx1] through the leading m x m block of L, fused.
 
     Writes work[0] = k(P, x), work[1] = c = L^-1 k; returns (c . c, grad), grad = (L^-1 G)^T (L^-1 y),
-    the GP mean gradient at x from the first m samples (eq. 10).  Rows go in pairs: the pair shares
+    the GP mean gradient at x from the first m samples (eq. 10); fp[WW00:WW11+1] = the entries of W^T W,
+    W = L^-1 G, for the gradient's posterior covariance.  Rows go in pairs: the pair shares
     the loads of the solved prefix, about 20 % faster than one row at a time.
     """
     inv_l0, inv_l1, variance, m0, m1 = fp[INV_L0], fp[INV_L1], fp[VARIANCE], fp[M0], fp[M1]
@@ -99,6 +101,16 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
         a0 += w0[i] * z[i]
         a1 += w1[i] * z[i]
         cc += c[i] * c[i]
+    q00 = 0.0
+    q01 = 0.0
+    q11 = 0.0
+    for i in range(m):  # a loop of its own: the one above keeps its summation order (the same floats as before)
+        q00 += w0[i] * w0[i]
+        q01 += w0[i] * w1[i]
+        q11 += w1[i] * w1[i]
+    fp[WW00] = q00
+    fp[WW01] = q01
+    fp[WW11] = q11
     return cc, a0, a1
 
 

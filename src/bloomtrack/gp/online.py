@@ -53,6 +53,7 @@ class SlidingWindowGP:
         self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(50, cap // 2))
         self._noise_var = self.noise_std**2
         self._diag = kernel.variance + self._noise_var
+        self.min_pivot_rel = float(min_pivot_rel)
         self._min_pivot2 = max(min_pivot_rel * self._diag, 1e-300)
         inv = SQRT3 / np.asarray(kernel.lengthscales, dtype=float)  # sqrt(3) / l
         m_diag = 3.0 / np.square(np.asarray(kernel.lengthscales, dtype=float))  # diagonal of M (eq. 2)
@@ -68,8 +69,12 @@ class SlidingWindowGP:
                 self._noise_var,
                 0.0,
                 0.0,
+                0.0,
+                0.0,
+                0.0,
             ]
         )
+        self._m_diag = (float(m_diag[0]), float(m_diag[1]))
         self._st = np.array([0, 0, 0, 0, self.rebuild_every], dtype=np.int64)
         self._Py = np.zeros((cap, 3))  # x, y, value by buffer index
         self._L = np.eye(cap)  # C order: a row left of the diagonal is contiguous
@@ -142,6 +147,25 @@ class SlidingWindowGP:
         fp = self._fp
         return float(fp[_k.GRAD0]), float(fp[_k.GRAD1])
 
+    def gradient_covariance(self) -> tuple[float, float, float]:
+        """(c00, c01, c11): the posterior covariance of the mean gradient at the last pushed position, from the
+        samples before it: variance M - W^T W with W = L^-1 dK/dx (M = diag(3 / l^2), eq. 2)."""
+        fp = self._fp
+        v = self.kernel.variance
+        return (v * self._m_diag[0] - float(fp[_k.WW00]), -float(fp[_k.WW01]), v * self._m_diag[1] - float(fp[_k.WW11]))
+
+    def set_noise(self, noise_std: float) -> None:
+        """A new noise std for every sample in the window (the factor is rebuilt)."""
+        if noise_std < 0 or not np.isfinite(noise_std):
+            raise ValueError(f"noise_std must be finite and >= 0; got {noise_std}")
+        self.noise_std = float(noise_std)
+        self._noise_var = self.noise_std**2
+        self._diag = self.kernel.variance + self._noise_var
+        self._min_pivot2 = max(self.min_pivot_rel * self._diag, 1e-300)
+        fp = self._fp
+        fp[_k.DIAG], fp[_k.MIN_PIVOT2], fp[_k.NOISE_VAR] = self._diag, self._min_pivot2, self._noise_var
+        self.rebuild()
+
     def rebuild(self) -> None:
         """Refactorise from the kernel matrix, samples reordered R (older, reversed) then the newest.
 
@@ -182,7 +206,7 @@ class SlidingWindowGP:
         """
         x0, x1 = float(x[0]), float(x[1])
         if self._grad_at == (x0, x1):
-            return self._fp[_k.GRAD0 :].copy()
+            return self._fp[_k.GRAD0 : _k.GRAD1 + 1].copy()
         m = self.m - 1
         if m < 1:
             return np.zeros(2)
