@@ -141,7 +141,7 @@ def test_a_current_at_1_5_times_the_speed_ends_by_the_limits(scenario, tmp_path)
     limits = (
         "abort: left the operating area",
         "abort: left the chart (off the data's grid)",
-        "left the data (off the grid, land or cloud)",
+        "left the data (land or off the grid)",
         "time limit reached (limits.max_time_s = 6000)",
     )
     assert reason in limits and "traceback" not in meta
@@ -244,13 +244,14 @@ def test_cli_show_tree_and_plan_mission(tmp_path):
         f"[plan]\nwaypoints = [{START}, {EAST}]\n[limits]\nmax_time_s = 900.0\n[faults]\nchl_nan = [[100.0, 103.0]]\n"
     )
     out = tmp_path / "run"
-    r = runner.invoke(app, ["mission", "--plan", str(plan), "-o", str(out), "--set", "estimator.kind=lsq"])
+    fast = ["--set", "estimator.kind=lsq", "--set", "data.training_points=200", "--set", "data.training_starts=1"]
+    r = runner.invoke(app, ["mission", "--plan", str(plan), "-o", str(out), *fast])
     assert r.exit_code == 0, r.output
     assert "time limit reached (limits.max_time_s = 900)" in " ".join(r.output.split())
     assert (out / "branches.png").exists() and (out / "metrics.json").exists()
     bad = tmp_path / "bad.toml"
     bad.write_text("[plan]\nwaypoints = [[21.04, 61.4051], [21.45, 61.45]]\n")
-    r = runner.invoke(app, ["mission", "--plan", str(bad), "-o", str(tmp_path / "bad"), "--set", "estimator.kind=lsq"])
+    r = runner.invoke(app, ["mission", "--plan", str(bad), "-o", str(tmp_path / "bad"), *fast])
     assert r.exit_code == 2 and "plan.waypoints[1]" in r.output
 
 

@@ -100,19 +100,23 @@ def test_the_core_fed_a_recorded_message_list_reproduces_the_simulation_exactly(
     frame = LocalFrame(world.frame.lat0, world.frame.lon0)
     estimator = build_estimator(cfg, SYNTHETIC_KERNEL, world)
     del world
-    core = TrackerCore(cfg, estimator, chart, frame)
+    core = TrackerCore(cfg, estimator, chart, frame, kernel=SYNTHETIC_KERNEL.kernel)
     replayed = replay_messages(core, sim.inputs)
     expected = decisions_table(sim.decisions)
     assert len(replayed) == sim.steps and expected.shape == (sim.steps, 24)
     np.testing.assert_array_equal(decisions_table(replayed), expected)
     assert [d.detail for d in replayed] == [d.detail for d in sim.decisions]
     # the same messages read back from the log
-    core2 = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, scenario[1]), chart, frame)
+    core2 = TrackerCore(
+        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, scenario[1]), chart, frame, kernel=SYNTHETIC_KERNEL.kernel
+    )
     np.testing.assert_array_equal(
         decisions_table(replay_messages(core2, messages_from_log(read_log(sim.logdir)))), expected
     )
     # and through the live driver's interface, in process
-    core3 = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, scenario[1]), chart, frame)
+    core3 = TrackerCore(
+        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, scenario[1]), chart, frame, kernel=SYNTHETIC_KERNEL.kernel
+    )
     link = MessageListLink(sim.inputs)
     live = run_live(core3, link, MissionLogWriter(tmp_path / "live", {"config": cfg.to_dict()}))
     assert live.steps == sim.steps and live.end_reason == sim.end_reason
@@ -131,7 +135,12 @@ def test_ticking_the_tree_every_step_decides_the_same(scenario, tmp_path):
     )
     events = fly(cfg, world, tmp_path / "events", record_inputs=True)
     core = TrackerCore(
-        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, tick_every_step=True
+        cfg,
+        build_estimator(cfg, SYNTHETIC_KERNEL, world),
+        world.chart(),
+        world.frame,
+        tick_every_step=True,
+        kernel=SYNTHETIC_KERNEL.kernel,
     )
     every = fly(cfg, world, tmp_path / "every", record_inputs=True, core=core)
     np.testing.assert_array_equal(decisions_table(every.decisions), decisions_table(events.decisions))
@@ -154,7 +163,14 @@ def test_every_setting_in_force_is_in_the_log(scenario, tmp_path):
 
 def test_operator_commands_pause_resume_retune_and_abort(scenario):
     cfg, world = scenario
-    core = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, autostart=False)
+    core = TrackerCore(
+        cfg,
+        build_estimator(cfg, SYNTHETIC_KERNEL, world),
+        world.chart(),
+        world.frame,
+        autostart=False,
+        kernel=SYNTHETIC_KERNEL.kernel,
+    )
     x, y = core.start_xy
     d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
     assert BRANCHES[d.branch] == "idle" and d.speed_cmd == 0.0
@@ -184,7 +200,9 @@ def test_operator_commands_pause_resume_retune_and_abort(scenario):
 def test_no_sample_for_too_long_aborts(scenario):
     cfg, world = scenario
     cfg = cfg.set({"limits.max_sample_gap_s": 30.0})
-    core = TrackerCore(cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame)
+    core = TrackerCore(
+        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, kernel=SYNTHETIC_KERNEL.kernel
+    )
     x, y = core.start_xy
     core.feed(Sample(0.0, 2.0))
     decisions = [core.step(float(t), None, (x, y), 0.0, 0.0) for t in range(1, 32)]

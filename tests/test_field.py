@@ -115,3 +115,53 @@ def test_scalar_fast_path_equals_the_array_path():
     ok = np.isfinite(vec)
     assert ok.sum() > 100 and (~ok).sum() > 100
     np.testing.assert_allclose(scal[ok], vec[ok], rtol=1e-12)
+
+
+def test_the_bicubic_world_is_c1_and_its_gradient_at_nodes_is_the_central_difference(real_files):
+    """The real 17 April image: the gradient is the exact derivative of the value everywhere (finite
+    differences agree, also across cell edges, where the bilinear world's derivative jumps), and at the
+    grid nodes it is numpy.gradient of the grid in metres (the reference code's truth), up to the local
+    frame's meridian convergence (the frame's north is not the grid's north away from its centre)."""
+    _, olci = real_files
+    da = open_chlorophyll(olci)
+    cubic = Field.from_dataarray(da, day="2021-04-17")
+    linear = Field.from_dataarray(da, day="2021-04-17", interpolation="bilinear")
+    rng = np.random.default_rng(4)
+    water = np.argwhere(np.isfinite(cubic.values[1:-1, 1:-1])) + 1
+    pick = water[rng.choice(len(water), 400, replace=False)]
+    # points on cell edges (half the cases) and inside cells
+    fi = pick[:, 1] + np.where(rng.random(400) < 0.5, 0.0, rng.uniform(0.1, 0.9, 400))
+    fj = pick[:, 0] + rng.uniform(0.1, 0.9, 400)
+    lon = np.interp(fi, np.arange(cubic.lon.size), cubic.lon)
+    lat = np.interp(fj, np.arange(cubic.lat.size), cubic.lat)
+    pts = np.column_stack(cubic.frame.to_xy(lon, lat))
+    h = 0.05  # metres; the cells are 300 m (on an edge the central difference errs by O(h): the curvature jumps)
+    for field, expect_close in ((cubic, True), (linear, False)):
+        fd = np.stack(
+            [
+                (field.value(pts + [h, 0]) - field.value(pts - [h, 0])) / (2 * h),
+                (field.value(pts + [0, h]) - field.value(pts - [0, h])) / (2 * h),
+            ],
+            axis=-1,
+        )
+        g = field.gradient(pts)
+        ok = np.all(np.isfinite(fd) & np.isfinite(g), axis=1)
+        rel = np.hypot(*(fd - g)[ok].T) / np.hypot(*g[ok].T)
+        assert ok.sum() > 300
+        if expect_close:
+            assert np.percentile(rel, 99) < 1e-3
+        else:
+            assert np.mean(rel > 0.05) > 0.2  # the bilinear derivative jumps at the edges
+    # at the nodes: the metric central difference
+    nodes = pick[:100]
+    node_xy = np.column_stack(cubic.frame.to_xy(cubic.lon[nodes[:, 1]], cubic.lat[nodes[:, 0]]))
+    g = cubic.gradient(node_xy)
+    mx, my = cubic.frame.metres_per_degree()
+    dlat_m = np.gradient(cubic.lat) * my
+    dlon_m = np.gradient(cubic.lon) * mx * np.cos(np.radians(cubic.lat))[:, None] / np.cos(np.radians(cubic.frame.lat0))
+    gy_ref, gx_ref = np.gradient(cubic.values, axis=0) / dlat_m[:, None], np.gradient(cubic.values, axis=1) / dlon_m
+    ref = np.column_stack([gx_ref[nodes[:, 0], nodes[:, 1]], gy_ref[nodes[:, 0], nodes[:, 1]]])
+    ok = np.all(np.isfinite(ref), axis=1) & np.all(np.isfinite(g), axis=1)
+    angle = np.abs(np.angle((g[ok, 0] + 1j * g[ok, 1]) / (ref[ok, 0] + 1j * ref[ok, 1])))
+    assert ok.sum() > 80 and np.max(angle) < 0.012  # the convergence: under 0.7 deg on this map
+    np.testing.assert_allclose(np.hypot(*g[ok].T), np.hypot(*ref[ok].T), rtol=0.01)

@@ -96,7 +96,10 @@ def test_short_real_data_mission_reaches_and_keeps_the_front(real_files, tmp_pat
 
 def test_lsq_mission_runs_side_by_side(real_files, tmp_path):
     _, olci = real_files
-    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=3000", "estimator.kind=lsq"])
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml",
+        ["limits.max_time_s=3000", "estimator.kind=lsq", "control.gradient_filter=lowpass"],
+    )
     res = run_mission(cfg, tmp_path / "log", data_dir=olci.parent)
     m = compute_metrics(read_log(res.logdir))
     assert m["reached_front"] and np.isfinite(m["gradient_median_rad"])
@@ -182,7 +185,8 @@ CRASH_SCRIPT = """
 import sys
 from bloomtrack.mission import build_estimator, load_world, simulate
 from bloomtrack.mission.scenario import synthetic_config
-cfg = synthetic_config(sys.argv[1], overrides=["estimator.kind=lsq", "run.flush_every_s=5", "limits.max_time_s=200000"])
+cfg = synthetic_config(sys.argv[1], overrides=["estimator.kind=lsq", "control.gradient_filter=lowpass",
+                                               "run.flush_every_s=5", "limits.max_time_s=200000"])
 world = load_world(cfg)
 simulate(cfg, world, build_estimator(cfg, None, world), sys.argv[1] + "/log")
 """
@@ -303,7 +307,7 @@ def test_a_start_on_land_is_refused_before_training_and_a_simulation_there_ends_
         run_pipeline(cfg, tmp_path / "refused", data_dir=olci.parent)  # no kernel given: it would train
     assert not (tmp_path / "refused" / "kernel.json").exists()
     world = load_world(cfg, olci.parent)  # the simulation alone ends at once: no truth on land
-    res = simulate(cfg, world, build_estimator(cfg, LOW_RES_KERNEL, world), tmp_path / "log")
+    res = simulate(cfg, world, build_estimator(cfg, LOW_RES_KERNEL, world), tmp_path / "log", kernel=LOW_RES_KERNEL)
     assert res.steps == 0 and "left the data" in res.end_reason
     metrics, figures = write_report(tmp_path / "log", tmp_path / "rep", data_dir=olci.parent)
     assert metrics["steps"] == 0 and not metrics["reached_front"] and figures == {}

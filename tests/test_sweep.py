@@ -68,7 +68,9 @@ def test_a_failing_run_is_recorded_and_the_others_complete(base, tmp_path, monke
         return real(cfg, spec, rid, kernel, data_dir, keep_log)
 
     monkeypatch.setattr(sweep_mod, "run_one", flaky)
-    df = run_sweep(base, grid([0.001, 0.05], ["lsq"], 2), tmp_path / "out", kernel=None, data_dir=None, duration_s=300)
+    df = run_sweep(
+        base, grid([0.001, 0.05], ["lsq"], 2), tmp_path / "out", kernel=KERNEL, data_dir=None, duration_s=300
+    )
     bad = df[df["status"] == "error"]
     assert len(bad) == 1 and bad["run_id"].iloc[0].startswith("lsq_noise0.05_seed1_")
     assert "no such data file" in bad["error"].iloc[0] and "world.nc" in bad["error"].iloc[0]
@@ -76,8 +78,8 @@ def test_a_failing_run_is_recorded_and_the_others_complete(base, tmp_path, monke
 
 
 def test_leaving_the_data_early_is_its_own_status(base, tmp_path):
-    cfg = base.set({"start.bearing_deg": 270.0, "start.lon": 20.45})  # west, off the grid soon
-    df = run_sweep(cfg, grid([0.001], ["lsq"], 1), tmp_path / "out", kernel=None, data_dir=None, duration_s=8000)
+    cfg = base.set({"start.bearing_deg": 270.0, "start.lon": 20.45, "plan.seek": "bearing"})  # west, off the grid soon
+    df = run_sweep(cfg, grid([0.001], ["lsq"], 1), tmp_path / "out", kernel=KERNEL, data_dir=None, duration_s=8000)
     assert df["status"].iloc[0] == "left_data" and "left the data" in df["error"].iloc[0]
 
 

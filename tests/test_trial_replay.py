@@ -85,8 +85,10 @@ def test_field_trial_under_the_papers_conditions(trial_log):
     assert m["reached_front"]
     assert 40 < m["path_length_m"] < 90  # 0.1 m/s with a 0.02 m/s current
     assert np.isfinite(m["front_distance_max_m"]) and np.isfinite(m["gradient_median_rad"])
-    gps_err = np.hypot(ds["nav_x"].values - ds["x"].values, ds["nav_y"].values - ds["y"].values)
-    assert 0.8 < np.sqrt(np.mean(gps_err**2)) / np.sqrt(2) < 1.2  # GPS noise 1 m per axis
+    gps_err = np.hypot(ds["fix_x"].values - ds["x"].values, ds["fix_y"].values - ds["y"].values)
+    nav_err = np.hypot(ds["nav_x"].values - ds["x"].values, ds["nav_y"].values - ds["y"].values)
+    assert 0.8 < np.sqrt(np.nanmean(gps_err**2)) / np.sqrt(2) < 1.2  # GPS noise 1 m per axis
+    assert np.sqrt(np.nanmean(nav_err[120:] ** 2)) < 0.6 * np.sqrt(np.nanmean(gps_err**2))  # the navigation filter
 
 
 def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
@@ -113,10 +115,36 @@ def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
         "tracking_p95",
     ):
         assert m[key] == pytest.approx(original[key], rel=0.01), key
-    assert m["onboard_vs_gp"]["median_rad"] < 1e-3  # the GP recomputed here is the one on board
+    # the GP recomputed here is the one on board, but for its noise level, which follows the navigation
+    # filter's position std (noisy-input GP): the topics do not carry it
+    assert m["onboard_vs_gp"]["median_rad"] < 0.02
     assert (tmp_path / "out" / "overview.png").exists()
     own = replay(logdir, tmp_path / "own", data_dir=data_dir)
     assert own["tracking_rms"] == pytest.approx(original["tracking_rms"], rel=1e-6)
+    assert own["decisions_reproduced"] and own["onboard_vs_gp"]["median_rad"] == 0.0
+
+
+def test_the_gradient_topic_is_in_the_vehicles_degrees_and_replay_converts_it(trial_log, tmp_path):
+    """SMaRC's GP ran in raw lon/lat: the topic's x, y are per degree of lon and lat.  Read as metric
+    components they turn the direction (at 59.3 N a degree of lon is half a degree of lat)."""
+    from bloomtrack.geo import metres_per_degree_at
+
+    _, logdir, data_dir = trial_log
+    ds = read_log(logdir)
+    paths = export_rostopics(logdir, tmp_path / "ros")
+    topic = pd.read_csv(paths["gradient"])
+    k = int(np.flatnonzero(np.isfinite(ds["grad_est_x"].values))[-1])  # the last step with a gradient
+    row = topic.iloc[-1]
+    g = np.array([ds["grad_est_x"].values[k], ds["grad_est_y"].values[k]])
+    mx, my = metres_per_degree_at(row["lon"], row["lat"])
+    expected = g * [mx[0], my[0]]
+    np.testing.assert_allclose([row["x"], row["y"]], expected / np.hypot(*expected), rtol=1e-9)
+    assert 'gradient_axes = "lonlat_deg"' in paths["sidecar"].read_text()
+    kernel = tmp_path / "k.json"
+    LOW_RES_KERNEL.save(kernel)
+    right = replay(tmp_path / "ros", tmp_path / "a", kernel_path=kernel, data_dir=data_dir)
+    wrong = replay(tmp_path / "ros", tmp_path / "b", kernel_path=kernel, data_dir=data_dir, gradient_axes="metric")
+    assert right["onboard_vs_gp"]["median_rad"] < 0.02 < 0.1 < wrong["onboard_vs_gp"]["median_rad"]
 
 
 @pytest.fixture

@@ -356,7 +356,8 @@ def sweep(
         cfg = _mission_config(config, out, overrides, None)
         world = load_world(cfg, data_dir)
         specs = grid(noise_levels, kinds, seeds)
-        kernel = study_kernel(cfg, out, data_dir, world, _say) if "gp" in kinds else None
+        needs = "gp" in kinds or cfg.control.gradient_filter == "kalman"
+        kernel = study_kernel(cfg, out, data_dir, world, _say) if needs else None
         already = already_done(cfg, specs, out, kernel, duration_s)
     except SweepError as exc:
         _fail(exc)
@@ -429,6 +430,9 @@ def replay_cmd(
     origin: str | None = typer.Option(None, "--origin", help="lon,lat of the scaling origin"),
     kernel: Path | None = typer.Option(None, "--kernel", help="kernel JSON (map scale) for the GP"),
     data_dir: Path | None = DATA_DIR,
+    gradient_axes: str | None = typer.Option(
+        None, "--gradient-axes", help="the ROS gradient topic's x, y: lonlat_deg (SMaRC, per degree) or metric"
+    ),
 ) -> None:
     """Recompute a recorded mission: true field and gradient, GP and LSQ estimates, metrics, figures."""
     import warnings
@@ -443,7 +447,15 @@ def replay_cmd(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         metrics = replay(
-            logdir, out, map_path=map_path, day=day, scale=scale, origin=org, kernel_path=kernel, data_dir=data_dir
+            logdir,
+            out,
+            map_path=map_path,
+            day=day,
+            scale=scale,
+            origin=org,
+            kernel_path=kernel,
+            data_dir=data_dir,
+            gradient_axes=gradient_axes,
         )
     for w in caught:
         if not issubclass(w.category, DeprecationWarning):  # a library's deprecations are not the data's

@@ -133,3 +133,56 @@ class LowPassGradient:
                 gx, gy = mx, my
         self._g = (gx, gy)
         return self._g
+
+
+class GradientKalman:
+    """A Kalman filter on the gradient vector, weighting each estimate by its confidence.
+
+    State: the gradient g (mg m-3 per m, east and north) and its covariance P.  Between estimates the
+    true gradient drifts as a random walk in the distance travelled, with the increments of the field's
+    own kernel: for Matern 3/2, E|dg_i|^2 = 12 sqrt(3) variance / l_i^3 per metre (small lags; the
+    gradient of a Matern 3/2 field is continuous but not differentiable).  Each estimate is a
+    measurement with the estimator's own covariance (the GP's posterior, LSQ's fit) times `inflation`
+    (consecutive estimates share most of their window, so they are not independent).  Low noise ->
+    small covariance -> the estimate is taken nearly as it is; high noise -> the filter averages.
+    `update_xy` returns the filtered gradient, whose direction the law uses.
+    """
+
+    def __init__(self, variance: float, lengthscales_m: tuple[float, float], inflation: float = 1.0) -> None:
+        l0, l1 = (float(v) for v in lengthscales_m)
+        k = 12.0 * math.sqrt(3.0) * float(variance)
+        self.q = (k / l0**3, k / l1**3)
+        self.inflation = float(inflation)
+        self._g: tuple[float, float] | None = None
+        self._P = (0.0, 0.0, 0.0)
+
+    def update_xy(self, gx: float, gy: float, cov: tuple[float, float, float], ds_m: float) -> tuple[float, float]:
+        """One estimate (gx, gy) with covariance cov = (c00, c01, c11), ds_m metres after the previous one."""
+        c00, c01, c11 = cov
+        if not (math.isfinite(gx) and math.isfinite(gy)):
+            return self._g if self._g is not None else (1.0, 0.0)
+        if self._g is None or not (math.isfinite(c00) and math.isfinite(c11)):
+            if self._g is None:
+                self._g = (gx, gy)
+                big = max(c00, c11) if math.isfinite(c00) and math.isfinite(c11) else 0.0
+                self._P = (big, 0.0, big)
+            return self._g
+        p00, p01, p11 = self._P
+        p00 += self.q[0] * ds_m
+        p11 += self.q[1] * ds_m
+        k = self.inflation
+        s00, s01, s11 = p00 + k * c00, p01 + k * c01, p11 + k * c11  # innovation covariance S = P + R
+        det = s00 * s11 - s01 * s01
+        if not det > 0:
+            return self._g
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det  # S^-1
+        k00, k01 = p00 * i00 + p01 * i01, p00 * i01 + p01 * i11  # gain K = P S^-1
+        k10, k11 = p01 * i00 + p11 * i01, p01 * i01 + p11 * i11
+        ex, ey = gx - self._g[0], gy - self._g[1]
+        self._g = (self._g[0] + k00 * ex + k01 * ey, self._g[1] + k10 * ex + k11 * ey)
+        # P = (I - K) P, symmetrised
+        n00 = (1 - k00) * p00 - k01 * p01
+        n01 = 0.5 * ((1 - k00) * p01 - k01 * p11 + (-k10 * p00 + (1 - k11) * p01))
+        n11 = -k10 * p01 + (1 - k11) * p11
+        self._P = (max(n00, 0.0), n01, max(n11, 0.0))
+        return self._g

@@ -9,6 +9,7 @@ Positions in metres of the local frame, values in mg m-3, gradients in mg m-3 pe
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Protocol
 
 import numpy as np
@@ -25,20 +26,92 @@ class GradientEstimator(Protocol):
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None: ...
 
 
-class GPGradientEstimator:
-    """GP mean gradient from the last `window` samples; None until the window is full."""
+class NoiseLevel:
+    """The sensor's noise std, learned from its own samples: the second differences of consecutive
+    samples, y[k+1] - 2 y[k] + y[k-1], are white noise of variance 6 s^2 plus the field's curvature over
+    a metre or two (negligible: about 1e-5 mg m-3 on this data against noise of 1e-3 and more); a robust
+    scale of them (the median absolute deviation over the last `window`) gives s."""
 
-    def __init__(self, kernel: Matern32, noise_std: float, window: int = 200) -> None:
+    def __init__(self, window: int = 200) -> None:
+        self.d: deque[float] = deque(maxlen=int(window))
+        self.prev: deque[float] = deque(maxlen=2)
+
+    def add(self, value: float) -> None:
+        p = self.prev
+        if len(p) == 2:
+            self.d.append(value - 2.0 * p[1] + p[0])
+        p.append(value)
+
+    @property
+    def std(self) -> float | None:
+        """The noise std, or None before 20 second differences."""
+        if len(self.d) < 20:
+            return None
+        mad = float(np.median(np.abs(np.asarray(self.d))))
+        return mad / 0.6745 / np.sqrt(6.0)
+
+
+class GPGradientEstimator:
+    """GP mean gradient from the last `window` samples; None until the window is full.
+
+    noise_std: the GP's noise std, fixed; None: learned from the samples (NoiseLevel).
+    position_noise_m: the std of the positions (GPS): a position error dx makes a value error about
+    grad . dx, so the GP's noise becomes sqrt(s^2 + position_noise^2 |grad|^2), the noisy-input GP's
+    first-order correction (McHutchon and Rasmussen 2011) with one noise level for the window.
+    The GP is refactorised with a new noise level when it moves by more than 25 %.
+    """
+
+    def __init__(
+        self, kernel: Matern32, noise_std: float | None, window: int = 200, position_noise_m: float = 0.0
+    ) -> None:
         self.window = int(window)
-        self.gp = SlidingWindowGP(kernel, noise_std, window=self.window)
+        self.fixed_noise = noise_std
+        self.learned = NoiseLevel() if noise_std is None else None
+        self.position_noise_m = float(position_noise_m)
+        self.sensor_noise = float(noise_std) if noise_std is not None else 1e-3  # until learned
+        self.gp = SlidingWindowGP(kernel, self.sensor_noise, window=self.window)
+        self._grad_norm = 0.0
+        self._pos_now = self.position_noise_m
+        self._k = 0
 
     def update(self, xy, value: float) -> np.ndarray | None:
         g = self.step(float(xy[0]), float(xy[1]), float(value))
         return None if g is None else np.array(g)
 
+    def set_position_noise(self, std_m: float) -> None:
+        """The positions' std now (the navigation filter's), capped by the configured one."""
+        self._pos_now = min(std_m, self.position_noise_m)
+
+    def noise_std(self) -> float:
+        """The noise the GP uses now: the sensor's (fixed or learned) and the positions' share."""
+        s, p = self.sensor_noise, self._pos_now * self._grad_norm
+        return float(np.sqrt(s * s + p * p))
+
+    def _retune(self) -> None:
+        if self.learned is not None:
+            s = self.learned.std
+            if s is not None:
+                self.sensor_noise = max(s, 1e-6)
+        target = self.noise_std()
+        if abs(target - self.gp.noise_std) > 0.25 * self.gp.noise_std:
+            self.gp.set_noise(target)
+
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
         g = self.gp.push_gradient(x, y, value)
+        if self.learned is not None:
+            self.learned.add(value)
+        if self.position_noise_m > 0.0:
+            self._grad_norm = (
+                0.9 * self._grad_norm + 0.1 * float(np.hypot(g[0], g[1])) if self._k else float(np.hypot(g[0], g[1]))
+            )
+        self._k += 1
+        if (self.learned is not None or self.position_noise_m > 0.0) and self._k % 25 == 0:
+            self._retune()
         return g if self.gp.is_full else None
+
+    def covariance(self) -> tuple[float, float, float]:
+        """(c00, c01, c11): the last gradient's posterior covariance (SlidingWindowGP.gradient_covariance)."""
+        return self.gp.gradient_covariance()
 
 
 class LSQGradientEstimator:
@@ -51,6 +124,7 @@ class LSQGradientEstimator:
         self._xy = np.zeros((self.window, 2))
         self._v = np.zeros(self.window)
         self._count = 0
+        self._cov = (np.inf, 0.0, np.inf)
 
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
         g = self.update((x, y), value)
@@ -69,7 +143,16 @@ class LSQGradientEstimator:
         sxv, syv = float(X[:, 0] @ v), float(X[:, 1] @ v)
         det = sxx * syy - sxy * sxy
         if det > 1e-10 * (sxx + syy) ** 2:  # the 2 x 2 normal equations, by Cramer's rule
-            return np.array([(syy * sxv - sxy * syv) / det, (sxx * syv - sxy * sxv) / det])
+            a, b = (syy * sxv - sxy * syv) / det, (sxx * syv - sxy * sxv) / det
+            r = v - a * X[:, 0] - b * X[:, 1]
+            s2 = float(r @ r) / max(self.window - 3, 1)  # residual variance: the fit's own noise estimate
+            self._cov = (s2 * syy / det, -s2 * sxy / det, s2 * sxx / det)
+            return np.array([a, b])
         # samples (nearly) on a line: the across-track slope is undetermined; minimum-norm solution
         coef, *_ = np.linalg.lstsq(X, v, rcond=None)
+        self._cov = (np.inf, 0.0, np.inf)
         return coef
+
+    def covariance(self) -> tuple[float, float, float]:
+        """(c00, c01, c11): the last gradient's covariance, residual variance times (X^T X)^-1 (inf on a line)."""
+        return self._cov

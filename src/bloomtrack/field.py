@@ -1,12 +1,11 @@
 """A gridded chlorophyll field in a local metric frame: the simulated world and its truth.
 
-The field is bilinear in (lon, lat) on the source grid.  ``value`` and ``gradient`` come from the
-same interpolant (the gradient is its exact derivative, carried into metres by the chain rule), so
-finite differences of ``value`` reproduce ``gradient`` inside every cell.  A point off the grid or
-in a cell with a NaN corner (land, cloud) gives NaN, never an exception.
-
-Time: a Field is one image.  A time-varying world is a sequence of Fields with the same methods
-(``value``, ``gradient``, ...) and an ``at(t)`` selector, so callers written against Field keep working.
+The field is an interpolant of the source grid in (lon, lat) (interp.py): bicubic Hermite by default,
+C1, whose exact derivative at a node is the grid's central difference; or bilinear, whose
+derivative jumps at cell edges (`interpolation="bilinear"`, the world of earlier sessions).
+``value`` and ``gradient`` come from the same interpolant (the gradient is its exact derivative,
+carried into metres by the chain rule), and the sensor reads ``value_at``, the same surface.  A point
+off the grid or in a cell with a NaN corner (land, cloud) gives NaN, never an exception.
 """
 
 from __future__ import annotations
@@ -19,6 +18,7 @@ import xarray as xr
 from numba import njit
 from scipy.spatial import cKDTree
 
+from . import interp
 from .chart import LandChart
 from .geo import JacobianGrid, LocalFrame, as_points
 
@@ -41,7 +41,11 @@ class Field:
     """Chlorophyll (mg m-3) on a regular lon/lat grid, evaluated at points of a LocalFrame."""
 
     def __init__(
-        self, image: xr.DataArray, frame: LocalFrame | None = None, land_mask: np.ndarray | None = None
+        self,
+        image: xr.DataArray,
+        frame: LocalFrame | None = None,
+        land_mask: np.ndarray | None = None,
+        interpolation: str = "bicubic",
     ) -> None:
         if set(image.dims) != {"lat", "lon"}:
             raise ValueError(f"Field needs a (lat, lon) image; got dims {image.dims}")
@@ -59,13 +63,23 @@ class Field:
         self.land_mask = None if land_mask is None else np.asarray(land_mask, dtype=bool)
         if self.land_mask is not None and self.land_mask.shape != self.values.shape:
             raise ValueError(f"land_mask shape {self.land_mask.shape} != grid shape {self.values.shape}")
+        if interpolation not in ("bicubic", "bilinear"):
+            raise ValueError(f"interpolation must be 'bicubic' or 'bilinear'; got {interpolation!r}")
+        self.interpolation = interpolation
+        self._bicubic = interpolation == "bicubic"
+        self._grid = interp.node_derivatives(self.values) if self._bicubic else self.values
         self._fronts: dict[float, tuple[list[FrontLine], object]] = {}
         self._chart: LandChart | None = None
         self._jacobian: JacobianGrid | None = None
 
     @classmethod
     def from_dataarray(
-        cls, da: xr.DataArray, day=None, frame: LocalFrame | None = None, with_land_mask: bool = True
+        cls,
+        da: xr.DataArray,
+        day=None,
+        frame: LocalFrame | None = None,
+        with_land_mask: bool = True,
+        interpolation: str = "bicubic",
     ) -> Field:
         """A Field from a canonical (time, lat, lon) DataArray: one day, land = NaN on every day."""
         from .data.loader import day_slice
@@ -75,52 +89,43 @@ class Field:
             land = np.all(np.isnan(da.values), axis=0) if with_land_mask else None
         else:
             image, land = da, None
-        return cls(image, frame=frame, land_mask=land)
+        return cls(image, frame=frame, land_mask=land, interpolation=interpolation)
 
     # ------------------------------------------------------------------ interpolation core
-    def _locate(self, pts: np.ndarray, lonlat=None):
+    def _many(self, pts: np.ndarray, lonlat=None) -> np.ndarray:
+        """(3, N): the interpolant's value, d/dlon and d/dlat (per degree) at points (their lon/lat if known)."""
         lon, lat = self.frame.to_lonlat(pts[:, 0], pts[:, 1]) if lonlat is None else lonlat
-        eps = _EDGE_TOLERANCE_DEG  # points on the border (after a projection round trip) count as inside
-        inside = (
-            (lon >= self.lon[0] - eps)
-            & (lon <= self.lon[-1] + eps)
-            & (lat >= self.lat[0] - eps)
-            & (lat <= self.lat[-1] + eps)
+        out = np.empty((3, len(pts)))
+        interp.many(
+            self.lon,
+            self.lat,
+            self._grid,
+            np.ascontiguousarray(lon, dtype=float),
+            np.ascontiguousarray(lat, dtype=float),
+            _EDGE_TOLERANCE_DEG,
+            self._bicubic,
+            out,
         )
-        i = np.minimum(np.maximum(np.searchsorted(self.lon, lon, side="right") - 1, 0), self.lon.size - 2)
-        j = np.minimum(np.maximum(np.searchsorted(self.lat, lat, side="right") - 1, 0), self.lat.size - 2)
-        dlon = self.lon[i + 1] - self.lon[i]
-        dlat = self.lat[j + 1] - self.lat[j]
-        tx = np.minimum(np.maximum((lon - self.lon[i]) / dlon, 0.0), 1.0)
-        ty = np.minimum(np.maximum((lat - self.lat[j]) / dlat, 0.0), 1.0)
-        return i, j, tx, ty, dlon, dlat, inside
-
-    def _corners(self, i, j):
-        v = self.values
-        return v[j, i], v[j, i + 1], v[j + 1, i], v[j + 1, i + 1]
+        return out
 
     def value_at(self, x: float, y: float) -> float:
         """value() of one point as a float (the mission's per-step path); the same interpolant, compiled."""
         lon, lat = self.frame.to_lonlat_scalar(x, y)
-        return _bilinear_at(self.lon, self.lat, self.values, lon, lat, _EDGE_TOLERANCE_DEG)
+        if self._bicubic:
+            return interp.bicubic_at(self.lon, self.lat, self._grid, lon, lat, _EDGE_TOLERANCE_DEG)[0]
+        return interp.bilinear_at(self.lon, self.lat, self._grid, lon, lat, _EDGE_TOLERANCE_DEG)[0]
 
     def value(self, xy) -> np.ndarray:
         """Chlorophyll (mg m-3) at points xy (metres); NaN off the grid or next to a NaN cell."""
         pts, single = as_points(xy)
-        i, j, tx, ty, _, _, inside = self._locate(pts)
-        v00, v10, v01, v11 = self._corners(i, j)
-        out = (1 - tx) * (1 - ty) * v00 + tx * (1 - ty) * v10 + (1 - tx) * ty * v01 + tx * ty * v11
-        out = np.where(inside, out, np.nan)
+        out = self._many(pts)[0]
         return out[0] if single else out
 
     def gradient_lonlat(self, xy, lonlat=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(dv/dlon, dv/dlat) in mg m-3 per degree at points xy (their lon/lat if known), and the inside mask."""
+        """(dv/dlon, dv/dlat) in mg m-3 per degree at points xy (their lon/lat if known), and where they are finite."""
         pts, _ = as_points(xy)
-        i, j, tx, ty, dlon, dlat, inside = self._locate(pts, lonlat)
-        v00, v10, v01, v11 = self._corners(i, j)
-        dv_dlon = ((1 - ty) * (v10 - v00) + ty * (v11 - v01)) / dlon
-        dv_dlat = ((1 - tx) * (v01 - v00) + tx * (v11 - v10)) / dlat
-        return dv_dlon, dv_dlat, inside
+        out = self._many(pts, lonlat)
+        return out[1], out[2], np.isfinite(out[0])
 
     def jacobian(self, x, y):
         """d(lon, lat)/d(x, y) at points of the frame (geo.JacobianGrid over this grid)."""
@@ -196,21 +201,54 @@ class Field:
         """Polylines of the level set {value == level}, longest first."""
         return self._front_index(level)[0]
 
+    FRONT_REFINE = 4  # the bicubic surface sampled 4 x finer than the grid for its level set
+
+    def refined(self, factor: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(lon, lat, values) of the interpolant on a grid `factor` times finer (NaN where it is NaN)."""
+        lon = np.interp(np.arange((self.lon.size - 1) * factor + 1) / factor, np.arange(self.lon.size), self.lon)
+        lat = np.interp(np.arange((self.lat.size - 1) * factor + 1) / factor, np.arange(self.lat.size), self.lat)
+        lon2, lat2 = np.meshgrid(lon, lat)
+        out = np.empty((3, lon2.size))
+        interp.many(self.lon, self.lat, self._grid, lon2.ravel(), lat2.ravel(), _EDGE_TOLERANCE_DEG, self._bicubic, out)
+        return lon, lat, out[0].reshape(lon2.shape)
+
     def _front_index(self, level: float):
         key = float(level)
         if key not in self._fronts:
+            # the level set of the interpolant: marching squares on the grid is exact for the bilinear
+            # one; the bicubic one is sampled FRONT_REFINE x finer first (75 m on the 300 m OLCI grid)
+            lon, lat, values = (
+                (self.lon, self.lat, self.values) if not self._bicubic else self.refined(self.FRONT_REFINE)
+            )
             gen = contourpy.contour_generator(
-                self.lon, self.lat, np.ma.masked_invalid(self.values), line_type=contourpy.LineType.Separate
+                lon, lat, np.ma.masked_invalid(values), line_type=contourpy.LineType.Separate
             )
             lines = []
             for seg in gen.lines(key):
                 if len(seg) < 2:
                     continue
                 x, y = self.frame.to_xy(seg[:, 0], seg[:, 1])
-                lines.append(FrontLine(xy=np.column_stack([x, y]), lonlat=np.asarray(seg, dtype=float)))
+                xy = np.column_stack([x, y])
+                if self._bicubic:
+                    xy = self._onto_level(xy, key)
+                lon, lat = self.frame.to_lonlat(xy[:, 0], xy[:, 1])
+                lines.append(FrontLine(xy=xy, lonlat=np.column_stack([lon, lat])))
             lines.sort(key=lambda line: -line.length_m)
             self._fronts[key] = (lines, SegmentIndex.build(lines, max_seg_m=0.25 * min(self.grid_spacing_m())))
         return self._fronts[key]
+
+    def _onto_level(self, xy: np.ndarray, level: float, iterations: int = 8) -> np.ndarray:
+        """Points moved onto the level set by Newton steps along the gradient (the refined contour's
+        vertices are within about 1e-4 mg m-3 of it; a few steps bring them to round-off)."""
+        xy = xy.copy()
+        for _ in range(iterations):
+            v = self.value(xy)
+            g = self.gradient(xy)
+            g2 = np.sum(g * g, axis=1)
+            ok = np.isfinite(v) & np.isfinite(g2) & (g2 > 0)
+            step = np.where(ok, (v - level) / np.where(ok, g2, 1.0), 0.0)
+            xy -= step[:, None] * np.where(ok[:, None], g, 0.0)
+        return xy
 
     def distance_to_front(self, xy, level: float) -> np.ndarray:
         """Distance (m) from points xy to the nearest point of the level set; inf if there is none."""
@@ -219,24 +257,6 @@ class Field:
         d = index.distance(pts) if index is not None else np.full(len(pts), np.inf)
         d = np.where(np.all(np.isfinite(pts), axis=1), d, np.nan)
         return d[0] if single else d
-
-
-@njit(cache=True)
-def _bilinear_at(lon_axis, lat_axis, values, lon, lat, eps):
-    """Field.value's interpolant at one (lon, lat); NaN off the grid (beyond eps) or next to a NaN cell."""
-    nx, ny = lon_axis.size, lat_axis.size
-    if not (lon_axis[0] - eps <= lon <= lon_axis[nx - 1] + eps and lat_axis[0] - eps <= lat <= lat_axis[ny - 1] + eps):
-        return np.nan
-    i = min(max(np.searchsorted(lon_axis, lon, side="right") - 1, 0), nx - 2)
-    j = min(max(np.searchsorted(lat_axis, lat, side="right") - 1, 0), ny - 2)
-    tx = min(max((lon - lon_axis[i]) / (lon_axis[i + 1] - lon_axis[i]), 0.0), 1.0)
-    ty = min(max((lat - lat_axis[j]) / (lat_axis[j + 1] - lat_axis[j]), 0.0), 1.0)
-    return (
-        (1 - tx) * (1 - ty) * values[j, i]
-        + tx * (1 - ty) * values[j, i + 1]
-        + (1 - tx) * ty * values[j + 1, i]
-        + tx * ty * values[j + 1, i + 1]
-    )
 
 
 class SegmentIndex:

@@ -77,6 +77,17 @@ class LocalFrame:
         return dx / d, dy / d
 
 
+def metres_per_degree_at(lon, lat) -> tuple[np.ndarray, np.ndarray]:
+    """Metres per degree of longitude and of latitude at points (lon, lat) on WGS84 (pyproj.Geod)."""
+    lon = np.atleast_1d(np.asarray(lon, dtype=float))
+    lat = np.atleast_1d(np.asarray(lat, dtype=float))
+    geod = pyproj.Geod(ellps="WGS84")
+    d = 1e-3
+    _, _, dx = geod.inv(lon - d / 2, lat, lon + d / 2, lat)
+    _, _, dy = geod.inv(lon, lat - d / 2, lon, lat + d / 2)
+    return np.asarray(dx) / d, np.asarray(dy) / d
+
+
 def as_points(xy) -> tuple[np.ndarray, bool]:
     """Points as an (N, 2) float array, and whether a single (2,) point was given."""
     pts = np.asarray(xy, dtype=float)

@@ -2,7 +2,10 @@
 
 The chlorophyll reading is the true value + N(0, noise_std^2), then the faults: a stuck reading
 (frozen at its first value in the interval), single spikes, NaN intervals.  The GPS fix is the true
-position + N(0, noise_std_m^2) per axis, none during a dropout, shifted by (dx, dy) at a jump.
+position + an error of std noise_std_m per axis, none during a dropout, shifted by (dx, dy) at a jump.
+A GPS receiver's error is not white: it wanders (multipath, atmosphere) with correlation times of
+tens of seconds to minutes, so it is a first-order Gauss-Markov process, e[k] = phi e[k-1] +
+sqrt(1 - phi^2) N(0, noise_std_m^2), phi = exp(-dt / tau_s); tau_s = 0 is white noise.
 Every draw comes from the Generator passed in, so the same seed gives the same readings.
 """
 
@@ -54,18 +57,28 @@ class ChlorophyllSensor:
 class GPS:
     """fix(t, x, y) -> (east, north) in metres, or None during a dropout."""
 
-    def __init__(self, noise_std_m: float, rng: np.random.Generator, faults=None, dt_s: float = 1.0) -> None:
-        if noise_std_m < 0:
-            raise ValueError(f"noise_std_m must be >= 0; got {noise_std_m}")
+    def __init__(
+        self, noise_std_m: float, rng: np.random.Generator, faults=None, dt_s: float = 1.0, tau_s: float = 0.0
+    ) -> None:
+        if noise_std_m < 0 or tau_s < 0:
+            raise ValueError(f"noise_std_m and tau_s must be >= 0; got {noise_std_m}, {tau_s}")
         self.noise_std_m = float(noise_std_m)
         self._normal = rng.standard_normal
         self.dropouts, self.jumps = (faults.gps_dropout, faults.gps_jump) if faults else ((), ())
         self.half_dt = 0.5 * dt_s
+        self.phi = float(np.exp(-dt_s / tau_s)) if tau_s > 0 else 0.0
+        self._drive = float(np.sqrt(1.0 - self.phi**2))
+        self._e: tuple[float, float] | None = None
 
     def fix(self, t: float, x: float, y: float) -> tuple[float, float] | None:
         if self.noise_std_m:
             n = self.noise_std_m
-            x, y = x + n * float(self._normal()), y + n * float(self._normal())
+            wx, wy = n * float(self._normal()), n * float(self._normal())
+            if self.phi and self._e is not None:  # Gauss-Markov: the error wanders
+                wx = self.phi * self._e[0] + self._drive * wx
+                wy = self.phi * self._e[1] + self._drive * wy
+            self._e = (wx, wy)
+            x, y = x + wx, y + wy
         if self.dropouts and _within(t, self.dropouts):
             return None
         for tj, jx, jy in self.jumps:

@@ -88,16 +88,26 @@ class ScaledMapWorld:
         out = self.map.is_water(self._map_xy(pts))
         return out[0] if single else out
 
+    def at_sea(self, map_lines: list[FrontLine]) -> list[FrontLine]:
+        """Lines of the map (a front) placed at sea: in this world's frame, lon/lat of the real position."""
+        out = []
+        for line in map_lines:
+            vlon, vlat = self.map_to_virtual(line.lonlat[:, 0], line.lonlat[:, 1])
+            lon, lat = vlon + self.offset[0], vlat + self.offset[1]
+            x, y = self.frame.to_xy(lon, lat)
+            out.append(FrontLine(xy=np.column_stack([x, y]), lonlat=np.column_stack([lon, lat])))
+        return out
+
+    def front(self, level: float) -> list[FrontLine]:
+        """The scaled, placed front: polylines at sea, longest first."""
+        return self.at_sea(self.map.front(level))
+
     def distance_to_front(self, xy, level: float):
         """Distance in metres at sea to the scaled, placed front."""
         pts, single = as_points(xy)
         key = float(level)
         if key not in self._fronts:
-            lines = []
-            for line in self.map.front(level):
-                vlon, vlat = self.map_to_virtual(line.lonlat[:, 0], line.lonlat[:, 1])
-                x, y = self.frame.to_xy(vlon + self.offset[0], vlat + self.offset[1])
-                lines.append(FrontLine(xy=np.column_stack([x, y]), lonlat=np.column_stack([vlon, vlat])))
+            lines = self.front(level)
             dx, dy = self.map.grid_spacing_m()
             self._fronts[key] = SegmentIndex.build(lines, max_seg_m=0.25 * min(dx, dy) / self.scale)
         index = self._fronts[key]

@@ -5,7 +5,9 @@ Two inputs:
 - CSV exports of ROS topics as the SMaRC vehicle software writes them, one file per topic, first
   column `Time` (UNIX s), message fields flattened with dots:
   `*-algae_tracking-chlorophyll_sampling.csv`  Time, header.*, lat, lon, sample
-  `*-algae_tracking-gradient.csv`              Time, header.*, lat, lon, x, y   (unit gradient on board)
+  `*-algae_tracking-gradient.csv`              Time, header.*, lat, lon, x, y   (the gradient on board, unit
+                                               length; SMaRC's GP ran in degrees, so x, y are along lon and
+                                               lat, per degree: `gradient_axes = "lonlat_deg"`, the default)
   `*-algae_tracking-lat_lon_offset.csv`        Time, header.*, position.latitude, position.longitude, position.altitude
                                                (degrees from GPS to the virtual position: virtual = GPS - offset)
   `*-dr-lat_lon.csv`                           Time, latitude, longitude, altitude (the navigation track)
@@ -27,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..geo import metres_per_degree_at
 from ..logschema import COL, N_COLUMNS, NAMES, PHASE
 from ..metrics import angle_between
 from ..missionlog import MissionLogWriter, dumps, log_meta, read_log
@@ -47,17 +50,22 @@ class ReplayError(ValueError):
     """Recorded data that cannot be replayed; the message names the file and what is wrong."""
 
 
+GRADIENT_AXES = ("lonlat_deg", "metric")
+TRACKER_SECTIONS = ("control", "estimator", "sensor")  # the vehicle's tracker settings a sidecar may hold
+
+
 @dataclass
 class TrialGeometry:
+    """What a replay of ROS topics needs beside them (replay.toml, or the command line)."""
+
     map_path: Path
     day: str
     scale: float
     origin: tuple[float, float] | None  # lon, lat; None: the map's south-west corner
-    delta_ref: float = 7.45
     kernel: Path | None = None
-    noise_std: float = 1e-3
-    window: int = 200
     map_at_export: Path | None = None
+    gradient_axes: str = "lonlat_deg"  # the gradient topic's x, y: per degree of lon/lat, or metric east/north
+    tracker: dict | None = None  # [control], [estimator], [sensor] of the vehicle's tracker (config sections)
 
     def find_map(self, data_dir: Path | None) -> Path:
         """The map file: as given if it exists, else its name in data_dir, else where it was at export."""
@@ -122,9 +130,13 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
         df.to_csv(paths[kind], index=False, float_format="%.17g")
 
     write("chlorophyll_sampling", "map", {"lat": glat, "lon": glon, "sample": ds["chl_measured"].values})
-    gx, gy = ds["grad_est_x"].values, ds["grad_est_y"].values
+    # the vehicle's convention: d/dlon, d/dlat (per degree: per metre times metres per degree), unit length
+    mx, my = metres_per_degree_at(glon, glat)
+    gx, gy = ds["grad_est_x"].values * mx, ds["grad_est_y"].values * my
     norm = np.hypot(gx, gy)
-    has = np.isfinite(norm) & (norm > 0)
+    # published while tracking, as on the vehicle (the seek's gradient stays on board): replay reads
+    # the phase back from it
+    has = np.isfinite(norm) & (norm > 0) & (ds["phase"].values == PHASE.track)
     write(
         "gradient",
         "map",
@@ -148,13 +160,14 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
         "map_at_export": str(world.resolve()),
         "day": cfg["data"]["day"],
         "scale": tr["scale"],
-        "delta_ref": cfg["control"]["delta_ref"],
-        "noise_std": cfg["sensor"]["noise_std"],
-        "window": cfg["estimator"]["window"],
+        "gradient_axes": "lonlat_deg",
     }
     if tr.get("origin_lat") is not None:
         sidecar.update(origin_lat=tr["origin_lat"], origin_lon=tr["origin_lon"])
-    (out / "replay.toml").write_text("\n".join(f"{k} = {json.dumps(v)}" for k, v in sidecar.items()) + "\n")
+    lines = [f"{k} = {json.dumps(v)}" for k, v in sidecar.items()]
+    for sec in TRACKER_SECTIONS:  # the tracker's settings on board, as config sections
+        lines += ["", f"[{sec}]"] + [f"{k} = {json.dumps(v)}" for k, v in cfg[sec].items() if v is not None]
+    (out / "replay.toml").write_text("\n".join(lines) + "\n")
     paths["sidecar"] = out / "replay.toml"
     return paths
 
@@ -191,16 +204,18 @@ def load_geometry(logdir: Path, overrides: dict) -> TrialGeometry:
         if key not in raw:
             raise ReplayError(f"{logdir}: the replay needs '{key}' (from the command line or {side})")
     origin = (raw["origin_lon"], raw["origin_lat"]) if "origin_lat" in raw else None
+    axes = raw.get("gradient_axes", "lonlat_deg")
+    if axes not in GRADIENT_AXES:
+        raise ReplayError(f"{side}: gradient_axes = {axes!r}: expected one of {', '.join(GRADIENT_AXES)}")
     return TrialGeometry(
         map_path=Path(raw["map"]),
         day=str(raw["day"]),
         scale=float(raw["scale"]),
         origin=origin,
-        delta_ref=float(raw.get("delta_ref", 7.45)),
         kernel=Path(raw["kernel"]) if raw.get("kernel") else None,
-        noise_std=float(raw.get("noise_std", 1e-3)),
-        window=int(raw.get("window", 200)),
         map_at_export=Path(raw["map_at_export"]) if raw.get("map_at_export") else None,
+        gradient_axes=axes,
+        tracker={sec: raw[sec] for sec in TRACKER_SECTIONS if isinstance(raw.get(sec), dict)},
     )
 
 
@@ -215,8 +230,10 @@ def replay(
     origin=None,
     kernel_path=None,
     data_dir: Path | None = None,
+    gradient_axes: str | None = None,
 ) -> dict:
-    """Recompute a recorded mission; writes a mission log, metrics.json, figures and comparison.json."""
+    """Recompute a recorded mission; writes a mission log, metrics.json, figures and comparison.json.
+    gradient_axes: the ROS gradient topic's convention ('lonlat_deg', SMaRC's; 'metric'), over replay.toml's."""
     logdir, outdir = Path(logdir), Path(outdir)
     if not logdir.is_dir():
         raise ReplayError(f"{logdir}: no such log directory")
@@ -227,6 +244,7 @@ def replay(
         "day": day,
         "scale": scale,
         "kernel": str(kernel_path) if kernel_path else None,
+        "gradient_axes": gradient_axes,
     }
     if origin is not None:
         over.update(origin_lon=origin[0], origin_lat=origin[1])
@@ -234,7 +252,7 @@ def replay(
     return _replay_ros(logdir, outdir, geo, data_dir)
 
 
-def _recompute(cfg, messages, kernel, frame) -> dict:
+def _recompute(cfg, messages, kernel, frame, prior_front=None) -> dict:
     """This project's tracker (GP with the mission-scale kernel, and LSQ) fed the recorded messages, with
     no chart (it recomputes; it does not fly): its decisions per step, as decisions_table arrays."""
     from ..mission.core import TrackerCore
@@ -246,7 +264,11 @@ def _recompute(cfg, messages, kernel, frame) -> dict:
         if kind == "gp" and kernel is None:
             continue
         c = cfg.set({"estimator.kind": kind}, "replay")
-        core = TrackerCore(c, estimator_for(c, kernel), None, frame)
+        if kernel is None and c.control.gradient_filter == "kalman":  # its increments come from the kernel
+            c = c.set({"control.gradient_filter": "lowpass"}, "replay (no kernel: the low-pass filter)")
+        core = TrackerCore(
+            c, estimator_for(c, kernel), None, frame, kernel=kernel.kernel if kernel else None, prior_front=prior_front
+        )
         try:
             out[kind] = decisions_table(replay_messages(core, messages))
         finally:
@@ -330,7 +352,10 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
             noise_std=cfg.sensor.noise_std,
             n_points_per_day=[],
         )
-    recomputed = _recompute(cfg, messages_from_log(ds), kernel, world.frame)
+    target = meta.get("seek_target_xy")
+    recomputed = _recompute(
+        cfg, messages_from_log(ds), kernel, world.frame, prior_front=[np.array([target])] if target else None
+    )
     extra = _comparisons(rows, recomputed, np.arange(len(rows)))
     same = recomputed.get(cfg.estimator.kind)
     if same is not None:
@@ -399,27 +424,29 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dic
     has = gi >= 0
     gxy = np.full((n, 2), np.nan)
     gxy[has] = grads[["x", "y"]].to_numpy(dtype=float)[gi[has]]
+    if geo.gradient_axes == "lonlat_deg":  # per degree of lon/lat -> per metre east/north, at each sample
+        mx, my = metres_per_degree_at(glon, glat)
+        gxy = gxy / np.column_stack([mx, my])
     rows[:, COL.grad_est_x], rows[:, COL.grad_est_y] = gxy[:, 0], gxy[:, 1]
     rows[:, COL.phase] = np.where(has, PHASE.track, PHASE.seek)  # tracking once the vehicle publishes gradients
-    rows[:, COL.delta_ref] = geo.delta_ref
-    truth_block(world, rows)
     kernel = None
     if geo.kernel is not None:
         kernel = scaled_kernel(KernelFit.load(resolve(str(geo.kernel), data_dir)), world.metres_ratio())
-    cfg = MissionConfig().set(
+    from ..mission.config import merge
+
+    cfg = merge(MissionConfig(), geo.tracker or {}, f"{logdir / 'replay.toml'}")  # the vehicle's tracker settings
+    cfg = cfg.set(
         {
-            "control.delta_ref": geo.delta_ref,
-            "sensor.noise_std": geo.noise_std,
-            "estimator.window": geo.window,
             "start.lon": start[0],
             "start.lat": start[1],
-            "control.measurement_weights": [],
             "limits.max_time_s": float(t[-1] - t[0] + 10.0),
             "limits.max_fix_age_s": 1e9,
             "limits.max_sample_gap_s": 1e9,
         },
         "replay",
     )
+    rows[:, COL.delta_ref] = cfg.control.delta_ref
+    truth_block(world, rows)
     messages = []
     for k in range(n):
         messages += [Fix(rows[k, COL.time], x[k], y[k]), Sample(rows[k, COL.time], v_all[k], gx[k], gy[k])]

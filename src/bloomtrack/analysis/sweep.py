@@ -108,9 +108,14 @@ def identity(cfg: MissionConfig, kernel: dict | None) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
+def uses_kernel(study: MissionConfig, estimator: str) -> bool:
+    """Whether a run needs the kernel: a GP, or any estimator under the Kalman gradient filter (its increments)."""
+    return estimator == "gp" or study.control.gradient_filter == "kalman"
+
+
 def run_id(study: MissionConfig, spec: RunSpec, kernel: dict | None) -> str:
     cfg = run_config(study, spec)
-    return f"{spec.name}_{identity(cfg, kernel if spec.estimator == 'gp' else None)}"
+    return f"{spec.name}_{identity(cfg, kernel if uses_kernel(study, spec.estimator) else None)}"
 
 
 @lru_cache(maxsize=4)
@@ -119,6 +124,15 @@ def _world(key: str, data_dir: str | None):
     from ..mission.pipeline import load_world
 
     return load_world(from_dict(json.loads(key)), Path(data_dir) if data_dir else None)
+
+
+@lru_cache(maxsize=4)
+def _prior(key: str, data_dir: str | None):
+    """The prior front for a world config, once per worker process."""
+    from ..mission.pipeline import prior_front
+
+    cfg = from_dict(json.loads(key))
+    return prior_front(cfg, Path(data_dir) if data_dir else None, _world(key, data_dir))
 
 
 def run_one(
@@ -143,11 +157,22 @@ def run_one(
     logdir = Path(keep_log) / rid if keep_log else Path(tempfile.mkdtemp(prefix="bloomtrack-run-"))
     try:
         d = cfg.to_dict()
-        world = _world(
-            json.dumps({"data": d["data"], "trial": d["trial"], "start": d["start"]}, sort_keys=True), data_dir
+        key = json.dumps(
+            {"data": d["data"], "trial": d["trial"], "start": d["start"], "control": d["control"]}, sort_keys=True
         )
+        world = _world(key, data_dir)
         fit = KernelFit(**kernel) if kernel is not None else None
-        res = simulate(cfg, world, build_estimator(cfg, fit, world), logdir, kernel=fit)
+        from ..mission.pipeline import mission_kernel
+
+        prior = _prior(key, data_dir) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else None
+        res = simulate(
+            cfg,
+            world,
+            build_estimator(cfg, fit, world),
+            logdir,
+            kernel=mission_kernel(cfg, fit, world) if fit is not None else None,
+            prior_front=prior,
+        )
         row.update(compute_metrics(read_log(logdir)))
         left_early = res.end_reason.startswith("left the data")
         row["status"] = "left_data" if left_early else "ok"
@@ -260,7 +285,7 @@ def run_sweep(
     if client is None:
         for s in todo:
             cfg, s, rid = job(s)
-            row = run_one(cfg, s, rid, kernel if s.estimator == "gp" else None, data_dir, keep)
+            row = run_one(cfg, s, rid, kernel if uses_kernel(study, s.estimator) else None, data_dir, keep)
             _write_row(out, row)
             finished += 1
             if progress:
@@ -277,7 +302,7 @@ def run_sweep(
                 cfg,
                 s,
                 rid,
-                kernel_future if s.estimator == "gp" else None,
+                kernel_future if uses_kernel(study, s.estimator) else None,
                 data_dir,
                 keep,
                 key=f"bloomtrack-{rid}-{time.time_ns()}",

@@ -47,12 +47,13 @@ def _nonneg(v) -> bool:
 @dataclass(frozen=True)
 class DataConfig:
     world: str = _spec("")  # chlorophyll NetCDF whose mission day is the world
-    training: str = _spec("")  # NetCDF with the days before (kernel training); "" = the world file
+    training: str = _spec("")  # NetCDF with the days before (kernel training); "" = the world file (its scale)
     day: str = _spec("")  # mission day, ISO
     days_before: int = _spec(3, lambda v: v >= 1, ">= 1")
     training_points: int = _spec(1000, lambda v: v >= 10, ">= 10")
     training_starts: int = _spec(4, lambda v: v >= 1, ">= 1")
     kernel: str | None = _spec(None)  # a kernel JSON to use instead of training
+    interpolation: str = _spec("bicubic", lambda v: v in ("bicubic", "bilinear"), "'bicubic' or 'bilinear'")
     synthetic_seed: int = _spec(0)  # for the built-in scenario
 
 
@@ -74,7 +75,9 @@ class ControlConfig:
         lambda v: all(w >= 0 for w in v) and (not v or sum(v) > 0),
         "non-negative numbers with a positive sum ([] turns the filter off)",
     )
-    gradient_alpha: float = _spec(0.97, lambda v: 0 <= v < 1, "in [0, 1)")
+    gradient_filter: str = _spec("kalman", lambda v: v in ("lowpass", "kalman"), "'lowpass' or 'kalman'")
+    gradient_alpha: float = _spec(0.97, lambda v: 0 <= v < 1, "in [0, 1)")  # the lowpass (paper eq. 14)
+    kalman_inflation: float = _spec(1.0, _pos, "> 0")  # the kalman filter's estimate covariance multiplier
     engage_fraction: float = _spec(0.95, lambda v: 0 < v <= 1, "in (0, 1]")
 
 
@@ -83,6 +86,8 @@ class EstimatorConfig:
     kind: str = _spec("gp", lambda v: v in ("gp", "lsq"), "'gp' or 'lsq'")
     window: int = _spec(200, lambda v: v >= 3, ">= 3")
     lsq_window: int = _spec(20, lambda v: v >= 3, ">= 3")
+    noise_std: float | None = _spec(None, _pos, "> 0 (the GP's noise std; none: learned from the samples)")
+    position_noise_m: float | None = _spec(None, _nonneg, ">= 0 (the GP's position noise; none: sensor.gps_noise_m)")
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,7 @@ class SensorConfig:
     noise_std: float = _spec(1e-3, _nonneg, ">= 0")
     rate_hz: float = _spec(1.0, lambda v: 0 < v <= 100, "in (0, 100]")
     gps_noise_m: float = _spec(0.0, _nonneg, ">= 0")
+    gps_noise_tau_s: float = _spec(0.0, _nonneg, ">= 0 (the GPS error's correlation time; 0: white)")
 
 
 @dataclass(frozen=True)
@@ -116,6 +122,13 @@ class PlanConfig:
     )
     end_action: str = _spec("surface", lambda v: v in ("surface", "return_to_start"), "'surface' or 'return_to_start'")
     waypoint_radius_m: float = _spec(20.0, _pos, "> 0")
+    # with no waypoints, before the front is found: head for the nearest front of the previous days'
+    # images ("prior_front"), or keep the start bearing ("bearing")
+    seek: str = _spec("prior_front", lambda v: v in ("prior_front", "bearing"), "'prior_front' or 'bearing'")
+    seek_radius_m: float = _spec(300.0, _pos, "> 0 (near the prior front: seek along the estimated gradient)")
+    zigzag_deg: float = _spec(30.0, lambda v: 0 <= v < 90, "in [0, 90) (0: no cross-track excitation)")
+    zigzag_period_s: float = _spec(120.0, _pos, "> 0")
+    zigzag_within_m: float = _spec(2000.0, _nonneg, ">= 0 (zig-zag only this near the prior front)")
 
 
 @dataclass(frozen=True)
@@ -135,6 +148,8 @@ class Limits:
     max_fix_age_s: float = _spec(120.0, _pos, "> 0")
     max_sample_gap_s: float = _spec(120.0, _pos, "> 0 (seconds without a chlorophyll sample before aborting)")
     front_lost_s: float | None = _spec(300.0, _pos, "> 0 (none: never fall back to the plan)")
+    no_progress_s: float | None = _spec(1800.0, _pos, "> 0 (the window of the circling check; none: off)")
+    no_progress_returns: int = _spec(3, lambda v: v >= 2, ">= 2 (returns to one spot in the window that abort)")
     front_band: float = _spec(1.0, _nonneg, ">= 0 (mg m-3 around delta_ref that counts as on the front)")
 
 
@@ -197,7 +212,7 @@ class RunConfig:
     seed: int = _spec(0)
     flush_every_s: float = _spec(60.0, lambda v: 0 < v <= 60, "in (0, 60]")
     fsync: bool = _spec(False)
-    stop_on_leaving_data: bool = _spec(True)  # simulation: end when the world has no value at the vehicle
+    stop_on_leaving_data: bool = _spec(True)  # simulation: end when the vehicle is on land or off the grid
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from collections import deque
 from dataclasses import replace
 from typing import NamedTuple
 
-from ..control import FrontTrackingLaw, LowPassGradient, WeightedMovingAverage, at_norm
+from ..control import FrontTrackingLaw, GradientKalman, LowPassGradient, WeightedMovingAverage, at_norm
 from ..geo import LocalFrame
 from ..logschema import BRANCH, PHASE, REASON
 from .config import MissionConfig, MissionConfigError
@@ -48,6 +48,18 @@ def one_blas_thread():
     from threadpoolctl import threadpool_limits
 
     return threadpool_limits(limits=1, user_api="blas")
+
+
+def along_across(gx: float, gy: float, cov: tuple[float, float, float]) -> tuple[float, float]:
+    """Standard deviations of a gradient estimate along and across its own direction, from its covariance."""
+    n = math.hypot(gx, gy)
+    if not n > 0:
+        return NAN, NAN
+    ux, uy = gx / n, gy / n
+    c00, c01, c11 = cov
+    along = ux * ux * c00 + 2 * ux * uy * c01 + uy * uy * c11
+    across = uy * uy * c00 - 2 * ux * uy * c01 + ux * ux * c11
+    return math.sqrt(max(along, 0.0)), math.sqrt(max(across, 0.0))
 
 
 def bearing_to_math_rad(bearing_deg: float) -> float:
@@ -93,29 +105,58 @@ class Decision(NamedTuple):
 
 # ------------------------------------------------------------------------------------------ the checks
 class Navigator:
-    """Position: the GPS fix when it agrees with dead reckoning (within gps_jump_m), else dead reckoning."""
+    """Position by a Kalman filter per axis on (position, drift): dead reckoning on heading and speed
+    predicts, each GPS fix corrects, the drift (an unknown current, a speed bias) is learned from the
+    fixes.  What the vehicle's navigation filter does (SAM fuses its DVL/IMU dead reckoning with GPS):
+    the track stays smooth where the fixes are noisy, and with exact fixes (gps_noise_m = 0) the
+    position is the fix.  A fix further than gps_jump_m from the prediction is rejected.
 
-    def __init__(self, start_xy: tuple[float, float], gps_jump_m: float) -> None:
+    Process noise: dead reckoning's velocity error (5 % of the speed + 1 cm/s) and a drift that wanders
+    by 2 mm/s per sqrt(s); measurement noise: the GPS's std (sensor.gps_noise_m)."""
+
+    def __init__(self, start_xy: tuple[float, float], gps_jump_m: float, gps_std_m: float = 0.0) -> None:
         self.x, self.y = float(start_xy[0]), float(start_xy[1])
         self.jump_m = float(gps_jump_m)
+        self.r2 = float(gps_std_m) ** 2
         self.fix_age = 0.0
         self.last_t: float | None = None
+        self.cx = self.cy = 0.0  # the drift estimate (m/s)
+        self._P = [self.r2, 0.0, 0.01]  # per axis: var(p), cov(p, c), var(c); the same for both axes
+
+    @property
+    def position_std_m(self) -> float:
+        return math.sqrt(max(self._P[0], 0.0))
 
     def update(self, t: float, fix: tuple[float, float] | None, heading: float, speed: float) -> int:
         """Advance to time t; returns the navigation reason code (0: the fix was taken)."""
         first = self.last_t is None
         dt = 0.0 if first else t - self.last_t
         self.last_t = t
+        pp, pc, cc = self._P
         if first:
             dr_x, dr_y = self.x, self.y
         else:
             h = heading if math.isfinite(heading) else 0.0
             s = speed if math.isfinite(speed) else 0.0
-            dr_x, dr_y = self.x + dt * s * math.cos(h), self.y + dt * s * math.sin(h)
+            dr_x = self.x + dt * (s * math.cos(h) + self.cx)
+            dr_y = self.y + dt * (s * math.sin(h) + self.cy)
+            qp = (0.05 * s + 0.01) ** 2 * dt
+            pp, pc, cc = pp + 2 * dt * pc + dt * dt * cc + qp, pc + dt * cc, cc + 4e-6 * dt
         if fix is not None and (first or math.hypot(fix[0] - dr_x, fix[1] - dr_y) <= self.jump_m):
-            self.x, self.y = float(fix[0]), float(fix[1])
+            if first:
+                self.x, self.y = float(fix[0]), float(fix[1])
+            else:
+                S = pp + self.r2
+                k0, k1 = (pp / S, pc / S) if S > 0 else (1.0, 0.0)
+                nx, ny = fix[0] - dr_x, fix[1] - dr_y
+                self.x, self.y = (float(fix[0]), float(fix[1])) if k0 == 1.0 else (dr_x + k0 * nx, dr_y + k0 * ny)
+                self.cx += k1 * nx
+                self.cy += k1 * ny
+                pp, pc, cc = (1 - k0) * pp, (1 - k0) * pc, cc - k1 * pc
+            self._P = [pp, pc, cc]
             self.fix_age = 0.0
             return 0
+        self._P = [pp, pc, cc]
         self.x, self.y = dr_x, dr_y
         self.fix_age += dt
         return REASON.gps_fix_rejected_dead_reckoning if fix is not None else REASON.no_gps_fix_dead_reckoning
@@ -251,14 +292,63 @@ class Safety:
         return 0, ""
 
 
-class Route:
-    """The plan's legs in metres: waypoints in order, or one open leg on the start bearing."""
+class Progress:
+    """No-progress check: the vehicle circling (a closed contour smaller than its turns, a loop of the
+    plan).  Every 10 s the position is kept for the last `window_s`; the vehicle circles when it is back,
+    for the `returns`-th time in the window, at a spot: within max(25 m, 10 s of travel) of positions it
+    held in as many separate passes before (passes apart by more than 60 s; the last 120 s not counted).
+    An out-and-back leg passes each spot twice, a U-turn of the front once or twice
+    (tests/test_engine.py)."""
 
-    def __init__(self, waypoints_xy: list[tuple[float, float]], bearing_rad: float, radius_m: float) -> None:
+    def __init__(self, window_s: float | None, returns: int, speed_m_s: float) -> None:
+        self.window_s = window_s
+        self.returns = int(returns)
+        self.radius = max(25.0, 10.0 * speed_m_s)
+        self.track: deque[tuple[float, float, float]] = deque()
+        self._next = -math.inf
+
+    def update(self, t: float, x: float, y: float) -> str:
+        """'' or the reason text when the vehicle circles."""
+        if self.window_s is None or t < self._next:
+            return ""
+        self._next = t + 10.0
+        tr = self.track
+        while tr and tr[0][0] < t - self.window_s:
+            tr.popleft()
+        r2 = self.radius * self.radius
+        passes, last = 0, -math.inf
+        for t0, x0, y0 in tr:
+            if t0 > t - 120.0:
+                break
+            if (x - x0) ** 2 + (y - y0) ** 2 <= r2:
+                if t0 - last > 60.0:
+                    passes += 1
+                last = t0
+        tr.append((t, x, y))
+        if passes + 1 >= self.returns:
+            return f"no progress: back at the same spot for the {passes + 1}th time in {self.window_s:.0f} s (circling)"
+        return ""
+
+
+class Route:
+    """The plan's legs in metres: waypoints in order, or one open leg: on the start bearing, or (with a
+    seek target, the nearest point of the prior front) towards it and then along the estimated gradient."""
+
+    def __init__(
+        self,
+        waypoints_xy: list[tuple[float, float]],
+        bearing_rad: float,
+        radius_m: float,
+        seek_target: tuple[float, float] | None = None,
+        seek_radius_m: float = 300.0,
+    ) -> None:
         self.waypoints = list(waypoints_xy)
         self.index = 0
         self.bearing = bearing_rad
         self.radius = radius_m
+        self.seek_target = seek_target
+        self.seek_radius = seek_radius_m
+        self.at_prior = seek_target is None  # reached the prior front's point (or there is none)
 
     @property
     def left(self) -> bool:
@@ -270,8 +360,15 @@ class Route:
             self.index += 1
 
     def course(self, x: float, y: float) -> tuple[float, float, float]:
-        """(course, waypoint x, waypoint y) towards the current waypoint; the bearing on an open leg."""
+        """(course, waypoint x, waypoint y) towards the current waypoint; on an open leg the bearing, or the
+        prior front's point until it is reached."""
         if not self.waypoints:
+            t = self.seek_target
+            if t is not None and not self.at_prior:
+                if math.hypot(t[0] - x, t[1] - y) <= self.seek_radius:
+                    self.at_prior = True
+                else:
+                    return math.atan2(t[1] - y, t[0] - x), t[0], t[1]
             return self.bearing, NAN, NAN
         wx, wy = self.waypoints[min(self.index, len(self.waypoints) - 1)]
         return math.atan2(wy - y, wx - x), wx, wy
@@ -305,6 +402,8 @@ class TrackerCore:
         *,
         autostart: bool = True,
         tick_every_step: bool = False,
+        kernel=None,
+        prior_front=None,
     ) -> None:
         from . import tree
 
@@ -319,21 +418,40 @@ class TrackerCore:
         self.law = FrontTrackingLaw(ctl.alpha_seek, ctl.alpha_follow, ctl.delta_ref, ctl.follow_side)
         self.wma = WeightedMovingAverage(ctl.measurement_weights) if ctl.measurement_weights else None
         self.lowpass = LowPassGradient(ctl.gradient_alpha)
+        self.kalman = None
+        if ctl.gradient_filter == "kalman":
+            if kernel is None:
+                raise MissionConfigError("control.gradient_filter = 'kalman' needs the field's kernel (its increments)")
+            self.kalman = GradientKalman(kernel.variance, kernel.lengthscales, ctl.kalman_inflation)
+        self._kalman_xy: tuple[float, float] | None = None
+        self._covariance = getattr(estimator, "covariance", None)
+        self._set_position_noise = getattr(estimator, "set_position_noise", None)
         sx, sy = frame.to_xy(cfg.start.lon, cfg.start.lat)
         self.start_xy = (float(sx), float(sy))
         wps = [tuple(float(v) for v in frame.to_xy(lon, lat)) for lon, lat in cfg.plan.waypoints]
-        self.route = Route(wps, bearing_to_math_rad(cfg.start.bearing_deg), cfg.plan.waypoint_radius_m)
+        target = None
+        if not wps and cfg.plan.seek == "prior_front" and prior_front:
+            import numpy as np
+
+            verts = np.vstack([np.asarray(line, dtype=float) for line in prior_front])
+            k = int(np.argmin(np.hypot(verts[:, 0] - sx, verts[:, 1] - sy)))
+            target = (float(verts[k, 0]), float(verts[k, 1]))
+        self.route = Route(
+            wps, bearing_to_math_rad(cfg.start.bearing_deg), cfg.plan.waypoint_radius_m, target, cfg.plan.seek_radius_m
+        )
+        self._seek_course: float | None = None
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
-            if wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0
+            if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
             else self.route.bearing
         )
-        self.nav = Navigator(self.start_xy, cfg.sanity.gps_jump_m)
+        self.nav = Navigator(self.start_xy, cfg.sanity.gps_jump_m, cfg.sensor.gps_noise_m)
         self.sanity = SampleSanity(
             cfg.sanity.valid_range, cfg.sanity.stuck_s, cfg.sanity.spike_window, cfg.sanity.spike_threshold, cfg.dt_s
         )
         self.engagement = Engagement(ctl.delta_ref, ctl.engage_fraction, cfg.limits.front_band, cfg.limits.front_lost_s)
         self.safety = Safety(cfg, chart, self.start_xy)
+        self.progress_check = Progress(cfg.limits.no_progress_s, cfg.limits.no_progress_returns, cfg.vehicle.speed_m_s)
         self.speed = cfg.vehicle.speed_m_s
         self.lookahead_m = cfg.vehicle.carrot_m or 10.0 * self.speed
         self.power_w = (cfg.limits.hotel_w, cfg.limits.drag_w_per_m3s3)
@@ -478,6 +596,37 @@ class TrackerCore:
         self._inputs = None  # re-tick: the route changed
         return True, f"operator: new plan of {len(pts)} waypoint(s)"
 
+    def _filter(self, x: float, y: float, gx: float, gy: float) -> tuple[float, float]:
+        """The gradient filter (Kalman, or the paper's low-pass) on this step's estimate."""
+        if self.kalman is not None:
+            last = self._kalman_xy
+            ds = 0.0 if last is None else math.hypot(x - last[0], y - last[1])
+            self._kalman_xy = (x, y)
+            return self.kalman.update_xy(gx, gy, self._covariance(), ds)
+        return self.lowpass.update_xy(gx, gy)
+
+    def _seek(self, t, x, y, course, have_grad, gx, gy, filtered, across_std) -> float:
+        """The open leg before the front is found: towards the prior front's nearest point; from there, along
+        the filtered gradient (up it below delta_ref, down it above: the direction to the front as the vehicle
+        measures it) once the estimate can see across the track (its across-track std under 0.3 of its norm),
+        else on the last such course.  Within zigzag_within_m of the prior point, while the estimate is blind
+        across the track (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg,
+        so that the first estimate is not blind."""
+        route, plan = self.route, self.cfg.plan
+        g = math.hypot(gx, gy) if have_grad else 0.0
+        sees = have_grad and across_std < 0.3 * g
+        if route.at_prior:
+            if sees:
+                sign = 1.0 if filtered < self.delta_ref else -1.0
+                self._seek_course = math.atan2(sign * gy, sign * gx)
+                return self._seek_course
+            course = self._seek_course if self._seek_course is not None else course
+        near = route.at_prior or math.hypot(route.seek_target[0] - x, route.seek_target[1] - y) <= plan.zigzag_within_m
+        if plan.zigzag_deg > 0 and near and not sees:
+            side = 1.0 if int(t // (0.5 * plan.zigzag_period_s)) % 2 == 0 else -1.0
+            course += side * math.radians(plan.zigzag_deg)
+        return course
+
     # ----------------------------------------------------------------------------- the step
     def step(
         self,
@@ -515,6 +664,8 @@ class TrackerCore:
             if code == 0:
                 self.filtered = self.wma.update(chl) if self.wma is not None else chl
                 px, py = sample_xy if sample_xy is not None else (x, y)
+                if self._set_position_noise is not None:  # the navigation filter's position std (NIGP)
+                    self._set_position_noise(nav.position_std_m)
                 est = self.estimator.step(px, py, chl)
                 if est is not None:
                     gx, gy = est
@@ -541,6 +692,8 @@ class TrackerCore:
             self.abort_code, self.abort_text = REASON.stuck_sensor, "stuck chlorophyll sensor"
         elif self.operator_abort:
             self.abort_code, self.abort_text = REASON.operator_abort, self.operator_abort
+        elif circling := self.progress_check.update(t, x, y):
+            self.abort_code, self.abort_text = REASON.no_progress, circling
         else:
             self.abort_code, self.abort_text = safety.abort(
                 t, x, y, lon, lat, nav.fix_age, self.energy_wh, t - self._last_sample_t
@@ -565,16 +718,25 @@ class TrackerCore:
         wx = wy = NAN
         speed_cmd = self.speed
         done = False
+        sa = sc = NAN
+        if have_grad and self._covariance is not None:
+            sa, sc = along_across(gx, gy, self._covariance())
+        seeking = branch == "plan" and route.seek_target is not None and not route.waypoints
+        if have_grad and (branch == "track" or (seeking and route.at_prior)):
+            ux, uy = self._filter(x, y, gx, gy)
+            ex, ey = at_norm(ux, uy, math.hypot(gx, gy))
         if branch == "track":
             if have_grad:
-                ux, uy = self.lowpass.update_xy(gx, gy)
                 dx, dy, sx_, sy_, fx, fy = self.law.command_xy(filtered, ux, uy)
                 self.course = math.atan2(dy, dx)
-                ex, ey = at_norm(ux, uy, math.hypot(gx, gy))
             c = self.course
             wx, wy = x + self.lookahead_m * math.cos(c), y + self.lookahead_m * math.sin(c)
         elif branch == "plan":
-            self.course, wx, wy = route.course(x, y)
+            course, wx, wy = route.course(x, y)
+            if seeking:
+                course = self._seek(t, x, y, course, have_grad, ex, ey, filtered, sc)
+                wx = NAN
+            self.course = course
             if not math.isfinite(wx):
                 wx, wy = x + self.lookahead_m * math.cos(self.course), y + self.lookahead_m * math.sin(self.course)
         elif branch in ("hold", "idle"):
@@ -606,8 +768,8 @@ class TrackerCore:
             gy,
             ex,
             ey,
-            NAN,
-            NAN,
+            sa,
+            sc,
             sx_,
             sy_,
             fx,

@@ -32,7 +32,7 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     if not cfg.data.world:
         raise MissionConfigError("data.world is empty: name the chlorophyll NetCDF of the mission day")
     da = open_chlorophyll(resolve(cfg.data.world, data_dir))
-    world = Field.from_dataarray(da, day=cfg.data.day or None)
+    world = Field.from_dataarray(da, day=cfg.data.day or None, interpolation=cfg.data.interpolation)
     tr = cfg.trial
     if not tr.enabled:
         return world
@@ -46,6 +46,30 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     if cfg.start.lon is None or cfg.start.lat is None:
         raise MissionConfigError("a field trial needs its real start: start.lat and start.lon")
     return ScaledMapWorld(world, tr.scale, origin, (tr.anchor_lon, tr.anchor_lat), (cfg.start.lon, cfg.start.lat))
+
+
+def prior_front(cfg: MissionConfig, data_dir: Path | None, world) -> list:
+    """The front as the previous days saw it: the delta_ref level set of the mean of the `days_before` days
+    before the mission day in the world file (clouds of one day filled by the others), as polylines (N, 2) in
+    the world's frame.  [] when the file holds no earlier day.  Prior knowledge, like the chart."""
+    import numpy as np
+
+    da = open_chlorophyll(resolve(cfg.data.world, data_dir))
+    days = da["time"].values.astype("datetime64[D]")
+    earlier = np.flatnonzero(days < np.datetime64(cfg.data.day, "D")) if cfg.data.day else np.array([], int)
+    if earlier.size == 0:
+        return []
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN cells (land, clouds every day) stay NaN
+        mean = da.isel(time=earlier[-cfg.data.days_before :]).mean("time", skipna=True)
+    base = getattr(world, "map", world)
+    prior = Field(mean, frame=base.frame, land_mask=base.land_mask, interpolation=base.interpolation)
+    lines = prior.front(cfg.control.delta_ref)
+    if hasattr(world, "at_sea"):  # a field trial: the prior front scaled and placed at sea
+        lines = world.at_sea(lines)
+    return [line.xy for line in lines if len(line.xy) >= 2]
 
 
 def prepare_kernel(cfg: MissionConfig, data_dir: Path | None, world, progress: Callable | None = None) -> KernelFit:
@@ -85,7 +109,9 @@ def estimator_for(cfg: MissionConfig, kernel: KernelFit | None):
     if cfg.estimator.kind == "gp":
         if kernel is None:
             raise MissionConfigError("estimator.kind = 'gp' needs a kernel (data.kernel, or training data)")
-        return GPGradientEstimator(kernel.kernel, cfg.sensor.noise_std, window=cfg.estimator.window)
+        est = cfg.estimator
+        pos = est.position_noise_m if est.position_noise_m is not None else cfg.sensor.gps_noise_m
+        return GPGradientEstimator(kernel.kernel, est.noise_std, window=est.window, position_noise_m=pos)
     return LSQGradientEstimator(window=cfg.estimator.lsq_window)
 
 
@@ -126,7 +152,8 @@ def run_pipeline(
     out = Path(out)
     world = world if world is not None else load_world(cfg, data_dir)
     validate_route(cfg, world.chart(), "start and plan")
-    if estimator is None and cfg.estimator.kind == "gp" and kernel is None:
+    needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"  # the filter's increments
+    if kernel is None and needs_kernel and (estimator is None or cfg.control.gradient_filter == "kalman"):
         if on_kernel:
             on_kernel("start", None)
         kernel = prepare_kernel(
@@ -136,6 +163,7 @@ def run_pipeline(
         if on_kernel:
             on_kernel("done", kernel)
     estimator = estimator if estimator is not None else build_estimator(cfg, kernel, world)
+    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
     result = simulate(
         cfg,
         world,
@@ -143,6 +171,7 @@ def run_pipeline(
         out / "log",
         kernel=mission_kernel(cfg, kernel, world) if kernel else None,
         progress=progress,
+        prior_front=prior,
     )
     res = PipelineResult(out=out, mission=result, kernel=kernel)
     if report:

@@ -4,8 +4,9 @@ Each step at the sample rate: the world gives the true chlorophyll at the vehicl
 noise and the configured faults (NaN, spikes, a stuck reading), the GPS gives a noisy fix or none
 (dropouts, jumps); the core decides (core.py); the vehicle model flies the decision with the
 current.  The simulation ends when the core ends the mission, or (run.stop_on_leaving_data) when
-the world has no value at the vehicle: off the grid, on land or under cloud there is no truth to
-simulate.  Truth columns the step does not need (lon/lat, true gradient, distance to the front)
+the vehicle is on land or off the grid: there is no truth to simulate.  Under a cloud of the image
+the world has no value either; there the sensor reads NaN (the tracker skips it) and the vehicle
+goes on.  Truth columns the step does not need (lon/lat, true gradient, distance to the front)
 are computed in vectorised blocks at each flush, off the per-step path.
 """
 
@@ -82,6 +83,8 @@ def mission_meta(cfg: MissionConfig, world, kernel, core: TrackerCore, extra: di
         "estimator": type(core.estimator).__name__,
         "tree": ascii_tree(core.tree),
         "chart": core.chart is not None,
+        # the prior front's point the seek heads for (prior knowledge, like the chart; replay needs it)
+        "seek_target_xy": list(core.route.seek_target) if core.route.seek_target is not None else None,
         **(extra or {}),
     }
 
@@ -112,22 +115,32 @@ def simulate(
     record_inputs: bool = False,
     meta_extra: dict | None = None,
     core: TrackerCore | None = None,
+    prior_front=None,
 ) -> MissionResult:
     """Run one simulated mission; the log goes to logdir (see missionlog).  progress(t, fraction) every
     600 steps, fraction towards the nearest planned end (core.progress).  One BLAS thread (core.one_blas_thread):
     threads gain nothing on 200 x 200 matrices and, on a busy machine, stall waiting for a core."""
     with one_blas_thread():
-        return _simulate(cfg, world, estimator, Path(logdir), kernel, progress, record_inputs, meta_extra, core)
+        return _simulate(
+            cfg, world, estimator, Path(logdir), kernel, progress, record_inputs, meta_extra, core, prior_front
+        )
 
 
-def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core):
+def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core, prior_front):
     rng = np.random.default_rng(cfg.run.seed)
     chl_rng, gps_rng = rng.spawn(2)
-    core = core or TrackerCore(cfg, estimator, world.chart(), world.frame)
+    core = core or TrackerCore(
+        cfg,
+        estimator,
+        world.chart(),
+        world.frame,
+        kernel=kernel.kernel if kernel is not None else None,
+        prior_front=prior_front,
+    )
     vehicle = build_vehicle(cfg, core.start_xy, core.heading0)
     dt = cfg.dt_s
     sensor = ChlorophyllSensor(cfg.sensor.noise_std, chl_rng, cfg.faults, dt)
-    gps = GPS(cfg.sensor.gps_noise_m, gps_rng, cfg.faults, dt)
+    gps = GPS(cfg.sensor.gps_noise_m, gps_rng, cfg.faults, dt, tau_s=cfg.sensor.gps_noise_tau_s)
     env = cfg.environment
     steady = current_vector(env, 0.0) if env.tidal_period_s is None else None
     n_max = int(cfg.limits.max_time_s / dt) + 2
@@ -146,10 +159,11 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
             t = step * dt
             x, y = vehicle.position
             true = value_at(x, y)
-            if true != true and cfg.run.stop_on_leaving_data:  # NaN: no truth here
-                end_reason = "left the data (off the grid, land or cloud)"
-                writer.event(t, REASON.left_the_data, end_reason)
-                break
+            if true != true:  # NaN: no truth here; under a cloud the sensor reads nothing, on land the mission ends
+                if cfg.run.stop_on_leaving_data and not world.is_water(np.array([x, y])):
+                    end_reason = "left the data (land or off the grid)"
+                    writer.event(t, REASON.left_the_data, end_reason)
+                    break
             measured = read(t, true)
             fix = gps_fix(t, x, y)
             heading, speed = vehicle.heading, vehicle.speed

@@ -1,0 +1,97 @@
+"""Does the seek find the front?  Starts 2-10 km off the 17 April 2021 front, all 8 compass bearings (prints a table).
+
+Six water points around the front (west and north of it on the low side, inside the bloom on the high
+side), each started on the 8 compass bearings: the GP mission with the library's defaults (the seek heads
+for the nearest front of the previous days' images, with a zig-zag near it while the gradient estimate
+is blind across the track), no latitude bound, 3 hours.  The front counts as reached when tracking
+engages (the filtered measurement at 0.95 delta_ref).  `--seek bearing` runs the straight seek on the
+start bearing instead, for comparison.
+
+Run:  python benchmarks/front_finding.py [--data-dir ../shared/data/cmems_pori_2021-04] [--seek bearing]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+POINTS = [(20.80, 61.45), (20.86, 61.95), (21.10, 62.05), (20.90, 61.75), (21.30, 61.75), (21.22, 61.55)]
+BEARINGS = (0, 45, 90, 135, 180, 225, 270, 315)
+_cache: dict = {}
+
+
+def run(args) -> tuple:
+    lon, lat, bearing, seek, data_dir, kernel_path = args
+    from bloomtrack.gp.training import KernelFit
+    from bloomtrack.metrics import compute_metrics
+    from bloomtrack.mission import build_estimator, load_config, load_world, simulate
+    from bloomtrack.mission.pipeline import prior_front
+    from bloomtrack.missionlog import read_log
+
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml",
+        [
+            "limits.max_lat=none",
+            "limits.max_time_s=10800",
+            f"start.lon={lon}",
+            f"start.lat={lat}",
+            f"start.bearing_deg={bearing}",
+            f"plan.seek={seek}",
+        ],
+    )
+    if "world" not in _cache:
+        _cache["world"] = load_world(cfg, Path(data_dir))
+        _cache["prior"] = prior_front(cfg, Path(data_dir), _cache["world"])
+    world, prior = _cache["world"], _cache["prior"]
+    kernel = KernelFit.load(kernel_path)
+    res = simulate(
+        cfg,
+        world,
+        build_estimator(cfg, kernel, world),
+        Path(tempfile.mkdtemp()) / "log",
+        kernel=kernel,
+        prior_front=prior if seek == "prior_front" else None,
+    )
+    m = compute_metrics(read_log(res.logdir))
+    return lon, lat, bearing, m["reached_front"], m["time_to_front_s"], res.end_reason
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--seek", default="prior_front", choices=("prior_front", "bearing"))
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    from bloomtrack.mission import load_config, load_world, prepare_kernel
+
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml")
+    world = load_world(cfg, args.data_dir)
+    kernel_path = Path(tempfile.mkdtemp()) / "kernel.json"
+    prepare_kernel(cfg, args.data_dir, world).save(kernel_path)
+    print("start (lon, lat) | distance to the front (m) | side |" + " | ".join(f"{b} deg" for b in BEARINGS))
+    print("|---" * (3 + len(BEARINGS)) + "|")
+    jobs = [(lon, lat, b, args.seek, str(args.data_dir), str(kernel_path)) for lon, lat in POINTS for b in BEARINGS]
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = list(pool.map(run, jobs))
+    reached = 0
+    for lon, lat in POINTS:
+        xy = np.array(world.frame.to_xy(lon, lat))
+        d = float(world.distance_to_front(xy, cfg.control.delta_ref))
+        side = "bloom" if world.value(xy) > cfg.control.delta_ref else "outside"
+        cells = []
+        for r in (r for r in results if r[0] == lon and r[1] == lat):
+            ok = r[3] and r[4] is not None and r[4] <= 10_800
+            reached += ok
+            cells.append(f"{r[4] / 60:.0f} min" if ok else f"no ({r[5]})")
+        print(f"| {lon:.2f} E {lat:.2f} N | {d:.0f} | {side} | " + " | ".join(cells) + " |")
+    print(f"front reached within 3 h: {reached} of {len(results)} (seek: {args.seek})")
+
+
+if __name__ == "__main__":
+    main()
