@@ -2,7 +2,9 @@
 
 1. Online gradient: time per push + gradient of SlidingWindowGP at n = 150 and 200, against what the
    reference code does at every step (refit scikit-learn's GaussianProcessRegressor on the window and
-   take the mean gradient), on the same track and samples, in one run; with the ratio.
+   take the mean gradient), on the same track and samples, in one run; with the ratio.  Then the
+   mission's estimator with a fixed noise against the default noise model (learned noise, position
+   noise, posterior covariance every step).
 2. Training: 3 days x 1000 points, 10 starts, analytic-gradient L-BFGS-B (1 and 2 workers) against
    L-BFGS-B with finite-difference gradients from the same starts; wall time and best NLL.
 
@@ -87,6 +89,36 @@ def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_ste
     )
 
 
+def bench_noise_model(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
+    """The estimator a mission steps, per sample: the fixed-noise GP (push + gradient, the cost before
+    the noise model) against the default (noise learned from the samples, position noise 1 m with the
+    noisy-input correction, and the gradient's posterior covariance read every step, as the Kalman
+    gradient filter does); interleaved passes, best of 5 each."""
+    from bloomtrack.estimators import GPGradientEstimator
+
+    def one_pass(make, with_cov: bool) -> float:
+        est = make()
+        for i in range(n):
+            est.step(P[i, 0], P[i, 1], v[i])
+        t0 = time.perf_counter()
+        for i in range(n, len(P)):
+            est.step(P[i, 0], P[i, 1], v[i])
+            if with_cov:
+                est.covariance()
+        return (time.perf_counter() - t0) / (len(P) - n)
+
+    fixed = lambda: GPGradientEstimator(kernel, 1e-3, window=n)  # noqa: E731
+    learned = lambda: GPGradientEstimator(kernel, None, window=n, position_noise_m=1.0)  # noqa: E731
+    best = {"fixed": np.inf, "learned": np.inf}
+    for _ in range(5):
+        best["fixed"] = min(best["fixed"], one_pass(fixed, False))
+        best["learned"] = min(best["learned"], one_pass(learned, True))
+    print(
+        f"  n = {n}: fixed noise {best['fixed'] * 1e6:6.1f} us/step   learned noise + position noise + covariance "
+        f"{best['learned'] * 1e6:6.1f} us/step   ratio {best['learned'] / best['fixed']:.2f}x"
+    )
+
+
 def bench_rebuild_period(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
     """Time per push + gradient for several rebuild periods (best of 3 passes each)."""
     cells = []
@@ -142,6 +174,9 @@ def main() -> None:
     print("online gradient (push + gradient per step, steady state):")
     for n in (150, 200):
         bench_online(kernel, P, v, n, ref_steps=100 if args.quick else 300)
+    print("the mission's estimator (GPGradientEstimator.step), with and without the noise model:")
+    for n in (150, 200):
+        bench_noise_model(kernel, P, v, n)
     if args.rebuild_sweep:
         for n in (150, 200):
             bench_rebuild_period(kernel, P, v, n)

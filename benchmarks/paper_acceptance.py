@@ -1,13 +1,14 @@
-"""The mission issue's acceptance table on the real data (prints it; takes a few minutes).
+"""The acceptance table of the mission and gradient issues on the real data (prints it; a few minutes).
 
 17 April 2021, the 300 m OLCI day as the world, start 61.492 N 20.925 E heading east, stop at
-61.64 N, kinematic vehicle, seeds 0-2: GP with the paper's settings (alpha_seek 10, n = 200), GP with
-the reference code's settings (alpha_seek 40, n = 150), LSQ (n = 20) with the paper's settings, and
-GP with the paper's settings on the AUV3DOF SAM-like vehicle.
-The kernel is trained once on the three low-res days before (bloomtrack train) and shared.  A last
-case feeds the true gradient to the same loop: what the law and its filters do with a perfect
-gradient.  `--bearings` adds a table of GP and oracle against the start bearing (seed 0): how much
-of the plain RMS (measured from engagement at 0.95 delta_ref) is the approach the start sets.
+61.64 N, seeds 0-2.  Rows: the GP with the library's defaults (kernel trained on the three previous
+days of the 300 m product, learned noise, Kalman gradient filter, seek towards the previous days'
+front); the GP with the paper's own settings (kernel of the low-res model days, noise 1e-3, the 0.97
+low-pass, the straight seek east); the GP with the reference code's alpha_seek 40, n = 150; LSQ
+(n = 20); the GP on the AUV3DOF SAM-like vehicle and on REMUS 100 at 2.5 m/s; and the true gradient
+fed to the same loop (the oracle: exact, so the Kalman filter takes it as it is).  The last lines say
+whether the oracle is a floor (RMS and settled RMS at most each row's).  `--bearings` adds a table of
+GP and oracle against the start bearing (seed 0).
 
 Run:  python benchmarks/paper_acceptance.py [--data-dir ../shared/data/cmems_pori_2021-04]
           [--bearings 90 110 135 157]
@@ -24,24 +25,34 @@ import numpy as np
 from bloomtrack.logschema import PHASE
 from bloomtrack.metrics import compute_metrics, settled
 from bloomtrack.mission import build_estimator, load_config, load_world, prepare_kernel, simulate
+from bloomtrack.mission.pipeline import prior_front
 from bloomtrack.missionlog import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+PAPER = [
+    "data.training=finland_forecast_14_04_17_04.nc",
+    "estimator.noise_std=0.001",
+    "control.gradient_filter=lowpass",
+    "plan.seek=bearing",
+]
 CASES = {
-    "GP, paper settings": [],
-    "GP, reference settings": ["control.alpha_seek=40", "estimator.window=150"],
-    "LSQ, paper settings": ["estimator.kind=lsq"],
-    "GP, paper settings, AUV3DOF SAM-like": ["vehicle.kind=auv3dof", "vehicle.model=sam"],
-    "true gradient (oracle), paper settings": [],
+    "GP, library defaults": [],
+    "GP, the paper's settings": PAPER,
+    "GP, alpha_seek 40, n = 150": ["control.alpha_seek=40", "estimator.window=150"],
+    "LSQ (n = 20)": ["estimator.kind=lsq"],
+    "GP, AUV3DOF SAM-like": ["vehicle.kind=auv3dof", "vehicle.model=sam"],
+    "GP, AUV3DOF REMUS 100 at 2.5 m/s": ["vehicle.kind=auv3dof", "vehicle.model=remus100", "vehicle.speed_m_s=2.5"],
+    "true gradient (oracle)": [],
 }
-ORACLE = "true gradient (oracle), paper settings"
+ORACLE = "true gradient (oracle)"
 
 
 class TrueGradient:
     """A diagnostic estimator: the world's true gradient at the vehicle, once `window` samples are in.
 
-    It shows the floor that the law and its filters set with perfect gradient information."""
+    It shows the floor that the law sets with perfect gradient information; its covariance is zero
+    (exact), so a Kalman gradient filter passes it through unchanged."""
 
     def __init__(self, world, window: int) -> None:
         self.world, self.window, self.n = world, window, 0
@@ -52,6 +63,9 @@ class TrueGradient:
             return None
         g = self.world.gradient(np.array([x, y]))
         return float(g[0]), float(g[1])
+
+    def covariance(self) -> tuple[float, float, float]:
+        return (0.0, 0.0, 0.0)
 
 
 KEYS = (
@@ -81,23 +95,36 @@ def main() -> None:
     args = ap.parse_args()
     base = load_config(ROOT / "configs" / "paper_mission.toml", ["data.training_starts=10"])
     world = load_world(base, args.data_dir)
-    kernel = prepare_kernel(base, args.data_dir, world)
-    print(
-        f"kernel: variance {kernel.variance:.3f}, "
-        f"l = {kernel.lengthscales_m[0]:.0f} m, {kernel.lengthscales_m[1]:.0f} m"
-    )
+    prior = prior_front(base, args.data_dir, world)
+    kernels = {}
+    for training in ("", PAPER[0].split("=", 1)[1]):
+        kernels[training] = k = prepare_kernel(base.set({"data.training": training}), args.data_dir, world)
+        print(
+            f"kernel trained on {training or base.data.world}: variance {k.variance:.3f}, "
+            f"l = {k.lengthscales_m[0]:.0f} m, {k.lengthscales_m[1]:.0f} m"
+        )
+    kernel = kernels[""]
     tmp = Path(tempfile.mkdtemp(prefix="bloomtrack-accept-"))
     print(
         "| case | seed | reached | end | RMS | RMS settled | p95 | grad median (rad) | grad p95 (rad) |"
         " front dist mean (m) | steps | steps/s |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    means = {}
     for case_no, (name, overrides) in enumerate(CASES.items() if args.seeds > 0 else ()):
         rows = []
         for seed in range(args.seeds):
             cfg = load_config(ROOT / "configs" / "paper_mission.toml", overrides + [f"run.seed={seed}"])
-            est = TrueGradient(world, cfg.estimator.window) if name == ORACLE else build_estimator(cfg, kernel, world)
-            res = simulate(cfg, world, est, tmp / f"case{case_no}_seed{seed}", kernel=kernel)
+            k = kernels[cfg.data.training]
+            est = TrueGradient(world, cfg.estimator.window) if name == ORACLE else build_estimator(cfg, k, world)
+            res = simulate(
+                cfg,
+                world,
+                est,
+                tmp / f"case{case_no}_seed{seed}",
+                kernel=k,
+                prior_front=prior if cfg.plan.seek == "prior_front" else None,
+            )
             m = compute_metrics(read_log(res.logdir))
             rows.append(m)
             print(
@@ -115,11 +142,25 @@ def main() -> None:
             f"| {name} | mean | | | {mean['tracking_rms']:.4f} | {mean['tracking_rms_settled']:.4f} | | "
             f"{mean['gradient_median_rad']:.3f} | | | | |"
         )
+        means[name] = mean
+    if ORACLE in means:
+        floor = means[ORACLE]
+        print("\nis the oracle a floor? (its mean RMS and settled RMS at most the row's)")
+        for name, m in means.items():
+            if name != ORACLE:
+                ok = (
+                    floor["tracking_rms"] <= m["tracking_rms"]
+                    and floor["tracking_rms_settled"] <= m["tracking_rms_settled"]
+                )
+                print(
+                    f"  {name}: {'yes' if ok else 'NO'} (RMS {floor['tracking_rms']:.4f} vs {m['tracking_rms']:.4f}, "
+                    f"settled {floor['tracking_rms_settled']:.4f} vs {m['tracking_rms_settled']:.4f})"
+                )
     if args.bearings:
-        bearing_table(args, world, kernel, tmp)
+        bearing_table(args, world, kernel, tmp, prior)
 
 
-def bearing_table(args, world, kernel, tmp: Path) -> None:
+def bearing_table(args, world, kernel, tmp: Path, prior) -> None:
     """GP (paper settings) and the oracle from the same start point on other start bearings, seed 0.
 
     The approach share is the part of the squared tracking error from engagement (0.95 delta_ref)
@@ -134,7 +175,7 @@ def bearing_table(args, world, kernel, tmp: Path) -> None:
         for kind in ("gp", "oracle"):
             cfg = load_config(ROOT / "configs" / "paper_mission.toml", [f"start.bearing_deg={bearing}"])
             est = TrueGradient(world, cfg.estimator.window) if kind == "oracle" else build_estimator(cfg, kernel, world)
-            res = simulate(cfg, world, est, tmp / f"bearing{bearing:g}_{kind}", kernel=kernel)
+            res = simulate(cfg, world, est, tmp / f"bearing{bearing:g}_{kind}", kernel=kernel, prior_front=prior)
             ds = read_log(res.logdir)
             m = compute_metrics(ds)
             track = ds["phase"].values == PHASE.track

@@ -17,6 +17,15 @@ LOW_RES_KERNEL = KernelFit(
     noise_std=1e-3,
     n_points_per_day=[1000, 1000, 1000],
 )
+# What `bloomtrack train` finds on the three 300 m OLCI days before 17 April 2021 (the mission's scale).
+OLCI_KERNEL = KernelFit(
+    variance=84.779,
+    lengthscales_m=(1652.0, 1873.0),
+    lengthscales_deg=None,
+    nll=0.0,
+    noise_std=1e-3,
+    n_points_per_day=[1000, 1000, 1000],
+)
 # A kernel of the synthetic scenario's model days (variance and length scales of its 1.5-1.9 km grid).
 SYNTHETIC_KERNEL = KernelFit(
     variance=186.7,

@@ -165,3 +165,25 @@ def test_gradient_posterior_covariance_and_a_new_noise_level():
             )
             np.testing.assert_allclose(g, G @ np.linalg.solve(K, y[i - 59 : i]), rtol=1e-6)
     assert gp.noise_std == 0.05
+
+
+def test_a_deferred_noise_level_takes_effect_at_the_next_scheduled_rebuild():
+    rng = np.random.default_rng(4)
+    kernel = Matern32(4.0, (300.0, 500.0))
+    gp = SlidingWindowGP(kernel, NOISE, window=60, rebuild_every=20)
+    P = track(200, rng)
+    y = field(P) + rng.normal(0, NOISE, len(P))
+    for i in range(100):
+        gp.push(P[i], y[i])
+    before = gp.rebuilds
+    gp.set_noise(0.05, defer=True)
+    assert gp.noise_std == NOISE and gp.rebuilds == before  # nothing yet
+    i = 100
+    while gp.rebuilds == before:
+        gp.push(P[i], y[i])
+        i += 1
+    assert gp.noise_std == 0.05 and i - 100 <= 20
+    g = gp.push_gradient(float(P[i, 0]), float(P[i, 1]), float(y[i]))
+    prev = P[i - 59 : i]
+    K = kernel(prev) + 0.05**2 * np.eye(len(prev))
+    np.testing.assert_allclose(g, KERNEL_GRAD(kernel, P[i], prev).T @ np.linalg.solve(K, y[i - 59 : i]), rtol=1e-6)

@@ -204,3 +204,20 @@ def test_cli_replay_and_export(trial_log, tmp_path):
     assert "tracking_rms" in r.output and (tmp_path / "rep" / "comparison.json").exists()
     r = runner.invoke(app, ["replay", str(tmp_path / "nowhere"), "-o", str(tmp_path / "x")])
     assert r.exit_code == 2 and "no such log directory" in r.output
+
+
+def test_a_gradient_topic_cut_short_is_reported_and_not_carried_over(ros_dir, trial_log, tmp_path):
+    _, _, data_dir = trial_log
+    full = replay(ros_dir, tmp_path / "full", data_dir=data_dir)
+    f = _topic(ros_dir, "algae_tracking-gradient")
+    df = pd.read_csv(f)
+    df.iloc[:26].to_csv(f, index=False)
+    with pytest.warns(UserWarning, match=r"the gradient topic ends [0-9.]+ s before the last sample \(26 messages\)"):
+        cut = replay(ros_dir, tmp_path / "cut", data_dir=data_dir)
+    # only the samples the 26 messages cover are compared, and the report says so
+    assert len(df) <= full["samples_with_onboard_gradient"] <= len(df) + 1  # + the ending step, 1 s after
+    assert cut["samples_with_onboard_gradient"] <= 26 + 10
+    assert cut["onboard_vs_lsq"]["samples"] == cut["samples_with_onboard_gradient"]  # (no kernel: no GP)
+    assert cut["topics"]["gradient"]["messages"] == 26 and full["topics"]["gradient"]["messages"] == len(df)
+    with pytest.raises(ReplayError, match=r"gradient topic ends .* \(--strict\)"):
+        replay(ros_dir, tmp_path / "strict", data_dir=data_dir, strict=True)

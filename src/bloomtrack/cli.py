@@ -274,7 +274,10 @@ def mission(
 
         _say(ascii_tree(build("/show-tree", "surface", Route([], 0.0, 20.0), (0.0, 0.0))))
         return
+    from .outputs import check_output_dir
+
     t0 = time.perf_counter()
+    check_output_dir(out)  # before the scenario, the data or training: nothing is computed to be lost
     cfg = _mission_config(config, out, overrides, plan)
 
     def on_kernel(stage: str, payload) -> None:
@@ -342,9 +345,21 @@ def sweep(
     overrides: list[str] = SET,
     data_dir: Path | None = DATA_DIR,
     keep_logs: bool = typer.Option(False, "--keep-logs", help="keep every run's log in OUT/logs"),
+    gp_noise: str = typer.Option(
+        "config", "--gp-noise", help="the GP's noise parameter: 'config' (default: learned) or 'true' (the sensor's)"
+    ),
 ) -> None:
     """GP vs LSQ over sensor noise: one mission per (noise, estimator, seed), on Dask, resumable."""
-    from .analysis.sweep import Cluster, SweepError, already_done, grid, parse_duration, run_sweep, study_kernel
+    from .analysis.sweep import (
+        GP_NOISE,
+        Cluster,
+        SweepError,
+        already_done,
+        grid,
+        parse_duration,
+        run_sweep,
+        study_kernel,
+    )
     from .mission.pipeline import load_world
 
     try:
@@ -358,7 +373,9 @@ def sweep(
         specs = grid(noise_levels, kinds, seeds)
         needs = "gp" in kinds or cfg.control.gradient_filter == "kalman"
         kernel = study_kernel(cfg, out, data_dir, world, _say) if needs else None
-        already = already_done(cfg, specs, out, kernel, duration_s)
+        if gp_noise not in GP_NOISE:
+            raise SweepError(f"--gp-noise must be one of {', '.join(GP_NOISE)} (got {gp_noise!r})")
+        already = already_done(cfg, specs, out, kernel, duration_s, gp_noise)
     except SweepError as exc:
         _fail(exc)
     with Cluster(scheduler, workers) as cluster:
@@ -387,6 +404,7 @@ def sweep(
             client=cluster.client,
             keep_logs=keep_logs,
             progress=progress,
+            gp_noise=gp_noise,
         )
     _say(
         f"{len(table)} runs in {out}/runs ({(table['status'] == 'ok').sum()} ok); this start took "
@@ -433,6 +451,8 @@ def replay_cmd(
     gradient_axes: str | None = typer.Option(
         None, "--gradient-axes", help="the ROS gradient topic's x, y: lonlat_deg (SMaRC, per degree) or metric"
     ),
+    strict: bool = typer.Option(False, "--strict", help="a topic that does not cover the samples is an error"),
+    max_gap: float = typer.Option(10.0, "--max-gap", help="s: a longer gap in a topic is reported", min=0.0),
 ) -> None:
     """Recompute a recorded mission: true field and gradient, GP and LSQ estimates, metrics, figures."""
     import warnings
@@ -456,13 +476,72 @@ def replay_cmd(
             kernel_path=kernel,
             data_dir=data_dir,
             gradient_axes=gradient_axes,
+            strict=strict,
+            max_gap_s=max_gap,
         )
     for w in caught:
         if not issubclass(w.category, DeprecationWarning):  # a library's deprecations are not the data's
             _say(f"warning: {w.message}")
     for k, v in metrics.items():
-        _say(f"{k}: {v}")
+        if k != "topics":
+            _say(f"{k}: {v}")
+    for name, c in metrics.get("topics", {}).items():
+        if not c["messages"]:
+            _say(f"topic {name}: no messages")
+            continue
+        _say(
+            f"topic {name}: {c['messages']} messages, {c['first_s']:.1f} .. {c['last_s']:.1f} s "
+            f"(from the first sample), longest gap {c['max_gap_s']:.1f} s"
+        )
     _say(f"wrote {out}/metrics.json, comparison.json, figures and the recomputed log in {out}/log")
+
+
+@command(app, "serve")
+def serve(
+    config: Path | None = CONFIG,
+    plan: Path | None = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) to start from"),
+    overrides: list[str] = SET,
+    data_dir: Path | None = DATA_DIR,
+    out: Path = typer.Option(Path("out/console"), "-o", "--out", help="missions, plans and logs go here"),
+    host: str = typer.Option("127.0.0.1", "--host", help="address to bind (default: this machine only)"),
+    port: int = typer.Option(8765, "--port", min=0, max=65535),
+    token: str | None = typer.Option(None, "--token", help="access token for control (default: a random one)"),
+    no_token: bool = typer.Option(False, "--no-token", help="no token: any local page may control"),
+    logs: list[Path] = typer.Option([], "--logs", help="a folder of recorded mission logs to offer for replay"),
+) -> None:
+    """The operator console: plan, run (x1 to x1000), watch and replay missions in the browser."""
+    import secrets
+
+    import uvicorn
+
+    from .console.app import LOOPBACK, build_console, create_app
+    from .outputs import check_output_dir
+
+    if no_token and token:
+        raise ValueError("--token and --no-token: give one of them")
+    if no_token and host not in LOOPBACK:
+        raise ValueError(f"--host {host} with --no-token: a console reachable from other machines needs a token")
+    if token is not None and len(token) < 16:
+        raise ValueError("--token: at least 16 characters")
+    access = None if no_token else (token or secrets.token_urlsafe(24))
+    check_output_dir(out)
+    cfg = _mission_config(config, out, overrides, plan)
+    _say("loading the world, its layers and the kernel ...")
+    console_state = build_console(
+        cfg,
+        out,
+        data_dir=data_dir,
+        token=access,
+        log_dirs=list(logs),
+        progress=lambda k, n, r: _say(f"  kernel start {k}/{n}: nll {r.nll:.2f}"),
+    )
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    _say(f"bloomtrack console on http://{shown}:{port}/" + (f"?token={access}" if access else ""))
+    _say("open that URL in a browser (the token gives control; without it a page may only watch); Ctrl-C stops")
+    try:
+        uvicorn.run(create_app(console_state, host), host=host, port=port, log_level="warning")
+    finally:
+        console_state.stop_all()
 
 
 def main() -> None:  # pragma: no cover

@@ -58,7 +58,7 @@ class GPGradientEstimator:
     position_noise_m: the std of the positions (GPS): a position error dx makes a value error about
     grad . dx, so the GP's noise becomes sqrt(s^2 + position_noise^2 |grad|^2), the noisy-input GP's
     first-order correction (McHutchon and Rasmussen 2011) with one noise level for the window.
-    The GP is refactorised with a new noise level when it moves by more than 25 %.
+    A noise level that moves by more than 25 % is taken at the GP's next scheduled rebuild.
     """
 
     def __init__(
@@ -94,7 +94,7 @@ class GPGradientEstimator:
                 self.sensor_noise = max(s, 1e-6)
         target = self.noise_std()
         if abs(target - self.gp.noise_std) > 0.25 * self.gp.noise_std:
-            self.gp.set_noise(target)
+            self.gp.set_noise(target, defer=True)  # at the next scheduled rebuild (every 50 samples): free
 
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
         g = self.gp.push_gradient(x, y, value)

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 from matplotlib.colors import ListedColormap, LogNorm  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 LAND_GREY = "#8c8c8c"
 CLOUD_COLOUR = "#f2f2f2"
@@ -25,8 +26,11 @@ def draw_chlorophyll_map(
     level: float | None = 7.45,
     vmin: float | None = None,
     vmax: float | None = None,
+    front_lines: list[np.ndarray] | None = None,
 ):
-    """Draw one (lat, lon) chlorophyll image on ax; returns the colour mesh (for a colour bar)."""
+    """Draw one (lat, lon) chlorophyll image on ax; returns the colour mesh (for a colour bar).
+    The front at `level`: front_lines (lon/lat polylines, e.g. the world's own level set, which the
+    vehicle follows) or else the contour of the grid."""
     values = np.asarray(image.transpose("lat", "lon").values, dtype=float)
     lon, lat = image["lon"].values, image["lat"].values
     finite = values[np.isfinite(values) & (values > 0)]
@@ -47,8 +51,14 @@ def draw_chlorophyll_map(
         norm=LogNorm(vmin=max(vmin, 1e-3), vmax=max(vmax, vmin * 1.01)),
         shading="nearest",
     )
-    if level is not None and np.nanmin(values) < level < np.nanmax(values):
+    if level is not None and front_lines is not None:
+        for line in front_lines:
+            ax.plot(line[:, 0], line[:, 1], color="black", lw=1.0)
+        ax.set_xlim(lon.min(), lon.max())
+        ax.set_ylim(lat.min(), lat.max())
+    elif level is not None and np.nanmin(values) < level < np.nanmax(values):
         ax.contour(lon, lat, np.ma.masked_invalid(values), levels=[level], colors="black", linewidths=1.0)
+    ax.xaxis.set_major_locator(MaxNLocator(5))
     ax.set_xlabel("longitude (deg E)")
     ax.set_ylabel("latitude (deg N)")
     ax.set_aspect(1.0 / np.cos(np.radians(float(np.mean(lat)))))
@@ -97,7 +107,13 @@ def _track(ds):
 
 
 def plot_mission_overview(
-    ds: xr.Dataset, image: xr.DataArray | None, out: Path, level: float, land_mask: np.ndarray | None = None, bbox=None
+    ds: xr.Dataset,
+    image: xr.DataArray | None,
+    out: Path,
+    level: float,
+    land_mask: np.ndarray | None = None,
+    bbox=None,
+    front_lines: list[np.ndarray] | None = None,
 ) -> Path:
     """Field (cmocean algae), front black, trajectory red, start star, end square."""
     fig, ax = plt.subplots(figsize=(8, 7), constrained_layout=True)
@@ -111,28 +127,60 @@ def plot_mission_overview(
             image = image.isel(lon=keep_lon, lat=keep_lat)
         else:
             land = land_mask
-        mesh = draw_chlorophyll_map(ax, image, land_mask=land, level=level)
+        mesh = draw_chlorophyll_map(ax, image, land_mask=land, level=level, front_lines=front_lines)
         fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
     ax.plot(lon, lat, color="red", lw=1.2, label="AUV trajectory")
     ax.plot(lon[0], lat[0], marker="*", ms=14, color="red", mec="black", ls="none", label="start")
     ax.plot(lon[-1], lat[-1], marker="s", ms=9, color="red", mec="black", ls="none", label="end")
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("mission overview")
+    _one_legend(ax, loc="upper left")
+    t_h = float(ds["time"].values[-1]) / 3600.0 if ds.sizes["obs"] else 0.0
+    ax.set_title(f"mission overview: {t_h:.2f} h")
     return _save(fig, out)
 
 
-def _quiver_panel(ax, ds, idx, pairs, image, level, land_mask, unit: bool = True):
-    """Arrows along a stretch of track: unit vectors (unit=True) or lengths relative to the largest."""
+def _one_legend(ax, loc: str = "lower left", fontsize: int = 8) -> None:
+    """One legend with the map's entries (land, cloud, front) and the lines and arrows drawn after it."""
+    old = ax.get_legend()
+    handles = list(old.legend_handles) if old is not None else []
+    labels = [t.get_text() for t in old.get_texts()] if old is not None else []
+    h, lab = ax.get_legend_handles_labels()
+    ax.legend(handles=handles + h, labels=labels + lab, loc=loc, fontsize=fontsize, framealpha=0.9)
+
+
+def mission_bbox(
+    lon: np.ndarray, lat: np.ndarray, also=None, min_ratio: float = 0.5
+) -> tuple[float, float, float, float]:
+    """(west, south, east, north) around a track (and the points `also`, e.g. the nearest front), padded,
+    no side under min_ratio of the other in metres: a straight track is not drawn as a thin strip."""
+    if also is not None and len(also):
+        lon = np.concatenate([lon, np.asarray(also)[:, 0]])
+        lat = np.concatenate([lat, np.asarray(also)[:, 1]])
+    coslat = np.cos(np.radians(float(np.mean(lat))))
+    w, e, s, n = float(lon.min()), float(lon.max()), float(lat.min()), float(lat.max())
+    width, height = (e - w) * coslat, n - s  # degrees of latitude, comparable
+    side = max(width, height, 0.01)
+    width, height = max(width, min_ratio * side, 0.01), max(height, min_ratio * side, 0.01)
+    cx, cy = (w + e) / 2, (s + n) / 2
+    half_lon, half_lat = 0.65 * width / coslat + 0.01, 0.65 * height + 0.005
+    return (cx - half_lon, cy - half_lat, cx + half_lon, cy + half_lat)
+
+
+def _quiver_panel(ax, ds, idx, pairs, image, level, land_mask, unit: bool = True, front_lines=None):
+    """Arrows along a stretch of track: unit vectors (unit=True) or lengths relative to the largest.
+    Each panel has its own colour bar (its own stretch of the field sets the colour range)."""
+    mesh = None
     lon, lat = _track(ds)
-    pad_lon = max(np.ptp(lon[idx]), 1e-3) * 0.6 + 0.004
-    pad_lat = max(np.ptp(lat[idx]), 1e-3) * 0.6 + 0.002
-    c_lon, c_lat = np.mean(lon[idx]), np.mean(lat[idx])
+    w, s, e, n = mission_bbox(lon[idx], lat[idx], min_ratio=0.6)
+    pad_lon, pad_lat = (e - w) / 2, (n - s) / 2
+    c_lon, c_lat = (w + e) / 2, (s + n) / 2
     if image is not None:
         sub_lon = (image.lon >= c_lon - pad_lon) & (image.lon <= c_lon + pad_lon)
         sub_lat = (image.lat >= c_lat - pad_lat) & (image.lat <= c_lat + pad_lat)
         if int(sub_lon.sum()) > 1 and int(sub_lat.sum()) > 1:
             land = None if land_mask is None else land_mask[np.ix_(sub_lat.values, sub_lon.values)]
-            draw_chlorophyll_map(ax, image.isel(lon=sub_lon, lat=sub_lat), land_mask=land, level=level)
+            mesh = draw_chlorophyll_map(
+                ax, image.isel(lon=sub_lon, lat=sub_lat), land_mask=land, level=level, front_lines=front_lines
+            )
     ax.plot(lon[idx], lat[idx], color="red", lw=1.0)
     step = max(1, len(idx) // 25)
     q = idx[::step]
@@ -146,10 +194,15 @@ def _quiver_panel(ax, ds, idx, pairs, image, level, land_mask, unit: bool = True
         ax.quiver(lon[q], lat[q], u / norm / scale_lat, v / norm, color=colour, scale=25, width=0.004, label=label)
     ax.set_xlim(c_lon - pad_lon, c_lon + pad_lon)
     ax.set_ylim(c_lat - pad_lat, c_lat + pad_lat)
-    ax.legend(loc="lower left", fontsize=7)
+    _one_legend(ax, fontsize=7)
+    if mesh is not None:
+        ax.figure.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.7)
+    return mesh
 
 
-def plot_mission_zooms(ds: xr.Dataset, image, out: Path, level: float, land_mask=None, minutes: float = 30.0) -> Path:
+def plot_mission_zooms(
+    ds: xr.Dataset, image, out: Path, level: float, land_mask=None, minutes: float = 30.0, front_lines=None
+) -> Path:
     """Zoomed maps of a tracking stretch: true vs estimated gradient arrows; seek and follow arrows."""
     tracking = np.flatnonzero(ds["phase"].values == 1)
     if tracking.size == 0:
@@ -160,6 +213,8 @@ def plot_mission_zooms(ds: xr.Dataset, image, out: Path, level: float, land_mask
     idx = np.arange(max(tracking[0], mid - span // 2), min(tracking[-1] + 1, mid + span // 2))
     fig, axes = plt.subplots(1, 2, figsize=(13, 6), constrained_layout=True)
     v = lambda n: ds[n].values  # noqa: E731
+    t = ds["time"].values
+    when = f"t = {t[idx[0]] / 3600.0:.2f} - {t[idx[-1]] / 3600.0:.2f} h"
     _quiver_panel(
         axes[0],
         ds,
@@ -171,8 +226,9 @@ def plot_mission_zooms(ds: xr.Dataset, image, out: Path, level: float, land_mask
         image,
         level,
         land_mask,
+        front_lines=front_lines,
     )
-    axes[0].set_title("gradient: true vs estimated")
+    axes[0].set_title(f"gradient: true vs estimated ({when})")
     _quiver_panel(
         axes[1],
         ds,
@@ -182,8 +238,9 @@ def plot_mission_zooms(ds: xr.Dataset, image, out: Path, level: float, land_mask
         level,
         land_mask,
         unit=False,
+        front_lines=front_lines,
     )
-    axes[1].set_title("control law: seek and follow (to scale)")
+    axes[1].set_title(f"control law: seek and follow, to scale ({when})")
     return _save(fig, out)
 
 

@@ -173,7 +173,7 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
 
 
 # ---------------------------------------------------------------------------------- reading
-def _read_topic(logdir: Path, kind: str) -> pd.DataFrame:
+def _read_topic(logdir: Path, kind: str, allow_empty: bool = False) -> pd.DataFrame:
     name, columns = TOPICS[kind]
     files = sorted(logdir.glob(f"*-{name}.csv"))
     if not files:
@@ -188,12 +188,43 @@ def _read_topic(logdir: Path, kind: str) -> pd.DataFrame:
     if missing:
         raise ReplayError(f"{path}: missing column(s) {', '.join(missing)}; found {', '.join(df.columns)}")
     if df.empty:
+        if allow_empty:
+            warnings.warn(f"{path}: the {kind} topic is empty", stacklevel=3)
+            return df
         raise ReplayError(f"{path}: the {kind} topic is empty")
     t = df["Time"].to_numpy(dtype=float)
     back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
         raise ReplayError(f"{path}: time goes backwards at line {back[0] + 3} ({t[back[0]]} -> {t[back[0] + 1]})")
     return df
+
+
+def topic_coverage(kind: str, t: np.ndarray, span: tuple[float, float], max_gap_s: float) -> tuple[dict, list[str]]:
+    """A topic's count, time span and largest gap (s, relative to the samples' first time), and what
+    it fails to cover of the samples' span: a start after it (except the gradient, published from
+    the front on), an end before it, gaps over max_gap_s."""
+    t0, t1 = span
+    if t.size == 0:
+        return {"messages": 0, "first_s": None, "last_s": None, "max_gap_s": None, "gaps_over_limit": 0}, []
+    gaps = np.diff(t)
+    info = {
+        "messages": int(t.size),
+        "first_s": float(t[0] - t0),
+        "last_s": float(t[-1] - t0),
+        "max_gap_s": float(gaps.max()) if gaps.size else 0.0,
+        "gaps_over_limit": int(np.sum(gaps > max_gap_s)),
+    }
+    problems = []
+    if kind != "gradient" and t[0] > t0 + max_gap_s:
+        problems.append(f"starts {t[0] - t0:.1f} s after the first sample")
+    if t[-1] < t1 - max_gap_s:
+        problems.append(f"ends {t1 - t[-1]:.1f} s before the last sample ({info['messages']} messages)")
+    if info["gaps_over_limit"]:
+        k = int(np.argmax(gaps))
+        problems.append(
+            f"{info['gaps_over_limit']} gap(s) over {max_gap_s:g} s, the longest {gaps[k]:.1f} s at {t[k] - t0:.1f} s"
+        )
+    return info, problems
 
 
 def load_geometry(logdir: Path, overrides: dict) -> TrialGeometry:
@@ -231,12 +262,18 @@ def replay(
     kernel_path=None,
     data_dir: Path | None = None,
     gradient_axes: str | None = None,
+    strict: bool = False,
+    max_gap_s: float = 10.0,
 ) -> dict:
     """Recompute a recorded mission; writes a mission log, metrics.json, figures and comparison.json.
-    gradient_axes: the ROS gradient topic's convention ('lonlat_deg', SMaRC's; 'metric'), over replay.toml's."""
+    gradient_axes: the ROS gradient topic's convention ('lonlat_deg', SMaRC's; 'metric'), over replay.toml's.
+    A topic that does not cover the samples' span, or has gaps over max_gap_s, is a warning with counts
+    (an error with strict); a gradient is matched to a sample only within max_gap_s."""
     logdir, outdir = Path(logdir), Path(outdir)
     if not logdir.is_dir():
         raise ReplayError(f"{logdir}: no such log directory")
+    if kernel_path is not None:  # a path given here is the caller's (relative to the working folder)
+        kernel_path = Path(kernel_path).absolute()
     if (logdir / "meta.json").exists():
         return _replay_own(logdir, outdir, data_dir=data_dir, kernel_path=kernel_path)
     over = {
@@ -249,7 +286,7 @@ def replay(
     if origin is not None:
         over.update(origin_lon=origin[0], origin_lat=origin[1])
     geo = load_geometry(logdir, over)
-    return _replay_ros(logdir, outdir, geo, data_dir)
+    return _replay_ros(logdir, outdir, geo, data_dir, strict=strict, max_gap_s=max_gap_s)
 
 
 def _recompute(cfg, messages, kernel, frame, prior_front=None) -> dict:
@@ -366,7 +403,7 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     return _write_outputs(outdir, rows, meta, extra, data_dir)
 
 
-def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dict:
+def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir, *, strict: bool, max_gap_s: float) -> dict:
     from ..data.loader import open_chlorophyll
     from ..field import Field
     from ..gp.training import KernelFit
@@ -378,8 +415,17 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dic
 
     samples = _read_topic(logdir, "chlorophyll_sampling")
     offsets = _read_topic(logdir, "lat_lon_offset")
-    grads = _read_topic(logdir, "gradient")
+    grads = _read_topic(logdir, "gradient", allow_empty=True)  # a vehicle that never tracked publishes none
     dr = _read_topic(logdir, "dr")
+    st = samples["Time"].to_numpy(dtype=float)
+    coverage = {}
+    for kind, df in (("chlorophyll_sampling", samples), ("gradient", grads), ("lat_lon_offset", offsets), ("dr", dr)):
+        coverage[kind], problems = topic_coverage(kind, df["Time"].to_numpy(dtype=float), (st[0], st[-1]), max_gap_s)
+        if problems:
+            text = f"{logdir}: the {kind} topic " + "; ".join(problems)
+            if strict:
+                raise ReplayError(text + " (--strict)")
+            warnings.warn(text, stacklevel=2)
     v_all = samples["sample"].to_numpy(dtype=float)
     nan = ~np.isfinite(v_all)
     if nan.any():
@@ -418,10 +464,12 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dic
     rows[:, COL.chl_measured] = v_all
     rows[:, COL.chl_filtered] = v_all
     rows[:, COL.chl_true] = world.value(np.column_stack([x, y]))
-    # the on-board gradient, matched to the sample with the same time stamp (else the latest before)
+    # the on-board gradient, matched to the sample with the same time stamp (else the latest before, if
+    # no older than max_gap_s: a gradient topic that stops is not carried on over the samples after it)
     gt = grads["Time"].to_numpy(dtype=float)
     gi = np.searchsorted(gt, t, side="right") - 1
     has = gi >= 0
+    has[has] = t[has] - gt[gi[has]] <= max_gap_s
     gxy = np.full((n, 2), np.nan)
     gxy[has] = grads[["x", "y"]].to_numpy(dtype=float)[gi[has]]
     if geo.gradient_axes == "lonlat_deg":  # per degree of lon/lat -> per metre east/north, at each sample
@@ -453,6 +501,8 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir) -> dic
     recomputed = _recompute(cfg, messages, kernel, world.frame)
     extra = _comparisons(rows, recomputed, np.arange(n))
     extra["nan_samples"] = int(nan.sum())
+    extra["samples_with_onboard_gradient"] = int(has.sum())
+    extra["topics"] = coverage
     meta = {
         "config": cfg.set(
             {

@@ -95,11 +95,18 @@ def study_config(base: MissionConfig, duration_s: float | None) -> MissionConfig
     return base.set(values, "sweep")
 
 
-def run_config(study: MissionConfig, spec: RunSpec) -> MissionConfig:
-    """One run's config: the study's with noise, estimator and seed set."""
-    return study.set(
-        {"sensor.noise_std": spec.noise_std, "estimator.kind": spec.estimator, "run.seed": spec.seed}, "sweep"
-    )
+GP_NOISE = ("config", "true")  # the GP's noise parameter: as the config says (default: learned), or the sensor's
+
+
+def run_config(study: MissionConfig, spec: RunSpec, gp_noise: str = "config") -> MissionConfig:
+    """One run's config: the study's with noise, estimator and seed set (and with gp_noise "true", the
+    GP's noise parameter equal to the run's sensor noise)."""
+    values = {"sensor.noise_std": spec.noise_std, "estimator.kind": spec.estimator, "run.seed": spec.seed}
+    if gp_noise == "true":
+        values["estimator.noise_std"] = max(spec.noise_std, 1e-6)  # > 0: a noise-free sensor gets a jitter floor
+    elif gp_noise != "config":
+        raise SweepError(f"gp_noise must be one of {GP_NOISE}, got {gp_noise!r}")
+    return study.set(values, "sweep")
 
 
 def identity(cfg: MissionConfig, kernel: dict | None) -> str:
@@ -113,8 +120,8 @@ def uses_kernel(study: MissionConfig, estimator: str) -> bool:
     return estimator == "gp" or study.control.gradient_filter == "kalman"
 
 
-def run_id(study: MissionConfig, spec: RunSpec, kernel: dict | None) -> str:
-    cfg = run_config(study, spec)
+def run_id(study: MissionConfig, spec: RunSpec, kernel: dict | None, gp_noise: str = "config") -> str:
+    cfg = run_config(study, spec, gp_noise)
     return f"{spec.name}_{identity(cfg, kernel if uses_kernel(study, spec.estimator) else None)}"
 
 
@@ -233,8 +240,8 @@ def check_folder(out: Path, record: dict) -> None:
     if old.get("study_id") == record["study_id"]:
         return
     diff = _differences(
-        {"config": record["config"], "kernel": record["kernel"]},
-        {"config": old.get("config"), "kernel": old.get("kernel")},
+        {"config": record["config"], "kernel": record["kernel"], "gp_noise": record.get("gp_noise", "config")},
+        {"config": old.get("config"), "kernel": old.get("kernel"), "gp_noise": old.get("gp_noise", "config")},
     )
     raise SweepError(
         f"{out}: holds a study with other settings ({'; '.join(diff[:6]) or 'unknown'}): "
@@ -253,16 +260,21 @@ def run_sweep(
     client=None,
     keep_logs: bool = False,
     progress: Callable[[int, int, dict], None] | None = None,
+    gp_noise: str = "config",
 ) -> pd.DataFrame:
-    """Run every spec not already done in out, on the Dask client (or in this process if None)."""
+    """Run every spec not already done in out, on the Dask client (or in this process if None).
+
+    gp_noise: "config" (the GP's noise parameter as configured; by default learned from the samples)
+    or "true" (each run's GP told its sensor's noise std)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     study = study_config(base, duration_s)
-    ids = {s: run_id(study, s, kernel) for s in specs}
+    ids = {s: run_id(study, s, kernel, gp_noise) for s in specs}
     record = {
-        "study_id": identity(study, kernel),
+        "study_id": identity(study, kernel) + ("" if gp_noise == "config" else f"-gpnoise-{gp_noise}"),
         "config": study.to_dict(),
         "kernel": kernel,
+        "gp_noise": gp_noise,
         "duration_s": duration_s,
         "runs": sorted(ids.values()),
     }
@@ -280,7 +292,7 @@ def run_sweep(
         progress(finished, total, {})
 
     def job(s: RunSpec):
-        return run_config(study, s), s, ids[s]
+        return run_config(study, s, gp_noise), s, ids[s]
 
     if client is None:
         for s in todo:
@@ -330,14 +342,20 @@ def run_sweep(
 
 
 def already_done(
-    base: MissionConfig, specs: list[RunSpec], out: Path, kernel: dict | None, duration_s: float | None
+    base: MissionConfig,
+    specs: list[RunSpec],
+    out: Path,
+    kernel: dict | None,
+    duration_s: float | None,
+    gp_noise: str = "config",
 ) -> int:
     """How many of the specs have a finished run in out (with these exact settings); refuses (SweepError) a
     folder that holds a study with other settings."""
     study = study_config(base, duration_s)
     if Path(out).exists():
-        check_folder(Path(out), {"study_id": identity(study, kernel), "config": study.to_dict(), "kernel": kernel})
-    return len(done_run_ids(out) & {run_id(study, s, kernel) for s in specs})
+        sid = identity(study, kernel) + ("" if gp_noise == "config" else f"-gpnoise-{gp_noise}")
+        check_folder(Path(out), {"study_id": sid, "config": study.to_dict(), "kernel": kernel, "gp_noise": gp_noise})
+    return len(done_run_ids(out) & {run_id(study, s, kernel, gp_noise) for s in specs})
 
 
 def study_kernel(cfg: MissionConfig, out: Path, data_dir: Path | None, world, say: Callable[[str], None]) -> dict:

@@ -109,6 +109,36 @@ def _find_dim(da: xr.DataArray, names: Sequence[str], what: str) -> str | None:
     return None
 
 
+def _check_axes(da: xr.DataArray, attrs: dict, path: Path) -> None:
+    """A file that opens but whose coordinates cannot be a grid is damaged (e.g. cut short: the
+    axes read back as zeros and the times as the epoch); say so rather than pass it on as data."""
+    for name, lo, hi in (("lat", -90.0, 90.0), ("lon", -180.0, 360.0)):
+        v = np.asarray(da[name].values, dtype=np.float64)
+        if not np.all(np.isfinite(v)) or v.min() < lo or v.max() > hi:
+            raise DataError(f"{path}: the {name} axis holds values outside {lo:g}..{hi:g} or non-finite: damaged file")
+        if v.size > 1 and np.unique(v).size != v.size:
+            raise DataError(
+                f"{path}: the {name} axis repeats values ({v.size} points, {np.unique(v).size} distinct, "
+                f"range {v.min():g}..{v.max():g}): the file is damaged (truncated?); expected a strictly monotonic axis"
+            )
+        # the CF/ACDD bounds the file declares, when it declares them, must match its own axis
+        key = {"lat": "geospatial_lat_", "lon": "geospatial_lon_"}[name]
+        if f"{key}min" in attrs and f"{key}max" in attrs and v.size > 1:
+            a_lo, a_hi = float(attrs[f"{key}min"]), float(attrs[f"{key}max"])
+            step = float(np.max(np.abs(np.diff(np.sort(v)))))
+            if abs(v.min() - a_lo) > 2 * step or abs(v.max() - a_hi) > 2 * step:
+                raise DataError(
+                    f"{path}: the {name} axis spans {v.min():g}..{v.max():g} but the file's {key}min/max say "
+                    f"{a_lo:g}..{a_hi:g}: the file is damaged or its attributes are wrong"
+                )
+    t = da["time"].values
+    if t.size > 1 and np.unique(t).size != t.size:
+        raise DataError(
+            f"{path}: the time axis repeats values ({t.size} stamps, {np.unique(t).size} distinct): "
+            "the file is damaged (truncated?)"
+        )
+
+
 def _canonicalise(ds: xr.Dataset, path: Path) -> xr.DataArray:
     var = _find_chl_variable(ds, path)
     da = ds[var]
@@ -129,6 +159,7 @@ def _canonicalise(ds: xr.Dataset, path: Path) -> xr.DataArray:
     if extra:
         raise DataError(f"{path}: variable {var!r} has unexpected dims {extra}; expected (time, [depth,] lat, lon)")
     da = da.rename({lat: "lat", lon: "lon"}).transpose("time", "lat", "lon")
+    _check_axes(da, ds.attrs, path)
     units = da.attrs.get("units")
     if units is None:
         raise UnitsError(

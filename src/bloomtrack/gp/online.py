@@ -83,6 +83,7 @@ class SlidingWindowGP:
         self._slot = np.zeros(cap, dtype=np.int64)
         self.rebuilds = 0
         self._rebuild_jitter = 0
+        self._pending_noise: float | None = None
         self._grad_at: tuple[float, float] | None = None
 
     # ----------------------------------------------------------------------------- state
@@ -154,17 +155,25 @@ class SlidingWindowGP:
         v = self.kernel.variance
         return (v * self._m_diag[0] - float(fp[_k.WW00]), -float(fp[_k.WW01]), v * self._m_diag[1] - float(fp[_k.WW11]))
 
-    def set_noise(self, noise_std: float) -> None:
-        """A new noise std for every sample in the window (the factor is rebuilt)."""
+    def set_noise(self, noise_std: float, defer: bool = False) -> None:
+        """A new noise std for every sample in the window: the factor is rebuilt now, or (defer) at the
+        next scheduled rebuild, which then costs nothing extra (until then the old noise holds)."""
         if noise_std < 0 or not np.isfinite(noise_std):
             raise ValueError(f"noise_std must be finite and >= 0; got {noise_std}")
+        if defer:
+            self._pending_noise = float(noise_std)
+            return
+        self._apply_noise(float(noise_std))
+        self.rebuild()
+
+    def _apply_noise(self, noise_std: float) -> None:
+        self._pending_noise = None
         self.noise_std = float(noise_std)
         self._noise_var = self.noise_std**2
         self._diag = self.kernel.variance + self._noise_var
         self._min_pivot2 = max(self.min_pivot_rel * self._diag, 1e-300)
         fp = self._fp
         fp[_k.DIAG], fp[_k.MIN_PIVOT2], fp[_k.NOISE_VAR] = self._diag, self._min_pivot2, self._noise_var
-        self.rebuild()
 
     def rebuild(self) -> None:
         """Refactorise from the kernel matrix, samples reordered R (older, reversed) then the newest.
@@ -172,6 +181,8 @@ class SlidingWindowGP:
         LAPACK's dpotrf runs in place on L's memory: L (C order) seen as L^T in Fortran order is the
         upper factor that dpotrf(lower=0) writes.
         """
+        if self._pending_noise is not None:
+            self._apply_noise(self._pending_noise)
         m = self.m
         if m == 0:
             return

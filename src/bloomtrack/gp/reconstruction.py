@@ -109,8 +109,12 @@ def plot_reconstruction(rec: Reconstruction, out: str | Path, level: float | Non
     axes[0, 1].set_title(f"predicted mean ({rec.n_train} samples)")
     fig.colorbar(m, ax=axes[0, 1], label="mg m$^{-3}$", shrink=0.8)
     lon, lat = truth["lon"].values, truth["lat"].values
+    # the std spans the noise (at the samples) to the prior's (far from them): a log scale shows both
+    sd = rec.std[np.isfinite(rec.std) & (rec.std > 0)]
+    sd_lo, sd_hi = (float(np.percentile(sd, 1)), float(np.percentile(sd, 99.5))) if sd.size else (1e-3, 1.0)
+    std_norm = LogNorm(vmin=max(sd_lo, 1e-6), vmax=max(sd_hi, sd_lo * 1.01, 2e-6))
     for ax, data, title, cmap, norm, label in (
-        (axes[1, 0], rec.std, "predicted std", "magma", None, "mg m$^{-3}$"),
+        (axes[1, 0], rec.std, "predicted std (log scale)", "magma", std_norm, "mg m$^{-3}$"),
         (
             axes[1, 1],
             rec.relative_error,

@@ -50,8 +50,8 @@ class DataConfig:
     training: str = _spec("")  # NetCDF with the days before (kernel training); "" = the world file (its scale)
     day: str = _spec("")  # mission day, ISO
     days_before: int = _spec(3, lambda v: v >= 1, ">= 1")
-    training_points: int = _spec(1000, lambda v: v >= 10, ">= 10")
-    training_starts: int = _spec(4, lambda v: v >= 1, ">= 1")
+    training_points: int = _spec(1000, lambda v: 10 <= v <= 20_000, "in [10, 20000] (the ML fit is cubic in it)")
+    training_starts: int = _spec(4, lambda v: 1 <= v <= 100, "in [1, 100]")
     kernel: str | None = _spec(None)  # a kernel JSON to use instead of training
     interpolation: str = _spec("bicubic", lambda v: v in ("bicubic", "bilinear"), "'bicubic' or 'bilinear'")
     synthetic_seed: int = _spec(0)  # for the built-in scenario
@@ -84,8 +84,9 @@ class ControlConfig:
 @dataclass(frozen=True)
 class EstimatorConfig:
     kind: str = _spec("gp", lambda v: v in ("gp", "lsq"), "'gp' or 'lsq'")
-    window: int = _spec(200, lambda v: v >= 3, ">= 3")
-    lsq_window: int = _spec(20, lambda v: v >= 3, ">= 3")
+    # the GP's cost per sample grows as window^2, its memory as window^2 x 8 bytes: 5000 is 200 MB
+    window: int = _spec(200, lambda v: 3 <= v <= 5000, "in [3, 5000]")
+    lsq_window: int = _spec(20, lambda v: 3 <= v <= 100_000, "in [3, 100000]")
     noise_std: float | None = _spec(None, _pos, "> 0 (the GP's noise std; none: learned from the samples)")
     position_noise_m: float | None = _spec(None, _nonneg, ">= 0 (the GP's position noise; none: sensor.gps_noise_m)")
 

@@ -141,17 +141,21 @@ def run_pipeline(
     report: bool = True,
     on_kernel: Callable[[str, object], None] | None = None,
     progress: Callable[[float, float], None] | None = None,
+    hooks=None,
 ) -> PipelineResult:
     """World, kernel (trained unless given), simulation into out/log, then metrics, figures and report.
 
     on_kernel(stage, payload) hears of the kernel: ("start", None) before training, ("fit", StartResult)
-    per start, ("done", KernelFit) at the end."""
+    per start, ("done", KernelFit) at the end.  hooks: a driver around each step (simulate's StepHooks)."""
+    from ..outputs import check_output_dir
     from .plan import validate_route
 
     t0 = time.perf_counter()
-    out = Path(out)
+    out = check_output_dir(out)
     world = world if world is not None else load_world(cfg, data_dir)
     validate_route(cfg, world.chart(), "start and plan")
+    # the prior front before training: a world file without the days before fails in the first second
+    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
     needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"  # the filter's increments
     if kernel is None and needs_kernel and (estimator is None or cfg.control.gradient_filter == "kalman"):
         if on_kernel:
@@ -163,7 +167,6 @@ def run_pipeline(
         if on_kernel:
             on_kernel("done", kernel)
     estimator = estimator if estimator is not None else build_estimator(cfg, kernel, world)
-    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
     result = simulate(
         cfg,
         world,
@@ -172,6 +175,7 @@ def run_pipeline(
         kernel=mission_kernel(cfg, kernel, world) if kernel else None,
         progress=progress,
         prior_front=prior,
+        hooks=hooks,
     )
     res = PipelineResult(out=out, mission=result, kernel=kernel)
     if report:

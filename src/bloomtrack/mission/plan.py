@@ -39,19 +39,20 @@ area before anything expensive runs.
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from .config import MissionConfig, MissionConfigError, merge, read_toml
+from .config import MissionConfig, MissionConfigError, PlanConfig, merge, read_toml
 
 
 class PlanError(MissionConfigError):
     """A mission plan that cannot be flown; the message names the field and the value."""
 
 
-PLAN_KEYS = {"waypoints", "start", "bearing_deg", "area", "delta_ref", "end_action", "waypoint_radius_m"}
+# every [plan] setting of the config, and the three a plan moves to their owners
+PLAN_KEYS = {f.name for f in fields(PlanConfig)} | {"start", "bearing_deg", "delta_ref"}
 PLAN_SECTIONS = {"plan", "limits", "sanity", "faults", "environment"}
 
 

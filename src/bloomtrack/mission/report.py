@@ -7,9 +7,16 @@ from pathlib import Path
 import numpy as np
 
 from ..data.loader import DataError, day_slice, open_chlorophyll
+from ..field import Field
 from ..metrics import compute_metrics
 from ..missionlog import dumps, log_events, log_meta, read_log
-from ..plots import plot_branch_timeline, plot_mission_overview, plot_mission_timeseries, plot_mission_zooms
+from ..plots import (
+    mission_bbox,
+    plot_branch_timeline,
+    plot_mission_overview,
+    plot_mission_timeseries,
+    plot_mission_zooms,
+)
 
 METRIC_LABELS = [
     ("reached_front", "front reached", ""),
@@ -50,7 +57,7 @@ def write_report(
     metrics = compute_metrics(ds)
     (outdir / "metrics.json").write_text(dumps(metrics, indent=2))
 
-    image, land = None, None
+    image, land, front_lines = None, None, None
     world = meta.get("world") or ""
     candidates = [Path(world)]
     if data_dir is not None:
@@ -61,6 +68,11 @@ def write_report(
                 da = open_chlorophyll(path)
                 image = day_slice(da, cfg["data"]["day"])
                 land = np.all(np.isnan(da.values), axis=0)
+                # the front the vehicle followed: the world's own level set (its interpolation's)
+                field = Field.from_dataarray(
+                    da, day=cfg["data"]["day"], interpolation=cfg["data"].get("interpolation", "bicubic")
+                )
+                front_lines = [line.lonlat for line in field.front(level)]
             except (DataError, KeyError):
                 image = None
             break
@@ -76,11 +88,15 @@ def write_report(
         ds["lat"] = ("obs", origin[1] + (ds["lat"].values - offset[1] - origin[1]) * tr["scale"])
     if ds.sizes["obs"] > 0:
         lon, lat = ds["lon"].values, ds["lat"].values
-        pad_lon, pad_lat = 0.3 * np.ptp(lon) + 0.02, 0.3 * np.ptp(lat) + 0.01
-        bbox = (lon.min() - pad_lon, lat.min() - pad_lat, lon.max() + pad_lon, lat.max() + pad_lat)
+        also = None
+        if not metrics.get("reached_front") and front_lines:  # show where the front was
+            also = _nearest_front_point(front_lines, lon[-1], lat[-1])
+        bbox = mission_bbox(lon, lat, also)
         figures = {
-            "overview": plot_mission_overview(ds, image, outdir / "overview.png", level, land, bbox=bbox),
-            "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land),
+            "overview": plot_mission_overview(
+                ds, image, outdir / "overview.png", level, land, bbox=bbox, front_lines=front_lines
+            ),
+            "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land, front_lines=front_lines),
             "timeseries": plot_mission_timeseries(ds, outdir / "timeseries.png", level),
         }
         figures["branch timeline"] = plot_branch_timeline(
@@ -103,3 +119,14 @@ def write_report(
     lines += [f"![{name}]({p.name})" for name, p in figures.items()] or ["No step was logged: no figures."]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
     return metrics, figures
+
+
+def _nearest_front_point(lines: list[np.ndarray], lon: float, lat: float) -> np.ndarray:
+    """The point of the front's polylines (lon/lat) nearest to (lon, lat), as [[lon, lat]] (none: empty)."""
+    lines = [ln for ln in lines if len(ln)]
+    if not lines:
+        return np.empty((0, 2))
+    pts = np.vstack(lines)
+    coslat = np.cos(np.radians(lat))
+    k = int(np.argmin(((pts[:, 0] - lon) * coslat) ** 2 + (pts[:, 1] - lat) ** 2))
+    return pts[k : k + 1]

@@ -18,6 +18,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -116,17 +117,30 @@ def simulate(
     meta_extra: dict | None = None,
     core: TrackerCore | None = None,
     prior_front=None,
+    hooks: StepHooks | None = None,
 ) -> MissionResult:
     """Run one simulated mission; the log goes to logdir (see missionlog).  progress(t, fraction) every
-    600 steps, fraction towards the nearest planned end (core.progress).  One BLAS thread (core.one_blas_thread):
-    threads gain nothing on 200 x 200 matrices and, on a busy machine, stall waiting for a core."""
+    600 steps, fraction towards the nearest planned end (core.progress).  hooks: a driver that paces the
+    loop, gives the core operator commands and watches each step (the console).  One BLAS thread
+    (core.one_blas_thread): threads gain nothing on 200 x 200 matrices and, on a busy machine, stall
+    waiting for a core."""
     with one_blas_thread():
         return _simulate(
-            cfg, world, estimator, Path(logdir), kernel, progress, record_inputs, meta_extra, core, prior_front
+            cfg, world, estimator, Path(logdir), kernel, progress, record_inputs, meta_extra, core, prior_front, hooks
         )
 
 
-def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core, prior_front):
+class StepHooks(Protocol):
+    """What a driver of the simulation loop may do around each step."""
+
+    def before_step(self, t: float, core: TrackerCore) -> None:
+        """Before the core steps at mission time t: wait (real-time pacing), core.command(...)."""
+
+    def after_step(self, t: float, row: tuple, decision: Decision) -> None:
+        """After: the step's log row (driver columns + decision + compute; truth columns not yet filled)."""
+
+
+def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core, prior_front, hooks):
     rng = np.random.default_rng(cfg.run.seed)
     chl_rng, gps_rng = rng.spawn(2)
     core = core or TrackerCore(
@@ -167,6 +181,8 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
             measured = read(t, true)
             fix = gps_fix(t, x, y)
             heading, speed = vehicle.heading, vehicle.speed
+            if hooks is not None:
+                hooks.before_step(t, core)
             tic = time.perf_counter()
             d = core.step(t, measured, fix, heading, speed)
             compute = time.perf_counter() - tic
@@ -179,9 +195,12 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
             fx, fy = fix if fix is not None else (NAN, NAN)
             # logschema.DRIVER_COLUMNS: time x y lon lat heading speed chl_true grad_true_x grad_true_y
             # front_dist chl_measured fix_x fix_y (lon, lat and the true gradient and front distance: truth_block)
-            log.add((t, x, y, NAN, NAN, heading, speed, true, NAN, NAN, NAN, measured, fx, fy) + d[1:24] + (compute,))
+            row = (t, x, y, NAN, NAN, heading, speed, true, NAN, NAN, NAN, measured, fx, fy) + d[1:24] + (compute,)
+            log.add(row)
             if d.reason_code:
                 writer.event(t, d.reason_code, d.detail)
+            if hooks is not None:
+                hooks.after_step(t, row, d)
             log_s += time.perf_counter() - tl
             steps = step + 1
             if d.done:

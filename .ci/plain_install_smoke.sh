@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# A plain `pip install .` (no extras) in a fresh venv, then every command the CLI offers, on the
+# project's own synthetic scenario: each must run, or (fetch, without credentials) fail with one
+# line that says what to do.  Catches a command that needs a package the core does not declare.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT="$PWD"
+WORK="$(mktemp -d)"
+trap 'rm -rf "$WORK"' EXIT
+python3 -m venv "$WORK/venv"
+# shellcheck disable=SC1091
+source "$WORK/venv/bin/activate"
+python -m pip install --quiet --upgrade pip
+python -m pip install --quiet "$ROOT" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
+cd "$WORK"
+run() { echo "+ bloomtrack $*"; bloomtrack "$@" > "$WORK/last.txt" 2>&1 || { cat "$WORK/last.txt"; exit 1; }; }
+for cmd in synth fetch train fit mission report export sweep sweep-report export-rostopics replay serve data; do
+  run "$cmd" --help
+done
+run synth scen
+run data info scen/*.nc
+run data plot scen/synthetic_olci_l3_chl_300m_daily.nc --time 2024-05-04 -o map.png
+run train --data scen/synthetic_model_chl_daily.nc --day 2024-05-04 --points 200 --starts 2 -o kernel.json
+run fit --data scen/synthetic_olci_l3_chl_300m_daily.nc --day 2024-05-04 --kernel kernel.json --fraction 0.02 -o fit.png
+run mission -o m --set limits.max_time_s=600 --set data.kernel="\"$WORK/kernel.json\""
+run report m/log -o m2
+run export m/log m.parquet
+run sweep -o sw --noise 0.01 --estimators lsq --seeds 1 --duration 10min --workers 1
+run sweep-report sw
+# the console: refuses a non-loopback address without a token; starts on loopback, answers, stops
+set +e
+bloomtrack serve --host 0.0.0.0 --no-token -o con > serve_refused.txt 2>&1
+rc=$?
+set -e
+if [ "$rc" -ne 2 ] || ! grep -q "needs a token" serve_refused.txt; then cat serve_refused.txt; exit 1; fi
+PORT=$(python -c "import socket; s = socket.socket(); s.bind(('127.0.0.1', 0)); print(s.getsockname()[1])")
+echo "+ bloomtrack serve (port $PORT)"
+bloomtrack serve -o con --set data.kernel="\"$WORK/kernel.json\"" --port "$PORT" --token ci-token-0123456789abc > serve.txt 2>&1 &
+SPID=$!
+python - "$PORT" <<'PY' || { kill "$SPID"; cat serve.txt; exit 1; }
+import json, sys, time, urllib.request
+url = f"http://127.0.0.1:{sys.argv[1]}"
+for _ in range(600):  # at most 2 minutes: the scenario, the layers
+    try:
+        info = json.load(urllib.request.urlopen(url + "/api/info", timeout=1))
+        break
+    except OSError:
+        time.sleep(0.2)
+else:
+    sys.exit("bloomtrack serve did not answer")
+page = urllib.request.urlopen(url + "/", timeout=5).read().decode()
+js = urllib.request.urlopen(url + "/static/vendor/leaflet/leaflet.js", timeout=5).read()
+assert "console.js" in page and len(js) > 100_000 and info["mission_day"], info
+print("serve: page, assets and API answer on", url)
+PY
+kill "$SPID"; wait "$SPID" 2>/dev/null || true
+grep -q "?token=ci-token-0123456789abc" serve.txt || { cat serve.txt; exit 1; }
+# field trial export and replay need the real data beside the project (as in the tests)
+if [ -d "$ROOT/../shared/data/cmems_pori_2021-04" ]; then
+  D="$ROOT/../shared/data/cmems_pori_2021-04"
+  run mission "$ROOT/configs/field_trial.toml" --data-dir "$D" -o trial --set limits.max_time_s=120
+  run export-rostopics trial/log ros
+  run replay ros -o rep --data-dir "$D"
+fi
+# fetch without credentials: one line saying what to do, exit 2 (never a traceback)
+set +e
+HOME="$WORK/nohome" bloomtrack fetch --help > /dev/null
+HOME="$WORK/nohome" bloomtrack fetch cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olci-300m_P1D --cache "$WORK/cache" --bbox 20.5,61.3,21.8,62.1 --start 2021-04-14 --end 2021-04-17 > fetch.txt 2>&1
+rc=$?
+set -e
+if [ "$rc" -ne 2 ] || grep -q Traceback fetch.txt; then cat fetch.txt; echo "fetch: expected a one-line error (exit 2), got $rc"; exit 1; fi
+echo "plain install: every command ran"

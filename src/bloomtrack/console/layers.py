@@ -1,0 +1,79 @@
+"""The console's map layers, made once per world: each day's chlorophyll as a PNG in its lon/lat
+bounds (cmocean algae on a log scale, as the report's figures; land grey, clouds transparent), the
+front as GeoJSON (the world's own level set, the one the vehicle follows), and the colour scale."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import cmocean
+import numpy as np
+import xarray as xr
+from matplotlib.colors import LogNorm, to_hex
+
+from ..plots import LAND_GREY
+
+
+@dataclass
+class MapLayers:
+    days: list[str]  # ISO dates, the mission day last
+    pngs: dict[str, bytes]  # day -> PNG
+    bounds: list[list[float]]  # [[south, west], [north, east]] (cell edges)
+    front: dict  # GeoJSON FeatureCollection of the mission day's front
+    scale: dict  # {"vmin", "vmax", "units", "stops": [[fraction, "#rrggbb"], ...], "log": true}
+    level: float
+    mission_day: str
+
+
+def _png(values: np.ndarray, land: np.ndarray, norm: LogNorm) -> bytes:
+    """An RGBA PNG of a (lat ascending, lon) image, north row first."""
+    from matplotlib.image import imsave
+
+    rgba = cmocean.cm.algae(norm(np.where(np.isfinite(values) & (values > 0), values, np.nan)))
+    rgba[~np.isfinite(values)] = (0.0, 0.0, 0.0, 0.0)  # cloud / no data: transparent
+    grey = np.array([int(LAND_GREY[i : i + 2], 16) / 255.0 for i in (1, 3, 5)] + [1.0])
+    rgba[land] = grey
+    buf = io.BytesIO()
+    imsave(buf, rgba[::-1], format="png")
+    return buf.getvalue()
+
+
+def build_layers(da: xr.DataArray, mission_day: str, front_lines: list[np.ndarray], level: float) -> MapLayers:
+    """Layers from a canonical (time, lat, lon) DataArray: every day up to the mission day."""
+    from ..data.loader import day_slice
+
+    lon, lat = da["lon"].values, da["lat"].values
+    land = np.all(np.isnan(da.values), axis=0)
+    days = sorted({str(np.datetime_as_string(t, unit="D")) for t in da["time"].values})
+    days = [d for d in days if d <= mission_day] or days
+    images = {d: np.asarray(day_slice(da, d).transpose("lat", "lon").values, dtype=float) for d in days}
+    finite = images[days[-1]][np.isfinite(images[days[-1]]) & (images[days[-1]] > 0)]
+    vmin = float(np.percentile(finite, 1)) if finite.size else 0.1
+    vmax = float(np.percentile(finite, 99.5)) if finite.size else 10.0
+    norm = LogNorm(vmin=max(vmin, 1e-3), vmax=max(vmax, vmin * 1.01))
+    dlon = float(np.median(np.diff(lon))) if lon.size > 1 else 0.0
+    dlat = float(np.median(np.diff(lat))) if lat.size > 1 else 0.0
+    bounds = [
+        [float(lat[0] - dlat / 2), float(lon[0] - dlon / 2)],
+        [float(lat[-1] + dlat / 2), float(lon[-1] + dlon / 2)],
+    ]
+    features = [
+        {
+            "type": "Feature",
+            "properties": {"level_mg_m3": level},
+            "geometry": {"type": "LineString", "coordinates": np.round(line, 6).tolist()},
+        }
+        for line in front_lines
+        if len(line) > 1
+    ]
+    stops = [[float(f), to_hex(cmocean.cm.algae(f))] for f in np.linspace(0.0, 1.0, 9)]
+    return MapLayers(
+        days=days,
+        pngs={d: _png(img, land, norm) for d, img in images.items()},
+        bounds=bounds,
+        front={"type": "FeatureCollection", "features": features},
+        scale={"vmin": norm.vmin, "vmax": norm.vmax, "units": "mg m-3", "stops": stops, "log": True},
+        level=level,
+        mission_day=mission_day,
+    )

@@ -1,0 +1,311 @@
+"""A mission run for the console: the engine's simulation loop in a thread, paced at a speed-up of
+real time, with the operator's commands handed to the tracker core between steps, and every step
+kept as a telemetry record that any number of viewers read from (and resume from after a reconnect).
+
+A replay is the same records read from a finished log.  No algorithm here: the core decides, the
+simulation loop flies, the log is the engine's.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..logschema import BRANCHES, COL, PHASES, REASONS
+from ..mission.core import Decision, TrackerCore
+from ..mission.messages import Command
+
+# one telemetry record: a step, by these names (what the page draws)
+RECORD_FIELDS = (
+    "step",
+    "t",
+    "lon",
+    "lat",
+    "heading",
+    "chl_measured",
+    "chl_filtered",
+    "chl_true",
+    "delta_ref",
+    "grad_est_x",
+    "grad_est_y",
+    "grad_true_x",
+    "grad_true_y",
+    "seek_x",
+    "seek_y",
+    "follow_x",
+    "follow_y",
+    "phase",
+    "branch",
+    "reason_code",
+    "wall",
+)
+MIN_SPEEDUP, MAX_SPEEDUP = 1.0, 1000.0
+COMMAND_WAIT_S = 5.0  # wall time a command waits for the loop's next step
+
+
+def _num(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+@dataclass
+class Telemetry:
+    """The records of one mission (or replay) and its alarms; appended by one thread, read by many."""
+
+    records: list[list] = field(default_factory=list)
+    alarms: list[dict] = field(default_factory=list)
+    changed: threading.Condition = field(default_factory=threading.Condition)
+    listeners: list[Callable[[], None]] = field(default_factory=list)  # called after each append
+
+    def append(self, record: list, alarm: dict | None = None) -> None:
+        with self.changed:
+            self.records.append(record)
+            if alarm is not None:
+                self.alarms.append(alarm)
+            self.changed.notify_all()
+        for listener in self.listeners:
+            listener()
+
+    def since(self, k: int) -> tuple[list[list], int]:
+        """Records from index k on, and the index after them."""
+        n = len(self.records)
+        return self.records[k:n], n
+
+    def wait(self, k: int, timeout_s: float) -> bool:
+        """Wait (at most timeout_s) until there is a record at index k or later."""
+        with self.changed:
+            return self.changed.wait_for(lambda: len(self.records) > k, timeout=timeout_s)
+
+
+class MissionSession:
+    """One simulated mission, run in a thread at `speedup` x real time (None: as fast as it goes).
+
+    run(mission) is the engine: a callable that takes the hooks (this object) and runs the
+    simulation to its end, e.g. `lambda hooks: simulate(cfg, world, est, logdir, ..., hooks=hooks)`.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        run: Callable[[MissionSession], object],
+        frame,
+        truth_gradient: Callable[[float, float], tuple[float, float]] | None,
+        logdir: Path,
+        speedup: float | None = 10.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.name, self.logdir, self.frame = name, Path(logdir), frame
+        self._run, self._truth_gradient = run, truth_gradient
+        self.speedup = speedup
+        self.clock = clock
+        self.telemetry = Telemetry()
+        self.state = "starting"  # starting | running | paused | ended | failed
+        self.end_reason = ""
+        self.events: list[dict] = []  # operator commands and their outcomes
+        self._commands: queue.Queue = queue.Queue()
+        self._anchor: tuple[float, float] | None = None  # (wall, mission t) of the pacing
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._main, name=f"mission-{name}", daemon=True)
+        self.result = None
+
+    # ------------------------------------------------------------------ the thread
+    def start(self) -> None:
+        self._thread.start()
+
+    def _main(self) -> None:
+        try:
+            self.state = "running"
+            self.result = self._run(self)
+            mission = getattr(self.result, "mission", self.result)  # a PipelineResult or a MissionResult
+            self.end_reason = getattr(mission, "end_reason", "") or self.end_reason
+            self.state = "ended"
+        except Exception as exc:  # the server goes on; the page shows why
+            self.end_reason = f"error: {type(exc).__name__}: {exc}"
+            self.state = "failed"
+        finally:
+            self._fail_pending("the mission is over")
+            with self.telemetry.changed:
+                self.telemetry.changed.notify_all()
+
+    def join(self, timeout_s: float | None = None) -> None:
+        self._thread.join(timeout_s)
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def stop(self) -> None:
+        """Abort and end the thread (server shutdown)."""
+        self._stop.set()
+        if self.alive:
+            self.command("abort", None, wait=False)
+            self._thread.join(10.0)
+
+    # ------------------------------------------------------------------ StepHooks
+    def before_step(self, t: float, core: TrackerCore) -> None:
+        self._pace(t)
+        while True:
+            try:
+                kind, value, reply = self._commands.get_nowait()
+            except queue.Empty:
+                break
+            if kind == "speedup":
+                ok, text = self._set_speedup(value, t)
+            else:
+                ok, text = core.command(Command(t, kind, value))
+            if ok and kind in ("pause", "resume"):
+                self.state = "paused" if kind == "pause" else "running"
+            self.events.append({"t": t, "command": kind, "value": value, "accepted": ok, "text": text})
+            reply.put((ok, text))
+
+    def after_step(self, t: float, row: tuple, d: Decision) -> None:
+        x, y = row[COL.x], row[COL.y]
+        lon, lat = self.frame.to_lonlat_scalar(x, y)
+        gx = gy = math.nan
+        if self._truth_gradient is not None:
+            gx, gy = self._truth_gradient(x, y)
+        rec = [
+            len(self.telemetry.records),
+            t,
+            float(lon),
+            float(lat),
+            _num(row[COL.heading]),
+            _num(row[COL.chl_measured]),
+            _num(d.chl_filtered),
+            _num(row[COL.chl_true]),
+            _num(d.delta_ref),
+            _num(d.grad_est_x),
+            _num(d.grad_est_y),
+            _num(gx),
+            _num(gy),
+            _num(d.seek_x),
+            _num(d.seek_y),
+            _num(d.follow_x),
+            _num(d.follow_y),
+            int(d.phase),
+            int(d.branch),
+            int(d.reason_code),
+            time.time(),  # when the step was made (wall clock, for latency)
+        ]
+        alarm = None
+        if d.reason_code:  # anything that happened: skipped samples, dead reckoning, aborts, the end
+            alarm = {"t": t, "step": rec[0], "code": REASONS[d.reason_code], "text": d.detail, "final": bool(d.done)}
+        if d.done:
+            self.end_reason = d.detail
+        self.telemetry.append(rec, alarm)
+        if self._stop.is_set() and not d.done:
+            self._commands.put(("abort", None, queue.Queue()))
+
+    # ------------------------------------------------------------------ pacing and commands
+    def _pace(self, t: float) -> None:
+        if self.speedup is None:
+            return
+        now = self.clock()
+        if self._anchor is None:
+            self._anchor = (now, t)
+        wall0, t0 = self._anchor
+        due = wall0 + (t - t0) / self.speedup
+        while now < due and not self._stop.is_set():
+            time.sleep(min(due - now, 0.05))
+            if not self._commands.empty():  # an operator's command does not wait for the next step's time
+                break
+            now = self.clock()
+
+    def _set_speedup(self, value, t: float) -> tuple[bool, str]:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return False, f"speedup refused: expected a number, got {value!r}"
+        if not (MIN_SPEEDUP <= v <= MAX_SPEEDUP):
+            return False, f"speedup refused: {v:g} is outside [{MIN_SPEEDUP:g}, {MAX_SPEEDUP:g}]"
+        self.speedup = v
+        self._anchor = (self.clock(), t)
+        return True, f"operator: speed-up x{v:g}"
+
+    def command(self, kind: str, value=None, wait: bool = True) -> tuple[bool, str]:
+        """Hand a command to the loop; it is applied before the next step.  Returns (accepted, text)."""
+        if self.state in ("ended", "failed") or not self.alive:
+            return False, f"{kind} refused: the mission is over"
+        reply: queue.Queue = queue.Queue()
+        self._commands.put((kind, value, reply))
+        if not wait:
+            return True, "queued"
+        try:
+            return reply.get(timeout=COMMAND_WAIT_S)
+        except queue.Empty:
+            return False, f"{kind}: no step within {COMMAND_WAIT_S:g} s"
+
+    def _fail_pending(self, why: str) -> None:
+        while True:
+            try:
+                kind, _, reply = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            reply.put((False, f"{kind} refused: {why}"))
+
+    def status(self) -> dict:
+        recs = self.telemetry.records
+        return {
+            "name": self.name,
+            "kind": "mission",
+            "state": self.state,
+            "end_reason": self.end_reason,
+            "speedup": self.speedup,
+            "steps": len(recs),
+            "t": recs[-1][1] if recs else 0.0,
+            "logdir": str(self.logdir),
+        }
+
+
+class ReplaySession:
+    """A finished log as telemetry (all records at once): what the replay slider moves through."""
+
+    def __init__(self, name: str, logdir: Path) -> None:
+        from ..missionlog import log_events, read_log
+
+        self.name, self.logdir = name, Path(logdir)
+        ds = read_log(self.logdir)
+        n = ds.sizes["obs"]
+        self.telemetry = Telemetry()
+        cols = {
+            c: (ds[c].values if c in ds else np.full(n, np.nan))
+            for c in RECORD_FIELDS
+            if c not in ("step", "t", "wall")
+        }
+        t = ds["time"].values
+        for k in range(n):
+            rec = [k, float(t[k])]
+            for c in RECORD_FIELDS[2:-1]:
+                v = float(cols[c][k])
+                rec.append(int(v) if c in ("phase", "branch", "reason_code") and math.isfinite(v) else _num(v))
+            rec.append(None)
+            self.telemetry.records.append(rec)
+        for ev in log_events(ds):
+            code = ev.get("code")
+            name = REASONS[code] if isinstance(code, int) and 0 <= code < len(REASONS) else str(code)
+            self.telemetry.alarms.append({"t": ev.get("t"), "code": name, "text": ev.get("text", "")})
+        self.state = "replay"
+        self.end_reason = str(ds.attrs.get("end_reason", ""))
+
+    def status(self) -> dict:
+        recs = self.telemetry.records
+        return {
+            "name": self.name,
+            "kind": "replay",
+            "state": "replay",
+            "end_reason": self.end_reason,
+            "speedup": None,
+            "steps": len(recs),
+            "t": recs[-1][1] if recs else 0.0,
+            "logdir": str(self.logdir),
+        }
+
+
+def code_tables() -> dict:
+    return {"phases": list(PHASES), "branches": list(BRANCHES), "reasons": list(REASONS)}

@@ -1,0 +1,403 @@
+// The bloomtrack operator console: map, plan editing, live telemetry, controls and replay.
+// Talks to the console app only (same origin); every asset is served by the app.
+"use strict";
+
+const $ = (id) => document.getElementById(id);
+const DEG = Math.PI / 180;
+const M_PER_DEG_LAT = 111320;
+
+const S = {                       // the page's state (window.bloomtrack, for tests)
+  token: null, info: null, map: null, F: null,
+  plan: { start: null, bearing_deg: 90, waypoints: [], area: [], delta_ref: null },
+  mode: null, planLayer: null,
+  session: null, kind: null, records: [], alarms: [], ws: null, wsWanted: null, reconnects: 0,
+  track: null, vehicle: null, cursor: null, arrows: {}, plots: {}, dirty: false,
+};
+window.bloomtrack = S;
+
+// ------------------------------------------------------------------------------------------------ access
+function readToken() {
+  const url = new URL(location.href);
+  const t = url.searchParams.get("token");
+  if (t) {
+    sessionStorage.setItem("bloomtrack-token", t);
+    url.searchParams.delete("token");
+    history.replaceState(null, "", url.pathname + url.search + url.hash);  // not left in the address bar
+  }
+  S.token = sessionStorage.getItem("bloomtrack-token");
+}
+
+async function api(path, body) {
+  const opts = { headers: { "Content-Type": "application/json" } };
+  if (S.token) opts.headers["X-Bloomtrack-Token"] = S.token;
+  if (body !== undefined) { opts.method = "POST"; opts.body = JSON.stringify(body); }
+  const r = await fetch(path, opts);
+  let data = {};
+  try { data = await r.json(); } catch (e) { data = { error: `HTTP ${r.status}` }; }
+  return { ok: r.ok, status: r.status, data };
+}
+
+function say(id, text, ok) {
+  const el = $(id);
+  el.textContent = text;
+  el.className = "msg " + (ok ? "ok" : "err");
+}
+
+// ------------------------------------------------------------------------------------------------ map
+function makeCrs(lat0) {
+  // equirectangular at the map's latitude: a degree of longitude is cos(lat0) of a degree of latitude
+  const k = Math.cos(lat0 * DEG);
+  const projection = {
+    project: (ll) => L.point(ll.lng * k, ll.lat),
+    unproject: (p) => L.latLng(p.y, p.x / k),
+    bounds: L.bounds([-180 * k, -90], [180 * k, 90]),
+  };
+  return L.extend({}, L.CRS.Simple, {
+    projection, transformation: new L.Transformation(1, 0, -1, 0), infinite: false,
+    distance: L.CRS.Earth.distance, R: L.CRS.Earth.R,   // metres, for the scale bar
+  });
+}
+
+function niceStep(span) {
+  for (const s of [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5]) if (span / s <= 8) return s;
+  return 10;
+}
+
+function graticule(bounds) {
+  const [[s, w], [n, e]] = bounds;
+  const g = L.layerGroup();
+  const fmt = (v, pos, neg) => `${Math.abs(v).toFixed(3).replace(/\.?0+$/, "")}°${v >= 0 ? pos : neg}`;
+  const dlon = niceStep(e - w), dlat = niceStep(n - s);
+  for (let x = Math.ceil(w / dlon) * dlon; x <= e; x += dlon) {
+    L.polyline([[s, x], [n, x]], { color: "#456", weight: 0.6, opacity: 0.6, dashArray: "3 4", interactive: false }).addTo(g);
+    L.marker([s, x], { icon: L.divIcon({ className: "gridlabel", html: fmt(x, "E", "W"), iconAnchor: [-2, 14] }), interactive: false }).addTo(g);
+  }
+  for (let y = Math.ceil(s / dlat) * dlat; y <= n; y += dlat) {
+    L.polyline([[y, w], [y, e]], { color: "#456", weight: 0.6, opacity: 0.6, dashArray: "3 4", interactive: false }).addTo(g);
+    L.marker([y, w], { icon: L.divIcon({ className: "gridlabel", html: fmt(y, "N", "S"), iconAnchor: [-2, 12] }), interactive: false }).addTo(g);
+  }
+  return g;
+}
+
+function colorbar(scale) {
+  const stops = scale.stops.map(([f, c]) => `${c} ${100 * f}%`).join(", ");
+  $("colorbar").innerHTML =
+    `<div>chlorophyll-a (${scale.units}, log)</div><div class="bar" style="background:linear-gradient(to right, ${stops})"></div>` +
+    `<div style="display:flex;justify-content:space-between"><span>${scale.vmin.toFixed(2)}</span><span>${scale.vmax.toFixed(2)}</span></div>` +
+    `<div><span style="color:#e6194b">━</span> front δ<sub>ref</sub> = ${S.info.level}</div>`;
+}
+
+async function initMap() {
+  const info = S.info;
+  const [[s, w], [n, e]] = info.bounds;
+  const map = L.map("map", { crs: makeCrs((s + n) / 2), zoomSnap: 0.25, zoomDelta: 0.5, attributionControl: false, minZoom: 4, maxZoom: 22 });
+  S.map = map;
+  map.fitBounds(info.bounds);
+  const days = {};
+  for (const d of info.days) {
+    days[d === info.mission_day ? `${d} (mission day)` : d] = L.imageOverlay(`/api/layer/${d}.png`, info.bounds, { interactive: false });
+  }
+  days[`${info.mission_day} (mission day)`].addTo(map);
+  const front = await (await fetch("/api/front.geojson")).json();
+  const frontLayer = L.geoJSON(front, { style: { color: "#e6194b", weight: 2.5 }, interactive: false }).addTo(map);
+  const grid = graticule(info.bounds).addTo(map);
+  S.track = L.polyline([], { color: "#111", weight: 2 }).addTo(map);
+  S.vehicle = L.circleMarker([0, 0], { radius: 6, color: "#fff", weight: 2, fillColor: "#111", fillOpacity: 1 });
+  S.cursor = L.circleMarker([0, 0], { radius: 7, color: "#d69e2e", weight: 3, fill: false });
+  const arrowStyle = { est: ["#2b6cb0", ""], truth: ["#000", "4 3"], seek: ["#dd6b20", ""], follow: ["#38a169", ""] };
+  const arrows = L.layerGroup().addTo(map);
+  for (const [k, [color, dash]] of Object.entries(arrowStyle)) {
+    S.arrows[k] = L.polyline([], { color, weight: 3, dashArray: dash || null, interactive: false }).addTo(arrows);
+  }
+  S.planLayer = L.layerGroup().addTo(map);
+  L.control.layers(days, { "front (δref)": frontLayer, "lon/lat grid": grid, "track": S.track, "arrows: gradient est (blue), true (black), seek (orange), follow (green)": arrows }, { collapsed: true }).addTo(map);
+  L.control.scale({ imperial: false, maxWidth: 160 }).addTo(map);
+  map.on("click", onMapClick);
+  colorbar(info.scale);
+}
+
+// ------------------------------------------------------------------------------------------------ plan
+function planDoc() {
+  const p = S.plan;
+  // an area is sent once it is a polygon (3 vertices); while being drawn it is not yet one
+  const plan = { bearing_deg: Number($("bearing").value), waypoints: p.waypoints, area: p.area.length >= 3 ? p.area : [] };
+  if (p.start) plan.start = p.start;
+  const d = $("plan-delta").value;
+  if (d !== "") plan.delta_ref = Number(d);
+  return { plan };
+}
+
+function setPlanFromDoc(doc) {
+  const p = doc.plan;
+  S.plan.start = p.start && p.start[0] !== null ? p.start : null;
+  S.plan.waypoints = p.waypoints || [];
+  S.plan.area = p.area || [];
+  $("bearing").value = p.bearing_deg ?? 90;
+  $("plan-delta").value = p.delta_ref ?? "";
+  drawPlan();
+}
+
+function onMapClick(e) {
+  if (!S.mode) return;
+  const pt = [Number(e.latlng.lng.toFixed(6)), Number(e.latlng.lat.toFixed(6))];
+  if (S.mode === "start") S.plan.start = pt;
+  else if (S.mode === "waypoints") S.plan.waypoints.push(pt);
+  else if (S.mode === "area") S.plan.area.push(pt);
+  drawPlan();
+  validatePlan();
+}
+
+function dragMarker(lonlat, opts, onMove) {
+  const m = L.marker([lonlat[1], lonlat[0]], Object.assign({ draggable: true, autoPan: true }, opts));
+  m.on("dragend", () => { const ll = m.getLatLng(); onMove([Number(ll.lng.toFixed(6)), Number(ll.lat.toFixed(6))]); drawPlan(); validatePlan(); });
+  return m;
+}
+
+function drawPlan() {
+  const g = S.planLayer;
+  g.clearLayers();
+  const p = S.plan;
+  const route = (p.start ? [p.start] : []).concat(p.waypoints);
+  if (route.length > 1) L.polyline(route.map(([x, y]) => [y, x]), { color: "#2b6cb0", weight: 2, dashArray: "6 4", interactive: false }).addTo(g);
+  if (p.area.length > 1) L.polygon(p.area.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 1.5, fillOpacity: 0.05, interactive: false }).addTo(g);
+  if (p.start) dragMarker(p.start, { title: "start", icon: L.divIcon({ className: "wplabel", html: "S", iconSize: [16, 16] }) }, (v) => { p.start = v; }).addTo(g);
+  p.waypoints.forEach((w, i) => dragMarker(w, { title: `waypoint ${i}`, icon: L.divIcon({ className: "wplabel", html: String(i), iconSize: [16, 16] }) }, (v) => { p.waypoints[i] = v; }).addTo(g));
+  p.area.forEach((a, i) => dragMarker(a, { title: `area ${i}`, icon: L.divIcon({ className: "wplabel", html: "◆", iconSize: [12, 12] }) }, (v) => { p.area[i] = v; }).addTo(g));
+}
+
+async function validatePlan() {
+  const r = await api("/api/plan/validate", planDoc());
+  say("plan-msg", r.ok ? r.data.text : (r.data.error || `HTTP ${r.status}`), r.ok);
+  return r.ok;
+}
+
+async function refreshLists() {
+  const plans = (await api("/api/plans")).data.plans || [];
+  $("plan-list").innerHTML = plans.map((p) => `<option>${escapeHtml(p)}</option>`).join("");
+  const logs = (await api("/api/logs")).data.logs || [];
+  $("log-list").innerHTML = logs.map((p) => `<option>${escapeHtml(p)}</option>`).join("");
+}
+
+function escapeHtml(s) {
+  return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" }[c]));
+}
+
+// ------------------------------------------------------------------------------------------------ stream
+function subscribe(name, kind) {
+  if (S.ws) { S.wsWanted = null; S.ws.close(); }
+  S.session = name; S.kind = kind; S.records = []; S.alarms = []; S.reconnects = 0; S.listed = false;
+  S.track.setLatLngs([]);
+  $("alarms").innerHTML = "";
+  $("slider").disabled = true;
+  connect();
+}
+
+function connect() {
+  const name = S.session;
+  const proto = location.protocol === "https:" ? "wss" : "ws";
+  const ws = new WebSocket(`${proto}://${location.host}/ws?session=${encodeURIComponent(name)}&since=${S.records.length}`);
+  S.ws = ws; S.wsWanted = name;
+  ws.onmessage = (ev) => onBatch(JSON.parse(ev.data));
+  ws.onclose = () => {
+    if (S.wsWanted === name && S.session === name) {   // dropped, not replaced: resume where we were
+      S.reconnects += 1;
+      setTimeout(() => { if (S.session === name) connect(); }, 500);
+    }
+  };
+}
+
+function onBatch(msg) {
+  if (msg.type !== "batch") { say("cmd-msg", msg.error || "stream error", false); return; }
+  const now = Date.now() / 1000;
+  msg.records.forEach((rec, i) => {
+    if (msg.from + i === S.records.length) { S.records.push(rec); }
+  });
+  if (msg.records.length && S.onReceive) S.onReceive(msg, now);
+  for (const a of msg.alarms) addAlarm(a);
+  S.status = msg.status;
+  S.dirty = true;
+}
+
+function addAlarm(a) {
+  S.alarms.push(a);
+  const li = document.createElement("li");
+  li.textContent = `${Number(a.t).toFixed(0)} s  ${a.code}: ${a.text}`;
+  if (a.final) li.className = "final";
+  const ul = $("alarms");
+  ul.prepend(li);
+  while (ul.children.length > 60) ul.removeChild(ul.lastChild);
+}
+
+// ------------------------------------------------------------------------------------------------ drawing
+function arrowEnd(lat, lon, ux, uy, lengthM) {
+  const n = Math.hypot(ux, uy);
+  if (!(n > 0)) return null;
+  return [lat + (lengthM * uy / n) / M_PER_DEG_LAT, lon + (lengthM * ux / n) / (M_PER_DEG_LAT * Math.cos(lat * DEG))];
+}
+
+function setArrow(key, lat, lon, ux, uy, lengthM) {
+  const end = ux === null || uy === null ? null : arrowEnd(lat, lon, ux, uy, lengthM);
+  S.arrows[key].setLatLngs(end ? [[lat, lon], end] : []);
+}
+
+function showAt(k, moveVehicle) {
+  const F = S.F, r = S.records[k];
+  if (!r) return;
+  const lat = r[F.lat], lon = r[F.lon];
+  const b = S.map.getBounds();
+  const len = 0.06 * S.map.distance(b.getSouthWest(), L.latLng(b.getSouth(), b.getEast()));
+  setArrow("est", lat, lon, r[F.grad_est_x], r[F.grad_est_y], len);
+  setArrow("truth", lat, lon, r[F.grad_true_x], r[F.grad_true_y], len);
+  setArrow("seek", lat, lon, r[F.seek_x], r[F.seek_y], len * 0.8);
+  setArrow("follow", lat, lon, r[F.follow_x], r[F.follow_y], len * 0.8);
+  if (moveVehicle) { S.vehicle.setLatLng([lat, lon]).addTo(S.map); }
+  else { S.cursor.setLatLng([lat, lon]).addTo(S.map); }
+}
+
+function gradError(r) {
+  const F = S.F;
+  const ex = r[F.grad_est_x], ey = r[F.grad_est_y], tx = r[F.grad_true_x], ty = r[F.grad_true_y];
+  if (ex === null || tx === null || ey === null || ty === null) return null;
+  return Math.abs(Math.atan2(ex * ty - ey * tx, ex * tx + ey * ty));
+}
+
+function render() {
+  if (!S.dirty || !S.map) return;
+  S.dirty = false;
+  const F = S.F, recs = S.records;
+  S.track.setLatLngs(recs.map((r) => [r[F.lat], r[F.lon]]));
+  if (recs.length) showAt(recs.length - 1, true);
+  const t = recs.map((r) => r[F.t]);
+  S.plots.chl.setData([t, recs.map((r) => r[F.chl_measured]), recs.map((r) => r[F.chl_filtered]), recs.map((r) => r[F.delta_ref])]);
+  S.plots.grad.setData([t, recs.map(gradError)]);
+  S.plots.branch.setData([t, recs.map((r) => r[F.branch])]);
+  const st = S.status || {};
+  const last = recs[recs.length - 1];
+  const rows = [
+    ["session", st.name], ["state", st.state], ["end", st.end_reason || ""], ["speed-up", st.speedup ? `×${st.speedup}` : "—"],
+    ["mission time", last ? `${last[F.t].toFixed(0)} s` : "—"],
+    ["phase", last ? S.info.codes.phases[last[F.phase]] : "—"], ["branch", last ? S.info.codes.branches[last[F.branch]] : "—"],
+    ["chlorophyll", last && last[F.chl_measured] !== null ? `${last[F.chl_measured].toFixed(3)} mg m-3` : "—"],
+    ["δref", last && last[F.delta_ref] !== null ? last[F.delta_ref] : "—"],
+  ];
+  $("state").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${escapeHtml(v ?? "")}</td></tr>`).join("");
+  const over = st.state === "ended" || st.state === "failed" || st.kind === "replay";
+  $("slider").disabled = !(over && recs.length);
+  $("slider").max = Math.max(recs.length - 1, 0);
+  if (over && st.kind === "mission" && S.session) {
+    const base = `/api/sessions/${encodeURIComponent(S.session)}/download`;
+    $("downloads").innerHTML = ["trajectory.nc", "metrics.json", "report.md"].map((f) => `<a href="${base}/${f}" download>${f}</a>`).join(" · ");
+  } else if (!over) { $("downloads").innerHTML = ""; }
+}
+
+function makePlots() {
+  const w = (id) => Math.max($(id).clientWidth, 200);
+  const common = (id, title) => ({ title, width: w(id), height: 170, scales: { x: { time: false } }, legend: { show: true }, cursor: { drag: { x: false, y: false } } });
+  S.plots.chl = new uPlot(Object.assign(common("plot-chl", "chlorophyll (mg m-3) vs δref"), {
+    series: [{ label: "t (s)" }, { label: "measured", stroke: "#a0aec0" }, { label: "filtered", stroke: "#2f855a", width: 1.5 }, { label: "δref", stroke: "#e6194b", dash: [6, 4] }],
+  }), [[], [], [], []], $("plot-chl"));
+  S.plots.grad = new uPlot(Object.assign(common("plot-grad", "gradient error (rad)"), {
+    series: [{ label: "t (s)" }, { label: "|est − true|", stroke: "#2b6cb0" }],
+  }), [[], []], $("plot-grad"));
+  const branches = S.info.codes.branches;
+  S.plots.branch = new uPlot(Object.assign(common("plot-branch", "behaviour-tree branch"), {
+    series: [{ label: "t (s)" }, { label: "branch", stroke: "#805ad5", paths: uPlot.paths.stepped({ align: 1 }), value: (u, v) => (v === null ? "—" : branches[v]) }],
+    axes: [{}, { size: 80, values: (u, vals) => vals.map((v) => (Number.isInteger(v) ? branches[v] || "" : "")) }],
+    scales: { x: { time: false }, y: { range: [-0.5, branches.length - 0.5] } },
+  }), [[], []], $("plot-branch"));
+}
+
+// ------------------------------------------------------------------------------------------------ controls
+async function command(kind, value) {
+  if (!S.session) { say("cmd-msg", "no mission", false); return; }
+  const r = await api(`/api/sessions/${encodeURIComponent(S.session)}/command`, { kind, value });
+  say("cmd-msg", r.data.text || r.data.error || `HTTP ${r.status}`, r.ok);
+}
+
+function wire() {
+  for (const id of ["mode-start", "mode-waypoints", "mode-area"]) {
+    $(id).onclick = () => {
+      const m = $(id).dataset.mode;
+      S.mode = S.mode === m ? null : m;
+      for (const b of ["mode-start", "mode-waypoints", "mode-area"]) $(b).classList.toggle("active", $(b).dataset.mode === S.mode);
+    };
+  }
+  $("plan-clear").onclick = () => { S.plan.waypoints = []; S.plan.area = []; drawPlan(); validatePlan(); };
+  $("plan-validate").onclick = validatePlan;
+  $("bearing").onchange = validatePlan;
+  $("plan-delta").onchange = validatePlan;
+  $("plan-save").onclick = async () => {
+    const r = await api("/api/plans", { name: $("plan-name").value, plan: planDoc() });
+    say("plan-msg", r.data.text || r.data.error, r.ok);
+    refreshLists();
+  };
+  $("plan-load").onclick = async () => {
+    const name = $("plan-list").value;
+    if (!name) return;
+    const r = await api(`/api/plans/${encodeURIComponent(name)}`);
+    if (r.ok) { setPlanFromDoc(r.data.plan); say("plan-msg", `loaded ${name}`, true); } else say("plan-msg", r.data.error, false);
+  };
+  $("start").onclick = async () => {
+    const r = await api("/api/mission/start", { plan: planDoc(), speedup: Number($("speedup").value) });
+    if (!r.ok) { say("cmd-msg", r.data.error || `HTTP ${r.status}`, false); return; }
+    say("cmd-msg", `started ${r.data.session}`, true);
+    subscribe(r.data.session, "mission");
+  };
+  $("pause").onclick = () => command("pause");
+  $("resume").onclick = () => command("resume");
+  $("abort").onclick = () => command("abort");
+  $("set-speedup").onclick = () => command("speedup", Number($("speedup").value));
+  $("set-delta").onclick = () => command("set_delta_ref", Number($("delta").value));
+  $("set-gains").onclick = () => {
+    const v = {};
+    if ($("alpha-seek").value !== "") v.alpha_seek = Number($("alpha-seek").value);
+    if ($("alpha-follow").value !== "") v.alpha_follow = Number($("alpha-follow").value);
+    command("set_gains", v);
+  };
+  $("replay-open").onclick = async () => {
+    const log = $("log-list").value;
+    if (!log) { say("cmd-msg", "no finished log to replay yet", false); return; }
+    const r = await api("/api/replay", { log });
+    if (!r.ok) { say("cmd-msg", r.data.error, false); return; }
+    say("cmd-msg", `replay of ${log}`, true);
+    subscribe(r.data.session, "replay");
+  };
+  $("slider").oninput = () => {
+    const k = Number($("slider").value), r = S.records[k];
+    if (!r) return;
+    showAt(k, false);
+    const x = r[S.F.t];
+    for (const u of Object.values(S.plots)) u.setCursor({ left: u.valToPos(x, "x"), top: 10 });
+    $("slider-label").textContent = `t = ${x.toFixed(0)} s (record ${k})`;
+  };
+}
+
+function applyAccess() {
+  const control = S.info.control;
+  for (const b of document.querySelectorAll("button.control")) b.disabled = !control;
+  say("access", control ? "control: this page may command the mission" : "watch only: open the URL with the access token to control", control);
+}
+
+async function main() {
+  readToken();
+  const r = await api("/api/info");
+  S.info = r.data;
+  S.F = Object.fromEntries(S.info.fields.map((f, i) => [f, i]));
+  $("day").textContent = S.info.mission_day;
+  await initMap();
+  makePlots();
+  wire();
+  setPlanFromDoc(S.info.plan);
+  $("delta").value = S.info.level;
+  applyAccess();
+  await refreshLists();
+  if (S.info.plan.plan.start) validatePlan();
+  const sessions = (await api("/api/sessions")).data.sessions || [];
+  const live = sessions.find((s) => s.kind === "mission" && (s.state === "running" || s.state === "paused"));
+  if (live) subscribe(live.name, "mission");   // a viewer arriving mid-mission sees it at once
+  setInterval(render, 200);
+  setInterval(() => { if (S.status && S.status.state === "ended" && !S.listed) { S.listed = true; refreshLists(); } }, 1000);
+  S.ready = true;
+}
+
+main().catch((e) => { console.error(e); say("access", `console failed to start: ${e}`, false); });

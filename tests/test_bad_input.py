@@ -1,0 +1,134 @@
+"""Bad input never passes for data: damaged files, bad outputs, strict JSON, plain-text messages, and
+the README's commands run as written."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from bloomtrack.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+
+def _one_line_error(r, *fragments: str) -> None:
+    """Exit 2 with a single error line naming what is wrong, and no traceback."""
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output, r.output
+    lines = [ln for ln in r.output.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if ln.startswith("error:")]
+    assert len(errors) == 1, r.output
+    for f in fragments:
+        assert f in errors[0], (f, r.output)
+
+
+@pytest.fixture
+def truncated(real_files, tmp_path):
+    """The 300 m file cut at 100 kB, as a broken download leaves it; and a data dir holding it."""
+    _, olci = real_files
+    d = tmp_path / "data"
+    d.mkdir()
+    bad = d / olci.name
+    bad.write_bytes(olci.read_bytes()[:100_000])
+    return bad
+
+
+def test_a_truncated_netcdf_is_damaged_for_every_command_that_reads_one(truncated, real_files, tmp_path):
+    model, _ = real_files
+    d = truncated.parent
+    cases = [
+        ["data", "info", str(truncated)],
+        ["data", "plot", str(truncated), "--time", "2021-04-17", "-o", str(tmp_path / "p.png")],
+        ["train", "--data", str(truncated), "--day", "2021-04-17", "-o", str(tmp_path / "k.json")],
+        ["mission", str(ROOT / "configs/paper_mission.toml"), "--data-dir", str(d), "-o", str(tmp_path / "m")],
+        # the world fine, the training file damaged
+        [
+            "mission",
+            str(ROOT / "configs/paper_mission.toml"),
+            "--data-dir",
+            str(model.parent),
+            "--set",
+            f"data.training={truncated}",
+            "-o",
+            str(tmp_path / "m2"),
+        ],
+    ]
+    for args in cases:
+        r = runner.invoke(app, args)
+        _one_line_error(r, str(truncated), "damaged")
+    assert not (tmp_path / "k.json").exists() and not (tmp_path / "m2" / "kernel.json").exists()
+
+
+def test_bad_output_paths_fail_before_any_work(real_files, tmp_path):
+    _, olci = real_files
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    cfg = str(ROOT / "configs/paper_mission.toml")
+    for out in (a_file, a_file / "under", Path("/proc/bloomtrack-not-writable")):
+        r = runner.invoke(app, ["mission", cfg, "--data-dir", str(olci.parent), "-o", str(out)])
+        _one_line_error(r, str(out))
+        r = runner.invoke(app, ["train", "--data", str(olci), "--day", "2021-04-17", "-o", str(out / "k.json")])
+        _one_line_error(r, str(out))
+
+
+def test_brackets_in_messages_are_printed_as_written(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[stop]\nduration_s = 10\n")
+    r = runner.invoke(app, ["mission", str(cfg), "-o", str(tmp_path / "o")])
+    _one_line_error(r, "[stop]", "[limits]")
+    r = runner.invoke(app, ["mission", str(cfg), "--set", "control.measurement_weights=[1, x]"])
+    assert r.exit_code == 2 and "[" in r.output
+
+
+@pytest.mark.parametrize("value", ["inf", "-inf", "nan"])
+def test_non_finite_values_are_refused(value, tmp_path):
+    r = runner.invoke(app, ["mission", "--set", f"limits.max_time_s={value}", "-o", str(tmp_path / "o")])
+    _one_line_error(r, "limits.max_time_s")
+
+
+def test_metrics_json_is_strict_json_with_null_for_missing_numbers(tmp_path):
+    """A mission that never reaches the front has no tracking numbers: null, which JavaScript parses."""
+    r = runner.invoke(app, ["mission", "--set", "limits.max_time_s=30", "-o", str(tmp_path / "m")])
+    assert r.exit_code == 0, r.output
+
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    for name in ("metrics.json",):
+        m = json.loads((tmp_path / "m" / name).read_text(), parse_constant=refuse)
+        assert m["tracking_rms"] is None and m["reached_front"] is False
+    meta = json.loads((tmp_path / "m" / "log" / "meta.json").read_text(), parse_constant=refuse)
+    assert meta["end_reason"]
+
+
+def _readme_block(title: str) -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    section = text.split(f"### {title}", 1)[1]
+    block = re.search(r"```bash\n(.*?)```", section, re.S).group(1)
+    return [ln.split("#", 1)[0].strip() for ln in block.splitlines() if ln.split("#", 1)[0].strip()]
+
+
+def test_the_readmes_field_trial_and_replay_commands_run_as_written(real_files, tmp_path):
+    """Run verbatim from a folder laid out as the README assumes: the project, ../shared beside it."""
+    model, _ = real_files
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "configs").symlink_to(ROOT / "configs")
+    (tmp_path / "shared").symlink_to(model.parents[2])
+    exe = Path(sys.executable).with_name("bloomtrack")
+    lines = _readme_block("Field trials and replay")
+    assert [ln.split()[1] for ln in lines] == ["mission", "export-rostopics", "replay"]
+    for line in lines:
+        args = shlex.split(line)
+        assert args[0] == "bloomtrack"
+        p = subprocess.run([str(exe), *args[1:]], cwd=project, capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, (line, p.stdout[-2000:], p.stderr[-2000:])
+    assert (project / "out" / "replay" / "comparison.json").exists()

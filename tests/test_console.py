@@ -1,0 +1,329 @@
+"""The operator console: its API in-process, and the page end to end in a real headless Chromium
+(Debian's chromium, driven by Playwright), on the real 17 April 2021 OLCI day.  Every server binds to
+127.0.0.1 and is stopped; every wait is bounded."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bloomtrack.console.session import RECORD_FIELDS
+from bloomtrack.mission.config import load_config
+from conftest import OLCI_KERNEL, REAL_DATA_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+TOKEN = "test-token-0123456789abcdef"
+WATER = [(20.93, 61.49), (20.97, 61.50)]  # lon, lat: sea off Pori
+LAND = (21.70, 61.492)
+CHROMIUM = os.environ.get("BLOOMTRACK_CHROMIUM", "/usr/bin/chromium")
+ARTIFACTS = Path(os.environ.get("BLOOMTRACK_ARTIFACTS", ROOT / "out" / "test-artifacts"))
+
+
+@pytest.fixture(scope="module")
+def console(real_files, tmp_path_factory):
+    from bloomtrack.console.app import build_console
+
+    out = tmp_path_factory.mktemp("console")
+    OLCI_KERNEL.save(out / "olci_kernel.json")
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml",
+        [f'data.kernel="{out / "olci_kernel.json"}"', "limits.max_time_s=1800.0"],
+    )
+    con = build_console(cfg, out, data_dir=REAL_DATA_DIR, token=TOKEN)
+    yield con
+    con.stop_all()
+
+
+@pytest.fixture
+def client(console):
+    from starlette.testclient import TestClient
+
+    from bloomtrack.console.app import create_app
+
+    with TestClient(create_app(console), headers={"X-Bloomtrack-Token": TOKEN}) as c:
+        yield c
+    console.stop_all()
+
+
+def wait_for(predicate, timeout_s: float = 30.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+def plan(start=WATER[0], waypoints=(), **kw) -> dict:
+    return {"plan": {"start": list(start), "bearing_deg": 90.0, "waypoints": [list(w) for w in waypoints], **kw}}
+
+
+# ------------------------------------------------------------------------------------------------ API
+def test_info_and_layers(client, console):
+    info = client.get("/api/info").json()
+    assert info["mission_day"] == "2021-04-17" and info["days"][-1] == "2021-04-17"
+    assert len(info["days"]) == 4 and info["control"] is True and info["level"] == 7.45
+    (s, w), (n, e) = info["bounds"]
+    assert 61.3 < s < 61.4 and 62.0 < n < 62.2 and 20.5 < w < 20.7 and 21.7 < e < 21.9
+    png = client.get("/api/layer/2021-04-17.png")
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    assert client.get("/api/layer/2021-05-01.png").status_code == 404
+    front = client.get("/api/front.geojson").json()
+    coords = np.array([c for f in front["features"] for c in f["geometry"]["coordinates"]])
+    assert len(coords) > 100 and np.all((coords[:, 0] > w) & (coords[:, 0] < e))
+    # the front on the map is the world's own level set: the field there is delta_ref
+    x, y = console.world.frame.to_xy(coords[::50, 0], coords[::50, 1])
+    values = console.world.value(np.column_stack([x, y]))
+    assert np.nanmedian(np.abs(values - 7.45)) < 0.05
+
+
+def test_plan_rules_are_the_plan_files(client, console, tmp_path):
+    ok = client.post("/api/plan/validate", json=plan(waypoints=WATER))
+    assert ok.status_code == 200 and ok.json()["text"] == "plan accepted"
+    land = client.post("/api/plan/validate", json=plan(waypoints=[WATER[0], LAND]))
+    assert land.status_code == 422
+    assert land.json()["error"] == f"plan.waypoints[1] = [{LAND[0]}, {LAND[1]}] is on land: the plan is rejected"
+    bad = client.post("/api/plan/validate", json={"plan": {"start": [20.93, 61.49], "bogus": 1}})
+    assert bad.status_code == 422 and "unknown key plan.bogus" in bad.json()["error"]
+    area = client.post(
+        "/api/plan/validate", json=plan(area=[[21.0, 61.48], [21.1, 61.48], [21.1, 61.55], [21.0, 61.55]])
+    )
+    assert area.status_code == 422 and "outside plan.area" in area.json()["error"]
+    assert client.post("/api/plan/validate", content=b"{not json").status_code == 422
+    # saved as a plan file that `bloomtrack mission --plan` reads back to the same route
+    saved = client.post("/api/plans", json={"name": "two-legs", "plan": plan(waypoints=WATER, delta_ref=7.0)})
+    assert saved.status_code == 200
+    assert client.get("/api/plans").json()["plans"] == ["two-legs"]
+    from bloomtrack.mission.plan import load_plan
+
+    cfg = load_plan(console.out / "plans" / "two-legs.json", console.cfg)
+    assert cfg.plan.waypoints == tuple(WATER) and cfg.control.delta_ref == 7.0
+    back = client.get("/api/plans/two-legs").json()["plan"]["plan"]
+    assert back["waypoints"] == [list(w) for w in WATER] and back["delta_ref"] == 7.0
+    assert client.post("/api/plans", json={"name": "../evil", "plan": plan()}).status_code == 422
+    assert client.get("/api/plans/..%2Fevil").status_code == 404
+
+
+def test_control_needs_token_and_same_origin(client, console):
+    from starlette.testclient import TestClient
+
+    from bloomtrack.console.app import create_app
+
+    before = set(console.sessions)
+    with TestClient(create_app(console)) as anonymous:
+        assert anonymous.get("/api/info").json()["control"] is False
+        r = anonymous.post("/api/mission/start", json={"plan": plan(), "speedup": 10})
+        assert r.status_code == 403 and "access token" in r.json()["error"]
+        wrong = anonymous.post("/api/plans", json={"name": "p", "plan": plan()}, headers={"X-Bloomtrack-Token": "x"})
+        assert wrong.status_code == 403
+        assert anonymous.post("/api/plan/validate", json=plan()).status_code == 200  # a check changes nothing
+        assert anonymous.get("/api/sessions").status_code == 200  # watching is open
+    cross = client.post("/api/plan/validate", json=plan(), headers={"Origin": "http://evil.example"})
+    assert cross.status_code == 403 and "cross-origin" in cross.json()["error"]
+    assert client.get("/api/info", headers={"Host": "evil.example"}).status_code == 400  # DNS rebinding
+    assert set(console.sessions) == before  # nothing was started
+
+
+def test_mission_commands_abort_and_stream(client, console):
+    r = client.post("/api/mission/start", json={"plan": plan(), "speedup": 1001})
+    assert r.status_code == 422 and "speedup" in r.json()["error"]
+    r = client.post("/api/mission/start", json={"plan": plan(), "speedup": 200})
+    assert r.status_code == 200
+    name = r.json()["session"]
+    session = console.sessions[name]
+    again = client.post("/api/mission/start", json={"plan": plan(), "speedup": 200})
+    assert again.status_code == 422 and "already running" in again.json()["error"]
+    wait_for(lambda: len(session.telemetry.records) > 20, what="20 steps")
+    url = f"/api/sessions/{name}/command"
+    refused = client.post(url, json={"kind": "set_delta_ref", "value": -1})
+    assert refused.status_code == 409 and "delta_ref" in refused.json()["text"]
+    assert client.post(url, json={"kind": "rm -rf"}).status_code == 422
+    ok = client.post(url, json={"kind": "set_delta_ref", "value": 7.2})
+    assert ok.status_code == 200 and ok.json()["text"] == "operator: delta_ref = 7.2"
+    wait_for(
+        lambda: session.telemetry.records[-1][RECORD_FIELDS.index("delta_ref")] == 7.2,
+        what="the new delta_ref in the telemetry",
+    )
+    assert client.post(url, json={"kind": "set_gains", "value": {"alpha_seek": 20}}).status_code == 200
+    assert client.post(url, json={"kind": "speedup", "value": 500}).json()["text"] == "operator: speed-up x500"
+    # a viewer from the start, and one that resumes from record 10 after a reconnect
+    with client.websocket_connect(f"/ws?session={name}&since=0") as ws:
+        first = ws.receive_json()
+    assert first["from"] == 0 and [r[0] for r in first["records"]] == list(range(len(first["records"])))
+    with client.websocket_connect(f"/ws?session={name}&since=10") as ws:
+        resumed = ws.receive_json()
+    assert resumed["from"] == 10 and resumed["records"][0] == session.telemetry.records[10]
+    abort = client.post(url, json={"kind": "abort"})
+    assert abort.status_code == 200
+    abort_t = next(e["t"] for e in session.events if e["command"] == "abort")
+    session.join(60.0)
+    assert session.state == "ended" and "operator abort" in session.end_reason
+    last_t = session.telemetry.records[-1][1]
+    assert last_t - abort_t <= console.cfg.dt_s  # the vehicle stops within one step
+    events = [json.loads(line) for line in (session.logdir / "events.jsonl").read_text().splitlines()]
+    assert any("operator abort" in e["text"] for e in events)
+    assert any("delta_ref = 7.2" in e["text"] for e in events)  # operator commands are in the log
+    assert client.post(url, json={"kind": "pause"}).status_code == 409  # the mission is over
+    for f in ("trajectory.nc", "metrics.json", "report.md"):
+        assert client.get(f"/api/sessions/{name}/download/{f}").status_code == 200
+    assert name + "/log" in client.get("/api/logs").json()["logs"]
+
+
+# ------------------------------------------------------------------------------------------------ browser
+@pytest.fixture(scope="module")
+def browser():
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"no Chromium at {CHROMIUM}: `apt-get install -y chromium` (.ci/run does)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--no-first-run"],
+        )
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def server(console):
+    from bloomtrack.console.app import ServerThread, create_app
+
+    with ServerThread(create_app(console)) as srv:
+        yield srv
+    console.stop_all()
+
+
+def open_page(browser, url: str):
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    errors: list[str] = []  # script errors, and HTTP errors as "status path" (Chromium logs them without the URL)
+    page.on(
+        "console",
+        lambda m: (
+            errors.append(m.text) if m.type == "error" and not m.text.startswith("Failed to load resource") else None
+        ),
+    )
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("response", lambda r: errors.append(f"{r.status} {r.url.split('/', 3)[3]}") if r.status >= 400 else None)
+    page.goto(url, timeout=20_000)
+    page.wait_for_function("window.bloomtrack && window.bloomtrack.ready === true", timeout=20_000)
+    return page, errors
+
+
+def click_lonlat(page, lon: float, lat: float) -> None:
+    pt = page.evaluate(
+        f"(() => {{ const p = bloomtrack.map.latLngToContainerPoint([{lat}, {lon}]); return [p.x, p.y]; }})()"
+    )
+    box = page.locator("#map").bounding_box()
+    page.mouse.click(box["x"] + pt[0], box["y"] + pt[1])
+
+
+def records(page) -> int:
+    return page.evaluate("bloomtrack.records.length")
+
+
+def test_console_in_chromium(browser, server, console):
+    page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+    assert "token" not in page.url  # not left in the address bar
+    page.wait_for_function("document.querySelector('#map img.leaflet-image-layer').complete", timeout=10_000)
+    page.wait_for_timeout(300)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    shot = page.locator("#map").screenshot(path=str(ARTIFACTS / "console_map.png"))
+    from io import BytesIO
+
+    from matplotlib.image import imread
+
+    rgb = (imread(BytesIO(shot), format="png")[..., :3] * 255).astype(int)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    algae = (g > r + 10) & (g > b + 10)  # cmocean algae: greens
+    front = (r > 180) & (g < 90) & (b < 130)  # the front's #e6194b
+    assert algae.mean() > 0.2, f"only {algae.mean():.1%} of the map is chlorophyll-coloured"
+    assert front.sum() > 300, f"{front.sum()} front pixels"
+    assert page.locator("#colorbar").inner_text().startswith("chlorophyll-a")
+    assert "control" in page.locator("#access").inner_text()
+
+    # a plan drawn by clicks is accepted; a waypoint on land is refused on screen
+    page.click("#plan-clear")
+    page.click("#mode-waypoints")
+    for lon, lat in WATER:
+        click_lonlat(page, lon, lat)
+    page.wait_for_function("document.querySelector('#plan-msg').textContent === 'plan accepted'", timeout=10_000)
+    assert page.evaluate("bloomtrack.plan.waypoints.length") == 2
+    click_lonlat(page, *LAND)
+    page.wait_for_function("document.querySelector('#plan-msg').textContent.includes('on land')", timeout=10_000)
+    assert "err" in page.locator("#plan-msg").get_attribute("class")
+    assert page.locator("#plan-msg").is_visible()
+    page.click("#plan-clear")  # back to start + bearing (the config's), then fly it
+    page.click("#mode-waypoints")
+    page.wait_for_function("document.querySelector('#plan-msg').textContent === 'plan accepted'", timeout=10_000)
+
+    # start: the track appears and grows; a second viewer (no token) watches the same stream
+    page.fill("#speedup", "200")
+    page.click("#start")
+    wait_for(lambda: records(page) > 30, what="the first records in the page")
+    n1 = page.evaluate("bloomtrack.track.getLatLngs().length")
+    page.wait_for_timeout(1500)
+    n2 = page.evaluate("bloomtrack.track.getLatLngs().length")
+    assert n2 > n1 > 0
+    viewer, viewer_errors = open_page(browser, server.url + "/")
+    assert "watch only" in viewer.locator("#access").inner_text()
+    assert viewer.locator("#start").is_disabled() and viewer.locator("#abort").is_disabled()
+    wait_for(lambda: records(viewer) > n2, what="the watcher's records")
+    status = viewer.evaluate(
+        "fetch('/api/sessions/' + bloomtrack.session + '/command', {method: 'POST', headers: "
+        "{'Content-Type': 'application/json'}, body: JSON.stringify({kind: 'abort'})}).then(r => r.status)"
+    )
+    assert status == 403  # control without the token is refused
+
+    # a dropped connection resumes where it was, without a reload and without duplicates
+    page.evaluate("bloomtrack.ws.close()")
+    wait_for(lambda: page.evaluate("bloomtrack.reconnects") == 1, what="a reconnect")
+    k = records(page)
+    wait_for(lambda: records(page) > k + 20, what="records after the reconnect")
+    assert page.evaluate("bloomtrack.records.every((r, i) => r[0] === i)")
+    page.screenshot(path=str(ARTIFACTS / "console.png"))
+
+    # abort: within one step, with the reason in the log
+    page.click("#abort")
+    page.wait_for_function("document.querySelector('#cmd-msg').textContent === 'operator: abort'", timeout=10_000)
+    name = page.evaluate("bloomtrack.session")
+    session = console.sessions[name]
+    session.join(60.0)
+    abort_t = next(e["t"] for e in session.events if e["command"] == "abort")
+    assert session.telemetry.records[-1][1] - abort_t <= console.cfg.dt_s
+    from bloomtrack.missionlog import log_events, read_log
+
+    log = read_log(session.logdir)
+    assert any("operator abort" in e["text"] for e in log_events(log))
+    page.wait_for_function("bloomtrack.status && bloomtrack.status.state === 'ended'", timeout=20_000)
+
+    # replay of the finished log: the slider puts the marker at the logged position
+    page.wait_for_function(
+        f"[...document.querySelectorAll('#log-list option')].some(o => o.value === '{name}/log')", timeout=10_000
+    )
+    page.select_option("#log-list", f"{name}/log")
+    page.click("#replay-open")
+    n = log.sizes["obs"]
+    page.wait_for_function(
+        f"bloomtrack.records.length === {n} && !document.querySelector('#slider').disabled", timeout=20_000
+    )
+    k = n // 3
+    page.locator("#slider").fill(str(k))
+    lat, lon = page.evaluate("[bloomtrack.cursor.getLatLng().lat, bloomtrack.cursor.getLatLng().lng]")
+    assert lon == pytest.approx(float(log["lon"].values[k]), abs=1e-9)
+    assert lat == pytest.approx(float(log["lat"].values[k]), abs=1e-9)
+    assert f"record {k}" in page.locator("#slider-label").inner_text()
+    page.screenshot(path=str(ARTIFACTS / "console_replay.png"))
+    assert errors == ["422 api/plan/validate"]  # the land waypoint, refused on screen
+    assert viewer_errors == [f"403 api/sessions/{name}/command"]  # the abort without the token
+    viewer.close()
+    page.close()
+    if os.environ.get("BLOOMTRACK_UPDATE_DOCS"):
+        shutil.copy(ARTIFACTS / "console.png", ROOT / "docs" / "console.png")

@@ -1,0 +1,82 @@
+"""The report's figures carry what a reader needs: legends for front, land, start and end, colour
+bars with units, the time of a zoom, and a sensible extent when the front is never reached."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pytest
+
+from bloomtrack import plots
+from bloomtrack.mission import load_config
+from bloomtrack.mission.pipeline import run_pipeline
+from bloomtrack.mission.report import write_report
+from conftest import LOW_RES_KERNEL
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def captured(monkeypatch):
+    """The figures the report draws, by file name, before they are saved and closed."""
+    figs = {}
+    real = plots._save
+
+    def keep(fig, out):
+        figs[Path(out).name] = fig
+        fig.canvas.draw()
+        return real(fig, out)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return figs
+
+
+def _legend_texts(ax) -> set[str]:
+    leg = ax.get_legend()
+    return {t.get_text() for t in leg.get_texts()} if leg is not None else set()
+
+
+def _colourbar_labels(fig) -> list[str]:
+    return [ax.get_ylabel() for ax in fig.axes if ax.get_label() == "<colorbar>"]
+
+
+def _mission(real_files, tmp_path, *overrides):
+    _, olci = real_files
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", list(overrides))
+    return run_pipeline(cfg, tmp_path, data_dir=olci.parent, kernel=LOW_RES_KERNEL, report=False)
+
+
+def test_overview_and_zooms_of_a_tracking_mission(real_files, tmp_path, captured):
+    res = _mission(real_files, tmp_path, "limits.max_time_s=5400")
+    write_report(res.mission.logdir, tmp_path, data_dir=real_files[1].parent)
+    ov = captured["overview.png"]
+    assert {"land", "front 7.45 mg m$^{-3}$", "AUV trajectory", "start", "end"} <= _legend_texts(ov.axes[0])
+    assert "chlorophyll-a (mg m$^{-3}$)" in _colourbar_labels(ov)
+    zooms = captured["zooms.png"]
+    panels = [ax for ax in zooms.axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == 2 and all(" h)" in ax.get_title() and "t = " in ax.get_title() for ax in panels)
+    assert len([lab for lab in _colourbar_labels(zooms) if "mg m" in lab]) == 2
+    for ax in panels:  # a map, not a strip: neither side under half the other (in metres)
+        (w, e), (s, n) = ax.get_xlim(), ax.get_ylim()
+        ratio = (e - w) * 0.477 / (n - s)  # cos(61.5 deg)
+        assert 0.5 <= ratio <= 2.0, ratio
+    plt.close("all")
+
+
+def test_a_mission_that_never_reaches_the_front_shows_where_it_was(real_files, tmp_path, captured):
+    res = _mission(real_files, tmp_path, "limits.max_time_s=300", "plan.seek=bearing")
+    metrics, _ = write_report(res.mission.logdir, tmp_path, data_dir=real_files[1].parent)
+    assert not metrics["reached_front"]
+    ax = captured["overview.png"].axes[0]
+    (w, e), (s, n) = ax.get_xlim(), ax.get_ylim()
+    ratio = (e - w) * 0.477 / (n - s)
+    assert 0.5 <= ratio <= 2.0, ratio
+    # the day's front is drawn inside the frame: a black line with a vertex in view
+    fronts = [ln for ln in ax.get_lines() if ln.get_color() == "black" and len(ln.get_xdata()) > 1]
+    inside = [
+        ((ln.get_xdata() > w) & (ln.get_xdata() < e) & (ln.get_ydata() > s) & (ln.get_ydata() < n)).any()
+        for ln in fronts
+    ]
+    assert any(inside)
+    plt.close("all")

@@ -1,0 +1,180 @@
+"""Fuzzing the mission's inputs: random config values and plan files, through the command line.
+
+Every input either runs (exit 0, a readable strict-JSON metrics.json, at least one step, finite
+numbers where the front was reached) or ends with exit 2 and one line of error, never a traceback."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from bloomtrack.cli import app
+from bloomtrack.mission.config import SECTIONS
+from conftest import SYNTHETIC_KERNEL
+
+runner = CliRunner()
+OUTCOMES: dict[int, int] = {}  # exit code -> examples, over the module's fuzz tests
+FIELDS = {(sec, f.name): f for sec, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
+KEYS = list(FIELDS)
+OPTIONS = ["gp", "lsq", "kalman", "lowpass", "surface", "return_to_start", "kinematic", "auv3dof", "sam", "remus100"]
+OPTIONS += ["bicubic", "bilinear", "prior_front", "bearing"]
+NUMBERS = st.one_of(
+    st.integers(-10, 10**7),
+    st.floats(allow_nan=True, allow_infinity=True, width=64),
+    st.sampled_from([0, 1, -1, 0.5, 1e-9, 1e9, 61.5, 21.0, 359.9, 360.0]),
+)
+VALUES = st.one_of(
+    NUMBERS,
+    st.booleans(),
+    st.text(alphabet="abc[]{}=.,_ -/\\\"'\n", max_size=12),
+    st.sampled_from(OPTIONS),
+    st.lists(NUMBERS, max_size=4),
+    st.lists(st.lists(NUMBERS, min_size=0, max_size=4), max_size=3),
+)
+
+
+def plausible(key: tuple[str, str]) -> st.SearchStrategy:
+    """A value of the key's own type near its default that passes the key's own check (most should run)."""
+    f = FIELDS[key]
+    default, check = f.default, f.metadata.get("check") or (lambda v: True)
+    if isinstance(default, bool):
+        return st.booleans()
+    if isinstance(default, int):
+        return st.integers(max(default // 2, 0), default * 2 + 1).filter(check)
+    if isinstance(default, float):
+        return (st.floats(default * 0.5, default * 2.0) if default > 0 else st.floats(0.0, 2.0)).filter(check)
+    if isinstance(default, str):
+        valid = [o for o in OPTIONS if check(o)] if f.metadata.get("check") else []
+        return st.sampled_from(valid) if valid else st.nothing()
+    if default is None and key[0] not in ("data", "start", "trial"):
+        return st.floats(0.5, 5000.0).filter(check)
+    return st.nothing()
+
+
+def toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    return "[" + ", ".join(toml_value(x) for x in v) + "]"
+
+
+def toml(sections: dict[str, dict]) -> str:
+    return "".join(
+        f"[{sec}]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in body.items()) + "\n"
+        for sec, body in sections.items()
+    )
+
+
+@pytest.fixture(scope="module")
+def base(synthetic_scenario, tmp_path_factory):
+    """The synthetic scenario's mission, with a kernel file (no training in the loop)."""
+    d = tmp_path_factory.mktemp("fuzzbase")
+    SYNTHETIC_KERNEL.save(d / "kernel.json")
+    s = synthetic_scenario
+    return {
+        "data": {
+            "world": str(s.l3_path),
+            "training": str(s.model_path),
+            "day": s.mission_day,
+            "kernel": str(d / "kernel.json"),
+        },
+        "start": {"lat": s.start_lat, "lon": s.start_lon, "bearing_deg": (90.0 - s.start_heading_deg) % 360.0},
+    }
+
+
+def _check(r, out) -> None:
+    OUTCOMES[r.exit_code] = OUTCOMES.get(r.exit_code, 0) + 1
+    assert r.exit_code in (0, 2), (r.exit_code, r.output, r.exception)
+    assert "Traceback" not in r.output, r.output
+    if r.exit_code == 2:
+        errors = [ln for ln in r.output.splitlines() if ln.startswith("error:")]
+        assert len(errors) == 1, r.output
+        return
+
+    def refuse(name):
+        raise AssertionError(f"metrics.json holds {name}")
+
+    m = json.loads((out / "metrics.json").read_text(), parse_constant=refuse)
+    assert m["steps"] >= 1, r.output
+    assert m["path_length_m"] is not None and math.isfinite(m["path_length_m"])
+    if m["reached_front"]:
+        assert m["tracking_rms"] is not None and math.isfinite(m["tracking_rms"]), m
+    else:
+        assert m["tracking_rms"] is None and "front" in r.output.lower(), r.output
+
+
+def _run(tmp_path_factory, sections, extra_args=()):
+    d = tmp_path_factory.mktemp("fuzz")
+    cfg = d / "mission.toml"
+    cfg.write_text(toml(sections))
+    out = d / "out"
+    # a short mission whatever the file says: the command line has the last word
+    args = ["mission", str(cfg), "-o", str(out), *extra_args, "--set", "limits.max_time_s=120"]
+    return runner.invoke(app, args), out
+
+
+FUZZ = settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+)
+
+
+PLAUSIBLE = [k for k in KEYS if not plausible(k).is_empty]
+ANY_KEY = st.sampled_from(KEYS + [("limits", "no_such_key"), ("nosection", "x")])
+IN_RANGE = st.sampled_from(PLAUSIBLE).flatmap(lambda k: st.tuples(st.just(k), plausible(k)))
+CHANGE = st.one_of(IN_RANGE, IN_RANGE, IN_RANGE, st.tuples(ANY_KEY, VALUES))  # 3 in type and range : 1 anything
+
+
+@FUZZ
+@given(changes=st.lists(CHANGE, max_size=3))
+def test_random_config_values_run_or_fail_in_one_line(base, tmp_path_factory, changes):
+    sections = json.loads(json.dumps(base))
+    for (sec, key), value in changes:
+        if (sec, key) == ("limits", "max_time_s"):
+            continue  # overridden on the command line
+        sections.setdefault(sec, {})[key] = value
+    r, out = _run(tmp_path_factory, sections)
+    _check(r, out)
+
+
+# around the synthetic scenario's grid (20.39-21.51 E, 61.18-61.72 N): some points off it, some on land
+LONLAT = st.tuples(st.floats(20.3, 21.6, allow_nan=False), st.floats(61.1, 61.8, allow_nan=False))
+
+
+@FUZZ
+@given(
+    waypoints=st.one_of(*[st.lists(LONLAT.map(list), min_size=1, max_size=4)] * 3, VALUES),
+    area=st.one_of(st.just(None), st.just(None), st.lists(LONLAT.map(list), min_size=0, max_size=5), VALUES),
+    end_action=st.one_of(*[st.sampled_from(["surface", "return_to_start"])] * 3, VALUES),
+    delta_ref=st.one_of(st.just(None), st.floats(1.0, 15.0), st.floats(1.0, 15.0), NUMBERS),
+    start=st.one_of(st.just(None), st.just(None), LONLAT.map(list), LONLAT.map(list), VALUES),
+)
+def test_random_plan_files_run_or_fail_in_one_line(
+    base, tmp_path_factory, waypoints, area, end_action, delta_ref, start
+):
+    plan = {"waypoints": waypoints, "end_action": end_action}
+    for key, value in (("area", area), ("delta_ref", delta_ref), ("start", start)):
+        if value is not None:
+            plan[key] = value
+    d = tmp_path_factory.mktemp("plan")
+    (d / "plan.toml").write_text(toml({"plan": plan}))
+    r, out = _run(tmp_path_factory, base, ["--plan", str(d / "plan.toml")])
+    _check(r, out)
+
+
+def test_the_fuzzing_drew_both_missions_that_run_and_inputs_that_fail():
+    """Not vacuous: a good share of the drawn inputs fly a mission, a good share are refused."""
+    if not OUTCOMES:
+        pytest.skip("run with the fuzz tests above")
+    total = sum(OUTCOMES.values())
+    assert OUTCOMES.get(0, 0) >= 0.15 * total and OUTCOMES.get(2, 0) >= 0.15 * total, OUTCOMES
