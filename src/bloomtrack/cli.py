@@ -438,9 +438,20 @@ def export_rostopics_cmd(
         _say(f"wrote {p}")
 
 
+@command(app, "export-bag")
+def export_bag_cmd(
+    source: Path = typer.Argument(..., help="a field-trial mission log, or a folder of ROS-topic CSV files"),
+    out: Path = typer.Argument(..., help="OUT.bag (ROS 1), OUT.mcap (ROS 2, MCAP) or a new folder (ROS 2, sqlite3)"),
+):
+    """Write a mission (simulated or recorded as CSV) as the vehicle's ROS topics in a bag."""
+    from .ros.bags import export_bag
+
+    _say(f"wrote {export_bag(source, out)}")
+
+
 @command(app, "replay")
 def replay_cmd(
-    logdir: Path = typer.Argument(..., help="a mission log, or a directory of ROS-topic CSV files"),
+    logdir: Path = typer.Argument(..., help="a mission log, a directory of ROS-topic CSV files, or a ROS bag"),
     out: Path = typer.Option(Path("out/replay"), "-o", "--out"),
     map_path: Path | None = typer.Option(None, "--map", help="the chlorophyll map (else replay.toml)"),
     day: str | None = typer.Option(None, "--day"),

@@ -98,8 +98,11 @@ def _stamp_columns(t_unix: np.ndarray, frame_id: str) -> dict:
     }
 
 
-def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloomtrack") -> dict[str, Path]:
-    """Write a simulated mission log in the ROS-topic CSV layout (see the module docstring)."""
+def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, pd.DataFrame], str]:
+    """A simulated field trial's topics as tables in the ROS-topic CSV layout (see the module docstring),
+    and the replay.toml text.  extra: also the vehicle's other topics, for bags: `gps` (Time, latitude,
+    longitude), `vp` (the virtual position, as lat_lon_offset's columns) and `wp` (Time, lat, lon: the
+    waypoint sent each step)."""
     ds = read_log(logdir)
     meta = log_meta(ds)
     cfg = meta.get("config", {})
@@ -114,22 +117,17 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
     t_unix = _unix_start(meta) + ds["time"].values
     glon, glat = frame.to_lonlat(ds["nav_x"].values, ds["nav_y"].values)  # what GPS gave the estimator
     offset = (cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"])
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {}
+    tables: dict[str, pd.DataFrame] = {}
 
-    def write(kind: str, frame_id: str, cols: dict, keep=None) -> None:
-        name, columns = TOPICS[kind]
+    def table(kind: str, frame_id: str, cols: dict, keep=None, columns=None) -> None:
         t = t_unix if keep is None else t_unix[keep]
         data = {"Time": t}
         if kind != "dr":
             data.update(_stamp_columns(t, frame_id))
         data.update({k: (v if keep is None or np.isscalar(v) else v[keep]) for k, v in cols.items()})
-        df = pd.DataFrame(data)[columns]
-        paths[kind] = out / f"{prefix}-{name}.csv"
-        df.to_csv(paths[kind], index=False, float_format="%.17g")
+        tables[kind] = pd.DataFrame(data)[columns or TOPICS[kind][1]]
 
-    write("chlorophyll_sampling", "map", {"lat": glat, "lon": glon, "sample": ds["chl_measured"].values})
+    table("chlorophyll_sampling", "map", {"lat": glat, "lon": glon, "sample": ds["chl_measured"].values})
     # the vehicle's convention: d/dlon, d/dlat (per degree: per metre times metres per degree), unit length
     mx, my = metres_per_degree_at(glon, glat)
     gx, gy = ds["grad_est_x"].values * mx, ds["grad_est_y"].values * my
@@ -137,23 +135,31 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
     # published while tracking, as on the vehicle (the seek's gradient stays on board): replay reads
     # the phase back from it
     has = np.isfinite(norm) & (norm > 0) & (ds["phase"].values == PHASE.track)
-    write(
+    table(
         "gradient",
         "map",
         {"lat": glat, "lon": glon, "x": gx / np.where(has, norm, 1), "y": gy / np.where(has, norm, 1)},
         keep=has,
     )
-    write(
-        "lat_lon_offset",
-        "map",
-        {
-            "position.latitude": np.full(len(t_unix), offset[1]),
-            "position.longitude": np.full(len(t_unix), offset[0]),
-            "position.altitude": np.zeros(len(t_unix)),
-        },
-    )
+    offsets = {
+        "position.latitude": np.full(len(t_unix), offset[1]),
+        "position.longitude": np.full(len(t_unix), offset[0]),
+        "position.altitude": np.zeros(len(t_unix)),
+    }
+    table("lat_lon_offset", "map", offsets)
     tlon, tlat = frame.to_lonlat(ds["x"].values, ds["y"].values)
-    write("dr", "", {"latitude": tlat, "longitude": tlon, "altitude": np.zeros(len(t_unix))})
+    table("dr", "", {"latitude": tlat, "longitude": tlon, "altitude": np.zeros(len(t_unix))})
+    if extra:
+        fx, fy = ds["fix_x"].values, ds["fix_y"].values
+        fixed = np.isfinite(fx) & np.isfinite(fy)
+        flon, flat = frame.to_lonlat(fx, fy)
+        table("gps", "gps", {"latitude": flat, "longitude": flon}, keep=fixed, columns=GPS_COLUMNS)
+        vp = {"position.latitude": glat - offset[1], "position.longitude": glon - offset[0], "position.altitude": 0.0}
+        table("vp", "map", vp, columns=TOPICS["lat_lon_offset"][1])
+        wx, wy = ds["wp_x"].values, ds["wp_y"].values
+        sent = np.isfinite(wx) & np.isfinite(wy)
+        wlon, wlat = frame.to_lonlat(wx, wy)
+        table("wp", "map", {"lat": wlat, "lon": wlon}, keep=sent, columns=WP_COLUMNS)
     world = Path(meta.get("world", ""))
     sidecar = {
         "map": world.name,
@@ -167,22 +173,47 @@ def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloo
     lines = [f"{k} = {json.dumps(v)}" for k, v in sidecar.items()]
     for sec in TRACKER_SECTIONS:  # the tracker's settings on board, as config sections
         lines += ["", f"[{sec}]"] + [f"{k} = {json.dumps(v)}" for k, v in cfg[sec].items() if v is not None]
-    (out / "replay.toml").write_text("\n".join(lines) + "\n")
+    return tables, "\n".join(lines) + "\n"
+
+
+GPS_COLUMNS = ["Time", *HEADER, "latitude", "longitude"]
+WP_COLUMNS = ["Time", *HEADER, "lat", "lon"]
+
+
+def export_rostopics(logdir: str | Path, outdir: str | Path, prefix: str = "bloomtrack") -> dict[str, Path]:
+    """Write a simulated mission log in the ROS-topic CSV layout (see the module docstring)."""
+    tables, sidecar = rostopic_tables(logdir)
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for kind, df in tables.items():
+        paths[kind] = out / f"{prefix}-{TOPICS[kind][0]}.csv"
+        df.to_csv(paths[kind], index=False, float_format="%.17g")
+    (out / "replay.toml").write_text(sidecar)
     paths["sidecar"] = out / "replay.toml"
     return paths
 
 
 # ---------------------------------------------------------------------------------- reading
-def _read_topic(logdir: Path, kind: str, allow_empty: bool = False) -> pd.DataFrame:
+def _read_topic(logdir: Path, kind: str, allow_empty: bool = False, bag=None) -> pd.DataFrame:
+    """One topic's table: from its CSV file in logdir, or from a bag's tables (bag: (path, tables))."""
     name, columns = TOPICS[kind]
-    files = sorted(logdir.glob(f"*-{name}.csv"))
-    if not files:
-        raise ReplayError(f"{logdir}: no *-{name}.csv (the {kind} topic) found")
-    path = files[0]
-    try:
-        df = pd.read_csv(path)
-    except (pd.errors.EmptyDataError, pd.errors.ParserError) as exc:
-        raise ReplayError(f"{path}: cannot be read as CSV: {exc}") from None
+    if bag is not None:
+        from ..ros.msgs import topic_name
+
+        path = f"{bag[0]} topic {topic_name(kind)}"
+        if kind not in bag[1]:
+            raise ReplayError(f"{bag[0]}: no {topic_name(kind)} topic (the {kind} topic) in the bag")
+        df = bag[1][kind]
+    else:
+        files = sorted(logdir.glob(f"*-{name}.csv"))
+        if not files:
+            raise ReplayError(f"{logdir}: no *-{name}.csv (the {kind} topic) found")
+        path = files[0]
+        try:
+            df = pd.read_csv(path)
+        except (pd.errors.EmptyDataError, pd.errors.ParserError) as exc:
+            raise ReplayError(f"{path}: cannot be read as CSV: {exc}") from None
     needed = [c for c in columns if not c.startswith("header.")]
     missing = [c for c in needed if c not in df.columns]
     if missing:
@@ -227,9 +258,13 @@ def topic_coverage(kind: str, t: np.ndarray, span: tuple[float, float], max_gap_
     return info, problems
 
 
-def load_geometry(logdir: Path, overrides: dict) -> TrialGeometry:
+def load_geometry(logdir: Path, overrides: dict, sidecar_text: str | None = None) -> TrialGeometry:
+    """The geometry from replay.toml in logdir (or the text of a bag's sidecar topic), overridden."""
     side = logdir / "replay.toml"
-    raw = tomllib.loads(side.read_text()) if side.exists() else {}
+    if sidecar_text is not None:
+        raw = tomllib.loads(sidecar_text)
+    else:
+        raw = tomllib.loads(side.read_text()) if side.exists() else {}
     raw.update({k: v for k, v in overrides.items() if v is not None})
     for key in ("map", "day", "scale"):
         if key not in raw:
@@ -270,11 +305,17 @@ def replay(
     A topic that does not cover the samples' span, or has gaps over max_gap_s, is a warning with counts
     (an error with strict); a gradient is matched to a sample only within max_gap_s."""
     logdir, outdir = Path(logdir), Path(outdir)
-    if not logdir.is_dir():
-        raise ReplayError(f"{logdir}: no such log directory")
+    from ..ros.bags import is_bag, read_bag
+
+    bag = None
+    if is_bag(logdir):
+        tables, sidecar_text = read_bag(logdir)
+        bag = (logdir, tables)
+    elif not logdir.is_dir():
+        raise ReplayError(f"{logdir}: no such log directory or bag (.bag, .mcap, a ROS 2 bag folder)")
     if kernel_path is not None:  # a path given here is the caller's (relative to the working folder)
         kernel_path = Path(kernel_path).absolute()
-    if (logdir / "meta.json").exists():
+    if bag is None and (logdir / "meta.json").exists():
         return _replay_own(logdir, outdir, data_dir=data_dir, kernel_path=kernel_path)
     over = {
         "map": str(map_path) if map_path else None,
@@ -285,8 +326,13 @@ def replay(
     }
     if origin is not None:
         over.update(origin_lon=origin[0], origin_lat=origin[1])
-    geo = load_geometry(logdir, over)
-    return _replay_ros(logdir, outdir, geo, data_dir, strict=strict, max_gap_s=max_gap_s)
+    if bag is not None:
+        side = logdir.parent / "replay.toml"  # a bag's own sidecar topic, else a replay.toml beside it
+        text = sidecar_text if sidecar_text is not None else (side.read_text() if side.exists() else "")
+        geo = load_geometry(logdir.parent, over, sidecar_text=text)
+    else:
+        geo = load_geometry(logdir, over)
+    return _replay_ros(logdir, outdir, geo, data_dir, strict=strict, max_gap_s=max_gap_s, bag=bag)
 
 
 def _recompute(cfg, messages, kernel, frame, prior_front=None) -> dict:
@@ -403,7 +449,9 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     return _write_outputs(outdir, rows, meta, extra, data_dir)
 
 
-def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir, *, strict: bool, max_gap_s: float) -> dict:
+def _replay_ros(
+    logdir: Path, outdir: Path, geo: TrialGeometry, data_dir, *, strict: bool, max_gap_s: float, bag=None
+) -> dict:
     from ..data.loader import open_chlorophyll
     from ..field import Field
     from ..gp.training import KernelFit
@@ -413,10 +461,10 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir, *, str
     from ..mission.simulate import truth_block
     from ..trial import ScaledMapWorld
 
-    samples = _read_topic(logdir, "chlorophyll_sampling")
-    offsets = _read_topic(logdir, "lat_lon_offset")
-    grads = _read_topic(logdir, "gradient", allow_empty=True)  # a vehicle that never tracked publishes none
-    dr = _read_topic(logdir, "dr")
+    samples = _read_topic(logdir, "chlorophyll_sampling", bag=bag)
+    offsets = _read_topic(logdir, "lat_lon_offset", bag=bag)
+    grads = _read_topic(logdir, "gradient", allow_empty=True, bag=bag)  # a vehicle that never tracked: none
+    dr = _read_topic(logdir, "dr", bag=bag)
     st = samples["Time"].to_numpy(dtype=float)
     coverage = {}
     for kind, df in (("chlorophyll_sampling", samples), ("gradient", grads), ("lat_lon_offset", offsets), ("dr", dr)):
@@ -520,7 +568,7 @@ def _replay_ros(logdir: Path, outdir: Path, geo: TrialGeometry, data_dir, *, str
         "world": str(map_file),
         "frame_origin": [world.frame.lat0, world.frame.lon0],
         "source": str(logdir),
-        "end_reason": "replayed from ROS-topic CSV",
+        "end_reason": "replayed from a ROS bag" if bag is not None else "replayed from ROS-topic CSV",
         "dt_s": float(np.median(np.diff(t))) if n > 1 else 1.0,
     }
     return _write_outputs(outdir, rows, meta, extra, data_dir)
