@@ -555,5 +555,119 @@ def serve(
         console_state.stop_all()
 
 
+TRANSPORT = typer.Option(..., "--transport", help="zenoh (ROS 2, rmw_zenoh layout) or rosbridge (ROS 1 or 2)")
+ENDPOINT = typer.Option(
+    ..., "--endpoint", help="zenoh: tcp/HOST:PORT of the vehicle's Zenoh router; rosbridge: HOST:PORT of rosbridge"
+)
+
+
+def _host_port(endpoint: str) -> tuple[str, int]:
+    text = endpoint.removeprefix("ws://").rstrip("/")
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"--endpoint {endpoint!r}: expected HOST:PORT (e.g. 127.0.0.1:9090)")
+    return host, int(port)
+
+
+def _check_transport(transport: str) -> None:
+    if transport not in ("zenoh", "rosbridge"):
+        raise ValueError(f"--transport {transport!r}: expected zenoh or rosbridge")
+
+
+@command(app, "bridge")
+def bridge_cmd(
+    config: Path | None = CONFIG,
+    transport: str = TRANSPORT,
+    endpoint: str = ENDPOINT,
+    plan: Path | None = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) merged over the config"),
+    overrides: list[str] = SET,
+    data_dir: Path | None = DATA_DIR,
+    out: Path = typer.Option(Path("out/bridge"), "-o", "--out"),
+    ros: int = typer.Option(1, "--ros", help="rosbridge only: the vehicle's ROS version (1 or 2)"),
+    namespace: str = typer.Option("/sam", "--namespace"),
+    clock_rate: float = typer.Option(
+        1.0, "--clock-rate", help="vehicle seconds per wall second (a simulator's speed-up)"
+    ),
+    max_wall: float = typer.Option(1e9, "--max-wall", help="s of wall time before the bridge gives up"),
+) -> None:
+    """Run the tracker core on a live vehicle: its ROS topics in, waypoints out, the log written as it goes."""
+    from .outputs import check_output_dir
+    from .ros.bridge import run_bridge
+    from .ros.transport import RosbridgeTransport, ZenohTransport
+
+    _check_transport(transport)
+    check_output_dir(out)
+    cfg = _mission_config(config, out, overrides, plan)
+    if transport == "zenoh":
+        link = ZenohTransport(endpoint, namespace=namespace)
+    else:
+        host, port = _host_port(endpoint)
+        link = RosbridgeTransport(host, port, namespace=namespace, ros1=ros == 1)
+    _say(f"bridge: {transport} at {endpoint}, namespace {namespace}; waiting for the vehicle's topics")
+    try:
+        result, bl = run_bridge(
+            cfg,
+            link,
+            out,
+            data_dir=data_dir,
+            clock_rate=clock_rate,
+            max_wall_s=max_wall,
+            on_ready=lambda _: _say("bridge: the tracker core is listening"),
+        )
+    finally:
+        link.close()
+    lat = sorted(bl.stats.latency_s)
+    if lat:
+        _say(
+            f"sample in -> waypoint out: p50 {1e3 * lat[len(lat) // 2]:.2f} ms, "
+            f"p99 {1e3 * lat[min(len(lat) - 1, int(0.99 * len(lat)))]:.2f} ms over {len(lat)} steps"
+        )
+    _say(f"mission ended after {result.steps} steps: {result.end_reason}; the log is in {out / 'log'}")
+
+
+@command(app, "vehicle-sim")
+def vehicle_sim_cmd(
+    config: Path | None = CONFIG,
+    transport: str = TRANSPORT,
+    endpoint: str = ENDPOINT,
+    plan: Path | None = typer.Option(None, "--plan"),
+    overrides: list[str] = SET,
+    data_dir: Path | None = DATA_DIR,
+    out: Path = typer.Option(Path("out/vehicle"), "-o", "--out"),
+    speedup: float = typer.Option(10.0, "--speedup", min=0.01, help="mission seconds per wall second"),
+    ros: int = typer.Option(1, "--ros", help="rosbridge only: the ROS version it speaks (1 or 2)"),
+    namespace: str = typer.Option("/sam", "--namespace"),
+    silence: list[str] = typer.Option([], "--silence", help="T0,T1: the link is down (s of mission time), repeatable"),
+) -> None:
+    """A simulated vehicle on the middleware (the bridge's partner): its topics from the world, it follows waypoints."""
+    from .mission.pipeline import load_world
+    from .outputs import check_output_dir
+    from .ros.transport import ZenohTransport
+    from .ros.vehicle_sim import RosbridgeServer, RosbridgeServerTransport, VehicleSim, write_track
+
+    _check_transport(transport)
+    check_output_dir(out)
+    cfg = _mission_config(config, out, overrides, plan)
+    silences = []
+    for text in silence:
+        parts = text.split(",")
+        if len(parts) != 2:
+            raise ValueError(f"--silence {text!r}: expected T0,T1 in s of mission time")
+        silences.append((float(parts[0]), float(parts[1])))
+    world = load_world(cfg, data_dir)
+    if transport == "zenoh":
+        link = ZenohTransport(endpoint, listen=True, namespace=namespace)
+    else:
+        host, port = _host_port(endpoint)
+        link = RosbridgeServerTransport(RosbridgeServer(host, port), namespace=namespace, ros1=ros == 1)
+    _say(f"vehicle-sim: {transport} on {endpoint}, x{speedup:g} real time")
+    try:
+        run = VehicleSim(cfg, world, link, speedup=speedup, silences=silences).run()
+    finally:
+        link.close()
+    path = write_track(run, out / "vehicle_track.csv")
+    _say(f"vehicle-sim: {len(run.track)} steps, {run.end_reason}; {run.waited_steps} unanswered; wrote {path}")
+
+
 def main() -> None:  # pragma: no cover
     app()

@@ -149,13 +149,16 @@ def run_live(
                 end_reason = f"stopped: the live driver's time limit ({max_wall_s:g} s of wall time)"
                 break
             msgs = link.receive(min(timeout, 0.5))
-            if not msgs:
-                if link.closed:
-                    end_reason = "the link closed"
-                    break
+            if not msgs and link.closed:
+                end_reason = "the link closed"
+                break
+            if not any(isinstance(m, (Sample, Tick)) for m in msgs):
+                # no step in what came (nothing, or only fixes): tick once the samples are overdue
                 now = link.now()
+                if last_step_t == -math.inf and math.isfinite(now):
+                    last_step_t = now  # the silence is counted from the link's first time, not before it
                 if now - last_step_t >= timeout:
-                    msgs = [Tick(now)]
+                    msgs = [*msgs, Tick(now)]
             for m in msgs:
                 if isinstance(m, Fix):
                     fix = m

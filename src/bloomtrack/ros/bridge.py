@@ -1,0 +1,252 @@
+"""The live bridge: the vehicle's ROS topics into the tracker core, its decisions back as waypoints.
+
+`BridgeLink` is a `mission.live.VehicleLink` over a `Transport` (Zenoh or rosbridge).  In:
+`algae_tracking/chlorophyll_sampling` (a Sample at the sample's position), `core/gps` (a Fix; a
+NavSatFix with status < 0 is no fix), `algae_tracking/lat_lon_offset` (virtual = GPS - offset, the
+paper's trial set-up; zero by default).  The vehicle's topics carry no heading, so dead reckoning
+between fixes runs on the course and speed last commanded.  Mission time is the header stamp minus the first stamp seen;
+between messages it runs on at `clock_rate` (the vehicle's time per wall second: 1 at sea, the
+speed-up of a simulator).  Out, per decision: `smarc_bt/live_wp/enable` (true) then
+`smarc_bt/live_wp/wp` (the carrot waypoint at the commanded speed, stamped with the decision's time),
+`algae_tracking/vp` (the virtual position), and while tracking `algae_tracking/gradient` (unit
+length, SMaRC's per-degree lon/lat axes).  When the mission ends: enable false (the vehicle stops
+following live waypoints).
+
+A silent link is a sequence of Ticks (run_live): the core's limits decide (hold, fall back to the
+plan, or abort on `limits.max_sample_gap_s` / `max_fix_age_s`); the log has each outcome.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..logschema import PHASE
+from ..mission.core import Decision
+from ..mission.messages import Attitude, Fix, Sample
+from .msgs import stamp, stamp_s
+
+
+@dataclass
+class LinkStats:
+    received: dict
+    sent: int = 0
+    latency_s: list | None = None  # sample arrival -> waypoint sent, wall s
+
+
+class BridgeLink:
+    """A VehicleLink over a Transport, in a frame (the map's); see the module docstring."""
+
+    def __init__(
+        self, transport, frame, *, clock_rate: float = 1.0, clock=time.monotonic, reorder_s: float = 0.005
+    ) -> None:
+        self.transport, self.frame = transport, frame
+        self.reorder_s = reorder_s
+        self._held: list = []
+        self.clock_rate, self.clock = clock_rate, clock
+        self.ros1 = getattr(transport, "ros1", False)
+        self._q: queue.Queue = queue.Queue()
+        self.t0_unix: float | None = None
+        self._last = (0.0, clock())  # (mission t, wall) of the latest message
+        self.offset = (0.0, 0.0)  # lon, lat: virtual = GPS - offset
+        self._closed = threading.Event()
+        self._arrival: dict[float, float] = {}  # sample t -> wall time it arrived
+        self._attitude: Attitude | None = None
+        self.stats = LinkStats(received={"chlorophyll_sampling": 0, "gps": 0, "lat_lon_offset": 0}, latency_s=[])
+        transport.subscribe("chlorophyll_sampling", lambda m: self._in("chlorophyll_sampling", m))
+        transport.subscribe("gps", lambda m: self._in("gps", m))
+        transport.subscribe("lat_lon_offset", lambda m: self._in("lat_lon_offset", m))
+        for kind in ("wp_enable", "wp", "vp", "gradient"):
+            transport.advertise(kind)
+
+    def _in(self, kind: str, msg: dict) -> None:
+        self._q.put((self.clock(), kind, msg))
+
+    def _t(self, header: dict) -> float:
+        t_unix = stamp_s(header)
+        if self.t0_unix is None:
+            self.t0_unix = t_unix
+            self._last = (0.0, self.clock())
+        return t_unix - self.t0_unix
+
+    def _xy(self, lon: float, lat: float) -> tuple[float, float]:
+        return self.frame.to_xy_scalar(lon - self.offset[0], lat - self.offset[1])
+
+    # VehicleLink
+    def now(self) -> float:
+        """Mission time; NaN before the vehicle's first message (no time base yet: nothing to tick)."""
+        if self.t0_unix is None:
+            return math.nan
+        t, wall = self._last
+        return t + (self.clock() - wall) * self.clock_rate
+
+    def receive(self, timeout_s: float) -> list:
+        """The messages of the next step: what arrived up to and including a sample, in stamp order.
+        Topics travel separately, so a fix may arrive just after the sample it goes with: after a
+        sample, messages stamped no later than it are waited for up to `reorder_s` of wall time."""
+        out = []
+        if self._attitude is not None:  # the motion commanded last step: dead reckoning's input
+            out.append(self._attitude)
+            self._attitude = None
+        items = self._held
+        self._held = []
+        if not items and not out:
+            try:  # timeout_s is mission time: the wall wait is shorter on a sped-up clock
+                items = [self._q.get(timeout=max(timeout_s, 0.0) / self.clock_rate)]
+            except queue.Empty:
+                return out
+        items += self._drain()
+        msgs = [m for m in (self._convert(*it) for it in items) if m is not None]
+        sample = next((m for m in msgs if isinstance(m, Sample)), None)
+        if sample is not None:
+            deadline = self.clock() + self.reorder_s
+            while self.clock() < deadline:
+                if any(isinstance(m, Fix) and m.t == sample.t for m in msgs):
+                    break  # its fix is here: nothing else of this step is expected
+                more = self._drain()
+                if not more:
+                    time.sleep(0.0005)
+                    continue
+                msgs += [m for m in (self._convert(*it) for it in more) if m is not None]
+        msgs.sort(key=lambda m: (m.t, isinstance(m, Sample)))  # by stamp; a step's fix before its sample
+        first_sample = next((k for k, m in enumerate(msgs) if isinstance(m, Sample)), None)
+        if first_sample is not None:  # one step at a time: the rest waits for the next call
+            self._held = [("converted", m) for m in msgs[first_sample + 1 :]]
+            msgs = msgs[: first_sample + 1]
+        for m in msgs:
+            self._last = (m.t, self.clock())
+        return out + msgs
+
+    def _drain(self) -> list:
+        got = []
+        while True:
+            try:
+                got.append(self._q.get_nowait())
+            except queue.Empty:
+                return got
+
+    def _convert(self, *item):
+        if item[0] == "converted":  # held over from the last call
+            return item[1]
+        wall, kind, msg = item
+        self.stats.received[kind] += 1
+        if kind == "lat_lon_offset":
+            p = msg.get("position", {})
+            self.offset = (float(p.get("longitude", 0.0)), float(p.get("latitude", 0.0)))
+            self._t(msg.get("header", {}))
+            return None
+        t = self._t(msg.get("header", {}))
+        if kind == "gps":
+            if int(msg.get("status", {}).get("status", 0)) < 0:
+                return None  # STATUS_NO_FIX
+            lat, lon = float(msg["latitude"]), float(msg["longitude"])
+            if not (math.isfinite(lat) and math.isfinite(lon)):
+                return None
+            return Fix(t, *self._xy(lon, lat))
+        lat, lon = float(msg.get("lat", math.nan)), float(msg.get("lon", math.nan))
+        x, y = self._xy(lon, lat) if math.isfinite(lat) and math.isfinite(lon) else (math.nan, math.nan)
+        self._arrival[round(t, 6)] = wall
+        return Sample(t, float(msg.get("sample", math.nan)), x, y)
+
+    def send(self, d: Decision) -> None:
+        unix = (self.t0_unix or 0.0) + d.t
+        if math.isfinite(d.course):
+            # SAM's topics carry no heading: dead reckoning runs on the course and speed commanded
+            self._attitude = Attitude(d.t, d.course, d.speed_cmd)
+        header = {"stamp": stamp(unix, self.ros1), "frame_id": "map"}
+        if d.done or not (math.isfinite(d.wp_x) and math.isfinite(d.wp_y)):
+            if d.done:
+                self.transport.publish("wp_enable", {"data": False})
+            return
+        wlon, wlat = self.frame.to_lonlat_scalar(d.wp_x, d.wp_y)
+        vlon, vlat = self.frame.to_lonlat_scalar(d.nav_x, d.nav_y)
+        ox, oy = self.offset
+        self.transport.publish("wp_enable", {"data": True})
+        self.transport.publish(
+            "wp",
+            {
+                "pose": {"header": header},
+                "goal_tolerance": 1.0,
+                "z_control_mode": 1,
+                "speed_control_mode": 2,
+                "travel_speed": float(d.speed_cmd),
+                "lat": wlat + oy,
+                "lon": wlon + ox,
+                "name": "bloomtrack",
+            },
+        )
+        arrived = self._arrival.pop(round(d.t, 6), None)
+        if arrived is not None:
+            self.stats.latency_s.append(self.clock() - arrived)
+        self.stats.sent += 1
+        self.transport.publish("vp", {"header": header, "position": {"latitude": vlat, "longitude": vlon}})
+        if d.phase == PHASE.track and math.isfinite(d.grad_est_x):
+            from ..geo import metres_per_degree_at
+
+            mx, my = metres_per_degree_at(vlon, vlat)
+            gx, gy = float(d.grad_est_x * mx), float(d.grad_est_y * my)
+            n = math.hypot(gx, gy)
+            if n > 0:
+                msg = {"header": header, "lat": vlat + oy, "lon": vlon + ox, "x": gx / n, "y": gy / n}
+                self.transport.publish("gradient", dict(msg, theta=math.atan2(gy, gx)))
+
+    @property
+    def closed(self) -> bool:
+        return self._closed.is_set()
+
+    def close(self) -> None:
+        self._closed.set()
+
+
+def run_bridge(
+    cfg,
+    transport,
+    out: str | Path,
+    *,
+    data_dir: Path | None = None,
+    kernel=None,
+    clock_rate: float = 1.0,
+    max_wall_s: float = 1e9,
+    on_step=None,
+    on_ready=None,
+):
+    """The tracker core on a live vehicle: world chart and prior front from the config's map, the kernel
+    (given, or the config's, or trained), the core driven by run_live over a BridgeLink; the log in out/log.
+    on_ready(link): called once the core listens (start the vehicle then).  Returns (LiveResult, BridgeLink)."""
+    from ..mission.core import TrackerCore
+    from ..mission.live import run_live
+    from ..mission.pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_front
+    from ..mission.simulate import mission_meta
+    from ..missionlog import MissionLogWriter
+    from ..outputs import check_output_dir
+
+    out = check_output_dir(out)
+    world = load_world(cfg, data_dir)
+    needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"
+    if kernel is None and needs_kernel:
+        kernel = prepare_kernel(cfg, data_dir, world)
+    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
+    mk = mission_kernel(cfg, kernel, world) if kernel is not None else None
+    core = TrackerCore(
+        cfg,
+        build_estimator(cfg, kernel, world),
+        world.chart(),
+        world.frame,
+        kernel=mk.kernel if mk is not None else None,
+        prior_front=prior,
+    )
+    link = BridgeLink(transport, world.frame, clock_rate=clock_rate)
+    writer = MissionLogWriter(out / "log", mission_meta(cfg, world, mk, core, {"driver": "bridge"}))
+    if on_ready is not None:
+        on_ready(link)
+    try:
+        result = run_live(core, link, writer, max_wall_s=max_wall_s, on_step=on_step, sample_timeout_s=None)
+    finally:
+        link.close()
+    writer.finish(result.end_reason, {"steps": result.steps}, extra_meta={"tree_ticks": core.ticks})
+    core.close()
+    return result, link

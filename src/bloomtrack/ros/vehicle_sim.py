@@ -1,0 +1,274 @@
+"""A simulated vehicle on the middleware: the bridge's test partner, and a rehearsal of a mission on the
+real transport.  It publishes what SAM publishes (chlorophyll samples at the sensor's rate, GPS fixes,
+the lat/lon offset) from the simulated world, with the simulation's sensors, faults and vehicle model,
+and steers for the live waypoints it receives; enable = false ends its run.
+
+Each step has dt / speedup of wall time: the vehicle publishes its sample, waits (at most to the end
+of the step's wall time) for the waypoint that answers it, then moves dt along the bearing to the
+latest waypoint.  With a fast link this is the simulation's lock step, so the track is the pure
+simulation's; a slow or silent link makes the vehicle carry on to its last waypoint, as at sea.
+`silences`: intervals of mission time when the link is down both ways (nothing sent, nothing heard).
+
+For rosbridge the vehicle side is the server (as SAM runs rosbridge_server): `RosbridgeServer` speaks
+the rosbridge v2 protocol (advertise, publish, subscribe, unsubscribe) on a WebSocket.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .msgs import TOPICS, stamp, stamp_s, topic_name
+
+
+# ------------------------------------------------------------------------------------------------ rosbridge
+class RosbridgeServer:
+    """The rosbridge v2 protocol's server side on ws://host:port (the vehicle's rosbridge_server)."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
+        from websockets.sync.server import serve
+
+        self._subs: dict[str, set] = {}  # topic -> client connections subscribed
+        self._local: dict[str, list] = {}  # topic -> callbacks for what clients publish
+        self._lock = threading.Lock()
+        self.server = serve(self._handle, host, port)
+        self.port = self.server.socket.getsockname()[1]
+        self.thread = threading.Thread(target=self.server.serve_forever, name="rosbridge-server", daemon=True)
+        self.thread.start()
+
+    def _handle(self, ws) -> None:
+        try:
+            for text in ws:
+                try:
+                    op = json.loads(text)
+                except json.JSONDecodeError:
+                    continue  # a client that misbehaves does not stop the server
+                kind, topic = op.get("op"), op.get("topic", "")
+                if kind == "subscribe":
+                    with self._lock:
+                        self._subs.setdefault(topic, set()).add(ws)
+                elif kind == "unsubscribe":
+                    with self._lock:
+                        self._subs.get(topic, set()).discard(ws)
+                elif kind == "publish":
+                    for cb in list(self._local.get(topic, [])):
+                        cb(op.get("msg", {}))
+        except Exception:  # a dropped connection
+            pass
+        finally:
+            with self._lock:
+                for clients in self._subs.values():
+                    clients.discard(ws)
+
+    def on_publish(self, topic: str, callback) -> None:
+        self._local.setdefault(topic, []).append(callback)
+
+    def publish(self, topic: str, msg: dict) -> None:
+        text = json.dumps({"op": "publish", "topic": topic, "msg": msg})
+        with self._lock:
+            clients = list(self._subs.get(topic, ()))
+        for ws in clients:
+            try:
+                ws.send(text)
+            except Exception:
+                pass
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.thread.join(10.0)
+
+
+class RosbridgeServerTransport:
+    """The Transport interface on the server side of rosbridge (the vehicle's end)."""
+
+    def __init__(self, server: RosbridgeServer, namespace: str = "/sam", ros1: bool = True) -> None:
+        self.server, self.namespace, self.ros1 = server, namespace, ros1
+
+    def subscribe(self, kind: str, callback) -> None:
+        self.server.on_publish(topic_name(kind, self.namespace), callback)
+
+    def publish(self, kind: str, message: dict) -> None:
+        self.server.publish(topic_name(kind, self.namespace), message)
+
+    def advertise(self, kind: str) -> None:
+        pass  # the server sends to whoever subscribed
+
+    def close(self) -> None:
+        self.server.close()
+
+
+# ------------------------------------------------------------------------------------------------ the vehicle
+@dataclass
+class VehicleRun:
+    track: pd.DataFrame  # t, x, y, lon, lat, chl_true, chl_measured, course, waypoint_age_steps
+    end_reason: str
+    waited_steps: int = 0  # steps whose waypoint did not come within the step's wall time
+    sent: dict = field(default_factory=dict)
+
+
+def unix_day_start(day: str) -> float:
+    return float(np.datetime64((day or "1970-01-01")[:10] + "T00:00:00", "s").astype("int64"))
+
+
+class VehicleSim:
+    """The simulated vehicle on a transport; `run()` until enable = false, max_steps or stop()."""
+
+    def __init__(
+        self, cfg, world, transport, *, speedup: float = 10.0, silences=(), mute=None, gps_per_step: int = 1
+    ) -> None:
+        from ..mission.simulate import build_vehicle, current_vector
+        from ..sensors import GPS, ChlorophyllSensor
+
+        self.cfg, self.world, self.transport = cfg, world, transport
+        self.speedup = speedup
+        self.silences = [tuple(map(float, s)) for s in silences]
+        # kind -> [(t0, t1)]: that topic alone is not sent (a sensor or its driver gone quiet)
+        self.mute = {k: [tuple(map(float, s)) for s in v] for k, v in (mute or {}).items()}
+        self.gps_per_step = max(1, int(gps_per_step))
+        self.ros1 = getattr(transport, "ros1", False)
+        rng = np.random.default_rng(cfg.run.seed)
+        chl_rng, gps_rng = rng.spawn(2)  # the simulation's streams: the same seed, the same readings
+        dt = cfg.dt_s
+        self.sensor = ChlorophyllSensor(cfg.sensor.noise_std, chl_rng, cfg.faults, dt)
+        self.gps = GPS(cfg.sensor.gps_noise_m, gps_rng, cfg.faults, dt, tau_s=cfg.sensor.gps_noise_tau_s)
+        x0, y0 = world.frame.to_xy_scalar(cfg.start.lon, cfg.start.lat)
+        heading0 = math.radians(90.0 - cfg.start.bearing_deg)
+        self.vehicle = build_vehicle(cfg, (x0, y0), heading0)
+        self.current = current_vector
+        self.t0_unix = unix_day_start(cfg.data.day)
+        self._wp: tuple | None = None  # (t answered, x, y, speed)
+        self._wp_event = threading.Event()
+        self._enabled = True
+        self._stop = threading.Event()
+        self.offset = (0.0, 0.0)
+        transport.subscribe("wp", self._on_wp)
+        transport.subscribe("wp_enable", self._on_enable)
+        for kind in ("lat_lon_offset", "gps", "chlorophyll_sampling"):
+            transport.advertise(kind)
+
+    def _silent(self, t: float) -> bool:
+        return any(a <= t < b for a, b in self.silences)
+
+    def _muted(self, kind: str, t: float) -> bool:
+        return any(a <= t < b for a, b in self.mute.get(kind, ()))
+
+    def _on_wp(self, msg: dict) -> None:
+        if self._silent(self._t_now):
+            return
+        x, y = self.world.frame.to_xy_scalar(float(msg["lon"]) - self.offset[0], float(msg["lat"]) - self.offset[1])
+        t = stamp_s(msg.get("pose", {}).get("header", {})) - self.t0_unix
+        speed = float(msg.get("travel_speed", 0.0)) or self.cfg.vehicle.speed_m_s
+        self._wp = (t, x, y, speed)
+        self._wp_event.set()
+
+    def _on_enable(self, msg: dict) -> None:
+        if not self._silent(self._t_now) and not msg.get("data", True):
+            self._enabled = False
+            self._wp_event.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _header(self, t: float, frame_id: str) -> dict:
+        return {"stamp": stamp(self.t0_unix + t, self.ros1), "frame_id": frame_id}
+
+    def run(self, max_steps: int | None = None) -> VehicleRun:
+        cfg, world, veh = self.cfg, self.world, self.vehicle
+        dt = cfg.dt_s
+        n_max = max_steps if max_steps is not None else int(cfg.limits.max_time_s / dt) + 2
+        wall0 = time.monotonic()
+        rows, waited, end = [], 0, "max steps"
+        course = veh.heading
+        self._t_now = 0.0
+        for k in range(n_max):
+            t = k * dt
+            self._t_now = t
+            if self._stop.is_set():
+                end = "stopped"
+                break
+            if not self._enabled:
+                end = "the tracker ended the mission (enable = false)"
+                break
+            x, y = veh.position
+            true = world.value_at(x, y)
+            if true != true and not world.is_water(np.array([x, y])):
+                end = "left the data (land or off the grid)"
+                break
+            measured = self.sensor.read(t, true)
+            fix = self.gps.fix(t, x, y)
+            silent = self._silent(t)
+            self._wp_event.clear()
+            if not silent:
+                self.transport.publish(
+                    "lat_lon_offset",
+                    {
+                        "header": self._header(t, "map"),
+                        "position": {"latitude": self.offset[1], "longitude": self.offset[0]},
+                    },
+                )
+                if fix is not None and not self._muted("gps", t):
+                    lon, lat = world.frame.to_lonlat_scalar(*fix)
+                    gps = {"header": self._header(t, "gps"), "status": {"status": 0, "service": 1}}
+                    for _ in range(self.gps_per_step):
+                        self.transport.publish(
+                            "gps", dict(gps, latitude=lat + self.offset[1], longitude=lon + self.offset[0])
+                        )
+                else:
+                    lon, lat = world.frame.to_lonlat_scalar(x, y)  # the vehicle's own estimate, for the sample
+            if not silent and not self._muted("chlorophyll_sampling", t):
+                self.transport.publish(
+                    "chlorophyll_sampling",
+                    {
+                        "header": self._header(t, "map"),
+                        "lat": lat + self.offset[1],
+                        "lon": lon + self.offset[0],
+                        "sample": measured,
+                    },
+                )
+            due = wall0 + (k + 1) * dt / self.speedup
+            answered = False
+            while not silent and not self._muted("chlorophyll_sampling", t):
+                wp = self._wp
+                if (wp is not None and abs(wp[0] - t) < 1e-6) or not self._enabled:
+                    answered = True
+                    break
+                left = due - time.monotonic()
+                if left <= 0:
+                    break
+                self._wp_event.wait(left)
+                self._wp_event.clear()
+            waited += not answered and not silent and not self._muted("chlorophyll_sampling", t)
+            wp = self._wp
+            speed = cfg.vehicle.speed_m_s
+            if wp is not None:
+                course = math.atan2(wp[2] - y, wp[1] - x)
+                speed = wp[3]
+            rows.append((t, x, y, true, measured, course, 0 if answered else 1))
+            if not self._enabled:
+                end = "the tracker ended the mission (enable = false)"
+                break
+            veh.step(dt, course, self.current(cfg.environment, t), speed)
+            left = due - time.monotonic()
+            if left > 0:
+                time.sleep(left)
+        track = pd.DataFrame(rows, columns=["t", "x", "y", "chl_true", "chl_measured", "course", "unanswered"])
+        lon, lat = world.frame.to_lonlat(track["x"].to_numpy(), track["y"].to_numpy())
+        track["lon"], track["lat"] = lon, lat
+        return VehicleRun(track=track, end_reason=end, waited_steps=waited)
+
+
+def write_track(run: VehicleRun, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run.track.to_csv(path, index=False, float_format="%.10g")
+    return path
+
+
+__all__ = ["RosbridgeServer", "RosbridgeServerTransport", "VehicleSim", "VehicleRun", "TOPICS"]

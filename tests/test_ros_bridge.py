@@ -1,0 +1,144 @@
+"""The live bridge and the vehicle simulator on loopback (127.0.0.1 only), for each transport: Zenoh
+(ROS 2, rmw_zenoh's layout) and rosbridge (roslibpy against the vehicle's rosbridge endpoint).  The
+paper's mission on the real 17 April 2021 map, shortened to 5 minutes of mission time at x20."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bloomtrack.logschema import REASON
+from bloomtrack.mission.config import load_config
+from bloomtrack.mission.pipeline import load_world, run_pipeline
+from bloomtrack.missionlog import read_log
+from bloomtrack.ros.bridge import run_bridge
+from bloomtrack.ros.transport import RosbridgeTransport, ZenohTransport, dds_type_name
+from bloomtrack.ros.vehicle_sim import RosbridgeServer, RosbridgeServerTransport, VehicleSim
+from conftest import OLCI_KERNEL, REAL_DATA_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEEDUP = 20.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def transports(kind: str):
+    if kind == "zenoh":
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        return ZenohTransport(endpoint, listen=True), lambda: ZenohTransport(endpoint)
+    server = RosbridgeServer("127.0.0.1", 0)
+    return RosbridgeServerTransport(server), lambda: RosbridgeTransport("127.0.0.1", server.port)
+
+
+def fly(cfg, kind: str, out: Path, **vehicle_kw):
+    """Bridge (this thread) and vehicle-sim (a thread) over one transport; both stopped at the end."""
+    world = load_world(cfg, REAL_DATA_DIR)
+    vehicle_side, bridge_side = transports(kind)
+    bridge_t = bridge_side()
+    sim = VehicleSim(cfg, world, vehicle_side, speedup=SPEEDUP, **vehicle_kw)
+    runs = {}
+    thread = threading.Thread(target=lambda: runs.update(vehicle=sim.run()), daemon=True)
+    try:
+        live, link = run_bridge(
+            cfg,
+            bridge_t,
+            out,
+            data_dir=REAL_DATA_DIR,
+            kernel=OLCI_KERNEL,
+            clock_rate=SPEEDUP,
+            max_wall_s=cfg.limits.max_time_s / SPEEDUP + 60,
+            on_ready=lambda _: thread.start(),
+        )
+    finally:
+        sim.stop()
+        thread.join(30)
+        bridge_t.close()
+        vehicle_side.close()
+    return live, link, runs["vehicle"]
+
+
+@pytest.fixture(scope="module")
+def pure(real_files, tmp_path_factory):
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0"])
+    res = run_pipeline(cfg, tmp_path_factory.mktemp("pure"), data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+    return cfg, read_log(res.mission.logdir)
+
+
+@pytest.mark.parametrize("kind", ["zenoh", "rosbridge"])
+def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, tmp_path):
+    cfg, sim_log = pure
+    live, link, vehicle = fly(cfg, kind, tmp_path / "bridge")
+    assert live.end_reason == "time limit reached (limits.max_time_s = 300)"
+    assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
+    assert live.steps == sim_log.sizes["obs"] == len(vehicle.track)
+    # the same track as the pure simulation, well within GPS noise (the first step or two may answer late)
+    d = np.hypot(vehicle.track["x"] - sim_log["x"].values, vehicle.track["y"] - sim_log["y"].values)
+    assert d.max() < 0.5, f"track differs by up to {d.max():.2f} m"
+    assert vehicle.waited_steps <= 3
+    log = read_log(tmp_path / "bridge" / "log")
+    assert log.sizes["obs"] == live.steps and np.all(np.diff(log["time"].values) > 0)
+    assert np.isfinite(log["fix_x"].values).mean() > 0.99  # every step had its fix
+    assert link.stats.sent == live.steps - 1 and len(link.stats.latency_s) > 0.9 * live.steps
+    assert np.percentile(link.stats.latency_s, 50) < 0.05  # sample in -> waypoint out
+
+
+def test_link_faults_are_handled_by_the_tree_and_logged(pure, tmp_path):
+    cfg, _ = pure
+    live, _, vehicle = fly(
+        cfg,
+        "zenoh",
+        tmp_path / "bridge",
+        mute={"chlorophyll_sampling": [(60.0, 90.0)], "gps": [(120.0, 150.0)]},
+        silences=[(200.0, 215.0)],
+    )
+    assert live.end_reason == "time limit reached (limits.max_time_s = 300)"  # gaps under the limits: it goes on
+    events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
+
+    def codes(t0, t1):
+        return {e["code"] for e in events if t0 <= e["t"] < t1}
+
+    assert REASON.no_sample in codes(60, 91)  # no chlorophyll: steps on Ticks, logged
+    assert REASON.no_gps_fix_dead_reckoning in codes(120, 151)  # no fix: dead reckoning
+    # the link down both ways: steps on Ticks, dead reckoning (a step logs one reason: navigation's)
+    assert REASON.no_gps_fix_dead_reckoning in codes(201, 215)
+    assert not (codes(95, 119) | codes(152, 199) | codes(217, 300)) & {
+        REASON.no_sample,
+        REASON.no_gps_fix_dead_reckoning,
+    }
+    log = read_log(tmp_path / "bridge" / "log")
+    t = log["time"].values
+    assert np.diff(t[(t > 195) & (t < 220)]).max() < 3.5  # ticked through the silence (every 2 s)
+    assert np.nanmax(log["fix_age"].values) >= 29  # dead reckoning through the GPS gap
+
+
+def test_a_silence_beyond_the_limit_aborts(pure, tmp_path):
+    cfg, _ = pure
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0", "limits.max_sample_gap_s=20.0"]
+    )
+    live, _, vehicle = fly(cfg, "zenoh", tmp_path / "bridge", silences=[(50.0, 300.0)])
+    assert live.end_reason.startswith("abort: no chlorophyll sample for")
+    events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
+    abort = [e for e in events if e["code"] == REASON.no_sample_timeout]
+    assert len(abort) == 1 and 69 <= abort[0]["t"] <= 75
+
+
+def test_zenoh_key_expressions_are_rmw_zenohs():
+    t = ZenohTransport(f"tcp/127.0.0.1:{free_port()}", listen=True)
+    try:
+        key = t.key("gps")
+        assert key.startswith("0/sam/core/gps/sensor_msgs::msg::dds_::NavSatFix_/RIHS01_")
+        assert len(key.rsplit("_", 1)[1]) == 64
+        assert dds_type_name("smarc_msgs/msg/ChlorophyllSample") == "smarc_msgs::msg::dds_::ChlorophyllSample_"
+        assert t.key("wp", "*").endswith("/smarc_bt/live_wp/wp/smarc_msgs::msg::dds_::GotoWaypoint_/*")
+    finally:
+        t.close()
