@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import socket
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -14,11 +13,10 @@ import pytest
 
 from bloomtrack.logschema import REASON
 from bloomtrack.mission.config import load_config
-from bloomtrack.mission.pipeline import load_world, run_pipeline
+from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
-from bloomtrack.ros.bridge import run_bridge
-from bloomtrack.ros.transport import RosbridgeTransport, ZenohTransport, dds_type_name
-from bloomtrack.ros.vehicle_sim import RosbridgeServer, RosbridgeServerTransport, VehicleSim
+from bloomtrack.ros.transport import ZenohTransport, dds_type_name
+from bloomtrack.ros.vehicle_sim import rehearse
 from conftest import OLCI_KERNEL, REAL_DATA_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,39 +29,8 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def transports(kind: str):
-    if kind == "zenoh":
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
-        return ZenohTransport(endpoint, listen=True), lambda: ZenohTransport(endpoint)
-    server = RosbridgeServer("127.0.0.1", 0)
-    return RosbridgeServerTransport(server), lambda: RosbridgeTransport("127.0.0.1", server.port)
-
-
 def fly(cfg, kind: str, out: Path, **vehicle_kw):
-    """Bridge (this thread) and vehicle-sim (a thread) over one transport; both stopped at the end."""
-    world = load_world(cfg, REAL_DATA_DIR)
-    vehicle_side, bridge_side = transports(kind)
-    bridge_t = bridge_side()
-    sim = VehicleSim(cfg, world, vehicle_side, speedup=SPEEDUP, **vehicle_kw)
-    runs = {}
-    thread = threading.Thread(target=lambda: runs.update(vehicle=sim.run()), daemon=True)
-    try:
-        live, link = run_bridge(
-            cfg,
-            bridge_t,
-            out,
-            data_dir=REAL_DATA_DIR,
-            kernel=OLCI_KERNEL,
-            clock_rate=SPEEDUP,
-            max_wall_s=cfg.limits.max_time_s / SPEEDUP + 60,
-            on_ready=lambda _: thread.start(),
-        )
-    finally:
-        sim.stop()
-        thread.join(30)
-        bridge_t.close()
-        vehicle_side.close()
-    return live, link, runs["vehicle"]
+    return rehearse(cfg, kind, out, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, speedup=SPEEDUP, **vehicle_kw)
 
 
 @pytest.fixture(scope="module")

@@ -272,3 +272,57 @@ def write_track(run: VehicleRun, path: str | Path) -> Path:
 
 
 __all__ = ["RosbridgeServer", "RosbridgeServerTransport", "VehicleSim", "VehicleRun", "TOPICS"]
+
+
+def loopback_pair(kind: str, port: int = 0):
+    """(vehicle side, a factory of the bridge side) of one transport on 127.0.0.1."""
+    if kind == "zenoh":
+        from .transport import ZenohTransport
+
+        if not port:
+            import socket
+
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                port = s.getsockname()[1]
+        endpoint = f"tcp/127.0.0.1:{port}"
+        return ZenohTransport(endpoint, listen=True), lambda: ZenohTransport(endpoint)
+    if kind == "rosbridge":
+        from .transport import RosbridgeTransport
+
+        server = RosbridgeServer("127.0.0.1", port)
+        return RosbridgeServerTransport(server), lambda: RosbridgeTransport("127.0.0.1", server.port)
+    raise ValueError(f"transport {kind!r}: expected zenoh or rosbridge")
+
+
+def rehearse(cfg, kind: str, out, *, data_dir=None, kernel=None, speedup: float = 10.0, **vehicle_kw):
+    """A mission rehearsed on the real middleware in one process, on loopback: the bridge (this thread)
+    and the vehicle simulator (a thread) over one transport, both stopped at the end.
+    Returns (LiveResult, BridgeLink, VehicleRun)."""
+    from ..mission.pipeline import load_world
+    from .bridge import run_bridge
+
+    world = load_world(cfg, data_dir)
+    vehicle_side, bridge_side = loopback_pair(kind)
+    bridge_t = bridge_side()
+    sim = VehicleSim(cfg, world, vehicle_side, speedup=speedup, **vehicle_kw)
+    runs: dict = {}
+    thread = threading.Thread(target=lambda: runs.update(vehicle=sim.run()), name="vehicle-sim", daemon=True)
+    try:
+        live, link = run_bridge(
+            cfg,
+            bridge_t,
+            out,
+            data_dir=data_dir,
+            kernel=kernel,
+            clock_rate=speedup,
+            max_wall_s=cfg.limits.max_time_s / speedup + 60,
+            on_ready=lambda _: thread.start(),
+        )
+    finally:
+        sim.stop()
+        if thread.is_alive() or thread.ident is not None:
+            thread.join(30)
+        bridge_t.close()
+        vehicle_side.close()
+    return live, link, runs.get("vehicle")
