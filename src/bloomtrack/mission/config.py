@@ -89,6 +89,10 @@ class EstimatorConfig:
     lsq_window: int = _spec(20, lambda v: 3 <= v <= 100_000, "in [3, 100000]")
     noise_std: float | None = _spec(None, _pos, "> 0 (the GP's noise std; none: learned from the samples)")
     position_noise_m: float | None = _spec(None, _nonneg, ">= 0 (the GP's position noise; none: sensor.gps_noise_m)")
+    # the field's drift as the tracker knows it (a current product, the previous days' motion): samples
+    # go to the estimator in the drifting frame (x - u t, y - v t), so old samples stay where the field is
+    field_drift_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: a frozen field)")
+    field_drift_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
 
 
 @dataclass(frozen=True)
@@ -194,6 +198,9 @@ class EnvironmentConfig:
     current_m_s: float = _spec(0.0, _nonneg, ">= 0")
     current_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) it flows towards")
     tidal_period_s: float | None = _spec(None, _pos, "> 0 (none: a steady current)")
+    # the chlorophyll field itself drifting (a front advected by a current; 0: the frozen map of the day)
+    field_drift_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s")
+    field_drift_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
 
 
 @dataclass(frozen=True)

@@ -103,6 +103,22 @@ class Decision(NamedTuple):
         return self[1:24]
 
 
+def crab_course(dx: float, dy: float, speed_m_s: float, drift: tuple[float, float]) -> float:
+    """The course that moves the vehicle along (dx, dy) relative to a field drifting at `drift` (m/s):
+    speed * (cos c, sin c) - drift is parallel to (dx, dy).  A drift faster than the vehicle cannot be
+    made good: then the course is (dx, dy) itself."""
+    n = math.hypot(dx, dy)
+    if n == 0.0:
+        return math.atan2(dy, dx)
+    ux, uy = dx / n, dy / n
+    b = drift[0] * ux + drift[1] * uy
+    disc = b * b - (drift[0] ** 2 + drift[1] ** 2) + speed_m_s**2
+    if disc < 0:
+        return math.atan2(uy, ux)
+    lam = -b + math.sqrt(disc)
+    return math.atan2(drift[1] + lam * uy, drift[0] + lam * ux)
+
+
 # ------------------------------------------------------------------------------------------ the checks
 class Navigator:
     """Position by a Kalman filter per axis on (position, drift): dead reckoning on heading and speed
@@ -412,6 +428,11 @@ class TrackerCore:
         self.cfg = cfg
         self.frame = frame
         self.estimator = estimator
+        self._drift = None
+        if cfg.estimator.field_drift_m_s > 0:
+            from ..moving import drift_vector
+
+            self._drift = drift_vector(cfg.estimator.field_drift_m_s, cfg.estimator.field_drift_bearing_deg)
         self.chart = chart
         ctl = cfg.control
         self.delta_ref = ctl.delta_ref
@@ -666,6 +687,8 @@ class TrackerCore:
                 px, py = sample_xy if sample_xy is not None else (x, y)
                 if self._set_position_noise is not None:  # the navigation filter's position std (NIGP)
                     self._set_position_noise(nav.position_std_m)
+                if self._drift is not None:  # the estimator works in the drifting field's frame
+                    px, py = px - self._drift[0] * t, py - self._drift[1] * t
                 est = self.estimator.step(px, py, chl)
                 if est is not None:
                     gx, gy = est
@@ -728,7 +751,9 @@ class TrackerCore:
         if branch == "track":
             if have_grad:
                 dx, dy, sx_, sy_, fx, fy = self.law.command_xy(filtered, ux, uy)
-                self.course = math.atan2(dy, dx)
+                self.course = (
+                    math.atan2(dy, dx) if self._drift is None else crab_course(dx, dy, self.speed, self._drift)
+                )
             c = self.course
             wx, wy = x + self.lookahead_m * math.cos(c), y + self.lookahead_m * math.sin(c)
         elif branch == "plan":

@@ -34,6 +34,13 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     da = open_chlorophyll(resolve(cfg.data.world, data_dir))
     world = Field.from_dataarray(da, day=cfg.data.day or None, interpolation=cfg.data.interpolation)
     tr = cfg.trial
+    env = cfg.environment
+    if env.field_drift_m_s > 0:
+        if tr.enabled:
+            raise MissionConfigError("environment.field_drift_m_s: a drifting field is not built for field trials")
+        from ..moving import MovingWorld, drift_vector
+
+        return MovingWorld(world, drift_vector(env.field_drift_m_s, env.field_drift_bearing_deg))
     if not tr.enabled:
         return world
     from ..trial import ScaledMapWorld
@@ -64,7 +71,7 @@ def prior_front(cfg: MissionConfig, data_dir: Path | None, world) -> list:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN cells (land, clouds every day) stay NaN
         mean = da.isel(time=earlier[-cfg.data.days_before :]).mean("time", skipna=True)
-    base = getattr(world, "map", world)
+    base = getattr(world, "map", getattr(world, "base", world))
     prior = Field(mean, frame=base.frame, land_mask=base.land_mask, interpolation=base.interpolation)
     lines = prior.front(cfg.control.delta_ref)
     if hasattr(world, "at_sea"):  # a field trial: the prior front scaled and placed at sea

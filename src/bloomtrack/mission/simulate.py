@@ -96,6 +96,10 @@ def truth_block(world, rows: np.ndarray) -> None:
     lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
     rows[:, COL.lon] = lon
     rows[:, COL.lat] = lat
+    if hasattr(world, "lagrangian"):  # a drifting field: each row's truth at its own time
+        xy = world.lagrangian(xy, rows[:, COL.time])
+        world = world.base
+        lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
     g = world.gradient(xy, lonlat=(lon, lat))
     rows[:, COL.grad_true_x] = g[:, 0]
     rows[:, COL.grad_true_y] = g[:, 1]
@@ -163,6 +167,7 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
     inputs: list | None = [] if record_inputs else None
     decisions: list | None = [] if record_inputs else None
     value_at, read, gps_fix = world.value_at, sensor.read, gps.fix
+    set_time = getattr(world, "set_time", None)  # a world that changes in time (moving.MovingWorld)
     end_reason, steps = "", 0
     log_s = 0.0  # wall time spent logging (rows, truth columns, journal, NetCDF)
     t_wall0 = time.perf_counter()
@@ -172,6 +177,8 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
         for step in range(n_max):
             t = step * dt
             x, y = vehicle.position
+            if set_time is not None:
+                set_time(t)
             true = value_at(x, y)
             if true != true:  # NaN: no truth here; under a cloud the sensor reads nothing, on land the mission ends
                 if cfg.run.stop_on_leaving_data and not world.is_water(np.array([x, y])):

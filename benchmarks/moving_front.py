@@ -1,0 +1,74 @@
+"""The moving front (prints its figures; not a test).
+
+The 17 April 2021 OLCI map advected at --drift m/s (towards each of --bearings), a 3-hour paper
+mission from the paper's start: the GP that knows the drift (samples in the drifting frame, the
+course crabbed against the drift: estimator.field_drift_*) against the GP that assumes a frozen field
+and against LSQ, with the frozen map as the reference; per seed, then the mean.
+
+Run:  python benchmarks/moving_front.py [--drift 0.2] [--bearings 270,0,90] [--seeds 3] [--data-dir DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+import numpy as np
+
+from bloomtrack.gp.training import KernelFit
+from bloomtrack.metrics import compute_metrics
+from bloomtrack.mission.config import load_config
+from bloomtrack.mission.pipeline import run_pipeline
+from bloomtrack.missionlog import read_log
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+# what `bloomtrack train` finds on the three OLCI days before the mission day (README)
+OLCI_KERNEL = KernelFit(84.779, (1652.0, 1873.0), None, 0.0, 1e-3, [])
+KEYS = ("tracking_rms_settled", "gradient_median_rad", "front_distance_mean_m")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--drift", type=float, default=0.2)
+    ap.add_argument("--bearings", default="270,0,90")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--duration-s", type=float, default=10800.0)
+    ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    args = ap.parse_args()
+    base = [f"limits.max_time_s={args.duration_s}"]
+    print(f"| drift towards | case | end | {' | '.join(KEYS)} | settled vs frozen map |")
+    print("|---|---|---|---|---|---|---|")
+    with TemporaryDirectory(prefix="bloomtrack-moving-") as tmp:
+        for bearing in [float(b) for b in args.bearings.split(",")]:
+            drift = [f"environment.field_drift_m_s={args.drift}", f"environment.field_drift_bearing_deg={bearing}"]
+            know = [f"estimator.field_drift_m_s={args.drift}", f"estimator.field_drift_bearing_deg={bearing}"]
+            cases = {
+                "frozen map, GP": base,
+                "moving, GP assuming a frozen field": base + drift,
+                "moving, GP knowing the drift": base + drift + know,
+                "moving, LSQ": base + drift + ["estimator.kind='lsq'"],
+            }
+            ref = None
+            for name, ov in cases.items():
+                vals, ends = [], set()
+                for seed in range(args.seeds):
+                    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov + [f"run.seed={seed}"])
+                    out = Path(tmp) / f"{bearing:g}_{name.replace(' ', '_')}_{seed}"
+                    r = run_pipeline(cfg, out, data_dir=args.data_dir, kernel=OLCI_KERNEL, report=False)
+                    m = compute_metrics(read_log(r.mission.logdir))
+                    vals.append([m[k] if m[k] is not None else np.nan for k in KEYS])
+                    ends.add(r.mission.end_reason.split(" (")[0])
+                mean = np.nanmean(np.array(vals, dtype=float), axis=0)
+                ref = mean[0] if ref is None else ref
+                cells = " | ".join(
+                    f"{v:.4f}" if k != "front_distance_mean_m" else f"{v:.1f}" for k, v in zip(KEYS, mean)
+                )
+                print(
+                    f"| {bearing:g} | {name} | {', '.join(sorted(ends))} | {cells} | {mean[0] / ref:.2f}x |", flush=True
+                )
+
+
+if __name__ == "__main__":
+    main()
