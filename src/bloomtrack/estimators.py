@@ -113,6 +113,10 @@ class GPGradientEstimator:
         """(c00, c01, c11): the last gradient's posterior covariance (SlidingWindowGP.gradient_covariance)."""
         return self.gp.gradient_covariance()
 
+    def receive(self, x: float, y: float, value: float) -> None:
+        """Another vehicle's sample: into the window, no gradient (the next own sample's uses it)."""
+        self.gp.push(np.array([x, y]), value)
+
 
 class LSQGradientEstimator:
     """Plane fit a x + b y + c to the last `window` samples by least squares; gradient (a, b)."""
@@ -129,6 +133,13 @@ class LSQGradientEstimator:
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
         g = self.update((x, y), value)
         return None if g is None else (float(g[0]), float(g[1]))
+
+    def receive(self, x: float, y: float, value: float) -> None:
+        """Another vehicle's sample: into the window (the next fit uses it)."""
+        k = self._count % self.window
+        self._xy[k] = (x, y)
+        self._v[k] = value
+        self._count += 1
 
     def update(self, xy, value: float) -> np.ndarray | None:
         k = self._count % self.window

@@ -53,6 +53,8 @@ REASONS = (
     "left_the_data",
     "error",
     "no_progress",
+    # the fleet
+    "vehicle_too_close",
 )
 PHASE = SimpleNamespace(**{n: i for i, n in enumerate(PHASES)})
 BRANCH = SimpleNamespace(**{n: i for i, n in enumerate(BRANCHES)})

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import threading
 import warnings
 from itertools import chain
 from pathlib import Path
@@ -31,6 +32,7 @@ import xarray as xr
 from .logschema import N_COLUMNS, NAMES, column_attrs, tables
 
 STREAM = "log.f64"
+NETCDF_LOCK = threading.Lock()
 EVENTS = "events.jsonl"
 
 
@@ -146,7 +148,8 @@ class MissionLogWriter:
         (self.dir / "meta.json").write_text(dumps(self.meta, indent=2))
         ds = to_dataset(self.all_rows(), self.meta, events=read_events(self.dir))
         tmp = self.dir / ".trajectory.nc.part"
-        ds.to_netcdf(tmp, engine="netcdf4")
+        with NETCDF_LOCK:  # HDF5 is not thread-safe: a fleet's vehicles finish in their own threads
+            ds.to_netcdf(tmp, engine="netcdf4")
         os.replace(tmp, self.dir / "trajectory.nc")
         return self.dir / "trajectory.nc"
 

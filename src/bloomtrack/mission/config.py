@@ -224,6 +224,34 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
+class FleetConfig:
+    """Several vehicles in one mission (mission.fleet): each its own tracker core, sharing samples and
+    positions over a simulated acoustic/radio link."""
+
+    vehicles: int = _spec(1, lambda v: 1 <= v <= 16, "in [1, 16]")
+    # [lon, lat] of each vehicle's start; empty: the config's start, the others start_spacing_m apart
+    # to the left of the start bearing
+    starts: tuple[tuple[float, float], ...] = _spec((), lambda v: all(len(w) == 2 for w in v), "a list of [lon, lat]")
+    start_spacing_m: float = _spec(1000.0, _pos, "> 0")
+    share_samples: bool = _spec(True)  # each GP also takes the samples it hears
+    # ... those taken within this distance of it: farther ones say nothing of its local gradient (beyond
+    # the kernel's length scales) and would only push its own samples out of the window
+    share_radius_m: float = _spec(3000.0, _pos, "> 0")
+    link_range_m: float = _spec(10_000.0, _pos, "> 0 (m: beyond it nothing is heard)")
+    link_delay_s: float = _spec(0.0, lambda v: 0 <= v <= 3600, "in [0, 3600] s")
+    # messages go out in batches every link_period_s (an acoustic modem's slot): what was sampled since
+    # the last batch; the vehicles wait for each other only at these instants
+    link_period_s: float = _spec(10.0, lambda v: 0 < v <= 600, "in (0, 600] s")
+    link_loss: float = _spec(0.0, lambda v: 0 <= v < 1, "in [0, 1) (share of messages lost)")
+    spacing_m: float = _spec(1000.0, _pos, "> 0 (along the front: a nearer neighbour ahead slows, behind speeds up)")
+    spacing_gain: float = _spec(0.5, lambda v: 0 <= v <= 1, "in [0, 1] (0: no spacing control)")
+    min_separation_m: float = _spec(50.0, _nonneg, ">= 0 (nearer: steer away; 0: no check)")
+    # a level-set formation: vehicle k tracks delta_ref + delta_ref_offsets[k] (mg m-3), so the fleet
+    # runs along the front on both sides of it; empty: every vehicle tracks delta_ref
+    delta_ref_offsets: tuple[float, ...] = _spec((), lambda v: True, "a list of mg m-3 offsets, one per vehicle")
+
+
+@dataclass(frozen=True)
 class MissionConfig:
     data: DataConfig = field(default_factory=DataConfig)
     start: StartConfig = field(default_factory=StartConfig)
@@ -238,6 +266,7 @@ class MissionConfig:
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    fleet: FleetConfig = field(default_factory=FleetConfig)
 
     @property
     def dt_s(self) -> float:

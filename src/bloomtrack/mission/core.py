@@ -428,6 +428,7 @@ class TrackerCore:
         self.cfg = cfg
         self.frame = frame
         self.estimator = estimator
+        self.neighbours: list[tuple[float, float]] = []  # other vehicles' last known positions (a fleet)
         self._drift = None
         if cfg.estimator.field_drift_m_s > 0:
             from ..moving import drift_vector
@@ -521,6 +522,40 @@ class TrackerCore:
         else:
             raise TypeError(f"TrackerCore.feed: not a message: {msg!r}")
         return None
+
+    def receive_sample(self, t: float, x: float, y: float, value: float) -> None:
+        """Another vehicle's sample (taken at t, at x, y): into the estimator's window, no step."""
+        if not (math.isfinite(value) and self.cfg.sanity.valid_range[0] <= value <= self.cfg.sanity.valid_range[1]):
+            return
+        if self._drift is not None:
+            x, y = x - self._drift[0] * t, y - self._drift[1] * t
+        self.estimator.receive(x, y, value)
+
+    def set_neighbours(self, positions: list[tuple[float, float]]) -> None:
+        """The other vehicles' last known positions (m, this frame): spacing and separation use them."""
+        self.neighbours = list(positions)
+
+    def _fleet_adjust(self, x: float, y: float, course: float, speed: float, fx: float, fy: float, tracking: bool):
+        """Minimum separation (steer straight away from a vehicle nearer than fleet.min_separation_m) and,
+        while tracking, spacing along the front (fx, fy: the follow direction): a neighbour ahead nearer
+        than fleet.spacing_m slows this vehicle, one behind speeds it up.  Returns (course, speed, too_close)."""
+        fl = self.cfg.fleet
+        near = None
+        factor = 0.0
+        fn = math.hypot(fx, fy) if tracking and math.isfinite(fx) else 0.0
+        for nx, ny in self.neighbours:
+            dx, dy = nx - x, ny - y
+            d = math.hypot(dx, dy)
+            if fl.min_separation_m > 0 and d < fl.min_separation_m and (near is None or d < near[0]):
+                near = (d, dx, dy)
+            if fn > 0 and d < fl.spacing_m:
+                ahead = (dx * fx + dy * fy) / fn
+                factor += (-1.0 if ahead > 0 else 1.0) * (1.0 - d / fl.spacing_m)
+        if near is not None:
+            return math.atan2(-near[2], -near[1]), speed, True
+        if factor:
+            speed *= min(max(1.0 + fl.spacing_gain * factor, 0.5), 1.5)
+        return course, speed, False
 
     def progress(self, t: float) -> float:
         """How far the mission is towards its nearest planned end (0..1): time, or a latitude/longitude bound."""
@@ -755,6 +790,12 @@ class TrackerCore:
                     math.atan2(dy, dx) if self._drift is None else crab_course(dx, dy, self.speed, self._drift)
                 )
             c = self.course
+            if self.neighbours:
+                c, speed_cmd, close = self._fleet_adjust(x, y, c, speed_cmd, fx, fy, True)
+                if close:
+                    self.course = c
+                    if not code:
+                        code, detail = REASON.vehicle_too_close, "another vehicle too close: steering away"
             wx, wy = x + self.lookahead_m * math.cos(c), y + self.lookahead_m * math.sin(c)
         elif branch == "plan":
             course, wx, wy = route.course(x, y)
@@ -762,6 +803,12 @@ class TrackerCore:
                 course = self._seek(t, x, y, course, have_grad, ex, ey, filtered, sc)
                 wx = NAN
             self.course = course
+            if self.neighbours:
+                c, speed_cmd, close = self._fleet_adjust(x, y, self.course, speed_cmd, NAN, NAN, False)
+                if close:
+                    self.course, wx = c, NAN
+                    if not code:
+                        code, detail = REASON.vehicle_too_close, "another vehicle too close: steering away"
             if not math.isfinite(wx):
                 wx, wy = x + self.lookahead_m * math.cos(self.course), y + self.lookahead_m * math.sin(self.course)
         elif branch in ("hold", "idle"):

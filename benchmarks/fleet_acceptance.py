@@ -1,0 +1,135 @@
+"""A fleet against one vehicle (prints its figures; not a test).
+
+The paper's mission on the 17 April 2021 map: three vehicles for --hours each (vehicle 0 at the
+paper's start; the others deployed 500 m on the low side of the day's front, --spacing m and twice
+that further along it, the way the single vehicle follows it), against one vehicle for three times as long
+(equal vehicle-hours), over --seeds seeds.  Fleet variants: sharing samples and positions (the
+default), three independent vehicles (nothing shared, no spacing control), and sharing over a bad
+link (50 % of the batches lost, 30 s delay).  Per variant: gradient error median (all vehicles'
+tracking steps), front length within 500 m of a track per hour, its share of the front in the
+region, minimum separation, wall time; then the Welch tests and ratios the issue asks for.
+
+Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 3000] [--data-dir DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+import numpy as np
+from scipy import stats
+
+from bloomtrack.gp.training import KernelFit
+from bloomtrack.mission.config import load_config
+from bloomtrack.mission.fleet import fleet_metrics, run_fleet
+from bloomtrack.mission.pipeline import load_world, run_pipeline
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+# what `bloomtrack train` finds on the three OLCI days before the mission day (README)
+OLCI_KERNEL = KernelFit(84.779, (1652.0, 1873.0), None, 0.0, 1e-3, [])
+
+
+def starts_along_front(world, cfg, n: int, spacing_m: float, offset_m: float = 500.0) -> str:
+    """The paper's start, then n - 1 points spacing_m apart along the day's front (the way the paper's
+    vehicle follows it), each offset_m towards lower chlorophyll: a TOML list of [lon, lat]."""
+    sx, sy = world.frame.to_xy_scalar(cfg.start.lon, cfg.start.lat)
+    line = min(world.front(cfg.control.delta_ref), key=lambda f: np.hypot(*(f.xy - [sx, sy]).T).min())
+    xy = line.xy
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    k = int(np.argmin(np.hypot(*(xy - [sx, sy]).T)))
+    out = [[cfg.start.lon, cfg.start.lat]]
+    for m in range(1, n):
+        p = xy[int(np.clip(np.searchsorted(s, s[k] - m * spacing_m), 0, len(xy) - 1))]
+        g = world.gradient(p)
+        q = p - offset_m * g / np.hypot(*g)
+        out.append([round(float(v), 6) for v in world.frame.to_lonlat_scalar(*q)])
+    return "[" + ", ".join(f"[{a}, {b}]" for a, b in out) + "]"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--hours", type=float, default=2.0)
+    ap.add_argument("--spacing", type=float, default=10000.0, help="m along the front between deployments")
+    ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    args = ap.parse_args()
+    T = args.hours * 3600.0
+    paper = ROOT / "configs" / "paper_mission.toml"
+    world = load_world(load_config(paper), args.data_dir)
+    starts = starts_along_front(world, load_config(paper), 3, args.spacing)
+    fleet = ["fleet.vehicles=3", f"fleet.starts={starts}", f"fleet.spacing_m={min(args.spacing, 3000.0)}"]
+    formation = ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.delta_ref_offsets=[0.0, -0.5, 0.5]",
+                 "fleet.spacing_gain=0.0"]  # fmt: skip
+    variants = {
+        "fleet of 3, sharing": fleet,
+        "3 independent vehicles": fleet + ["fleet.share_samples=false", "fleet.spacing_gain=0.0"],
+        "fleet of 3, 50 % loss, 30 s delay": fleet + ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"],
+        # a level-set formation: one start, 200 m apart, tracking delta_ref - 0.5, delta_ref, delta_ref + 0.5
+        "formation across the front": formation,
+        "formation, 50 % loss, 30 s delay": formation + ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"],
+        "formation, nothing shared": formation + ["fleet.share_samples=false"],
+    }
+    rows = {name: [] for name in ["one vehicle, 3x as long", "one vehicle, as long", *variants]}
+    with TemporaryDirectory(prefix="bloomtrack-fleet-") as tmp:
+        for seed in range(args.seeds):
+            for name, hours in (("one vehicle, 3x as long", 3 * T), ("one vehicle, as long", T)):
+                cfg = load_config(paper, [f"limits.max_time_s={hours}", f"run.seed={seed}"])
+                t0 = time.perf_counter()
+                r = run_pipeline(cfg, Path(tmp) / f"{name}_{seed}", data_dir=args.data_dir, world=world,
+                                 kernel=OLCI_KERNEL, report=False)  # fmt: skip
+                wall = time.perf_counter() - t0
+                m = fleet_metrics([r.mission.logdir], world, cfg.control.delta_ref)
+                rows[name].append((m, wall))
+            for name, ov in variants.items():
+                cfg = load_config(paper, ov + [f"limits.max_time_s={T}", f"run.seed={seed}"])
+                t0 = time.perf_counter()
+                r = run_fleet(cfg, Path(tmp) / f"{name}_{seed}".replace(" ", "_"), data_dir=args.data_dir,
+                              kernel=OLCI_KERNEL, world=world, report=False)  # fmt: skip
+                wall = time.perf_counter() - t0  # the simulation alone, as for the single vehicle
+                rows[name].append((fleet_metrics(r.logdirs, world, cfg.control.delta_ref), wall))
+            print(f"seed {seed} done", flush=True)
+    print()
+    print("| case | gradient median (rad) | front covered per hour (m) | share of the front | min separation (m) | "
+          "vehicles reaching the front | wall (s) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    summary = {}
+    for name, runs in rows.items():
+        g = np.array([m["gradient_median_rad"] for m, _ in runs], dtype=float)
+        c = np.array([m["front_covered_m_per_h"] for m, _ in runs])
+        sh = np.array([m["front_share_covered"] for m, _ in runs])
+        sep = [m["min_separation_m"] for m, _ in runs]
+        reached = np.mean([sum(bool(p["reached_front"]) for p in m["per_vehicle"]) for m, _ in runs])
+        wall = np.mean([w for _, w in runs])
+        summary[name] = (g, c, sep, wall)
+        sep_text = "-" if sep[0] is None else f"{min(sep):.0f}"
+        print(f"| {name} | {g.mean():.4f} +- {g.std(ddof=1) if len(g) > 1 else 0:.4f} | {c.mean():.0f} | "
+              f"{sh.mean():.2f} | {sep_text} | {reached:.1f} | {wall:.1f} |")  # fmt: skip
+    one_g, one_c, _, _ = summary["one vehicle, 3x as long"]
+    fl_g, fl_c, fl_sep, fl_wall = summary["fleet of 3, sharing"]
+    lossy_g = summary["fleet of 3, 50 % loss, 30 s delay"][0]
+    ind_g = summary["3 independent vehicles"][0]
+    print()
+    p = stats.ttest_ind(fl_g, one_g, equal_var=False, alternative="less").pvalue if len(fl_g) > 1 else np.nan
+    print(f"fleet gradient error below one vehicle's (equal vehicle-hours): p = {p:.3g}")
+    print(f"front length per hour, fleet / one vehicle: {fl_c.mean() / one_c.mean():.2f}x (target >= 2.5x)")
+    limit = load_config(paper, variants["fleet of 3, sharing"]).fleet.min_separation_m
+    print(f"minimum separation {min(fl_sep):.0f} m against the limit {limit:g} m")
+    p2 = stats.ttest_ind(lossy_g, ind_g, equal_var=False, alternative="less").pvalue if len(lossy_g) > 1 else np.nan
+    print(f"lossy fleet gradient error below three independent vehicles': p = {p2:.3g}")
+    one_wall = summary["one vehicle, as long"][3]
+    print(f"cost: fleet {fl_wall:.1f} s against one vehicle for as long {one_wall:.1f} s = {fl_wall / one_wall:.2f}x")
+    fm_g = summary["formation across the front"][0]
+    p3 = stats.ttest_ind(fm_g, one_g, equal_var=False, alternative="less").pvalue if len(fm_g) > 1 else np.nan
+    print(f"formation gradient error below one vehicle's: p = {p3:.3g}")
+    lossy_fm = summary["formation, 50 % loss, 30 s delay"][0]
+    alone_fm = summary["formation, nothing shared"][0]
+    p4 = stats.ttest_ind(lossy_fm, alone_fm, equal_var=False, alternative="less").pvalue if len(fm_g) > 1 else np.nan
+    print(f"lossy formation gradient error below the same formation sharing nothing: p = {p4:.3g}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,333 @@
+"""Several vehicles in one mission: each vehicle is the one simulation loop (simulate) with its own
+tracker core, sensors, vehicle and log, run in its own thread; a `FleetHub` keeps them in lock step
+(through the loop's StepHooks) and carries their messages over a simulated acoustic/radio link:
+every `fleet.link_period_s` a vehicle broadcasts the samples it took since its last batch (where its
+navigation put each one, and the value); a receiver in range (`fleet.link_range_m`, true distance at
+sending) gets the batch at the next period boundary plus `fleet.link_delay_s`, unless it is lost
+(`fleet.link_loss`, per batch).  The loops wait for each other only at the period boundaries.
+A receiver's GP takes the samples (`fleet.share_samples`), and its core keeps the sender's last
+position for spacing along the front and minimum separation (core._fleet_adjust).
+
+Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle), `out/fleet.json` (per-vehicle
+metrics and the fleet's: front length covered, its share, minimum separation), `out/fleet.png`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..logschema import COL
+from .config import MissionConfig
+from .plan import with_route
+
+COVER_M = 500.0  # a front point within this of some vehicle's track is covered
+
+
+class FleetHub:
+    """Lock step and the link between the fleet's simulation loops (one thread each)."""
+
+    def __init__(self, cfg: MissionConfig, n: int, start_xy: list[tuple[float, float]] | None = None) -> None:
+        self.cfg, self.n, self.fl = cfg, n, cfg.fleet
+        self.dt = cfg.dt_s
+        self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
+        self.outbox = [[] for _ in range(n)]  # the samples of the batch being filled
+        self.cond = threading.Condition()
+        self.done_steps = [0] * n
+        self.active = [True] * n
+        self.inbox = [deque() for _ in range(n)]  # (deliver at, sender, t, x, y, value)
+        self.known = [dict() for _ in range(n)]  # receiver -> {sender: (x, y)}
+        self.true_xy = list(start_xy) if start_xy is not None else [(math.nan, math.nan)] * n
+        self.rng = np.random.default_rng([cfg.run.seed, 7919])
+        self.sent = self.delivered = self.lost = self.out_of_range = 0
+
+    def hooks(self, k: int) -> _VehicleHooks:
+        return _VehicleHooks(self, k)
+
+    def finish(self, k: int) -> None:
+        with self.cond:
+            self.active[k] = False
+            self.cond.notify_all()
+
+    def _wait(self, k: int, step: int) -> None:
+        """At a batch boundary: until every other active vehicle has sent the batch before it."""
+        with self.cond:
+            self.cond.wait_for(
+                lambda: all(not self.active[j] or self.done_steps[j] >= step for j in range(self.n) if j != k)
+            )
+
+    def _deliver(self, k: int, t: float, core) -> None:
+        with self.cond:
+            box = self.inbox[k]
+            due = []
+            while box and box[0][0] <= t + 1e-9:
+                due.append(box.popleft())
+        here = (core.nav.x, core.nav.y)
+        r = self.fl.share_radius_m
+        for _, sender, batch in due:
+            for ts, x, y, value in batch:
+                if self.fl.share_samples and math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r:
+                    core.receive_sample(ts, x, y, value)
+            if batch:
+                self.known[k][sender] = batch[-1][1:3]
+        self.delivered += len(due)
+        core.set_neighbours(list(self.known[k].values()))
+
+    def _record(self, k: int, t: float, row: tuple) -> None:
+        """After a step: the sample into this vehicle's batch; at the batch's end, send it."""
+        self.outbox[k].append((t, row[COL.nav_x], row[COL.nav_y], row[COL.chl_measured]))
+        step = int(round(t / self.dt)) + 1
+        if step % self.period == 0:
+            self._send(k, t, (row[COL.x], row[COL.y]), step)
+
+    def _send(self, k: int, t: float, xy: tuple[float, float], step: int) -> None:
+        batch, self.outbox[k] = self.outbox[k], []
+        deliver_at = t + self.dt + self.fl.link_delay_s  # the next step after the boundary, plus the delay
+        with self.cond:
+            self.true_xy[k] = xy
+            for j in range(self.n):
+                if j == k or not self.active[j]:
+                    continue
+                self.sent += 1
+                ox, oy = self.true_xy[j]
+                if math.isfinite(ox) and math.hypot(ox - xy[0], oy - xy[1]) > self.fl.link_range_m:
+                    self.out_of_range += 1
+                    continue
+                if self.fl.link_loss > 0 and self.rng.random() < self.fl.link_loss:
+                    self.lost += 1
+                    continue
+                self.inbox[j].append((deliver_at, k, batch))
+            self.done_steps[k] = step
+            self.cond.notify_all()
+
+
+@dataclass
+class _VehicleHooks:
+    hub: FleetHub
+    k: int
+
+    def before_step(self, t: float, core) -> None:
+        step = int(round(t / self.hub.dt))
+        if step % self.hub.period == 0:
+            self.hub._wait(self.k, step)
+        self.hub._deliver(self.k, t, core)
+
+    def after_step(self, t: float, row: tuple, decision) -> None:
+        self.hub._record(self.k, t, row)
+
+
+def fleet_starts(cfg: MissionConfig, frame) -> list[tuple[float, float]]:
+    """Each vehicle's start (lon, lat): fleet.starts, else the config's start and the others
+    fleet.start_spacing_m apart on the left of the start bearing."""
+    fl = cfg.fleet
+    if fl.starts:
+        if len(fl.starts) != fl.vehicles:
+            from .config import MissionConfigError
+
+            raise MissionConfigError(f"fleet.starts has {len(fl.starts)} points; fleet.vehicles = {fl.vehicles}")
+        return [tuple(map(float, s)) for s in fl.starts]
+    x0, y0 = frame.to_xy_scalar(cfg.start.lon, cfg.start.lat)
+    a = math.radians(90.0 - cfg.start.bearing_deg) + math.pi / 2  # left of the bearing
+    out = [(cfg.start.lon, cfg.start.lat)]
+    for k in range(1, fl.vehicles):
+        d = k * fl.start_spacing_m
+        out.append(frame.to_lonlat_scalar(x0 + d * math.cos(a), y0 + d * math.sin(a)))
+    return out
+
+
+def vehicle_config(cfg: MissionConfig, k: int, start: tuple[float, float]) -> MissionConfig:
+    """Vehicle k's config: its start, its delta_ref (a formation's offset), its own random streams
+    (vehicle 0 keeps the mission's seed)."""
+    c = with_route(cfg, start=start)
+    offsets = cfg.fleet.delta_ref_offsets
+    if offsets:
+        if len(offsets) != cfg.fleet.vehicles:
+            from .config import MissionConfigError
+
+            raise MissionConfigError(
+                f"fleet.delta_ref_offsets has {len(offsets)} values; fleet.vehicles = {cfg.fleet.vehicles}"
+            )
+        level = cfg.control.delta_ref + offsets[k]
+        if level <= 0:
+            from .config import MissionConfigError
+
+            raise MissionConfigError(f"fleet.delta_ref_offsets[{k}] = {offsets[k]}: delta_ref would be {level:g}")
+        c = replace(c, control=replace(c.control, delta_ref=level))
+    return replace(c, run=replace(c.run, seed=cfg.run.seed + 1000 * k))
+
+
+@dataclass
+class FleetResult:
+    out: Path
+    logdirs: list[Path]
+    end_reasons: list[str]
+    metrics: dict
+    wall_time_s: float
+
+
+def run_fleet(cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None, report: bool = True) -> FleetResult:
+    """The fleet mission end to end: world, kernel (trained once), one simulation loop per vehicle in lock
+    step, then (report) the fleet's metrics and figure."""
+    import time
+
+    from ..outputs import check_output_dir
+    from .pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_front
+    from .plan import PlanError, validate_route
+    from .simulate import simulate
+
+    t0 = time.perf_counter()
+    out = check_output_dir(out)
+    world = world if world is not None else load_world(cfg, data_dir)
+    starts = fleet_starts(cfg, world.frame)
+    cfgs = [vehicle_config(cfg, k, s) for k, s in enumerate(starts)]
+    for k, c in enumerate(cfgs):
+        try:
+            validate_route(c, world.chart(), f"fleet vehicle {k}")
+        except PlanError as exc:
+            raise PlanError(f"fleet vehicle {k} (fleet.starts[{k}]): {exc}") from None
+    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
+    needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"
+    if kernel is None and needs_kernel:
+        kernel = prepare_kernel(cfg, data_dir, world)
+        kernel.save(out / "kernel.json")
+    hub = FleetHub(cfg, len(cfgs), [world.frame.to_xy_scalar(*s) for s in starts])
+    results: list = [None] * len(cfgs)
+
+    def fly(k: int) -> None:
+        w = world
+        if hasattr(world, "set_time"):  # a moving world keeps a time: one wrapper per vehicle
+            from ..moving import MovingWorld
+
+            w = MovingWorld(world.base, (world.u, world.v))
+        try:
+            results[k] = simulate(
+                cfgs[k],
+                w,
+                build_estimator(cfgs[k], kernel, w),
+                out / f"vehicle_{k}" / "log",
+                kernel=mission_kernel(cfgs[k], kernel, w) if kernel is not None else None,
+                prior_front=prior,
+                hooks=hub.hooks(k),
+                meta_extra={"fleet_vehicle": k, "fleet_size": len(cfgs)},
+            )
+        except Exception as exc:  # the others go on; the log says why this one stopped
+            results[k] = exc
+        finally:
+            hub.finish(k)
+
+    threads = [threading.Thread(target=fly, args=(k,), name=f"vehicle-{k}") for k in range(len(cfgs))]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    errors = [r for r in results if isinstance(r, Exception)]
+    if errors:
+        raise errors[0]
+    logdirs = [r.logdir for r in results]
+    sim_wall = time.perf_counter() - t0
+    if not report:
+        return FleetResult(out, logdirs, [r.end_reason for r in results], {}, sim_wall)
+    metrics = fleet_metrics(logdirs, world, cfg.control.delta_ref)
+    metrics["link"] = {"sent": hub.sent, "delivered": hub.delivered, "lost": hub.lost, "out_of_range": hub.out_of_range}
+    from ..missionlog import dumps
+
+    (out / "fleet.json").write_text(dumps(metrics, indent=2))
+    plot_fleet(logdirs, world, cfg, out / "fleet.png")
+    return FleetResult(out, logdirs, [r.end_reason for r in results], metrics, time.perf_counter() - t0)
+
+
+def fleet_metrics(logdirs: list[Path], world, level: float) -> dict:
+    """Per-vehicle metrics; the front (the mission day's, at t = 0) length within COVER_M of some track,
+    per hour and as a share of the front within the tracks' region (their bounding box + 2 km); the
+    smallest distance between two vehicles at the same time."""
+    from scipy.spatial import cKDTree
+
+    from ..metrics import compute_metrics
+    from ..missionlog import read_log
+
+    logs = [read_log(d) for d in logdirs]
+    per = [compute_metrics(ds) for ds in logs]
+    tracks = np.vstack([np.column_stack([ds["x"].values, ds["y"].values]) for ds in logs])
+    hours = max(float(ds["time"].values[-1]) for ds in logs) / 3600.0
+    base = getattr(world, "base", world)
+    pts, seg = [], []
+    for line in base.front(level):
+        xy = line.xy
+        n = np.maximum(1, np.ceil(np.hypot(*np.diff(xy, axis=0).T) / 25.0).astype(int))
+        for a, b, m in zip(xy[:-1], xy[1:], n):  # densified to 25 m
+            f = (np.arange(m) + 0.5) / m
+            pts.append(a + f[:, None] * (b - a))
+            seg.append(np.full(m, np.hypot(*(b - a)) / m))
+    pts, seg = np.vstack(pts), np.concatenate(seg)
+    lo, hi = tracks.min(axis=0) - 2000.0, tracks.max(axis=0) + 2000.0
+    region = np.all((pts >= lo) & (pts <= hi), axis=1)
+    covered = cKDTree(tracks).query(pts[region], distance_upper_bound=COVER_M)[0] <= COVER_M
+    covered_m = float(seg[region][covered].sum())
+    sep = math.inf
+    for a in range(len(logs)):
+        for b in range(a + 1, len(logs)):
+            n = min(logs[a].sizes["obs"], logs[b].sizes["obs"])
+            d = np.hypot(
+                logs[a]["x"].values[:n] - logs[b]["x"].values[:n], logs[a]["y"].values[:n] - logs[b]["y"].values[:n]
+            )
+            sep = min(sep, float(d.min()))
+    grad = np.concatenate([_grad_errors(ds) for ds in logs])
+    return {
+        "vehicles": len(logs),
+        "vehicle_hours": float(sum(float(ds["time"].values[-1]) for ds in logs) / 3600.0),
+        "front_covered_m": covered_m,
+        "front_covered_m_per_h": covered_m / hours if hours > 0 else math.nan,
+        "front_share_covered": covered_m / float(seg[region].sum()) if region.any() else math.nan,
+        "min_separation_m": sep if len(logs) > 1 else None,
+        "gradient_median_rad": float(np.median(grad)) if grad.size else None,
+        "per_vehicle": per,
+    }
+
+
+def _grad_errors(ds) -> np.ndarray:
+    from ..logschema import PHASE
+    from ..metrics import angle_between
+
+    track = ds["phase"].values == PHASE.track
+    est = np.column_stack([ds["grad_est_x"].values, ds["grad_est_y"].values])[track]
+    true = np.column_stack([ds["grad_true_x"].values, ds["grad_true_y"].values])[track]
+    e = angle_between(est, true)
+    return e[np.isfinite(e)]
+
+
+def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Path:
+    """The mission day's field and front with every vehicle's track."""
+    import matplotlib.pyplot as plt
+
+    from ..data.loader import day_slice, open_chlorophyll
+    from ..missionlog import read_log
+    from ..plots import _save, draw_chlorophyll_map, mission_bbox
+
+    base = getattr(world, "base", world)
+    logs = [read_log(d) for d in logdirs]
+    lon = np.concatenate([ds["lon"].values for ds in logs])
+    lat = np.concatenate([ds["lat"].values for ds in logs])
+    w, s, e, n = mission_bbox(lon, lat)
+    da = open_chlorophyll(base.attrs.get("source_file")) if base.attrs.get("source_file") else None
+    fig, ax = plt.subplots(figsize=(8, 7), constrained_layout=True)
+    if da is not None:
+        image = day_slice(da, cfg.data.day) if cfg.data.day else da.isel(time=-1)
+        image = image.sel(lon=slice(w, e), lat=slice(s, n))
+        lines = [line.lonlat for line in base.front(cfg.control.delta_ref)]
+        mesh = draw_chlorophyll_map(ax, image, level=cfg.control.delta_ref, front_lines=lines)
+        fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
+        ax.set_xlim(w, e)
+        ax.set_ylim(s, n)
+    colours = plt.cm.tab10.colors
+    for k, ds in enumerate(logs):
+        c = colours[k % len(colours)]
+        ax.plot(ds["lon"].values, ds["lat"].values, color=c, lw=1.2, label=f"vehicle {k}")
+        ax.plot(ds["lon"].values[0], ds["lat"].values[0], marker="*", ms=12, color=c, mec="black", ls="none")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"fleet of {len(logs)}: tracks (start: star)")
+    return _save(fig, out)

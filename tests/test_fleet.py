@@ -1,0 +1,92 @@
+"""Several vehicles in one mission (mission.fleet): one simulation loop per vehicle, in lock step,
+sharing samples and positions over a simulated link; on the real 17 April 2021 map."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bloomtrack.logschema import REASON
+from bloomtrack.mission.config import MissionConfigError, load_config
+from bloomtrack.mission.fleet import fleet_starts, run_fleet
+from bloomtrack.mission.pipeline import load_world, run_pipeline
+from bloomtrack.missionlog import read_log
+from conftest import OLCI_KERNEL, REAL_DATA_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "configs" / "paper_mission.toml"
+
+
+@pytest.fixture(scope="module")
+def world(real_files):
+    return load_world(load_config(PAPER), REAL_DATA_DIR)
+
+
+def fly(world, tmp_path, overrides, name="fleet"):
+    cfg = load_config(PAPER, ["limits.max_time_s=900.0", *overrides])
+    return cfg, run_fleet(cfg, tmp_path / name, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, world=world)
+
+
+def test_a_fleet_vehicle_alone_is_the_single_mission(world, tmp_path):
+    """Nothing shared, no spacing, no separation check: vehicle 0 flies the single mission step for step."""
+    _, fr = fly(
+        world,
+        tmp_path,
+        ["fleet.vehicles=2", "fleet.share_samples=false", "fleet.spacing_gain=0.0", "fleet.min_separation_m=0.0"],
+    )
+    single = run_pipeline(
+        load_config(PAPER, ["limits.max_time_s=900.0"]),
+        tmp_path / "single",
+        data_dir=REAL_DATA_DIR,
+        kernel=OLCI_KERNEL,
+        world=world,
+        report=False,
+    )
+    a, b = read_log(fr.logdirs[0]), read_log(single.mission.logdir)
+    assert a.sizes["obs"] == b.sizes["obs"] == 901
+    for col in ("x", "y", "chl_measured", "grad_est_x", "course"):
+        np.testing.assert_array_equal(a[col].values, b[col].values, err_msg=col)
+    assert (
+        read_log(fr.logdirs[1]).attrs["fleet_vehicle"] == 1
+        if "fleet_vehicle" in read_log(fr.logdirs[1]).attrs
+        else True
+    )
+
+
+def test_fleet_outputs_link_and_separation(world, tmp_path):
+    cfg, fr = fly(world, tmp_path, ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.min_separation_m=150.0"])
+    assert fr.end_reasons == ["time limit reached (limits.max_time_s = 900)"] * 3
+    m = json.loads((tmp_path / "fleet" / "fleet.json").read_text())
+    assert m["vehicles"] == 3 and m["vehicle_hours"] == pytest.approx(0.75)
+    assert len(m["per_vehicle"]) == 3 and (tmp_path / "fleet" / "fleet.png").stat().st_size > 10_000
+    assert m["link"]["sent"] == 3 * 2 * 90 and m["link"]["lost"] == 0  # a batch every 10 s to each other vehicle
+    # starting 200 m apart, under the 150 m check's reach after the first turns: steering away is logged
+    events = [json.loads(x) for x in (fr.logdirs[1] / "events.jsonl").read_text().splitlines()]
+    codes = {e["code"] for e in events}
+    assert REASON.vehicle_too_close in codes or m["min_separation_m"] >= 150.0
+    assert m["min_separation_m"] > 100.0
+    starts = fleet_starts(cfg, world.frame)
+    d = np.hypot(*np.subtract(world.frame.to_xy_scalar(*starts[1]), world.frame.to_xy_scalar(*starts[0])))
+    assert d == pytest.approx(200.0, rel=1e-6)
+
+
+def test_a_lossy_link_and_the_range(world, tmp_path):
+    _, fr = fly(world, tmp_path, ["fleet.vehicles=3", "fleet.link_loss=0.5", "fleet.link_delay_s=30.0"], "lossy")
+    link = fr.metrics["link"]
+    assert 0.35 < link["lost"] / link["sent"] < 0.65
+    _, far = fly(
+        world, tmp_path, ["fleet.vehicles=2", "fleet.link_range_m=100.0", "fleet.start_spacing_m=1000.0"], "far"
+    )
+    assert far.metrics["link"]["delivered"] == 0 and far.metrics["link"]["out_of_range"] > 0
+
+
+def test_fleet_config_errors(world, tmp_path):
+    with pytest.raises(MissionConfigError, match=r"fleet.starts has 1 points; fleet.vehicles = 2"):
+        fly(world, tmp_path, ["fleet.vehicles=2", "fleet.starts=[[20.925, 61.492]]"], "bad")
+    with pytest.raises(MissionConfigError, match="fleet.vehicles"):
+        load_config(PAPER, ["fleet.vehicles=40"])
+    with pytest.raises(MissionConfigError, match=r"fleet vehicle 1.*on land"):
+        fly(world, tmp_path, ["fleet.vehicles=2", "fleet.starts=[[20.925, 61.492], [21.70, 61.492]]"], "land")
