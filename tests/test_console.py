@@ -267,10 +267,11 @@ def test_console_in_chromium(browser, server, console):
     # start: the track appears and grows; a second viewer (no token) watches the same stream
     page.fill("#speedup", "200")
     page.click("#start")
-    wait_for(lambda: records(page) > 30, what="the first records in the page")
-    n1 = page.evaluate("bloomtrack.track.getLatLngs().length")
+    track_points = lambda: page.evaluate("bloomtrack.track.getLatLngs().length")  # noqa: E731
+    wait_for(lambda: track_points() > 30, what="the track drawn on the map")
+    n1 = track_points()
     page.wait_for_timeout(1500)
-    n2 = page.evaluate("bloomtrack.track.getLatLngs().length")
+    n2 = track_points()
     assert n2 > n1 > 0
     viewer, viewer_errors = open_page(browser, server.url + "/")
     assert "watch only" in viewer.locator("#access").inner_text()
@@ -288,6 +289,15 @@ def test_console_in_chromium(browser, server, console):
     k = records(page)
     wait_for(lambda: records(page) > k + 20, what="records after the reconnect")
     assert page.evaluate("bloomtrack.records.every((r, i) => r[0] === i)")
+    try:  # for the README's screenshot: tracking, with gradient arrows and an error plot to show
+        page.wait_for_function(
+            "(() => { const r = bloomtrack.records.at(-1); "
+            "return r && bloomtrack.info.codes.phases[r[bloomtrack.F.phase]] === 'track'; })()",
+            timeout=60_000,
+        )
+    except Exception:  # a slow machine: the screenshot shows the approach instead
+        pass
+    page.wait_for_timeout(400)
     page.screenshot(path=str(ARTIFACTS / "console.png"))
 
     # abort: within one step, with the reason in the log

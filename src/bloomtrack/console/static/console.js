@@ -302,7 +302,7 @@ function makePlots() {
   const branches = S.info.codes.branches;
   S.plots.branch = new uPlot(Object.assign(common("plot-branch", "behaviour-tree branch"), {
     series: [{ label: "t (s)" }, { label: "branch", stroke: "#805ad5", paths: uPlot.paths.stepped({ align: 1 }), value: (u, v) => (v === null ? "—" : branches[v]) }],
-    axes: [{}, { size: 80, values: (u, vals) => vals.map((v) => (Number.isInteger(v) ? branches[v] || "" : "")) }],
+    axes: [{}, { size: 80, splits: () => branches.map((_, i) => i), values: (u, vals) => vals.map((v) => branches[v] || "") }],
     scales: { x: { time: false }, y: { range: [-0.5, branches.length - 0.5] } },
   }), [[], []], $("plot-branch"));
 }
