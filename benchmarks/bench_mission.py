@@ -100,10 +100,14 @@ def main() -> None:
         f"{100 * max(logs):.1f} % of the mission's wall time"
     )
     n = args.naive_steps
-    short = cfg if n == 0 else load_config(ROOT / "configs" / "paper_mission.toml", [f"limits.max_time_s={n - 1}"])
+    # head to head, the estimator alone differs: the naive refit has no posterior covariance for the
+    # Kalman gradient filter, so both run with the paper's low-pass filter
+    lowpass = ["control.gradient_filter=lowpass"]
+    limit = [f"limits.max_time_s={n - 1}"] if n else []
+    short = load_config(ROOT / "configs" / "paper_mission.toml", lowpass + limit)
     ours = simulate(short, world, build_estimator(short, KERNEL, world), tmp / "gp_short", kernel=KERNEL)
     t0 = time.perf_counter()
-    naive = simulate(short, world, SklearnRefitEstimator(KERNEL.kernel, 1e-3, 200), tmp / "naive")
+    naive = simulate(short, world, SklearnRefitEstimator(KERNEL.kernel, 1e-3, 200), tmp / "naive", kernel=KERNEL)
     t_naive = time.perf_counter() - t0
     per_step_naive = t_naive / naive.steps
     whole_naive = per_step_naive * res.steps if n else t_naive
@@ -127,7 +131,7 @@ def main() -> None:
         f"{r.wall_time_s:.2f} s = {r.steps / r.wall_time_s:.0f} steps/s ({r.end_reason})"
     )
     lsq = load_config(ROOT / "configs" / "paper_mission.toml", ["estimator.kind=lsq"])
-    r = simulate(lsq, world, build_estimator(lsq, None, world), tmp / "lsq")
+    r = simulate(lsq, world, build_estimator(lsq, None, world), tmp / "lsq", kernel=KERNEL)
     print(f"LSQ mission: {r.steps} steps in {r.wall_time_s:.2f} s = {r.steps / r.wall_time_s:.0f} steps/s")
 
 

@@ -337,3 +337,31 @@ def test_console_in_chromium(browser, server, console):
     page.close()
     if os.environ.get("BLOOMTRACK_UPDATE_DOCS"):
         shutil.copy(ARTIFACTS / "console.png", ROOT / "docs" / "console.png")
+
+
+def test_pause_resume_and_a_misbehaving_viewer(client, console):
+    """Pause holds the vehicle, resume goes on; a viewer that sends garbage and drops does not stop anything."""
+    r = client.post("/api/mission/start", json={"plan": plan(), "speedup": 300})
+    name = r.json()["session"]
+    session = console.sessions[name]
+    url = f"/api/sessions/{name}/command"
+    wait_for(lambda: len(session.telemetry.records) > 20, what="20 steps")
+    assert client.post(url, json={"kind": "pause"}).json()["text"] == "operator: pause (hold position)"
+    assert session.status()["state"] == "paused"
+    k = len(session.telemetry.records)
+    wait_for(lambda: len(session.telemetry.records) > k + 10, what="steps while paused")
+    held = session.telemetry.records[-10:]
+    assert len({(rec[2], rec[3]) for rec in held}) == 1  # holding: not moving
+    with client.websocket_connect(f"/ws?session={name}&since=abc") as ws:
+        ws.send_text("\\x00 not json {")
+        ws.send_bytes(b"\\xff" * 1000)
+        assert ws.receive_json()["type"] == "batch"  # a bad `since` is read as 0
+    assert client.post(url, json={"kind": "resume"}).status_code == 200
+    k = len(session.telemetry.records)
+    wait_for(lambda: len(session.telemetry.records) > k + 10, what="steps after resume")
+    moved = session.telemetry.records[-5:]
+    assert len({(rec[2], rec[3]) for rec in moved}) == 5
+    assert client.get("/api/info").status_code == 200
+    assert client.post(url, json={"kind": "abort"}).status_code == 200
+    session.join(60.0)
+    assert session.state == "ended"
