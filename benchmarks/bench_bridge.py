@@ -37,6 +37,7 @@ def main() -> None:
     ap.add_argument("--mission-s", type=float, default=900.0)
     ap.add_argument("--speedup", type=float, default=10.0)
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--transports", default="zenoh,rosbridge")
     args = ap.parse_args()
     cfg = load_config(ROOT / "configs" / "paper_mission.toml", [f"limits.max_time_s={args.mission_s}"])
     with tempfile.TemporaryDirectory(prefix="bloomtrack-bench-bridge-") as tmp:
@@ -46,7 +47,7 @@ def main() -> None:
         sim = read_log(pure.mission.logdir)
         print(f"pure simulation: {sim.sizes['obs']} steps in {time.perf_counter() - t0:.1f} s (no middleware)")
         rows = []
-        for kind in ("zenoh", "rosbridge"):
+        for kind in args.transports.split(","):
             t0 = time.perf_counter()
             live, link, vehicle = rehearse(
                 cfg, kind, tmp / kind, data_dir=args.data_dir, kernel=OLCI_KERNEL, speedup=args.speedup
