@@ -14,7 +14,7 @@ python -m pip install --quiet --upgrade pip
 python -m pip install --quiet "$ROOT" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
 cd "$WORK"
 run() { echo "+ bloomtrack $*"; bloomtrack "$@" > "$WORK/last.txt" 2>&1 || { cat "$WORK/last.txt"; exit 1; }; }
-for cmd in synth fetch train fit mission report export sweep sweep-report export-rostopics replay serve data; do
+for cmd in synth fetch train fit mission report export sweep sweep-report export-rostopics export-bag replay serve bridge vehicle-sim data; do
   run "$cmd" --help
 done
 run synth scen
@@ -61,6 +61,8 @@ if [ -d "$ROOT/../shared/data/cmems_pori_2021-04" ]; then
   run mission "$ROOT/configs/field_trial.toml" --data-dir "$D" -o trial --set limits.max_time_s=120
   run export-rostopics trial/log ros
   run replay ros -o rep --data-dir "$D"
+  run export-bag trial/log trial.mcap
+  run replay trial.mcap -o rep_bag --data-dir "$D"
 fi
 # fetch without credentials: one line saying what to do, exit 2 (never a traceback)
 set +e
