@@ -105,13 +105,19 @@ def _check(r, out) -> None:
     def refuse(name):
         raise AssertionError(f"metrics.json holds {name}")
 
-    m = json.loads((out / "metrics.json").read_text(), parse_constant=refuse)
-    assert m["steps"] >= 1, r.output
-    assert m["path_length_m"] is not None and math.isfinite(m["path_length_m"])
-    if m["reached_front"]:
-        assert m["tracking_rms"] is not None and math.isfinite(m["tracking_rms"]), m
-    else:
-        assert m["tracking_rms"] is None and "front" in r.output.lower(), r.output
+    fleet = (out / "fleet.json").exists()  # a config with fleet.vehicles > 1: every vehicle's metrics
+    files = sorted(out.glob("vehicle_*/metrics.json")) if fleet else [out / "metrics.json"]
+    if fleet:
+        json.loads((out / "fleet.json").read_text(), parse_constant=refuse)
+        assert len(files) >= 2, r.output
+    for path in files:
+        m = json.loads(path.read_text(), parse_constant=refuse)
+        assert m["steps"] >= 1, r.output
+        assert m["path_length_m"] is not None and math.isfinite(m["path_length_m"])
+        if m["reached_front"]:
+            assert m["tracking_rms"] is not None and math.isfinite(m["tracking_rms"]), m
+        else:
+            assert m["tracking_rms"] is None and "front" in r.output.lower(), r.output
 
 
 def _run(tmp_path_factory, sections, extra_args=()):

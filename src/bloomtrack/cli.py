@@ -298,6 +298,9 @@ def mission(
         _say(f"a fleet of {cfg.fleet.vehicles} vehicles, one simulation loop each, in lock step")
         fr = run_fleet(cfg, out, data_dir=data_dir)
         for k, (why, m) in enumerate(zip(fr.end_reasons, fr.metrics["per_vehicle"])):
+            if not m.get("reached_front"):
+                _say(f"vehicle {k}: {why}; it did not reach the front")
+                continue
             _say(f"vehicle {k}: {why}; tracking RMS {_fmt(m.get('tracking_rms'))} mg m-3, "
                  f"gradient median {_fmt(m.get('gradient_median_rad'))} rad")  # fmt: skip
         fm = fr.metrics

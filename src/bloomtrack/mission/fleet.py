@@ -8,7 +8,7 @@ sending) gets the batch at the next period boundary plus `fleet.link_delay_s`, u
 A receiver's GP takes the samples (`fleet.share_samples`), and its core keeps the sender's last
 position for spacing along the front and minimum separation (core._fleet_adjust).
 
-Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle), `out/fleet.json` (per-vehicle
+Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle) and `metrics.json`, `out/fleet.json` (per-vehicle
 metrics and the fleet's: front length covered, its share, minimum separation), `out/fleet.png`.
 """
 
@@ -237,6 +237,8 @@ def run_fleet(cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None
     from ..missionlog import dumps
 
     (out / "fleet.json").write_text(dumps(metrics, indent=2))
+    for d, m in zip(logdirs, metrics["per_vehicle"]):  # each vehicle's, as a single mission writes them
+        (d.parent / "metrics.json").write_text(dumps(m, indent=2))
     plot_fleet(logdirs, world, cfg, out / "fleet.png")
     return FleetResult(out, logdirs, [r.end_reason for r in results], metrics, time.perf_counter() - t0)
 
