@@ -5,6 +5,7 @@ paper's mission on the real 17 April 2021 map, shortened to 5 minutes of mission
 from __future__ import annotations
 
 import json
+import math
 import socket
 from pathlib import Path
 
@@ -109,3 +110,25 @@ def test_zenoh_key_expressions_are_rmw_zenohs():
         assert t.key("wp", "*").endswith("/smarc_bt/live_wp/wp/smarc_msgs::msg::dds_::GotoWaypoint_/*")
     finally:
         t.close()
+
+
+def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(real_files, tmp_path):
+    """From a start near the front (engaged in about 7 minutes) the bridge tracks, and publishes the
+    gradient topic: unit length, per degree of lon and lat, at the virtual position."""
+    from bloomtrack.geo import metres_per_degree_at
+
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml",
+        ["limits.max_time_s=700.0", "start.lon=21.11157", "start.lat=61.51412"],
+    )
+    live, link, vehicle = fly(cfg, "zenoh", tmp_path / "bridge")
+    log = read_log(tmp_path / "bridge" / "log")
+    tracking = log["phase"].values == 1
+    assert tracking.sum() > 100 and live.end_reason.startswith("time limit")
+    assert link.stats.gradients == int(np.sum(tracking & np.isfinite(log["grad_est_x"].values)))
+    g = link.stats.last_gradient
+    assert math.hypot(g["x"], g["y"]) == pytest.approx(1.0) and g["theta"] == pytest.approx(math.atan2(g["y"], g["x"]))
+    mx, my = (float(v[0]) for v in metres_per_degree_at(g["lon"], g["lat"]))
+    last = np.flatnonzero(tracking & np.isfinite(log["grad_est_x"].values))[-1]  # the last one published
+    east, north = log["grad_est_x"].values[last], log["grad_est_y"].values[last]
+    assert math.atan2(g["y"] / my, g["x"] / mx) == pytest.approx(math.atan2(north, east), abs=1e-9)

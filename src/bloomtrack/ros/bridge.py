@@ -36,6 +36,8 @@ class LinkStats:
     received: dict
     sent: int = 0
     latency_s: list | None = None  # sample arrival -> waypoint sent, wall s
+    gradients: int = 0  # gradient messages published (while tracking)
+    last_gradient: dict | None = None
 
 
 class BridgeLink:
@@ -187,12 +189,15 @@ class BridgeLink:
         if d.phase == PHASE.track and math.isfinite(d.grad_est_x):
             from ..geo import metres_per_degree_at
 
-            mx, my = metres_per_degree_at(vlon, vlat)
-            gx, gy = float(d.grad_est_x * mx), float(d.grad_est_y * my)
+            mx, my = (float(v[0]) for v in metres_per_degree_at(vlon, vlat))
+            gx, gy = d.grad_est_x * mx, d.grad_est_y * my  # per degree of lon and lat (SMaRC's axes)
             n = math.hypot(gx, gy)
             if n > 0:
                 msg = {"header": header, "lat": vlat + oy, "lon": vlon + ox, "x": gx / n, "y": gy / n}
-                self.transport.publish("gradient", dict(msg, theta=math.atan2(gy, gx)))
+                msg["theta"] = math.atan2(gy, gx)
+                self.transport.publish("gradient", msg)
+                self.stats.gradients += 1
+                self.stats.last_gradient = msg
 
     @property
     def closed(self) -> bool:
