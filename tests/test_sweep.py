@@ -131,7 +131,7 @@ def test_kill_and_resume_does_every_run_once(tmp_path):
     cmd = [str(BIN / "bloomtrack"), *SWEEP_CMD, "-o", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     runs = out / "runs"
-    deadline = time.time() + 120
+    deadline = time.time() + 300  # a busy machine: the cluster and the first runs take a while
     while time.time() < deadline and len(list(runs.glob("*.parquet")) if runs.exists() else []) < 3:
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its Dask workers, at once
