@@ -111,3 +111,22 @@ def test_bad_bags_are_named(trial, tmp_path):
 
     with pytest.raises(ReplayError, match=r"no_dr\.mcap: no /sam/dr/lat_lon topic"):
         replay(partial, tmp_path / "out", data_dir=data_dir)
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".mcap"])
+def test_a_topic_with_no_messages_stays_in_the_bag(trial, tmp_path, suffix):
+    """A mission too short for a gradient estimate: its empty gradient topic is declared in the bag (as the
+    CSV export keeps an empty file with its header) and replays with a warning, as the CSV folder does."""
+    from bloomtrack.ros.bags import write_bag
+
+    logdir, data_dir, kernel = trial
+    tables, sidecar = read_bag(export_bag(logdir, tmp_path / "t.mcap"))
+    tables["gradient"] = tables["gradient"].iloc[:0]
+    bag = write_bag(tables, tmp_path / f"no_gradient{suffix}", sidecar)
+    back, _ = read_bag(bag)
+    assert back["gradient"].empty
+    assert set(CSV_TOPICS["gradient"][1]) <= set(back["gradient"].columns)
+    with pytest.warns(UserWarning, match="gradient topic is empty"):
+        m = replay(bag, tmp_path / "out", kernel_path=kernel, data_dir=data_dir)
+    assert m["samples_with_onboard_gradient"] == 0
+    assert m["steps"] == len(tables["chlorophyll_sampling"])

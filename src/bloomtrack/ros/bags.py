@@ -150,11 +150,12 @@ def read_bag(path: str | Path) -> tuple[dict[str, pd.DataFrame], str | None]:
     sidecar = None
     try:
         with AnyReader([path], default_typestore=typestore(ros1=False)) as reader:
+            declared = {k for c in reader.connections for k in [_kind_of(c.topic, suffix_of)] if k is not None}
             for conn, stamp_ns, raw in reader.messages():
                 if conn.topic == SIDECAR_TOPIC[0]:
                     sidecar = reader.deserialize(raw, conn.msgtype).data
                     continue
-                kind = next((k for suffix, k in suffix_of.items() if conn.topic.endswith(suffix)), None)
+                kind = _kind_of(conn.topic, suffix_of)
                 if kind is None:
                     continue
                 expected = TOPICS[kind][1]
@@ -166,7 +167,16 @@ def read_bag(path: str | Path) -> tuple[dict[str, pd.DataFrame], str | None]:
         raise
     except Exception as exc:  # rosbags' own errors: a damaged or unknown file
         raise BagError(f"{path}: cannot be read as a ROS bag: {type(exc).__name__}: {exc}") from None
-    return {kind: pd.DataFrame(r) for kind, r in rows.items()}, sidecar
+    from ..analysis.replay import TOPICS as CSV_TOPICS
+
+    tables = {kind: pd.DataFrame(r) for kind, r in rows.items()}
+    for kind in sorted(declared - set(tables)):  # a topic the bag declares but holds no message on
+        tables[kind] = pd.DataFrame(columns=CSV_TOPICS.get(kind, (None, ["Time"]))[1])
+    return tables, sidecar
+
+
+def _kind_of(topic: str, suffix_of: dict[str, str]) -> str | None:
+    return next((k for suffix, k in suffix_of.items() if topic.endswith(suffix)), None)
 
 
 # ------------------------------------------------------------------------------------------------ writing
@@ -203,7 +213,9 @@ def write_bag(
             writer = Writer(target, version=8, storage_plugin=plugin)
         with writer:
             conns = {}
-            for kind in dict.fromkeys(k for _, k, _ in events):
+            # every table given is a topic of the bag, an empty one too (as an empty CSV keeps its header)
+            kinds = [k for kind in tables for k in ((kind, "wp_enable") if kind == "wp" else (kind,))]
+            for kind in dict.fromkeys([*kinds, *(k for _, k, _ in events)]):
                 conns[kind] = writer.add_connection(topic_name(kind, namespace), TOPICS[kind][1], typestore=store)
             if sidecar is not None:
                 sc = writer.add_connection(SIDECAR_TOPIC[0], SIDECAR_TOPIC[1], typestore=store)
