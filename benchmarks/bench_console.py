@@ -26,8 +26,8 @@ import httpx
 import numpy as np
 import websockets
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+from common import DEFAULT_DATA, OLCI_KERNEL_FILE, ROOT
+
 TOKEN = "bench-token-0123456789abcdef"
 SPEEDUP = 100.0
 POLL_S = 0.5
@@ -45,10 +45,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 def start_server(data_dir: Path, out: Path) -> tuple[subprocess.Popen, str]:
-    from bloomtrack.gp.training import KernelFit
-
-    kernel = out / "olci_kernel.json"  # what `bloomtrack train` finds on the OLCI days before (README)
-    KernelFit(84.779, (1652.0, 1873.0), None, 0.0, 1e-3, []).save(kernel)
+    kernel = OLCI_KERNEL_FILE  # what `bloomtrack train` finds on the OLCI days before (README)
     port = free_port()
     cmd = [
         sys.executable, "-c", "from bloomtrack.cli import main; main()",

@@ -25,8 +25,7 @@ import numpy as np
 from bloomtrack.data import open_chlorophyll
 from bloomtrack.field import Field
 from bloomtrack.gp import Matern32, SlidingWindowGP, train_kernel, training_days
-
-DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "cmems_pori_2021-04"
+from common import DEFAULT_DATA
 
 
 def load(data_dir: Path):

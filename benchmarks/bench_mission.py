@@ -23,20 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.mission import build_estimator, load_config, load_world, simulate
 from bloomtrack.missionlog import read_log
-
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
-KERNEL = KernelFit(
-    variance=54.009,
-    lengthscales_m=(12_731.0, 12_156.0),
-    lengthscales_deg=None,
-    nll=0.0,
-    noise_std=1e-3,
-    n_points_per_day=[],
-)
+from common import DEFAULT_DATA, LOW_RES_KERNEL, ROOT
 
 
 class SklearnRefitEstimator:
@@ -84,7 +73,9 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="bloomtrack-bench-"))
     runs = []
     for run in range(args.repeats):
-        runs.append(simulate(cfg, world, build_estimator(cfg, KERNEL, world), tmp / f"gp{run}", kernel=KERNEL))
+        runs.append(
+            simulate(cfg, world, build_estimator(cfg, LOW_RES_KERNEL, world), tmp / f"gp{run}", kernel=LOW_RES_KERNEL)
+        )
     res = runs[-1]
     walls = [r.wall_time_s for r in runs]
     best = min(walls[1:]) if len(walls) > 1 else walls[0]
@@ -105,9 +96,13 @@ def main() -> None:
     lowpass = ["control.gradient_filter=lowpass"]
     limit = [f"limits.max_time_s={n - 1}"] if n else []
     short = load_config(ROOT / "configs" / "paper_mission.toml", lowpass + limit)
-    ours = simulate(short, world, build_estimator(short, KERNEL, world), tmp / "gp_short", kernel=KERNEL)
+    ours = simulate(
+        short, world, build_estimator(short, LOW_RES_KERNEL, world), tmp / "gp_short", kernel=LOW_RES_KERNEL
+    )
     t0 = time.perf_counter()
-    naive = simulate(short, world, SklearnRefitEstimator(KERNEL.kernel, 1e-3, 200), tmp / "naive", kernel=KERNEL)
+    naive = simulate(
+        short, world, SklearnRefitEstimator(LOW_RES_KERNEL.kernel, 1e-3, 200), tmp / "naive", kernel=LOW_RES_KERNEL
+    )
     t_naive = time.perf_counter() - t0
     per_step_naive = t_naive / naive.steps
     whole_naive = per_step_naive * res.steps if n else t_naive
@@ -125,13 +120,13 @@ def main() -> None:
         f"naive {naive_c * 1e6:.0f} us -> {naive_c / ours_c:.0f}x"
     )
     auv = load_config(ROOT / "configs" / "paper_mission.toml", ["vehicle.kind=auv3dof"])
-    r = simulate(auv, world, build_estimator(auv, KERNEL, world), tmp / "auv", kernel=KERNEL)
+    r = simulate(auv, world, build_estimator(auv, LOW_RES_KERNEL, world), tmp / "auv", kernel=LOW_RES_KERNEL)
     print(
         f"GP mission, AUV3DOF (SAM-like, RK4 at {auv.vehicle.substep_hz:.0f} Hz): {r.steps} steps in "
         f"{r.wall_time_s:.2f} s = {r.steps / r.wall_time_s:.0f} steps/s ({r.end_reason})"
     )
     lsq = load_config(ROOT / "configs" / "paper_mission.toml", ["estimator.kind=lsq"])
-    r = simulate(lsq, world, build_estimator(lsq, None, world), tmp / "lsq", kernel=KERNEL)
+    r = simulate(lsq, world, build_estimator(lsq, None, world), tmp / "lsq", kernel=LOW_RES_KERNEL)
     print(f"LSQ mission: {r.steps} steps in {r.wall_time_s:.2f} s = {r.steps / r.wall_time_s:.0f} steps/s")
 
 

@@ -22,15 +22,12 @@ from tempfile import TemporaryDirectory
 import numpy as np
 from scipy import stats
 
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.mission.config import load_config
 from bloomtrack.mission.fleet import fleet_metrics, run_fleet
 from bloomtrack.mission.pipeline import load_world, run_pipeline
+from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
 # what `bloomtrack train` finds on the three OLCI days before the mission day (README)
-OLCI_KERNEL = KernelFit(84.779, (1652.0, 1873.0), None, 0.0, 1e-3, [])
 
 
 def starts_along_front(world, cfg, n: int, spacing_m: float, offset_m: float = 500.0) -> str:

@@ -18,18 +18,15 @@ from tempfile import TemporaryDirectory
 import numpy as np
 
 from bloomtrack.gp import SlidingWindowGP
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.logschema import PHASE
 from bloomtrack.metrics import angle_between
 from bloomtrack.mission.config import load_config
 from bloomtrack.mission.fleet import run_fleet
 from bloomtrack.mission.pipeline import load_world
 from bloomtrack.missionlog import read_log
+from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
 # what `bloomtrack train` finds on the three OLCI days before the mission day (README)
-OLCI_KERNEL = KernelFit(84.779, (1652.0, 1873.0), None, 0.0, 1e-3, [])
 FORMATION = [
     "limits.max_time_s=7200",
     "fleet.vehicles=3",

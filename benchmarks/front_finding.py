@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+from common import DEFAULT_DATA, ROOT
+
 POINTS = [(20.80, 61.45), (20.86, 61.95), (21.10, 62.05), (20.90, 61.75), (21.30, 61.75), (21.22, 61.55)]
 BEARINGS = (0, 45, 90, 135, 180, 225, 270, 315)
 _cache: dict = {}

@@ -16,16 +16,13 @@ from tempfile import TemporaryDirectory
 
 import numpy as np
 
-from bloomtrack.gp.training import KernelFit
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission.config import load_config
 from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
+from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
 # what `bloomtrack train` finds on the three OLCI days before the mission day (README)
-OLCI_KERNEL = KernelFit(84.779, (1652.0, 1873.0), None, 0.0, 1e-3, [])
 KEYS = ("tracking_rms_settled", "gradient_median_rad", "front_distance_mean_m")
 
 

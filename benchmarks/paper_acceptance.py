@@ -27,9 +27,8 @@ from bloomtrack.metrics import compute_metrics, settled
 from bloomtrack.mission import build_estimator, load_config, load_world, prepare_kernel, simulate
 from bloomtrack.mission.pipeline import prior_front
 from bloomtrack.missionlog import read_log
+from common import DEFAULT_DATA, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
 PAPER = [
     "data.training=finland_forecast_14_04_17_04.nc",
     "estimator.noise_std=0.001",

@@ -5,6 +5,7 @@ import xarray as xr
 from bloomtrack.data import open_chlorophyll
 from bloomtrack.field import Field
 from bloomtrack.geo import LocalFrame
+from conftest import central_difference_gradient
 
 FRAME = LocalFrame(61.5, 21.0)
 
@@ -33,14 +34,7 @@ def test_gradient_matches_finite_differences_of_value():
     field = Field(_analytic_image(lambda x, y: 5 + 3 * np.tanh((x + 0.3 * y) / 2000.0)), frame=FRAME)
     rng = np.random.default_rng(1)
     pts = rng.uniform(-10_000, 10_000, (300, 2))
-    h = 0.05
-    fd = np.stack(
-        [
-            (field.value(pts + [h, 0]) - field.value(pts - [h, 0])) / (2 * h),
-            (field.value(pts + [0, h]) - field.value(pts - [0, h])) / (2 * h),
-        ],
-        axis=-1,
-    )
+    fd = central_difference_gradient(field.value, pts, h_m=0.05)
     g = field.gradient(pts)
     scale = np.abs(g).max()
     # away from cell edges (where the bilinear gradient jumps) the two agree closely

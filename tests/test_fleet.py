@@ -62,6 +62,10 @@ def test_fleet_outputs_link_and_separation(world, tmp_path):
     m = json.loads((tmp_path / "fleet" / "fleet.json").read_text())
     assert m["vehicles"] == 3 and m["vehicle_hours"] == pytest.approx(0.75)
     assert len(m["per_vehicle"]) == 3 and (tmp_path / "fleet" / "fleet.png").stat().st_size > 10_000
+    report = (tmp_path / "fleet" / "report.md").read_text()  # a table of every vehicle, the fleet's figure
+    assert "| vehicle 0 | vehicle 1 | vehicle 2 |" in report and "![fleet](fleet.png)" in report
+    path = next(line for line in report.splitlines() if line.startswith("| path length"))
+    assert [c.strip() for c in path.split("|")[3:6]] == [f"{v['path_length_m']:.4g}" for v in m["per_vehicle"]]
     assert m["link"]["sent"] == 3 * 2 * 90 and m["link"]["lost"] == 0  # a batch every 10 s to each other vehicle
     # starting 200 m apart, under the 150 m check's reach after the first turns: steering away is logged
     events = [json.loads(x) for x in (fr.logdirs[1] / "events.jsonl").read_text().splitlines()]

@@ -17,7 +17,7 @@ from bloomtrack.mission.core import crab_course
 from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.moving import MovingWorld, drift_vector
-from conftest import OLCI_KERNEL, REAL_DATA_DIR
+from conftest import OLCI_KERNEL, REAL_DATA_DIR, central_difference_gradient
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,14 +42,7 @@ def test_the_moving_world_is_the_map_translated(field):
     np.testing.assert_array_equal(world.value(pts)[water], field.value(shifted)[water])
     assert world.value_at(*pts[0]) == world.value(pts[0])
     # the exact gradient is the derivative of the moving value at that time
-    h = 0.5
-    fd = np.stack(
-        [
-            (world.value(pts + [h, 0]) - world.value(pts - [h, 0])) / (2 * h),
-            (world.value(pts + [0, h]) - world.value(pts - [0, h])) / (2 * h),
-        ],
-        axis=-1,
-    )
+    fd = central_difference_gradient(world.value, pts, h_m=0.5)
     g = world.gradient(pts)
     ok = np.all(np.isfinite(fd) & np.isfinite(g), axis=1)
     assert ok.sum() > 150

@@ -294,21 +294,13 @@ def mission(
 
     if cfg.fleet.vehicles > 1:
         from .mission.fleet import run_fleet
+        from .mission.report import fleet_summary
 
         _say(f"a fleet of {cfg.fleet.vehicles} vehicles, one simulation loop each, in lock step")
         fr = run_fleet(cfg, out, data_dir=data_dir)
-        for k, (why, m) in enumerate(zip(fr.end_reasons, fr.metrics["per_vehicle"])):
-            if not m.get("reached_front"):
-                _say(f"vehicle {k}: {why}; it did not reach the front")
-                continue
-            _say(f"vehicle {k}: {why}; tracking RMS {_fmt(m.get('tracking_rms'))} mg m-3, "
-                 f"gradient median {_fmt(m.get('gradient_median_rad'))} rad")  # fmt: skip
-        fm = fr.metrics
-        _say(
-            f"fleet: front covered {_fmt(fm['front_covered_m'])} m ({_fmt(fm['front_covered_m_per_h'])} m/h, "
-            f"share {_fmt(fm['front_share_covered'])}), minimum separation {_fmt(fm['min_separation_m'])} m"
-        )
-        _say(f"wrote fleet.json, fleet.png and vehicle_<k>/log in {out} ({fr.wall_time_s:.1f} s)")
+        for line in fleet_summary(fr.metrics, fr.end_reasons):
+            _say(line)
+        _say(f"wrote fleet.json, report.md, fleet.png and vehicle_<k>/log in {out} ({fr.wall_time_s:.1f} s)")
         return
     with mission_progress() as tick:
         res = run_pipeline(cfg, out, data_dir=data_dir, on_kernel=on_kernel, progress=tick)

@@ -239,7 +239,10 @@ def run_fleet(cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None
     (out / "fleet.json").write_text(dumps(metrics, indent=2))
     for d, m in zip(logdirs, metrics["per_vehicle"]):  # each vehicle's, as a single mission writes them
         (d.parent / "metrics.json").write_text(dumps(m, indent=2))
-    plot_fleet(logdirs, world, cfg, out / "fleet.png")
+    figure = plot_fleet(logdirs, world, cfg, out / "fleet.png")
+    from .report import write_fleet_report
+
+    write_fleet_report(out, metrics, [r.end_reason for r in results], Path(figure))
     return FleetResult(out, logdirs, [r.end_reason for r in results], metrics, time.perf_counter() - t0)
 
 

@@ -130,3 +130,39 @@ def _nearest_front_point(lines: list[np.ndarray], lon: float, lat: float) -> np.
     coslat = np.cos(np.radians(lat))
     k = int(np.argmin(((pts[:, 0] - lon) * coslat) ** 2 + (pts[:, 1] - lat) ** 2))
     return pts[k : k + 1]
+
+
+def fleet_summary(metrics: dict, end_reasons: list[str]) -> list[str]:
+    """A fleet mission in a few lines: each vehicle's end and errors, then the fleet's coverage and spacing."""
+    lines = []
+    for k, (why, m) in enumerate(zip(end_reasons, metrics["per_vehicle"])):
+        if not m.get("reached_front"):
+            lines.append(f"vehicle {k}: {why}; it did not reach the front")
+            continue
+        lines.append(f"vehicle {k}: {why}; tracking RMS {_fmt(m.get('tracking_rms'))} mg m-3, "
+                     f"gradient median {_fmt(m.get('gradient_median_rad'))} rad")  # fmt: skip
+    lines.append(
+        f"fleet: front covered {_fmt(metrics['front_covered_m'])} m ({_fmt(metrics['front_covered_m_per_h'])} m/h, "
+        f"share {_fmt(metrics['front_share_covered'])}), minimum separation {_fmt(metrics['min_separation_m'])} m"
+    )
+    return lines
+
+
+def write_fleet_report(out: str | Path, metrics: dict, end_reasons: list[str], figure: Path) -> Path:
+    """out/report.md of a fleet mission: the summary, a table of every vehicle's metrics, the fleet figure."""
+    out = Path(out)
+    keys = [row for row in METRIC_LABELS if row[0] not in ("steps_per_second",)]
+    lines = ["# Fleet mission report", ""] + [f"- {line}" for line in fleet_summary(metrics, end_reasons)]
+    lines += ["", "| metric | units | " + " | ".join(f"vehicle {k}" for k in range(len(end_reasons))) + " |"]
+    lines += ["|---|---|" + "---|" * len(end_reasons)]
+    lines += [
+        f"| {label} | {units} | " + " | ".join(_fmt(m.get(key)) for m in metrics["per_vehicle"]) + " |"
+        for key, label, units in keys
+    ]
+    link = metrics.get("link", {})
+    lines += ["", f"Link: {link.get('sent', 0)} batches sent, {link.get('delivered', 0)} delivered, "
+              f"{link.get('lost', 0)} lost, {link.get('out_of_range', 0)} out of range.", ""]  # fmt: skip
+    lines += [f"![fleet]({figure.name})", "", "Each vehicle's log, metrics.json: `vehicle_<k>/`."]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
