@@ -1,5 +1,6 @@
 """The one mission engine: the tracker core behind every driver (simulate, replay, live), its config and log."""
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import TrackerCore, build_estimator, load_config, load_world, run_pipeline, simulate
 from bloomtrack.mission.config import from_dict
 from bloomtrack.mission.live import MessageListLink, run_live
-from bloomtrack.mission.messages import Command, Sample
+from bloomtrack.mission.messages import Command, Fix, Sample, WaypointAck
 from bloomtrack.mission.plan import apply_plan
 from bloomtrack.mission.replay import decisions_table, messages_from_log, replay_messages
 from bloomtrack.mission.scenario import synthetic_config
@@ -208,4 +209,41 @@ def test_no_sample_for_too_long_aborts(scenario):
     decisions = [core.step(float(t), None, (x, y), 0.0, 0.0) for t in range(1, 32)]
     assert REASONS[decisions[0].reason_code] == "no_sample"
     assert decisions[-1].done and decisions[-1].detail == "abort: no chlorophyll sample for 31 s"
+    core.close()
+
+
+def test_waypoints_a_vehicle_stops_acknowledging_are_logged_then_abort(scenario):
+    cfg, world = scenario
+    cfg = cfg.set({"limits.max_wp_ack_s": 40.0})
+    core = TrackerCore(
+        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, kernel=SYNTHETIC_KERNEL.kernel
+    )
+    x, y = core.start_xy
+    reasons, last = {}, None
+    for t in range(0, 200):
+        if last is not None and not (20 <= t < 35 or t >= 60):  # the vehicle echoes the last waypoint, on time
+            core.feed(WaypointAck(float(t), last))
+        core.feed(Fix(float(t), x, y))
+        d = core.feed(Sample(float(t), 2.0 + 0.05 * math.sin(t)))  # a live sensor (a constant one is stuck)
+        last = d.t
+        reasons.setdefault(REASONS[d.reason_code], []).append(t)
+        if d.done:
+            break
+    # the ack at t 19 took the waypoint of 18: more than 10 s unacknowledged at 29; acks again at 35;
+    # the last ack (t 59, of 58) and more than 40 s: the abort at 99
+    assert reasons["waypoints_unacknowledged"] == [29, 69]
+    assert reasons["waypoints_acknowledged_again"] == [35]
+    assert d.done and d.t == 99 and d.detail == "abort: waypoints not acknowledged for 41 s"
+    core.close()
+
+
+def test_a_vehicle_that_never_acknowledges_is_not_held_to_it(scenario):
+    cfg, world = scenario
+    core = TrackerCore(
+        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, kernel=SYNTHETIC_KERNEL.kernel
+    )
+    x, y = core.start_xy
+    decisions = [core.step(float(t), 2.0 + 0.05 * math.sin(t), (x, y), 0.0, 0.0) for t in range(0, 200)]
+    assert not {REASONS[d.reason_code] for d in decisions} & {"waypoints_unacknowledged", "waypoint_ack_timeout"}
+    assert not decisions[-1].done
     core.close()

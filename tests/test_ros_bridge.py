@@ -57,6 +57,7 @@ def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, tmp_path
     assert np.isfinite(log["fix_x"].values).mean() > 0.99  # every step had its fix
     assert link.stats.sent == live.steps - 1 and len(link.stats.latency_s) > 0.9 * live.steps
     assert np.percentile(link.stats.latency_s, 50) < 0.05  # sample in -> waypoint out
+    assert link.stats.received["wp_ack"] >= link.stats.sent - 2  # the vehicle took every waypoint, and said so
 
 
 def test_link_faults_are_handled_by_the_tree_and_logged(pure, tmp_path):
@@ -98,6 +99,24 @@ def test_a_silence_beyond_the_limit_aborts(pure, tmp_path):
     events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
     abort = [e for e in events if e["code"] == REASON.no_sample_timeout]
     assert len(abort) == 1 and 69 <= abort[0]["t"] <= 75
+
+
+def test_waypoints_not_acknowledged_are_logged_then_abort(pure, tmp_path):
+    cfg, _ = pure
+    cfg = cfg.set({"limits.max_wp_ack_s": 40.0})
+    # the vehicle's waypoint behaviour stalls for 30 s, recovers, then stalls for good
+    live, _, vehicle = fly(cfg, "rosbridge", tmp_path / "bridge", deaf=[(100.0, 130.0), (200.0, 400.0)])
+    assert live.end_reason.startswith("abort: waypoints not acknowledged for 4")
+    events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
+    t_of = {code: [e["t"] for e in events if e["code"] == code] for code in {e["code"] for e in events}}
+    warned = t_of[REASON.waypoints_unacknowledged]
+    assert len(warned) == 2 and 109 <= warned[0] <= 113 and 209 <= warned[1] <= 213
+    assert (
+        len(t_of[REASON.waypoints_acknowledged_again]) == 1
+        and 130 <= t_of[REASON.waypoints_acknowledged_again][0] <= 134
+    )
+    assert len(t_of[REASON.waypoint_ack_timeout]) == 1 and 239 <= t_of[REASON.waypoint_ack_timeout][0] <= 243
+    assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
 
 
 def test_zenoh_key_expressions_are_rmw_zenohs():

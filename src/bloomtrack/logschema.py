@@ -55,6 +55,10 @@ REASONS = (
     "no_progress",
     # the fleet
     "vehicle_too_close",
+    # a live vehicle's waypoint acknowledgements (ros.bridge)
+    "waypoints_unacknowledged",
+    "waypoints_acknowledged_again",
+    "waypoint_ack_timeout",
 )
 PHASE = SimpleNamespace(**{n: i for i, n in enumerate(PHASES)})
 BRANCH = SimpleNamespace(**{n: i for i, n in enumerate(BRANCHES)})

@@ -156,6 +156,11 @@ class Limits:
     no_progress_s: float | None = _spec(1800.0, _pos, "> 0 (the window of the circling check; none: off)")
     no_progress_returns: int = _spec(3, lambda v: v >= 2, ">= 2 (returns to one spot in the window that abort)")
     front_band: float = _spec(1.0, _nonneg, ">= 0 (mg m-3 around delta_ref that counts as on the front)")
+    max_wp_ack_s: float | None = _spec(
+        60.0,
+        _pos,
+        "> 0 (s a live vehicle may leave waypoints unacknowledged before the abort, once it acked one; none: off)",
+    )
 
 
 @dataclass(frozen=True)

@@ -35,9 +35,10 @@ from ..control import FrontTrackingLaw, GradientKalman, LowPassGradient, Weighte
 from ..geo import LocalFrame
 from ..logschema import BRANCH, PHASE, REASON
 from .config import MissionConfig, MissionConfigError
-from .messages import Attitude, Command, Fix, Sample, Tick
+from .messages import Attitude, Command, Fix, Sample, Tick, WaypointAck
 
 NAN = math.nan
+WP_ACK_WARN_S = 10.0  # unacknowledged waypoints for longer than this: logged (the abort is limits.max_wp_ack_s)
 _CORE_IDS = itertools.count()
 
 
@@ -502,6 +503,10 @@ class TrackerCore:
         self._last_t: float | None = None
         self._speed_cmd = 0.0
         self._last_sample_t: float | None = None
+        # a live vehicle's acknowledgements: the newest waypoint it took, the newest sent, a warning given
+        self._acked_wp_t: float | None = None
+        self._sent_wp_t: float | None = None
+        self._ack_warned = False
 
     # ----------------------------------------------------------------------------- messages
     def feed(self, msg) -> Decision | None:
@@ -519,8 +524,28 @@ class TrackerCore:
             self._heading, self._speed = msg.heading_rad, msg.speed_m_s
         elif isinstance(msg, Command):
             self.command(msg)
+        elif isinstance(msg, WaypointAck):
+            self._acked_wp_t = msg.wp_t if self._acked_wp_t is None else max(self._acked_wp_t, msg.wp_t)
         else:
             raise TypeError(f"TrackerCore.feed: not a message: {msg!r}")
+        return None
+
+    def _unacknowledged_s(self, t: float) -> float:
+        """How long the vehicle has left waypoints unacknowledged: since the newest one it took, while a
+        newer one is out.  0 for a vehicle that never acknowledges (a simulation, SAM's recorded topics)."""
+        if self._acked_wp_t is None or self._sent_wp_t is None or self._sent_wp_t <= self._acked_wp_t:
+            return 0.0
+        return t - self._acked_wp_t
+
+    def _ack_change(self, t: float) -> tuple[int, str] | None:
+        """A warning once unacknowledged waypoints pass WP_ACK_WARN_S, and a note when acks come back."""
+        age = self._unacknowledged_s(t)
+        if age > WP_ACK_WARN_S and not self._ack_warned:
+            self._ack_warned = True
+            return REASON.waypoints_unacknowledged, f"waypoints not acknowledged for {age:.0f} s: still sending"
+        if age <= WP_ACK_WARN_S and self._ack_warned:
+            self._ack_warned = False
+            return REASON.waypoints_acknowledged_again, "the vehicle acknowledges waypoints again"
         return None
 
     def receive_sample(self, t: float, x: float, y: float, value: float) -> None:
@@ -752,6 +777,11 @@ class TrackerCore:
             self.abort_code, self.abort_text = REASON.operator_abort, self.operator_abort
         elif circling := self.progress_check.update(t, x, y):
             self.abort_code, self.abort_text = REASON.no_progress, circling
+        elif (unacked := self._unacknowledged_s(t)) > (self.cfg.limits.max_wp_ack_s or math.inf):
+            self.abort_code, self.abort_text = (
+                REASON.waypoint_ack_timeout,
+                f"waypoints not acknowledged for {unacked:.0f} s",
+            )
         else:
             self.abort_code, self.abort_text = safety.abort(
                 t, x, y, lon, lat, nav.fix_age, self.energy_wh, t - self._last_sample_t
@@ -825,6 +855,10 @@ class TrackerCore:
                 code, detail = self._tree_code, self._tree_reason
             self.done = True
             self.course = NAN
+        if not done and math.isfinite(wx):
+            self._sent_wp_t = t
+        if not code and (ack := self._ack_change(t)):
+            code, detail = ack
         if self._events:
             if not code:
                 _, code, detail = self._events[-1]

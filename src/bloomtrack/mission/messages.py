@@ -39,6 +39,13 @@ class Tick(NamedTuple):
     t: float
 
 
+class WaypointAck(NamedTuple):
+    """The vehicle took the waypoint of the decision at wp_t (a live vehicle's echo; t: when it came)."""
+
+    t: float
+    wp_t: float
+
+
 COMMANDS = ("start", "pause", "resume", "abort", "set_delta_ref", "set_gains", "set_plan")
 
 
@@ -51,4 +58,4 @@ class Command(NamedTuple):
     value: Any = None
 
 
-Message = Sample | Fix | Attitude | Tick | Command
+Message = Sample | Fix | Attitude | Tick | Command | WaypointAck

@@ -10,7 +10,9 @@ speed-up of a simulator).  Out, per decision: `smarc_bt/live_wp/enable` (true) t
 `smarc_bt/live_wp/wp` (the carrot waypoint at the commanded speed, stamped with the decision's time),
 `algae_tracking/vp` (the virtual position), and while tracking `algae_tracking/gradient` (unit
 length, SMaRC's per-degree lon/lat axes).  When the mission ends: enable false (the vehicle stops
-following live waypoints).
+following live waypoints).  A vehicle that echoes the waypoints it takes on `smarc_bt/live_wp/ack`
+(bloomtrack's own topic; vehicle-sim does) is held to it: unacknowledged for 10 s is logged, for
+`limits.max_wp_ack_s` aborts; one that never echoes (SAM today) is not checked.
 
 A silent link is a sequence of Ticks (run_live): the core's limits decide (hold, fall back to the
 plan, or abort on `limits.max_sample_gap_s` / `max_fix_age_s`); the log has each outcome.
@@ -27,7 +29,7 @@ from pathlib import Path
 
 from ..logschema import PHASE
 from ..mission.core import Decision
-from ..mission.messages import Attitude, Fix, Sample
+from ..mission.messages import Attitude, Fix, Sample, WaypointAck
 from .msgs import stamp, stamp_s
 
 
@@ -58,10 +60,10 @@ class BridgeLink:
         self._closed = threading.Event()
         self._arrival: dict[float, float] = {}  # sample t -> wall time it arrived
         self._attitude: Attitude | None = None
-        self.stats = LinkStats(received={"chlorophyll_sampling": 0, "gps": 0, "lat_lon_offset": 0}, latency_s=[])
-        transport.subscribe("chlorophyll_sampling", lambda m: self._in("chlorophyll_sampling", m))
-        transport.subscribe("gps", lambda m: self._in("gps", m))
-        transport.subscribe("lat_lon_offset", lambda m: self._in("lat_lon_offset", m))
+        inputs = ("chlorophyll_sampling", "gps", "lat_lon_offset", "wp_ack")
+        self.stats = LinkStats(received=dict.fromkeys(inputs, 0), latency_s=[])
+        for kind in inputs:
+            transport.subscribe(kind, lambda m, kind=kind: self._in(kind, m))
         for kind in ("wp_enable", "wp", "vp", "gradient"):
             transport.advertise(kind)
 
@@ -141,6 +143,10 @@ class BridgeLink:
             self.offset = (float(p.get("longitude", 0.0)), float(p.get("latitude", 0.0)))
             self._t(msg.get("header", {}))
             return None
+        if kind == "wp_ack":  # stamped with the waypoint's header: the decision it answers
+            if self.t0_unix is None:
+                return None
+            return WaypointAck(self.now(), stamp_s(msg.get("pose", {}).get("header", {})) - self.t0_unix)
         t = self._t(msg.get("header", {}))
         if kind == "gps":
             if int(msg.get("status", {}).get("status", 0)) < 0:

@@ -74,6 +74,8 @@ TOPICS = {
     "vp": ("algae_tracking/vp", "geographic_msgs/msg/GeoPointStamped"),
     "wp": ("smarc_bt/live_wp/wp", "smarc_msgs/msg/GotoWaypoint"),
     "wp_enable": ("smarc_bt/live_wp/enable", "std_msgs/msg/Bool"),
+    # bloomtrack's own: the vehicle echoes each live waypoint it takes (its header is the waypoint's)
+    "wp_ack": ("smarc_bt/live_wp/ack", "smarc_msgs/msg/GotoWaypoint"),
 }
 SIDECAR_TOPIC = ("/bloomtrack/replay_toml", "std_msgs/msg/String")  # the replay geometry, as text
 

@@ -7,7 +7,9 @@ Each step has dt / speedup of wall time: the vehicle publishes its sample, waits
 of the step's wall time) for the waypoint that answers it, then moves dt along the bearing to the
 latest waypoint.  With a fast link this is the simulation's lock step, so the track is the pure
 simulation's; a slow or silent link makes the vehicle carry on to its last waypoint, as at sea.
-`silences`: intervals of mission time when the link is down both ways (nothing sent, nothing heard).
+`silences`: intervals of mission time when the link is down both ways (nothing sent, nothing heard);
+`deaf`: intervals when the vehicle's waypoint behaviour takes no waypoint (it neither follows nor
+acknowledges them: a stalled behaviour tree).  Each waypoint taken is echoed on `wp_ack`.
 
 For rosbridge the vehicle side is the server (as SAM runs rosbridge_server): `RosbridgeServer` speaks
 the rosbridge v2 protocol (advertise, publish, subscribe, unsubscribe) on a WebSocket.
@@ -121,7 +123,16 @@ class VehicleSim:
     """The simulated vehicle on a transport; `run()` until enable = false, max_steps or stop()."""
 
     def __init__(
-        self, cfg, world, transport, *, speedup: float = 10.0, silences=(), mute=None, gps_per_step: int = 1
+        self,
+        cfg,
+        world,
+        transport,
+        *,
+        speedup: float = 10.0,
+        silences=(),
+        mute=None,
+        deaf=(),
+        gps_per_step: int = 1,
     ) -> None:
         from ..mission.simulate import build_vehicle, current_vector
         from ..sensors import GPS, ChlorophyllSensor
@@ -129,6 +140,7 @@ class VehicleSim:
         self.cfg, self.world, self.transport = cfg, world, transport
         self.speedup = speedup
         self.silences = [tuple(map(float, s)) for s in silences]
+        self.deaf = [tuple(map(float, s)) for s in deaf]
         # kind -> [(t0, t1)]: that topic alone is not sent (a sensor or its driver gone quiet)
         self.mute = {k: [tuple(map(float, s)) for s in v] for k, v in (mute or {}).items()}
         self.gps_per_step = max(1, int(gps_per_step))
@@ -148,9 +160,10 @@ class VehicleSim:
         self._enabled = True
         self._stop = threading.Event()
         self.offset = (0.0, 0.0)
+        self._t_now = 0.0  # mission time of the step being flown
         transport.subscribe("wp", self._on_wp)
         transport.subscribe("wp_enable", self._on_enable)
-        for kind in ("lat_lon_offset", "gps", "chlorophyll_sampling"):
+        for kind in ("lat_lon_offset", "gps", "chlorophyll_sampling", "wp_ack"):
             transport.advertise(kind)
 
     def _silent(self, t: float) -> bool:
@@ -160,12 +173,14 @@ class VehicleSim:
         return any(a <= t < b for a, b in self.mute.get(kind, ()))
 
     def _on_wp(self, msg: dict) -> None:
-        if self._silent(self._t_now):
+        if self._silent(self._t_now) or any(a <= self._t_now < b for a, b in self.deaf):
             return
         x, y = self.world.frame.to_xy_scalar(float(msg["lon"]) - self.offset[0], float(msg["lat"]) - self.offset[1])
         t = stamp_s(msg.get("pose", {}).get("header", {})) - self.t0_unix
         speed = float(msg.get("travel_speed", 0.0)) or self.cfg.vehicle.speed_m_s
         self._wp = (t, x, y, speed)
+        if not self._muted("wp_ack", self._t_now):
+            self.transport.publish("wp_ack", msg)  # taken: echoed as it came
         self._wp_event.set()
 
     def _on_enable(self, msg: dict) -> None:
