@@ -36,6 +36,12 @@ def scenario(tmp_path_factory):
     return cfg, load_world(cfg)
 
 
+def synthetic_core(cfg, world, **kw) -> TrackerCore:
+    """A tracker core on the synthetic scenario's world, with its kernel."""
+    est = build_estimator(cfg, SYNTHETIC_KERNEL, world)
+    return TrackerCore(cfg, est, world.chart(), world.frame, kernel=SYNTHETIC_KERNEL.kernel, **kw)
+
+
 def fly(cfg, world, logdir, **kw):
     return simulate(cfg, world, build_estimator(cfg, SYNTHETIC_KERNEL, world), logdir, kernel=SYNTHETIC_KERNEL, **kw)
 
@@ -135,14 +141,7 @@ def test_ticking_the_tree_every_step_decides_the_same(scenario, tmp_path):
         cfg,
     )
     events = fly(cfg, world, tmp_path / "events", record_inputs=True)
-    core = TrackerCore(
-        cfg,
-        build_estimator(cfg, SYNTHETIC_KERNEL, world),
-        world.chart(),
-        world.frame,
-        tick_every_step=True,
-        kernel=SYNTHETIC_KERNEL.kernel,
-    )
+    core = synthetic_core(cfg, world, tick_every_step=True)
     every = fly(cfg, world, tmp_path / "every", record_inputs=True, core=core)
     np.testing.assert_array_equal(decisions_table(every.decisions), decisions_table(events.decisions))
     assert core.ticks == every.steps
@@ -164,14 +163,7 @@ def test_every_setting_in_force_is_in_the_log(scenario, tmp_path):
 
 def test_operator_commands_pause_resume_retune_and_abort(scenario):
     cfg, world = scenario
-    core = TrackerCore(
-        cfg,
-        build_estimator(cfg, SYNTHETIC_KERNEL, world),
-        world.chart(),
-        world.frame,
-        autostart=False,
-        kernel=SYNTHETIC_KERNEL.kernel,
-    )
+    core = synthetic_core(cfg, world, autostart=False)
     x, y = core.start_xy
     d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
     assert BRANCHES[d.branch] == "idle" and d.speed_cmd == 0.0
@@ -201,9 +193,7 @@ def test_operator_commands_pause_resume_retune_and_abort(scenario):
 def test_no_sample_for_too_long_aborts(scenario):
     cfg, world = scenario
     cfg = cfg.set({"limits.max_sample_gap_s": 30.0})
-    core = TrackerCore(
-        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, kernel=SYNTHETIC_KERNEL.kernel
-    )
+    core = synthetic_core(cfg, world)
     x, y = core.start_xy
     core.feed(Sample(0.0, 2.0))
     decisions = [core.step(float(t), None, (x, y), 0.0, 0.0) for t in range(1, 32)]
@@ -215,9 +205,7 @@ def test_no_sample_for_too_long_aborts(scenario):
 def test_waypoints_a_vehicle_stops_acknowledging_are_logged_then_abort(scenario):
     cfg, world = scenario
     cfg = cfg.set({"limits.max_wp_ack_s": 40.0})
-    core = TrackerCore(
-        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, kernel=SYNTHETIC_KERNEL.kernel
-    )
+    core = synthetic_core(cfg, world)
     x, y = core.start_xy
     reasons, last = {}, None
     for t in range(0, 200):
@@ -239,9 +227,7 @@ def test_waypoints_a_vehicle_stops_acknowledging_are_logged_then_abort(scenario)
 
 def test_a_vehicle_that_never_acknowledges_is_not_held_to_it(scenario):
     cfg, world = scenario
-    core = TrackerCore(
-        cfg, build_estimator(cfg, SYNTHETIC_KERNEL, world), world.chart(), world.frame, kernel=SYNTHETIC_KERNEL.kernel
-    )
+    core = synthetic_core(cfg, world)
     x, y = core.start_xy
     decisions = [core.step(float(t), 2.0 + 0.05 * math.sin(t), (x, y), 0.0, 0.0) for t in range(0, 200)]
     assert not {REASONS[d.reason_code] for d in decisions} & {"waypoints_unacknowledged", "waypoint_ack_timeout"}
