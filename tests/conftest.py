@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # What `bloomtrack train` finds on the days before 17 April 2021 (configs/kernels, shared with the
 # benchmarks): the three low-res model days, and the three 300 m OLCI days (the mission's scale).
 LOW_RES_KERNEL = KernelFit.load(ROOT / "configs" / "kernels" / "pori_2021-04-17_model.json")
-OLCI_KERNEL = KernelFit.load(ROOT / "configs" / "kernels" / "pori_2021-04-17_olci300m.json")
+OLCI_KERNEL_FILE = ROOT / "configs" / "kernels" / "pori_2021-04-17_olci300m.json"
+OLCI_KERNEL = KernelFit.load(OLCI_KERNEL_FILE)
 # A kernel of the synthetic scenario's model days (variance and length scales of its 1.5-1.9 km grid).
 SYNTHETIC_KERNEL = KernelFit(
     variance=186.7,
@@ -52,3 +55,52 @@ def synthetic_scenario(tmp_path_factory):
     from bloomtrack.data.synthetic import generate
 
     return generate(tmp_path_factory.mktemp("synthetic"), seed=7)
+
+
+# ------------------------------------------------------------------ the console in a real browser
+CHROMIUM = os.environ.get("BLOOMTRACK_CHROMIUM", "/usr/bin/chromium")
+
+
+def wait_for(predicate, timeout_s: float = 30.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"no Chromium at {CHROMIUM}: `apt-get install -y chromium` (.ci/run does)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--no-first-run"],
+        )
+        yield b
+        b.close()
+
+
+def open_page(browser, url: str):
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    errors: list[str] = []  # script errors, and HTTP errors as "status path" (Chromium logs them without the URL)
+    page.on(
+        "console",
+        lambda m: (
+            errors.append(m.text) if m.type == "error" and not m.text.startswith("Failed to load resource") else None
+        ),
+    )
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("response", lambda r: errors.append(f"{r.status} {r.url.split('/', 3)[3]}") if r.status >= 400 else None)
+    page.goto(url, timeout=20_000)
+    page.wait_for_function("window.bloomtrack && window.bloomtrack.ready === true", timeout=20_000)
+    return page, errors
+
+
+def records(page) -> int:
+    return page.evaluate("bloomtrack.records.length")

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,13 +14,12 @@ import pytest
 
 from bloomtrack.console.session import RECORD_FIELDS
 from bloomtrack.mission.config import load_config
-from conftest import OLCI_KERNEL, REAL_DATA_DIR
+from conftest import OLCI_KERNEL, REAL_DATA_DIR, open_page, records, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "test-token-0123456789abcdef"
 WATER = [(20.93, 61.49), (20.97, 61.50)]  # lon, lat: sea off Pori
 LAND = (21.70, 61.492)
-CHROMIUM = os.environ.get("BLOOMTRACK_CHROMIUM", "/usr/bin/chromium")
 ARTIFACTS = Path(os.environ.get("BLOOMTRACK_ARTIFACTS", ROOT / "out" / "test-artifacts"))
 
 
@@ -49,16 +47,6 @@ def client(console):
     with TestClient(create_app(console), headers={"X-Bloomtrack-Token": TOKEN}) as c:
         yield c
     console.stop_all()
-
-
-def wait_for(predicate, timeout_s: float = 30.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
 
 
 def plan(start=WATER[0], waypoints=(), **kw) -> dict:
@@ -178,21 +166,6 @@ def test_mission_commands_abort_and_stream(client, console):
 
 # ------------------------------------------------------------------------------------------------ browser
 @pytest.fixture(scope="module")
-def browser():
-    if not Path(CHROMIUM).exists():
-        pytest.fail(f"no Chromium at {CHROMIUM}: `apt-get install -y chromium` (.ci/run does)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(
-            executable_path=CHROMIUM,
-            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--no-first-run"],
-        )
-        yield b
-        b.close()
-
-
-@pytest.fixture(scope="module")
 def server(console):
     from bloomtrack.console.app import ServerThread, create_app
 
@@ -201,32 +174,12 @@ def server(console):
     console.stop_all()
 
 
-def open_page(browser, url: str):
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
-    errors: list[str] = []  # script errors, and HTTP errors as "status path" (Chromium logs them without the URL)
-    page.on(
-        "console",
-        lambda m: (
-            errors.append(m.text) if m.type == "error" and not m.text.startswith("Failed to load resource") else None
-        ),
-    )
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.on("response", lambda r: errors.append(f"{r.status} {r.url.split('/', 3)[3]}") if r.status >= 400 else None)
-    page.goto(url, timeout=20_000)
-    page.wait_for_function("window.bloomtrack && window.bloomtrack.ready === true", timeout=20_000)
-    return page, errors
-
-
 def click_lonlat(page, lon: float, lat: float) -> None:
     pt = page.evaluate(
         f"(() => {{ const p = bloomtrack.map.latLngToContainerPoint([{lat}, {lon}]); return [p.x, p.y]; }})()"
     )
     box = page.locator("#map").bounding_box()
     page.mouse.click(box["x"] + pt[0], box["y"] + pt[1])
-
-
-def records(page) -> int:
-    return page.evaluate("bloomtrack.records.length")
 
 
 def test_console_in_chromium(browser, server, console):

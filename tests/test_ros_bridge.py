@@ -18,7 +18,7 @@ from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.transport import ZenohTransport, dds_type_name
 from bloomtrack.ros.vehicle_sim import rehearse
-from conftest import OLCI_KERNEL, REAL_DATA_DIR
+from conftest import OLCI_KERNEL, OLCI_KERNEL_FILE, REAL_DATA_DIR, open_page, records, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDUP = 20.0
@@ -151,3 +151,112 @@ def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(re
     last = np.flatnonzero(tracking & np.isfinite(log["grad_est_x"].values))[-1]  # the last one published
     east, north = log["grad_est_x"].values[last], log["grad_est_y"].values[last]
     assert math.atan2(g["y"] / my, g["x"] / mx) == pytest.approx(math.atan2(north, east), abs=1e-9)
+
+
+def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_path):
+    """The bridge as the console's live session, in Chromium: the page follows it (no truth, the vehicle's
+    pace); the operator's delta_ref reaches the tracker core over the vehicle's link and is logged."""
+    import threading
+
+    import httpx
+
+    from bloomtrack.console.app import ServerThread, build_console, create_app
+    from bloomtrack.console.session import RECORD_FIELDS
+    from bloomtrack.ros.bridge import run_bridge
+    from bloomtrack.ros.vehicle_sim import VehicleSim, loopback_pair
+
+    cfg, _ = pure
+    cfg = cfg.set({"limits.max_time_s": 120.0, "data.kernel": str(OLCI_KERNEL_FILE)})
+    token = "test-token-0123456789abcdef"
+    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=token, log_dirs=[tmp_path])
+    vehicle_side, bridge_side = loopback_pair("zenoh")
+    bridge_t = bridge_side()
+    sim = VehicleSim(cfg, con.world, vehicle_side, speedup=SPEEDUP)
+    vehicle = threading.Thread(target=sim.run, name="vehicle-sim", daemon=True)
+
+    def fly(hooks):
+        return run_bridge(
+            cfg, bridge_t, tmp_path / "bridge", data_dir=REAL_DATA_DIR, kernel=con.kernel, clock_rate=SPEEDUP,
+            max_wall_s=60.0, hooks=hooks, on_ready=lambda _: vehicle.start(),
+        )  # fmt: skip
+
+    try:
+        with ServerThread(create_app(con)) as srv:
+            session = con.attach_live("bridge", fly, tmp_path / "bridge" / "log")
+            page, errors = open_page(browser, f"{srv.url}/?token={token}")  # it follows the running mission
+            wait_for(lambda: records(page) > 20, what="the bridged mission's steps in the page")
+            state = page.locator("#state").inner_text()
+            assert "live (bridge)" in state and "the vehicle's pace" in state
+            assert page.locator("#set-speedup").is_disabled()
+            api = httpx.Client(base_url=srv.url, headers={"X-Bloomtrack-Token": token}, timeout=10.0)
+            status = next(s for s in api.get("/api/sessions").json()["sessions"] if s["name"] == "bridge")
+            assert status["live"] is True and status["speedup"] is None
+            url = "/api/sessions/bridge/command"
+            refused = api.post(url, json={"kind": "speedup", "value": 50})
+            assert refused.status_code == 409 and "own pace" in refused.json()["text"]
+            ok = api.post(url, json={"kind": "set_delta_ref", "value": 7.2})
+            assert ok.status_code == 200 and ok.json()["text"] == "operator: delta_ref = 7.2"
+            session.join(60.0)
+            assert session.state == "ended" and session.end_reason == "time limit reached (limits.max_time_s = 120)"
+            page.wait_for_function("bloomtrack.status && bloomtrack.status.state === 'ended'", timeout=20_000)
+            wait_for(lambda: records(page) == len(session.telemetry.records), what="every step in the page")
+            assert page.evaluate("bloomtrack.track.getLatLngs().length") == records(page)
+            recs = api.get("/api/sessions/bridge/records").json()["records"]
+            api.close()
+            assert errors == [], errors
+            page.close()
+    finally:
+        sim.stop()
+        if vehicle.ident is not None:
+            vehicle.join(30)
+        bridge_t.close()
+        vehicle_side.close()
+        con.stop_all()
+    log = read_log(tmp_path / "bridge" / "log")
+    assert len(recs) == log.sizes["obs"] == 121
+    f = {name: RECORD_FIELDS.index(name) for name in ("lon", "delta_ref", "chl_true", "grad_true_x")}
+    np.testing.assert_allclose([r[f["lon"]] for r in recs], log["lon"].values, rtol=0, atol=1e-9)
+    assert all(r[f["chl_true"]] is None and r[f["grad_true_x"]] is None for r in recs)  # a live vehicle: no truth
+    changed = next(k for k, r in enumerate(recs) if r[f["delta_ref"]] == 7.2)
+    assert all(r[f["delta_ref"]] == 7.2 for r in recs[changed:]) and changed > 10
+    events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
+    assert any(e["code"] == REASON.operator_set and "delta_ref = 7.2" in e["text"] for e in events)
+
+
+def test_bridge_command_with_console_flies_and_reports(pure, tmp_path):
+    """`bloomtrack bridge --console 0` against a vehicle simulator on loopback: the mission flies, the
+    console's URL is printed, the log is written; the console closes after the mission (--console-linger 0)."""
+    import threading
+
+    from typer.testing import CliRunner
+
+    from bloomtrack.cli import app
+    from bloomtrack.mission.pipeline import load_world
+    from bloomtrack.ros.transport import ZenohTransport
+    from bloomtrack.ros.vehicle_sim import VehicleSim
+
+    cfg, _ = pure
+    port = free_port()
+    vehicle_side = ZenohTransport(f"tcp/127.0.0.1:{port}", listen=True)
+    sim = VehicleSim(cfg, load_world(cfg, REAL_DATA_DIR), vehicle_side, speedup=SPEEDUP)  # 300 s of mission
+    vehicle = threading.Thread(target=sim.run, name="vehicle-sim", daemon=True)
+    vehicle.start()  # the bridge's clock starts at the first message it hears
+    try:
+        result = CliRunner().invoke(
+            app,
+            [
+                "bridge", str(ROOT / "configs" / "paper_mission.toml"), "--data-dir", str(REAL_DATA_DIR),
+                "--transport", "zenoh", "--endpoint", f"tcp/127.0.0.1:{port}", "--clock-rate", str(SPEEDUP),
+                "--set", f'data.kernel="{OLCI_KERNEL_FILE}"', "--set", "limits.max_time_s=60",
+                "--console", "0", "--console-linger", "0", "--max-wall", "60", "-o", str(tmp_path / "br"),
+            ],
+        )  # fmt: skip
+    finally:
+        sim.stop()
+        vehicle.join(30)
+        vehicle_side.close()
+    assert result.exit_code == 0, result.output
+    assert "console on http://127.0.0.1:" in result.output and "?token=" in result.output
+    assert "time limit reached (limits.max_time_s = 60); the log is in" in result.output
+    log = read_log(tmp_path / "br" / "log")
+    assert log.sizes["obs"] > 30 and log["time"].values[-1] == pytest.approx(60.0, abs=1.0)

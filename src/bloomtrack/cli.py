@@ -7,6 +7,7 @@ Every command reports bad input as one line `error: ...` (exit code 2), never a 
 from __future__ import annotations
 
 import functools
+import math
 import time
 from pathlib import Path
 
@@ -599,6 +600,13 @@ def bridge_cmd(
         1.0, "--clock-rate", help="vehicle seconds per wall second (a simulator's speed-up)"
     ),
     max_wall: float = typer.Option(1e9, "--max-wall", help="s of wall time before the bridge gives up"),
+    console_port: int | None = typer.Option(
+        None, "--console", min=0, max=65535, help="serve the operator console on 127.0.0.1:PORT, showing this mission"
+    ),
+    token: str | None = typer.Option(None, "--token", help="the console's access token (default: a random one)"),
+    console_linger: float = typer.Option(
+        math.inf, "--console-linger", min=0.0, help="s the console stays up after the mission (default: until Ctrl-C)"
+    ),
 ) -> None:
     """Run the tracker core on a live vehicle: its ROS topics in, waypoints out, the log written as it goes."""
     from .outputs import check_output_dir
@@ -606,24 +614,45 @@ def bridge_cmd(
     from .ros.transport import RosbridgeTransport, ZenohTransport
 
     _check_transport(transport)
+    if token is not None and len(token) < 16:
+        raise ValueError("--token: at least 16 characters")
     check_output_dir(out)
     cfg = _mission_config(config, out, overrides, plan)
+    con = None
+    if console_port is not None:
+        import secrets
+
+        from .console.app import build_console
+
+        _say("console: loading the world, its layers and the kernel ...")
+        con = build_console(
+            cfg, out / "console", data_dir=data_dir, token=token or secrets.token_urlsafe(24), log_dirs=[out]
+        )
     if transport == "zenoh":
         link = ZenohTransport(endpoint, namespace=namespace)
     else:
         host, port = _host_port(endpoint)
         link = RosbridgeTransport(host, port, namespace=namespace, ros1=ros == 1)
     _say(f"bridge: {transport} at {endpoint}, namespace {namespace}; waiting for the vehicle's topics")
-    try:
-        result, bl = run_bridge(
+
+    def fly(hooks=None):
+        return run_bridge(
             cfg,
             link,
             out,
             data_dir=data_dir,
+            kernel=con.kernel if con is not None else None,
             clock_rate=clock_rate,
             max_wall_s=max_wall,
+            hooks=hooks,
             on_ready=lambda _: _say("bridge: the tracker core is listening"),
         )
+
+    try:
+        if con is None:
+            result, bl = fly()
+        else:
+            result, bl = _bridge_with_console(con, fly, out / "log", console_port, console_linger)
     finally:
         link.close()
     lat = sorted(bl.stats.latency_s)
@@ -633,6 +662,29 @@ def bridge_cmd(
             f"p99 {1e3 * lat[min(len(lat) - 1, int(0.99 * len(lat)))]:.2f} ms over {len(lat)} steps"
         )
     _say(f"mission ended after {result.steps} steps: {result.end_reason}; the log is in {out / 'log'}")
+
+
+def _bridge_with_console(con, fly, logdir: Path, port: int, linger_s: float):
+    """The bridged mission as the console's live session, served on 127.0.0.1:port while it flies and
+    linger_s after; returns what the bridge returned."""
+    from .console.app import ServerThread, create_app
+
+    with ServerThread(create_app(con), port=port) as srv:
+        _say(f"console on {srv.url}/?token={con.token} (the token gives control; without it a page may only watch)")
+        session = con.attach_live("bridge", fly, logdir)
+        try:
+            while session.alive:
+                session.join(0.5)
+            if session.result is None:
+                raise RuntimeError(f"the bridged mission failed: {session.end_reason}")
+            if linger_s > 0:
+                _say(
+                    "mission over; the console stays up for review" + ("; Ctrl-C stops" if math.isinf(linger_s) else "")
+                )
+                time.sleep(min(linger_s, 1e9))
+        finally:
+            con.stop_all()
+    return session.result
 
 
 @command(app, "vehicle-sim")

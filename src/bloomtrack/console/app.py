@@ -98,8 +98,21 @@ class Console:
                 out / "log",
                 speedup=speedup,
             )
+            return self._begin(session, loop)
+
+    def attach_live(self, name: str, run, logdir: Path, loop=None) -> MissionSession:
+        """A mission on a live vehicle (a bridge) as a session: run(hooks) drives it (e.g. run_bridge(...,
+        hooks=hooks)); the vehicle sets the pace, there is no truth; viewers and commands as for a simulation."""
+        with self._lock:
+            if self.active_mission() is not None:
+                raise MissionConfigError("a mission is already running: abort it or wait for its end")
+            session = MissionSession(name, run, self.world.frame, None, logdir, speedup=None, live=True)
+            return self._begin(session, loop)
+
+    def _begin(self, session: MissionSession, loop) -> MissionSession:
+        if loop is not None:  # else the first viewer's stream watches it (a session begun off the app's loop)
             self._watch(session, loop)
-            self.sessions[name] = session
+        self.sessions[session.name] = session
         session.start()
         return session
 
@@ -368,6 +381,8 @@ async def stream(ws: WebSocket):
         k = 0
     alarms_sent = 0
     event = asyncio.Event()
+    if name not in console._listeners and isinstance(session, MissionSession):
+        console._watch(session, asyncio.get_running_loop())
     listeners = console._listeners.get(name)
     if listeners is not None:
         listeners.add(event)

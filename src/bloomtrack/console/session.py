@@ -84,7 +84,8 @@ class Telemetry:
 
 
 class MissionSession:
-    """One simulated mission, run in a thread at `speedup` x real time (None: as fast as it goes).
+    """One mission, run in a thread at `speedup` x real time (None: as fast as it goes, or as a live
+    vehicle's link delivers: live=True, a bridge).
 
     run(mission) is the engine: a callable that takes the hooks (this object) and runs the
     simulation to its end, e.g. `lambda hooks: simulate(cfg, world, est, logdir, ..., hooks=hooks)`.
@@ -99,8 +100,10 @@ class MissionSession:
         logdir: Path,
         speedup: float | None = 10.0,
         clock: Callable[[], float] = time.monotonic,
+        live: bool = False,
     ) -> None:
         self.name, self.logdir, self.frame = name, Path(logdir), frame
+        self.live = live  # a live vehicle (a bridge): it sets the pace; no truth
         self._run, self._truth_gradient = run, truth_gradient
         self.speedup = speedup
         self.clock = clock
@@ -218,6 +221,8 @@ class MissionSession:
             now = self.clock()
 
     def _set_speedup(self, value, t: float) -> tuple[bool, str]:
+        if self.live:
+            return False, "speedup refused: a live vehicle sets its own pace"
         try:
             v = float(value)
         except (TypeError, ValueError):
@@ -254,6 +259,7 @@ class MissionSession:
         return {
             "name": self.name,
             "kind": "mission",
+            "live": self.live,
             "state": self.state,
             "end_reason": self.end_reason,
             "speedup": self.speedup,

@@ -15,12 +15,15 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from ..logschema import COL
 from ..missionlog import MissionLogWriter, StepLog
 from .core import Decision, TrackerCore, one_blas_thread
 from .messages import Attitude, Command, Fix, Sample, Tick
+
+if TYPE_CHECKING:
+    from .simulate import StepHooks
 
 NAN = math.nan
 
@@ -119,13 +122,14 @@ def run_live(
     flush_every_s: float = 1.0,
     sample_timeout_s: float | None = None,
     max_wall_s: float = 1e9,
-    on_step: Callable[[Decision, dict], None] | None = None,
+    hooks: StepHooks | None = None,
     keep_decisions: bool = False,
 ) -> LiveResult:
     """Drive the core from the link until the mission ends, the link closes or max_wall_s passes.
 
     sample_timeout_s: a Tick after this long without a sample (default: twice the sample period).
-    on_step(decision, row_values): called after each step (the console streams from it)."""
+    hooks: the simulation loop's StepHooks: before_step(t, core) before each step (operator commands),
+    after_step(t, row, decision) after it with the log row (the console streams from it)."""
     timeout = sample_timeout_s if sample_timeout_s is not None else 2.0 * core.cfg.dt_s
 
     def lonlat(rows) -> None:
@@ -164,6 +168,8 @@ def run_live(
                     fix = m
                 elif isinstance(m, Attitude):
                     heading, speed = m.heading_rad, m.speed_m_s
+                elif hooks is not None and isinstance(m, (Sample, Tick)):
+                    hooks.before_step(m.t, core)  # the console's operator commands go in here
                 tic = time.perf_counter()
                 d = core.feed(m)
                 if isinstance(m, Command) and writer is not None:
@@ -175,41 +181,19 @@ def run_live(
                 steps += 1
                 if keep_decisions:
                     decisions.append(d)
-                values = {
-                    "heading": heading,
-                    "speed": speed,
-                    "chl_measured": m.value if isinstance(m, Sample) else math.nan,
-                    "fix": None if fix is None else (fix.x, fix.y),
-                }
+                chl_measured = m.value if isinstance(m, Sample) else math.nan
+                fx, fy = (fix.x, fix.y) if fix is not None else (NAN, NAN)
+                # logschema.DRIVER_COLUMNS; the position is the one the vehicle reported, no truth
+                row = (d.t, d.nav_x, d.nav_y, NAN, NAN, heading, speed, NAN, NAN, NAN, NAN, chl_measured, fx, fy)
+                row = row + d[1:24] + (compute,)
                 if log is not None:
-                    fx, fy = (fix.x, fix.y) if fix is not None else (NAN, NAN)
-                    # logschema.DRIVER_COLUMNS; the position is the one the vehicle reported, no truth
-                    log.add(
-                        (
-                            d.t,
-                            d.nav_x,
-                            d.nav_y,
-                            NAN,
-                            NAN,
-                            heading,
-                            speed,
-                            NAN,
-                            NAN,
-                            NAN,
-                            NAN,
-                            values["chl_measured"],
-                            fx,
-                            fy,
-                        )
-                        + d[1:24]
-                        + (compute,)
-                    )
+                    log.add(row)
                     if d.reason_code:
                         writer.event(d.t, d.reason_code, d.detail)
                 fix = None
                 link.send(d)
-                if on_step is not None:
-                    on_step(d, values)
+                if hooks is not None:
+                    hooks.after_step(d.t, row, d)
                 if d.done:
                     end_reason = d.detail
                     break

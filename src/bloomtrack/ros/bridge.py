@@ -222,12 +222,13 @@ def run_bridge(
     kernel=None,
     clock_rate: float = 1.0,
     max_wall_s: float = 1e9,
-    on_step=None,
+    hooks=None,
     on_ready=None,
 ):
     """The tracker core on a live vehicle: world chart and prior front from the config's map, the kernel
     (given, or the config's, or trained), the core driven by run_live over a BridgeLink; the log in out/log.
-    on_ready(link): called once the core listens (start the vehicle then).  Returns (LiveResult, BridgeLink)."""
+    hooks: StepHooks around each step (the console's session).  on_ready(link): called once the core
+    listens (start the vehicle then).  Returns (LiveResult, BridgeLink)."""
     from ..mission.core import TrackerCore
     from ..mission.live import run_live
     from ..mission.pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_front
@@ -255,7 +256,7 @@ def run_bridge(
     if on_ready is not None:
         on_ready(link)
     try:
-        result = run_live(core, link, writer, max_wall_s=max_wall_s, on_step=on_step, sample_timeout_s=None)
+        result = run_live(core, link, writer, max_wall_s=max_wall_s, hooks=hooks, sample_timeout_s=None)
     finally:
         link.close()
     writer.finish(result.end_reason, {"steps": result.steps}, extra_meta={"tree_ticks": core.ticks})

@@ -274,19 +274,21 @@ function render() {
   const st = S.status || {};
   const last = recs[recs.length - 1];
   const rows = [
-    ["session", st.name], ["state", st.state], ["end", st.end_reason || ""], ["speed-up", st.speedup ? `×${st.speedup}` : "—"],
+    ["session", st.name], ["vehicle", st.kind === "replay" ? "replay of a log" : st.live ? "live (bridge)" : "simulated"],
+    ["state", st.state], ["end", st.end_reason || ""], ["speed-up", st.live ? "the vehicle's pace" : st.speedup ? `×${st.speedup}` : "—"],
     ["mission time", last ? `${last[F.t].toFixed(0)} s` : "—"],
     ["phase", last ? S.info.codes.phases[last[F.phase]] : "—"], ["branch", last ? S.info.codes.branches[last[F.branch]] : "—"],
     ["chlorophyll", last && last[F.chl_measured] !== null ? `${last[F.chl_measured].toFixed(3)} mg m-3` : "—"],
     ["δref", last && last[F.delta_ref] !== null ? last[F.delta_ref] : "—"],
   ];
+  if (S.info.control) $("set-speedup").disabled = !!st.live;  // a live vehicle sets its own pace
   $("state").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${escapeHtml(v ?? "")}</td></tr>`).join("");
   const over = st.state === "ended" || st.state === "failed" || st.kind === "replay";
   $("slider").disabled = !(over && recs.length);
   $("slider").max = Math.max(recs.length - 1, 0);
   if (over && st.kind === "mission" && S.session) {
     const base = `/api/sessions/${encodeURIComponent(S.session)}/download`;
-    $("downloads").innerHTML = ["trajectory.nc", "metrics.json", "report.md"].map((f) => `<a href="${base}/${f}" download>${f}</a>`).join(" · ");
+    $("downloads").innerHTML = (st.live ? ["trajectory.nc"] : ["trajectory.nc", "metrics.json", "report.md"]).map((f) => `<a href="${base}/${f}" download>${f}</a>`).join(" · ");
   } else if (!over) { $("downloads").innerHTML = ""; }
 }
 
