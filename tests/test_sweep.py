@@ -59,6 +59,45 @@ def test_dask_local_cluster_gives_the_same_rows_as_one_by_one(base, tmp_path):
     assert sweep_mod.run_config(study, specs[0]).control.measurement_weights == ()
 
 
+def test_fleet_missions_run_in_the_dask_sweep_like_single_ones(base, tmp_path):
+    """A config with fleet.vehicles = 2: every run is a fleet mission; Dask gives the rows one by one gives,
+    and a row is the fleet's metrics of that mission flown directly (all vehicles pooled)."""
+    import json
+
+    from distributed import Client, LocalCluster
+
+    from bloomtrack.gp.training import KernelFit
+    from bloomtrack.mission.fleet import run_fleet
+
+    fleet = base.set({"fleet.vehicles": 2, "fleet.start_spacing_m": 800.0})
+    specs = grid([0.01], ["gp", "lsq"], 1)
+    serial = run_sweep(fleet, specs, tmp_path / "serial", kernel=KERNEL, data_dir=None, duration_s=None)
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        dask = run_sweep(fleet, specs, tmp_path / "dask", kernel=KERNEL, data_dir=None, duration_s=None, client=client)
+    a = serial.sort_values("run_id").reset_index(drop=True)
+    b = dask.sort_values("run_id").reset_index(drop=True)
+    assert (a["status"] == "ok").all() and (b["status"] == "ok").all() and (a["vehicles"] == 2).all()
+    cols = ["run_id", "tracking_rms", "gradient_median_rad", "front_covered_m_per_h", "min_separation_m"]
+    pd.testing.assert_frame_equal(a[cols], b[cols])
+    assert a["reached_front"].all() and np.isfinite(a["tracking_rms"].astype(float)).all()
+
+    def vehicles(text):  # each vehicle's metrics, but the wall time
+        return [{k: v for k, v in m.items() if k not in ("wall_time_s", "steps_per_second")} for m in json.loads(text)]
+
+    assert [vehicles(t) for t in a["per_vehicle"]] == [vehicles(t) for t in b["per_vehicle"]]
+    gp = a[a["estimator"] == "gp"].iloc[0]
+    cfg = sweep_mod.run_config(sweep_mod.study_config(fleet, None), specs[0])
+    direct = run_fleet(cfg, tmp_path / "direct", kernel=KernelFit(**KERNEL))
+    for key in ("gradient_median_rad", "tracking_rms", "front_covered_m", "min_separation_m"):
+        assert gp[key] == pytest.approx(direct.metrics[key], rel=1e-12), key
+    assert len(json.loads(gp["per_vehicle"])) == 2
+    summary = summarise(a)
+    assert list(summary["runs"]) == [1, 1] and np.isfinite(summary["gradient_median_rad_mean"]).all()
+
+
 def test_a_failing_run_is_recorded_and_the_others_complete(base, tmp_path, monkeypatch):
     real = sweep_mod.run_one
 

@@ -2,6 +2,9 @@
 
 - Every run is the mission config with sensor.noise_std, estimator.kind and run.seed set, the
   measurement moving-average filter off (as the paper does for this study) and the duration capped.
+- A config with fleet.vehicles > 1 makes every run a fleet mission (mission.fleet): its row holds the
+  fleet's metrics (every vehicle's tracking and gradient errors pooled, front covered, minimum
+  separation) and each vehicle's own in `per_vehicle` (JSON).
 - The kernel is trained once, before any run is submitted, and shipped to the workers with the runs.
 - Runs go to a Dask cluster: a LocalCluster sized to the machine by default, or any running
   scheduler.  A run that raises, or whose vehicle leaves the data before the end, is recorded with
@@ -171,19 +174,30 @@ def run_one(
         fit = KernelFit(**kernel) if kernel is not None else None
         from ..mission.pipeline import mission_kernel
 
-        prior = _prior(key, data_dir) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else None
-        res = simulate(
-            cfg,
-            world,
-            build_estimator(cfg, fit, world),
-            logdir,
-            kernel=mission_kernel(cfg, fit, world) if fit is not None else None,
-            prior_front=prior,
-        )
-        row.update(compute_metrics(read_log(logdir)))
-        left_early = res.end_reason.startswith("left the data")
-        row["status"] = "left_data" if left_early else "ok"
-        row["error"] = res.end_reason if left_early else ""
+        if cfg.fleet.vehicles > 1:  # a fleet run: its metrics over all vehicles, each vehicle's beside them
+            from ..mission.fleet import fleet_metrics, run_fleet
+
+            fr = run_fleet(cfg, logdir, data_dir=Path(data_dir) if data_dir else None, kernel=fit, world=world,
+                           report=False)  # fmt: skip
+            fm = fleet_metrics(fr.logdirs, world, cfg.control.delta_ref)
+            row.update({k: v for k, v in fm.items() if k != "reached_front"})
+            row["reached_front"] = all(fm["reached_front"])
+            ends = fr.end_reasons
+        else:
+            prior = _prior(key, data_dir) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else None
+            res = simulate(
+                cfg,
+                world,
+                build_estimator(cfg, fit, world),
+                logdir,
+                kernel=mission_kernel(cfg, fit, world) if fit is not None else None,
+                prior_front=prior,
+            )
+            row.update(compute_metrics(read_log(logdir)))
+            ends = [res.end_reason]
+        left = [e for e in ends if e.startswith("left the data")]
+        row["status"] = "left_data" if left else "ok"
+        row["error"] = "; ".join(left)
     except Exception as exc:  # a failing run is a result, not the end of the sweep
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
@@ -197,7 +211,7 @@ def run_one(
 def _write_row(out: Path, row: dict) -> None:
     runs = out / RUNS_DIR
     runs.mkdir(parents=True, exist_ok=True)
-    df = pd.DataFrame([{k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in row.items()}])
+    df = pd.DataFrame([{k: (dumps(v) if isinstance(v, (dict, list)) else v) for k, v in row.items()}])
     tmp = runs / f".{row['run_id']}.parquet.part"
     df.to_parquet(tmp, index=False)
     os.replace(tmp, runs / f"{row['run_id']}.parquet")

@@ -282,6 +282,9 @@ def fleet_metrics(logdirs: list[Path], world, level: float) -> dict:
             )
             sep = min(sep, float(d.min()))
     grad = np.concatenate([_grad_errors(ds) for ds in logs])
+    n_track = np.array([m.get("tracking_steps") or 0 for m in per], dtype=float)
+    rms = np.array([m.get("tracking_rms") if m.get("tracking_rms") is not None else np.nan for m in per], dtype=float)
+    ok = (n_track > 0) & np.isfinite(rms)
     return {
         "vehicles": len(logs),
         "vehicle_hours": float(sum(float(ds["time"].values[-1]) for ds in logs) / 3600.0),
@@ -290,6 +293,10 @@ def fleet_metrics(logdirs: list[Path], world, level: float) -> dict:
         "front_share_covered": covered_m / float(seg[region].sum()) if region.any() else math.nan,
         "min_separation_m": sep if len(logs) > 1 else None,
         "gradient_median_rad": float(np.median(grad)) if grad.size else None,
+        # every vehicle's tracking steps together (the RMS of all of them)
+        "tracking_rms": float(np.sqrt(np.sum(n_track[ok] * rms[ok] ** 2) / n_track[ok].sum())) if ok.any() else None,
+        "tracking_steps": int(n_track.sum()),
+        "reached_front": [bool(m.get("reached_front")) for m in per],
         "per_vehicle": per,
     }
 
