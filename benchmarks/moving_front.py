@@ -3,9 +3,11 @@
 The 17 April 2021 OLCI map advected at --drift m/s (towards each of --bearings), a 3-hour paper
 mission from the paper's start: the GP that knows the drift (samples in the drifting frame, the
 course crabbed against the drift: estimator.field_drift_*) against the GP that assumes a frozen field
-and against LSQ, with the frozen map as the reference; per seed, then the mean.
+and against LSQ, with the frozen map as the reference; per seed, then the mean.  With --tide A, also
+the map moved by an M2 tidal current of amplitude A m/s along each bearing (no mean drift), which
+the tracker's steady-drift setting cannot describe: the GP (assuming a frozen field) and LSQ.
 
-Run:  python benchmarks/moving_front.py [--drift 0.2] [--bearings 270,0,90] [--seeds 3] [--data-dir DIR]
+Run:  python benchmarks/moving_front.py [--drift 0.2] [--bearings 270,0,90] [--seeds 3] [--tide 0.3] [--data-dir DIR]
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ def main() -> None:
     ap.add_argument("--drift", type=float, default=0.2)
     ap.add_argument("--bearings", default="270,0,90")
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--tide", type=float, default=0.0, help="m/s amplitude of an M2 tide moving the map (0: none)")
     ap.add_argument("--duration-s", type=float, default=10800.0)
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     args = ap.parse_args()
@@ -47,6 +50,10 @@ def main() -> None:
                 "moving, GP knowing the drift": base + drift + know,
                 "moving, LSQ": base + drift + ["estimator.kind='lsq'"],
             }
+            if args.tide > 0:
+                tide = [f"environment.field_tide_m_s={args.tide}", f"environment.field_tide_bearing_deg={bearing}"]
+                cases[f"tide {args.tide:g} m/s, GP"] = base + tide
+                cases[f"tide {args.tide:g} m/s, LSQ"] = base + tide + ["estimator.kind='lsq'"]
             ref = None
             for name, ov in cases.items():
                 vals, ends = [], set()

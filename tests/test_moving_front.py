@@ -94,3 +94,119 @@ def test_a_drifting_field_trial_is_refused(tmp_path):
 
     with pytest.raises(MissionConfigError, match="field_drift_m_s"):
         load_world(cfg, REAL_DATA_DIR)
+
+
+# ------------------------------------------------------------------------------ tides and CMEMS physics currents
+def test_tidal_and_series_drifts_integrate_their_currents():
+    from bloomtrack.moving import CurrentSeriesDrift, SumDrift, TidalDrift
+
+    tide = TidalDrift(0.3, 45.0, period_s=44_714.0, phase_deg=30.0)
+    t = np.linspace(0.0, 90_000.0, 901)
+    d = tide.displacement(t)
+    np.testing.assert_allclose(d[0], [0.0, 0.0], atol=1e-12)
+    speed = 0.3 * np.cos(2 * np.pi * t / 44_714.0 + np.deg2rad(30.0))  # towards 045: east and north alike
+    h = 1.0
+    vel = (tide.displacement(t + h) - tide.displacement(t - h)) / (2 * h)
+    np.testing.assert_allclose(vel, np.column_stack([speed, speed]) / np.sqrt(2.0), atol=1e-9)
+    # hourly model output: constant east, a ramp north; linear between the times, held beyond them
+    ts = np.arange(0.0, 86_400.0 + 1, 3600.0) - 1800.0  # half-hourly stamps, as CMEMS hourly means
+    series = CurrentSeriesDrift(ts, np.full(ts.size, 0.2), 1e-5 * ts)
+    tq = np.array([0.0, 100.0, 5000.0, 40_000.0, 90_000.0])
+    got = series.displacement(tq)
+    np.testing.assert_allclose(got[:, 0], 0.2 * tq, rtol=1e-12, atol=1e-9)
+    held = np.minimum(tq, ts[-1])
+    expect_y = 1e-5 * held**2 / 2 + 1e-5 * ts[-1] * (tq - held)  # the ramp's integral, then its last value
+    np.testing.assert_allclose(got[:, 1], expect_y, rtol=1e-12, atol=1e-9)
+    both = SumDrift((tide, series)).displacement(tq)
+    np.testing.assert_allclose(both, tide.displacement(tq) + got, rtol=1e-12)
+
+
+def _physics_file(path: Path, u_top=0.2, v_amp=0.1, standard_names=True, units="m s-1") -> Path:
+    """A CMEMS-physics-like NetCDF around Pori: hourly means on 17 April 2021, two depths, a land corner."""
+    import xarray as xr
+
+    times = np.datetime64("2021-04-17T00:30") + np.arange(24) * np.timedelta64(1, "h")
+    lat, lon = np.arange(61.3, 62.11, 0.05), np.arange(20.5, 21.81, 0.05)
+    hours = np.arange(24) + 0.5
+    u = np.empty((24, 2, lat.size, lon.size))
+    v = np.empty_like(u)
+    u[:, 0], u[:, 1] = u_top, -1.0  # the surface layer, and a deep one that must not be used
+    v[:, 0] = (v_amp * np.cos(2 * np.pi * hours / 12.42))[:, None, None]
+    v[:, 1] = 1.0
+    u[:, :, -3:, -3:] = v[:, :, -3:, -3:] = np.nan  # land
+    names = {"standard_name": "eastward_sea_water_velocity"} if standard_names else {}
+    ds = xr.Dataset(
+        {
+            "u_surf": (("time", "depth", "latitude", "longitude"), u, {**names, "units": units}),
+            "v_surf": (
+                ("time", "depth", "latitude", "longitude"),
+                v,
+                {"standard_name": "northward_sea_water_velocity", "units": units},
+            ),  # fmt: skip
+        },
+        coords={"time": times, "depth": [0.5, 20.0], "latitude": lat, "longitude": lon},
+    )
+    ds.to_netcdf(path)
+    return path
+
+
+def test_a_cmems_physics_file_moves_the_front(real_files, tmp_path):
+    from bloomtrack.mission.pipeline import field_drift, load_world
+
+    path = _physics_file(tmp_path / "cmems_phy.nc")
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", [f'environment.field_current_file="{path}"'])
+    drift = field_drift(cfg, REAL_DATA_DIR)
+    t = np.array([0.0, 1800.0, 7200.0, 43_200.0])
+    d = drift.displacement(t)
+    # the surface layer's current (not the deep one), found by standard_name under other variable names
+    np.testing.assert_allclose(d[:, 0], 0.2 * t, rtol=1e-9, atol=1e-9)
+    hours = np.arange(24) + 0.5
+    v_knots = 0.1 * np.cos(2 * np.pi * hours / 12.42)
+    fine = np.linspace(0, 43_200.0, 43_201)
+    v_fine = np.interp(fine, hours * 3600.0, v_knots)
+    assert d[-1, 1] == pytest.approx(np.trapezoid(v_fine, fine), rel=1e-6)
+    world = load_world(cfg, REAL_DATA_DIR)
+    world.set_time(7200.0)
+    pts = np.column_stack([np.linspace(-16_000, -9_000, 50), np.linspace(-3_000, 2_000, 50)])
+    water = world.base.is_water(pts)
+    np.testing.assert_array_equal(world.value(pts)[water], world.base.value(pts - d[2])[water])
+    fd = central_difference_gradient(world.value, pts, h_m=0.5)
+    g = world.gradient(pts)
+    ok = np.all(np.isfinite(fd) & np.isfinite(g), axis=1)
+    assert ok.sum() > 20 and np.mean(np.abs(fd[ok] - g[ok]).max(axis=1) < 1e-3 * np.abs(g[ok]).max()) > 0.95
+    # a mission on it flies, its truth the moving field at each row's time
+    short = cfg.set({"limits.max_time_s": 600.0})
+    r = run_pipeline(short, tmp_path / "m", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+    ds = read_log(r.mission.logdir)
+    xy = np.column_stack([ds["x"].values, ds["y"].values])
+    np.testing.assert_allclose(ds["chl_true"].values, world.base.value(world.lagrangian(xy, ds["time"].values)))
+
+
+def test_bad_current_files_are_named(real_files, tmp_path):
+    from bloomtrack.data.loader import DataError
+    from bloomtrack.mission.pipeline import field_drift
+
+    def drift_of(path):
+        cfg = load_config(ROOT / "configs" / "paper_mission.toml", [f'environment.field_current_file="{path}"'])
+        return field_drift(cfg, REAL_DATA_DIR)
+
+    nameless = _physics_file(tmp_path / "nameless.nc", standard_names=False)
+    with pytest.raises(DataError, match=r"nameless\.nc: no variable with standard_name eastward_sea_water_velocity"):
+        drift_of(nameless)
+    knots = _physics_file(tmp_path / "knots.nc", units="knots")
+    with pytest.raises(DataError, match=r"knots\.nc: variable 'u_surf' has units 'knots'; expected a speed"):
+        drift_of(knots)
+    with pytest.raises(DataError, match="no such current file"):
+        drift_of(tmp_path / "none.nc")
+    path = _physics_file(tmp_path / "ok.nc")
+    far = load_config(
+        ROOT / "configs" / "paper_mission.toml",
+        [f'environment.field_current_file="{path}"', "start.lon=25.0", "start.lat=65.0"],
+    )
+    with pytest.raises(DataError, match=r"ok\.nc: no grid cell within 10000 m of lon 25, lat 65"):
+        field_drift(far, REAL_DATA_DIR)
+    other_day = load_config(
+        ROOT / "configs" / "paper_mission.toml", [f'environment.field_current_file="{path}"', 'data.day="2021-04-20"']
+    )
+    with pytest.raises(DataError, match="expected times on the mission day 2021-04-20"):
+        field_drift(other_day, REAL_DATA_DIR)

@@ -206,6 +206,15 @@ class EnvironmentConfig:
     # the chlorophyll field itself drifting (a front advected by a current; 0: the frozen map of the day)
     field_drift_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s")
     field_drift_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
+    # a tidal current moving the field too: amplitude cos(2 pi t / period + phase) towards the bearing
+    field_tide_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: no tide)")
+    field_tide_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) (the flood)")
+    field_tide_period_s: float = _spec(44_714.0, _pos, "> 0 (s; the M2 tide by default)")
+    field_tide_phase_deg: float = _spec(0.0, lambda v: -360 <= v <= 360, "in [-360, 360] degrees")
+    # a CMEMS physics NetCDF (eastward/northward sea water velocity by standard_name): its surface current,
+    # averaged over field_current_radius_m around the start, moves the field too ("": none)
+    field_current_file: str = _spec("")
+    field_current_radius_m: float = _spec(10_000.0, _pos, "> 0 (m around the start)")
 
 
 @dataclass(frozen=True)

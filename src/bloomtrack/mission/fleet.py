@@ -200,10 +200,8 @@ def run_fleet(cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None
 
     def fly(k: int) -> None:
         w = world
-        if hasattr(world, "set_time"):  # a moving world keeps a time: one wrapper per vehicle
-            from ..moving import MovingWorld
-
-            w = MovingWorld(world.base, (world.u, world.v))
+        if hasattr(world, "set_time"):  # a moving world keeps a time: one view of it per vehicle
+            w = world.copy()
         try:
             results[k] = simulate(
                 cfgs[k],

@@ -27,6 +27,39 @@ def resolve(path_text: str, data_dir: Path | None) -> Path:
     return p
 
 
+def field_drift(cfg: MissionConfig, data_dir: Path | None = None):
+    """How the chlorophyll field moves ([environment] field_drift_*, field_tide_*, field_current_file),
+    or None for the frozen map of the day."""
+    from ..moving import CurrentSeriesDrift, SteadyDrift, SumDrift, TidalDrift, drift_vector
+
+    env = cfg.environment
+    parts = []
+    if env.field_drift_m_s > 0:
+        parts.append(SteadyDrift(*drift_vector(env.field_drift_m_s, env.field_drift_bearing_deg)))
+    if env.field_tide_m_s > 0:
+        parts.append(
+            TidalDrift(
+                env.field_tide_m_s, env.field_tide_bearing_deg, env.field_tide_period_s, env.field_tide_phase_deg
+            )
+        )
+    if env.field_current_file:
+        from ..data.currents import area_mean_current
+
+        if cfg.start.lon is None or cfg.start.lat is None or not cfg.data.day:
+            raise MissionConfigError("environment.field_current_file needs start.lon, start.lat and data.day")
+        t_s, u, v = area_mean_current(
+            resolve(env.field_current_file, data_dir),
+            cfg.start.lon,
+            cfg.start.lat,
+            env.field_current_radius_m,
+            cfg.data.day,
+        )
+        parts.append(CurrentSeriesDrift(t_s, u, v))
+    if not parts:
+        return None
+    return parts[0] if len(parts) == 1 else SumDrift(tuple(parts))
+
+
 def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     """The world: the mission day's Field, or with [trial] enabled the scaled map placed at the start."""
     if not cfg.data.world:
@@ -34,13 +67,17 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     da = open_chlorophyll(resolve(cfg.data.world, data_dir))
     world = Field.from_dataarray(da, day=cfg.data.day or None, interpolation=cfg.data.interpolation)
     tr = cfg.trial
-    env = cfg.environment
-    if env.field_drift_m_s > 0:
+    drift = field_drift(cfg, data_dir)
+    if drift is not None:
         if tr.enabled:
-            raise MissionConfigError("environment.field_drift_m_s: a drifting field is not built for field trials")
-        from ..moving import MovingWorld, drift_vector
+            env = cfg.environment
+            names = [n for n in ("field_drift_m_s", "field_tide_m_s", "field_current_file") if getattr(env, n)]
+            raise MissionConfigError(
+                f"environment.{', '.join(names)}: a drifting field is not built for field trials (trial.enabled)"
+            )
+        from ..moving import MovingWorld
 
-        return MovingWorld(world, drift_vector(env.field_drift_m_s, env.field_drift_bearing_deg))
+        return MovingWorld(world, drift)
     if not tr.enabled:
         return world
     from ..trial import ScaledMapWorld
