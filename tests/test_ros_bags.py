@@ -86,6 +86,9 @@ def test_bag_topics_and_types_are_the_vehicles(trial, tmp_path):
         types = {c.topic: c.msgtype for c in reader.connections}
         first = next(reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages() if c.topic.endswith("wp"))
     for kind, (_, msgtype) in TOPICS.items():
+        if kind == "wp_ack":  # the vehicle's live acknowledgement: no mission log holds it
+            assert topic_name(kind) not in types
+            continue
         assert types[topic_name(kind)] == msgtype
     assert types["/sam/algae_tracking/chlorophyll_sampling"] == "smarc_msgs/msg/ChlorophyllSample"
     assert first.name == "bloomtrack" and np.isfinite(first.lat) and 59 < first.lat < 60  # the trial is at Djuro

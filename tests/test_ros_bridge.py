@@ -131,6 +131,52 @@ def test_zenoh_key_expressions_are_rmw_zenohs():
         t.close()
 
 
+def test_zenoh_liveliness_tokens_are_rmw_zenohs():
+    """The bridge's node, publishers and subscriptions announce themselves as rmw_zenoh does (what
+    `ros2 node list` / `ros2 topic list` read): tokens under @ros2_lv, in rmw_zenoh's layout."""
+    import time
+
+    port = free_port()
+    vehicle = ZenohTransport(f"tcp/127.0.0.1:{port}", listen=True, node_name="bloomtrack_vehicle_sim")
+    bridge = ZenohTransport(f"tcp/127.0.0.1:{port}")
+    try:
+        bridge.subscribe("gps", lambda m: None)
+        bridge.advertise("wp")
+        zid = str(bridge.session.info.zid())
+
+        def tokens() -> list[str]:
+            return [str(r.ok.key_expr) for r in vehicle.session.liveliness().get("@ros2_lv/0/**", timeout=2.0) if r.ok]
+
+        deadline = time.monotonic() + 10.0
+        while len([k for k in tokens() if f"/{zid}/" in k]) < 3 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        order = {"NN": 0, "MP": 1, "MS": 2}
+        node, pub, sub = sorted((k for k in tokens() if f"/{zid}/" in k), key=lambda k: order[k.split("/")[5]])
+        assert node == f"@ros2_lv/0/{zid}/0/0/NN/%/%sam/bloomtrack"
+        parts = pub.split("/")
+        assert len(parts) == 13 and parts[5] == "MP" and parts[6:9] == ["%", "%sam", "bloomtrack"]
+        assert (
+            parts[9:12]
+            == [
+                "%sam%smarc_bt%live_wp%wp",
+                "smarc_msgs::msg::dds_::GotoWaypoint_",
+                bridge.store.hash_rihs01("smarc_msgs/msg/GotoWaypoint"),
+            ]
+            and parts[12] == "::,:,:,:,,"
+        )
+        assert sub.split("/")[5] == "MS" and sub.split("/")[9] == "%sam%core%gps"
+        assert all(p for p in sub.split("/"))  # rmw_zenoh refuses a token with an empty part
+        bridge.close()  # a closed transport withdraws its tokens
+        deadline = time.monotonic() + 10.0
+        while [k for k in tokens() if f"/{zid}/" in k] and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [k for k in tokens() if f"/{zid}/" in k]
+        assert any("/NN/%/%sam/bloomtrack_vehicle_sim" in k for k in tokens())  # the other node's are still there
+    finally:
+        bridge.close()
+        vehicle.close()
+
+
 def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(real_files, tmp_path):
     """From a start near the front (engaged in about 7 minutes) the bridge tracks, and publishes the
     gradient topic: unit length, per degree of lon and lat, at the virtual position."""

@@ -718,7 +718,7 @@ def vehicle_sim_cmd(
         silences.append((float(parts[0]), float(parts[1])))
     world = load_world(cfg, data_dir)
     if transport == "zenoh":
-        link = ZenohTransport(endpoint, listen=True, namespace=namespace)
+        link = ZenohTransport(endpoint, listen=True, namespace=namespace, node_name="bloomtrack_vehicle_sim")
     else:
         host, port = _host_port(endpoint)
         link = RosbridgeServerTransport(RosbridgeServer(host, port), namespace=namespace, ros1=ros == 1)

@@ -3,7 +3,9 @@
 - `ZenohTransport`: ROS 2 over Zenoh, as rmw_zenoh lays it out: key expression
   `<domain>/<topic without its leading slash>/<pkg>::msg::dds_::<Type>_/<type hash>` (RIHS01 hashes from
   rosbags' typestore; subscriptions take any hash, so Humble's `TypeHashNotSupported` is read too),
-  payload CDR (rosbags), attachment rmw_zenoh's (sequence number, source time stamp, 16-byte gid).
+  payload CDR (rosbags), attachment rmw_zenoh's (sequence number, source time stamp, 16-byte gid),
+  and rmw_zenoh's liveliness tokens for discovery (`ros2 node list`, `ros2 topic list`): one for the
+  node, one per publisher and subscription (`liveliness_key`).
 - `RosbridgeTransport`: ROS 1 or ROS 2 through rosbridge (roslibpy): JSON messages over a WebSocket,
   what SAM already runs for its web GUI.
 
@@ -47,6 +49,30 @@ def dds_type_name(msgtype: str) -> str:
     return f"{pkg}::msg::dds_::{name}_"
 
 
+LIVELINESS_ADMIN = "@ros2_lv"
+ENTITY_KINDS = {"node": "NN", "publisher": "MP", "subscription": "MS"}
+DEFAULT_QOS = "::,:,:,:,,"  # rmw_zenoh's QoS part when every policy is the default (reliable, volatile, keep last 10)
+
+
+def mangle(name: str) -> str:
+    """rmw_zenoh's name mangling in liveliness keys: '/' -> '%'."""
+    return name.replace("/", "%")
+
+
+def liveliness_key(
+    domain_id: int, zid: str, node_id: int, entity_id: int, kind: str, namespace: str, node: str, topic=None
+) -> str:
+    """A liveliness token's key as rmw_zenoh declares it: @ros2_lv/<domain>/<zid>/<node id>/<entity id>/
+    <NN|MP|MS>/<enclave>/<namespace>/<node>[/<topic>/<type>/<type hash>/<qos>], names mangled; the
+    enclave is "/" (none); topic = (full topic name, DDS type name, type hash)."""
+    parts = [LIVELINESS_ADMIN, str(domain_id), zid, str(node_id), str(entity_id), ENTITY_KINDS[kind]]
+    parts += [mangle("/"), mangle(namespace or "/"), mangle(node)]
+    if topic is not None:
+        name, dds_type, type_hash = topic
+        parts += [mangle(name), mangle(dds_type), mangle(type_hash), DEFAULT_QOS]
+    return "/".join(parts)
+
+
 def zenoh_config(endpoint: str, listen: bool):
     """A Zenoh peer that listens on, or connects to, exactly one endpoint (no multicast scouting)."""
     import zenoh
@@ -63,10 +89,18 @@ def zenoh_config(endpoint: str, listen: bool):
 class ZenohTransport:
     """ROS 2 topics over Zenoh (rmw_zenoh's layout), on `endpoint` (e.g. tcp/127.0.0.1:7447)."""
 
-    def __init__(self, endpoint: str, *, listen: bool = False, namespace: str = "/sam", domain_id: int = 0) -> None:
+    def __init__(
+        self,
+        endpoint: str,
+        *,
+        listen: bool = False,
+        namespace: str = "/sam",
+        domain_id: int = 0,
+        node_name: str = "bloomtrack",
+    ) -> None:
         import zenoh
 
-        self.namespace, self.domain_id = namespace, domain_id
+        self.namespace, self.domain_id, self.node_name = namespace, domain_id, node_name
         self.ros1 = False  # ROS 2's header stamps (sec, nanosec)
         self.store = typestore(ros1=False)
         self.session = zenoh.open(zenoh_config(endpoint, listen))
@@ -74,6 +108,20 @@ class ZenohTransport:
         self._subscribers: list = []
         self._seq = itertools.count(1)
         self._gid = os.urandom(16)
+        self._entity_ids = itertools.count(1)
+        self._closed = False
+        self._tokens = [self._declare_token("node")]  # the node, then one per publisher / subscription
+
+    def _declare_token(self, kind: str, topic_kind: str | None = None):
+        topic = None
+        if topic_kind is not None:
+            msgtype = TOPICS[topic_kind][1]
+            topic = (topic_name(topic_kind, self.namespace), dds_type_name(msgtype), self.store.hash_rihs01(msgtype))
+        entity_id = 0 if kind == "node" else next(self._entity_ids)
+        key = liveliness_key(
+            self.domain_id, str(self.session.info.zid()), 0, entity_id, kind, self.namespace, self.node_name, topic
+        )
+        return self.session.liveliness().declare_token(key)
 
     def key(self, kind: str, type_hash: str | None = None) -> str:
         msgtype = TOPICS[kind][1]
@@ -88,10 +136,12 @@ class ZenohTransport:
             callback(to_plain(msg))
 
         self._subscribers.append(self.session.declare_subscriber(self.key(kind, "*"), on_sample))
+        self._tokens.append(self._declare_token("subscription", kind))
 
     def advertise(self, kind: str) -> None:
         if kind not in self._publishers:
             self._publishers[kind] = self.session.declare_publisher(self.key(kind))
+            self._tokens.append(self._declare_token("publisher", kind))
 
     def publish(self, kind: str, message: dict) -> None:
         msgtype = TOPICS[kind][1]
@@ -102,10 +152,15 @@ class ZenohTransport:
         pub.put(bytes(payload), attachment=attachment)
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         for s in self._subscribers:
             s.undeclare()
         for p in self._publishers.values():
             p.undeclare()
+        for token in self._tokens:
+            token.undeclare()
         self.session.close()
 
 

@@ -301,7 +301,9 @@ def loopback_pair(kind: str, port: int = 0):
                 s.bind(("127.0.0.1", 0))
                 port = s.getsockname()[1]
         endpoint = f"tcp/127.0.0.1:{port}"
-        return ZenohTransport(endpoint, listen=True), lambda: ZenohTransport(endpoint)
+        return ZenohTransport(endpoint, listen=True, node_name="bloomtrack_vehicle_sim"), lambda: ZenohTransport(
+            endpoint
+        )
     if kind == "rosbridge":
         from .transport import RosbridgeTransport
 
