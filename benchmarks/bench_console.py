@@ -26,6 +26,7 @@ import httpx
 import numpy as np
 import websockets
 
+from bloomtrack.console.session import RECORD_FIELDS
 from common import DEFAULT_DATA, OLCI_KERNEL_FILE, ROOT
 
 TOKEN = "bench-token-0123456789abcdef"
@@ -37,6 +38,9 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+WALL = RECORD_FIELDS.index("wall")  # when the server made the step (its wall clock)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -85,7 +89,7 @@ class Viewer:
                 self.gaps += 1
             self.records.append(rec)
             if measure:
-                self.latency_s.append(now - rec[-1])
+                self.latency_s.append(now - rec[WALL])
 
 
 async def watch_ws(url: str, session: str, viewer: Viewer, stop: asyncio.Event) -> None:

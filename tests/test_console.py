@@ -318,3 +318,58 @@ def test_pause_resume_and_a_misbehaving_viewer(client, console):
     assert client.post(url, json={"kind": "abort"}).status_code == 200
     session.join(60.0)
     assert session.state == "ended"
+
+
+def test_a_fleet_mission_in_the_console(browser, tmp_path):
+    """`serve --set fleet.vehicles=3`: one stream of every vehicle's steps (by vehicle index), one track per
+    vehicle on the map, plots of vehicle 0; a command goes to every vehicle and is in each one's log."""
+    import httpx
+
+    from bloomtrack.console.app import ServerThread, build_console, create_app
+    from bloomtrack.missionlog import log_events, read_log
+    from conftest import OLCI_KERNEL_FILE
+
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml",
+        [f'data.kernel="{OLCI_KERNEL_FILE}"', "limits.max_time_s=900.0", "fleet.vehicles=3"],
+    )
+    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=TOKEN)
+    try:
+        with ServerThread(create_app(con)) as srv:
+            page, errors = open_page(browser, f"{srv.url}/?token={TOKEN}")
+            page.fill("#speedup", "100")
+            page.click("#start")
+            wait_for(lambda: page.evaluate("Object.keys(bloomtrack.fleet).length") == 2, what="two more tracks")
+            wait_for(lambda: page.evaluate("bloomtrack.main.length") > 60, what="vehicle 0's steps")
+            assert "simulated fleet of 3" in page.locator("#state").inner_text()
+            api = httpx.Client(base_url=srv.url, headers={"X-Bloomtrack-Token": TOKEN}, timeout=10.0)
+            name = page.evaluate("bloomtrack.session")
+            ok = api.post(f"/api/sessions/{name}/command", json={"kind": "set_delta_ref", "value": 7.2})
+            assert ok.status_code == 200 and ok.json()["text"] == "operator: delta_ref = 7.2"
+            session = con.sessions[name]
+            session.join(120.0)
+            api.close()
+            assert session.state == "ended"
+            assert (
+                session.end_reason.startswith("vehicle 0: time limit reached") and "vehicle 2: " in session.end_reason
+            )
+            page.wait_for_function("bloomtrack.status && bloomtrack.status.state === 'ended'", timeout=20_000)
+            wait_for(lambda: records(page) == len(session.telemetry.records), what="every record in the page")
+            per_vehicle = page.evaluate(
+                "[0, 1, 2].map((v) => bloomtrack.records.filter((r) => (r[bloomtrack.F.vehicle] || 0) === v).length)"
+            )
+            lines = page.evaluate("Object.values(bloomtrack.fleet).map((f) => f.line.getLatLngs().length)")
+            assert errors == [], errors
+            page.close()
+    finally:
+        con.stop_all()
+    recs = session.telemetry.records
+    assert [r[0] for r in recs] == list(range(len(recs)))  # one index over the three vehicles' threads
+    v = RECORD_FIELDS.index("vehicle")
+    logs = [read_log(tmp_path / "console" / "missions" / name / f"vehicle_{k}" / "log") for k in range(3)]
+    assert per_vehicle == [ds.sizes["obs"] for ds in logs] == [901, 901, 901]
+    assert lines == [901, 901]
+    lon = RECORD_FIELDS.index("lon")
+    for k, ds in enumerate(logs):
+        np.testing.assert_allclose([r[lon] for r in recs if r[v] == k], ds["lon"].values, rtol=0, atol=1e-9)
+        assert any("delta_ref = 7.2" in e["text"] for e in log_events(ds)), f"vehicle {k}"

@@ -88,15 +88,30 @@ class Console:
                 raise MissionConfigError("a mission is already running: abort it or wait for its end")
             name = time.strftime("mission-%Y%m%dT%H%M%S") + f"-{len(self.sessions):03d}"
             out = self.out / "missions" / name
+            if cfg.fleet.vehicles > 1:  # a fleet: every vehicle's steps in one stream, by vehicle index
+                from ..mission.fleet import run_fleet
+
+                def run(session):
+                    return run_fleet(cfg, out, data_dir=self.data_dir, kernel=self.kernel, world=self.world,
+                                     vehicle_hooks=session.vehicle_hooks)  # fmt: skip
+
+                logdir = out / "vehicle_0" / "log"
+            else:
+
+                def run(hooks):
+                    return run_pipeline(
+                        cfg, out, data_dir=self.data_dir, world=self.world, kernel=self.kernel, hooks=hooks
+                    )
+
+                logdir = out / "log"
             session = MissionSession(
                 name,
-                lambda hooks: run_pipeline(
-                    cfg, out, data_dir=self.data_dir, world=self.world, kernel=self.kernel, hooks=hooks
-                ),
+                run,
                 self.world.frame,
                 lambda x, y: tuple(self.world.gradient([[x, y]])[0]),
-                out / "log",
+                logdir,
                 speedup=speedup,
+                vehicles=cfg.fleet.vehicles,
             )
             return self._begin(session, loop)
 

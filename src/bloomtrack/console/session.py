@@ -45,6 +45,7 @@ RECORD_FIELDS = (
     "branch",
     "reason_code",
     "wall",
+    "vehicle",  # 0 for a single vehicle; a fleet's vehicle index
 )
 MIN_SPEEDUP, MAX_SPEEDUP = 1.0, 1000.0
 COMMAND_WAIT_S = 5.0  # wall time a command waits for the loop's next step
@@ -64,7 +65,12 @@ class Telemetry:
     listeners: list[Callable[[], None]] = field(default_factory=list)  # called after each append
 
     def append(self, record: list, alarm: dict | None = None) -> None:
+        """Append a record; its first field (the record index) is set here, under the lock (a fleet's
+        vehicles append from their own threads)."""
         with self.changed:
+            record[0] = len(self.records)
+            if alarm is not None:
+                alarm["step"] = record[0]
             self.records.append(record)
             if alarm is not None:
                 self.alarms.append(alarm)
@@ -101,6 +107,7 @@ class MissionSession:
         speedup: float | None = 10.0,
         clock: Callable[[], float] = time.monotonic,
         live: bool = False,
+        vehicles: int = 1,
     ) -> None:
         self.name, self.logdir, self.frame = name, Path(logdir), frame
         self.live = live  # a live vehicle (a bridge): it sets the pace; no truth
@@ -112,6 +119,8 @@ class MissionSession:
         self.end_reason = ""
         self.events: list[dict] = []  # operator commands and their outcomes
         self._commands: queue.Queue = queue.Queue()
+        # a fleet (vehicles > 1): one command queue per vehicle (vehicle_hooks)
+        self._fleet_commands: list[queue.Queue] = [queue.Queue() for _ in range(vehicles)] if vehicles > 1 else []
         self._anchor: tuple[float, float] | None = None  # (wall, mission t) of the pacing
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._main, name=f"mission-{name}", daemon=True)
@@ -126,7 +135,10 @@ class MissionSession:
             self.state = "running"
             self.result = self._run(self)
             mission = getattr(self.result, "mission", self.result)  # a PipelineResult or a MissionResult
-            self.end_reason = getattr(mission, "end_reason", "") or self.end_reason
+            if hasattr(mission, "end_reasons"):  # a FleetResult
+                self.end_reason = "; ".join(f"vehicle {k}: {why}" for k, why in enumerate(mission.end_reasons))
+            else:
+                self.end_reason = getattr(mission, "end_reason", "") or self.end_reason
             self.state = "ended"
         except Exception as exc:  # the server goes on; the page shows why
             self.end_reason = f"error: {type(exc).__name__}: {exc}"
@@ -151,11 +163,19 @@ class MissionSession:
             self._thread.join(10.0)
 
     # ------------------------------------------------------------------ StepHooks
-    def before_step(self, t: float, core: TrackerCore) -> None:
+    def vehicle_hooks(self, k: int) -> _FleetVehicleHooks:
+        """The hooks of vehicle k of a fleet mission (one thread each): every vehicle gets every command;
+        vehicle 0 answers it; records carry the vehicle's index."""
+        if not 0 <= k < len(self._fleet_commands):
+            raise ValueError(f"vehicle {k}: this session was made for {max(len(self._fleet_commands), 1)} vehicle(s)")
+        return _FleetVehicleHooks(self, k)
+
+    def before_step(self, t: float, core: TrackerCore, commands: queue.Queue | None = None) -> None:
         self._pace(t)
+        commands = commands if commands is not None else self._commands
         while True:
             try:
-                kind, value, reply = self._commands.get_nowait()
+                kind, value, reply = commands.get_nowait()
             except queue.Empty:
                 break
             if kind == "speedup":
@@ -167,7 +187,7 @@ class MissionSession:
             self.events.append({"t": t, "command": kind, "value": value, "accepted": ok, "text": text})
             reply.put((ok, text))
 
-    def after_step(self, t: float, row: tuple, d: Decision) -> None:
+    def after_step(self, t: float, row: tuple, d: Decision, vehicle: int = 0) -> None:
         x, y = row[COL.x], row[COL.y]
         lon, lat = self.frame.to_lonlat_scalar(x, y)
         gx = gy = math.nan
@@ -195,15 +215,20 @@ class MissionSession:
             int(d.branch),
             int(d.reason_code),
             time.time(),  # when the step was made (wall clock, for latency)
+            vehicle,
         ]
         alarm = None
         if d.reason_code:  # anything that happened: skipped samples, dead reckoning, aborts, the end
-            alarm = {"t": t, "step": rec[0], "code": REASONS[d.reason_code], "text": d.detail, "final": bool(d.done)}
-        if d.done:
+            alarm = {"t": t, "step": None, "code": REASONS[d.reason_code], "text": d.detail, "final": bool(d.done)}
+            if self._fleet_commands:
+                alarm["vehicle"] = vehicle
+        if d.done and vehicle == 0:
             self.end_reason = d.detail
         self.telemetry.append(rec, alarm)
         if self._stop.is_set() and not d.done:
-            self._commands.put(("abort", None, queue.Queue()))
+            (self._fleet_commands[vehicle] if self._fleet_commands else self._commands).put(
+                ("abort", None, queue.Queue())
+            )
 
     # ------------------------------------------------------------------ pacing and commands
     def _pace(self, t: float) -> None:
@@ -238,7 +263,11 @@ class MissionSession:
         if self.state in ("ended", "failed") or not self.alive:
             return False, f"{kind} refused: the mission is over"
         reply: queue.Queue = queue.Queue()
-        self._commands.put((kind, value, reply))
+        if self._fleet_commands:  # a fleet: every vehicle takes it, vehicle 0 answers
+            for k, q in enumerate(self._fleet_commands):
+                q.put((kind, value, reply if k == 0 else queue.Queue()))
+        else:
+            self._commands.put((kind, value, reply))
         if not wait:
             return True, "queued"
         try:
@@ -247,12 +276,13 @@ class MissionSession:
             return False, f"{kind}: no step within {COMMAND_WAIT_S:g} s"
 
     def _fail_pending(self, why: str) -> None:
-        while True:
-            try:
-                kind, _, reply = self._commands.get_nowait()
-            except queue.Empty:
-                return
-            reply.put((False, f"{kind} refused: {why}"))
+        for q in [self._commands, *self._fleet_commands]:
+            while True:
+                try:
+                    kind, _, reply = q.get_nowait()
+                except queue.Empty:
+                    break
+                reply.put((False, f"{kind} refused: {why}"))
 
     def status(self) -> dict:
         recs = self.telemetry.records
@@ -260,6 +290,7 @@ class MissionSession:
             "name": self.name,
             "kind": "mission",
             "live": self.live,
+            "vehicles": max(len(self._fleet_commands), 1),
             "state": self.state,
             "end_reason": self.end_reason,
             "speedup": self.speedup,
@@ -267,6 +298,18 @@ class MissionSession:
             "t": recs[-1][1] if recs else 0.0,
             "logdir": str(self.logdir),
         }
+
+
+@dataclass
+class _FleetVehicleHooks:
+    session: MissionSession
+    k: int
+
+    def before_step(self, t: float, core: TrackerCore) -> None:
+        self.session.before_step(t, core, self.session._fleet_commands[self.k])
+
+    def after_step(self, t: float, row: tuple, d: Decision) -> None:
+        self.session.after_step(t, row, d, vehicle=self.k)
 
 
 class ReplaySession:
@@ -282,15 +325,15 @@ class ReplaySession:
         cols = {
             c: (ds[c].values if c in ds else np.full(n, np.nan))
             for c in RECORD_FIELDS
-            if c not in ("step", "t", "wall")
+            if c not in ("step", "t", "wall", "vehicle")
         }
         t = ds["time"].values
         for k in range(n):
             rec = [k, float(t[k])]
-            for c in RECORD_FIELDS[2:-1]:
+            for c in RECORD_FIELDS[2:-2]:
                 v = float(cols[c][k])
                 rec.append(int(v) if c in ("phase", "branch", "reason_code") and math.isfinite(v) else _num(v))
-            rec.append(None)
+            rec += [None, 0]  # no wall time; one vehicle
             self.telemetry.records.append(rec)
         for ev in log_events(ds):
             code = ev.get("code")

@@ -121,6 +121,21 @@ class _VehicleHooks:
         self.hub._record(self.k, t, row)
 
 
+@dataclass
+class _Chain:
+    """Several StepHooks in order."""
+
+    hooks: tuple
+
+    def before_step(self, t: float, core) -> None:
+        for h in self.hooks:
+            h.before_step(t, core)
+
+    def after_step(self, t: float, row: tuple, decision) -> None:
+        for h in self.hooks:
+            h.after_step(t, row, decision)
+
+
 def fleet_starts(cfg: MissionConfig, frame) -> list[tuple[float, float]]:
     """Each vehicle's start (lon, lat): fleet.starts, else the config's start and the others
     fleet.start_spacing_m apart on the left of the start bearing."""
@@ -170,9 +185,12 @@ class FleetResult:
     wall_time_s: float
 
 
-def run_fleet(cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None, report: bool = True) -> FleetResult:
+def run_fleet(
+    cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None, report: bool = True, vehicle_hooks=None
+) -> FleetResult:
     """The fleet mission end to end: world, kernel (trained once), one simulation loop per vehicle in lock
-    step, then (report) the fleet's metrics and figure."""
+    step, then (report) the fleet's metrics and figure.  vehicle_hooks(k): more StepHooks for vehicle k
+    (the console's), run after the fleet's own."""
     import time
 
     from ..outputs import check_output_dir
@@ -210,7 +228,7 @@ def run_fleet(cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None
                 out / f"vehicle_{k}" / "log",
                 kernel=mission_kernel(cfgs[k], kernel, w) if kernel is not None else None,
                 prior_front=prior,
-                hooks=hub.hooks(k),
+                hooks=hub.hooks(k) if vehicle_hooks is None else _Chain((hub.hooks(k), vehicle_hooks(k))),
                 meta_extra={"fleet_vehicle": k, "fleet_size": len(cfgs)},
             )
         except Exception as exc:  # the others go on; the log says why this one stopped

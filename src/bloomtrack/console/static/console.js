@@ -12,7 +12,10 @@ const S = {                       // the page's state (window.bloomtrack, for te
   mode: null, planLayer: null,
   session: null, kind: null, records: [], alarms: [], ws: null, wsWanted: null, reconnects: 0,
   track: null, vehicle: null, cursor: null, arrows: {}, plots: {}, dirty: false,
+  main: [],                       // the records of vehicle 0 (all of them for one vehicle): track, plots, slider
+  fleet: {},                      // a fleet's other vehicles: index -> {points, line, marker}
 };
+const FLEET_COLORS = ["#6b46c1", "#c05621", "#2c7a7b", "#b83280", "#2f855a", "#975a16"];
 window.bloomtrack = S;
 
 // ------------------------------------------------------------------------------------------------ access
@@ -186,6 +189,9 @@ function escapeHtml(s) {
 function subscribe(name, kind) {
   if (S.ws) { S.wsWanted = null; S.ws.close(); }
   S.session = name; S.kind = kind; S.records = []; S.alarms = []; S.reconnects = 0; S.listed = false;
+  S.main = [];
+  for (const f of Object.values(S.fleet)) { f.line.remove(); f.marker.remove(); }
+  S.fleet = {};
   S.track.setLatLngs([]);
   $("alarms").innerHTML = "";
   $("slider").disabled = true;
@@ -210,7 +216,18 @@ function onBatch(msg) {
   if (msg.type !== "batch") { say("cmd-msg", msg.error || "stream error", false); return; }
   const now = Date.now() / 1000;
   msg.records.forEach((rec, i) => {
-    if (msg.from + i === S.records.length) { S.records.push(rec); }
+    if (msg.from + i !== S.records.length) return;
+    S.records.push(rec);
+    const v = rec[S.F.vehicle] || 0;
+    if (v === 0) { S.main.push(rec); return; }
+    if (!S.fleet[v]) {                // another vehicle of a fleet: its own track and marker
+      const color = FLEET_COLORS[(v - 1) % FLEET_COLORS.length];
+      S.fleet[v] = {
+        points: [], line: L.polyline([], { color, weight: 2 }).addTo(S.map),
+        marker: L.circleMarker([0, 0], { radius: 5, color: "#fff", weight: 2, fillColor: color, fillOpacity: 1 }),
+      };
+    }
+    S.fleet[v].points.push([rec[S.F.lat], rec[S.F.lon]]);
   });
   if (msg.records.length && S.onReceive) S.onReceive(msg, now);
   for (const a of msg.alarms) addAlarm(a);
@@ -241,7 +258,7 @@ function setArrow(key, lat, lon, ux, uy, lengthM) {
 }
 
 function showAt(k, moveVehicle) {
-  const F = S.F, r = S.records[k];
+  const F = S.F, r = S.main[k];
   if (!r) return;
   const lat = r[F.lat], lon = r[F.lon];
   const b = S.map.getBounds();
@@ -264,8 +281,12 @@ function gradError(r) {
 function render() {
   if (!S.dirty || !S.map) return;
   S.dirty = false;
-  const F = S.F, recs = S.records;
+  const F = S.F, recs = S.main;
   S.track.setLatLngs(recs.map((r) => [r[F.lat], r[F.lon]]));
+  for (const f of Object.values(S.fleet)) {
+    f.line.setLatLngs(f.points);
+    if (f.points.length) f.marker.setLatLng(f.points[f.points.length - 1]).addTo(S.map);
+  }
   if (recs.length) showAt(recs.length - 1, true);
   const t = recs.map((r) => r[F.t]);
   S.plots.chl.setData([t, recs.map((r) => r[F.chl_measured]), recs.map((r) => r[F.chl_filtered]), recs.map((r) => r[F.delta_ref])]);
@@ -274,7 +295,8 @@ function render() {
   const st = S.status || {};
   const last = recs[recs.length - 1];
   const rows = [
-    ["session", st.name], ["vehicle", st.kind === "replay" ? "replay of a log" : st.live ? "live (bridge)" : "simulated"],
+    ["session", st.name], ["vehicle", st.kind === "replay" ? "replay of a log" : st.live ? "live (bridge)"
+      : st.vehicles > 1 ? `simulated fleet of ${st.vehicles} (plots: vehicle 0)` : "simulated"],
     ["state", st.state], ["end", st.end_reason || ""], ["speed-up", st.live ? "the vehicle's pace" : st.speedup ? `×${st.speedup}` : "—"],
     ["mission time", last ? `${last[F.t].toFixed(0)} s` : "—"],
     ["phase", last ? S.info.codes.phases[last[F.phase]] : "—"], ["branch", last ? S.info.codes.branches[last[F.branch]] : "—"],
@@ -365,7 +387,7 @@ function wire() {
     subscribe(r.data.session, "replay");
   };
   $("slider").oninput = () => {
-    const k = Number($("slider").value), r = S.records[k];
+    const k = Number($("slider").value), r = S.main[k];
     if (!r) return;
     showAt(k, false);
     const x = r[S.F.t];
