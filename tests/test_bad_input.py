@@ -132,3 +132,15 @@ def test_the_readmes_field_trial_and_replay_commands_run_as_written(real_files, 
         p = subprocess.run([str(exe), *args[1:]], cwd=project, capture_output=True, text=True, timeout=600)
         assert p.returncode == 0, (line, p.stdout[-2000:], p.stderr[-2000:])
     assert (project / "out" / "replay" / "comparison.json").exists()
+
+
+@pytest.mark.parametrize(
+    "option, value, expected",
+    [("--silence", "5", "expected T0,T1"), ("--deaf", "50,10", "expected T0 < T1"), ("--deaf", "a,b", "T0,T1")],
+)
+def test_vehicle_sim_fault_intervals_are_checked_before_any_work(option, value, expected, tmp_path):
+    out = tmp_path / "v"
+    r = runner.invoke(app, ["vehicle-sim", "--transport", "zenoh", "--endpoint", "tcp/127.0.0.1:1", option, value,
+                            "-o", str(out)])  # fmt: skip
+    _one_line_error(r, f"{option} '{value}'", expected)
+    assert not out.exists()  # nothing written, no scenario generated

@@ -700,6 +700,9 @@ def vehicle_sim_cmd(
     ros: int = typer.Option(1, "--ros", help="rosbridge only: the ROS version it speaks (1 or 2)"),
     namespace: str = typer.Option("/sam", "--namespace"),
     silence: list[str] = typer.Option([], "--silence", help="T0,T1: the link is down (s of mission time), repeatable"),
+    deaf: list[str] = typer.Option(
+        [], "--deaf", help="T0,T1: the vehicle takes (and acknowledges) no waypoint (s of mission time), repeatable"
+    ),
 ) -> None:
     """A simulated vehicle on the middleware (the bridge's partner): its topics from the world, it follows waypoints."""
     from .mission.pipeline import load_world
@@ -708,14 +711,9 @@ def vehicle_sim_cmd(
     from .ros.vehicle_sim import RosbridgeServer, RosbridgeServerTransport, VehicleSim, write_track
 
     _check_transport(transport)
+    silences, deafness = _intervals("--silence", silence), _intervals("--deaf", deaf)
     check_output_dir(out)
     cfg = _mission_config(config, out, overrides, plan)
-    silences = []
-    for text in silence:
-        parts = text.split(",")
-        if len(parts) != 2:
-            raise ValueError(f"--silence {text!r}: expected T0,T1 in s of mission time")
-        silences.append((float(parts[0]), float(parts[1])))
     world = load_world(cfg, data_dir)
     if transport == "zenoh":
         link = ZenohTransport(endpoint, listen=True, namespace=namespace, node_name="bloomtrack_vehicle_sim")
@@ -724,11 +722,26 @@ def vehicle_sim_cmd(
         link = RosbridgeServerTransport(RosbridgeServer(host, port), namespace=namespace, ros1=ros == 1)
     _say(f"vehicle-sim: {transport} on {endpoint}, x{speedup:g} real time")
     try:
-        run = VehicleSim(cfg, world, link, speedup=speedup, silences=silences).run()
+        run = VehicleSim(cfg, world, link, speedup=speedup, silences=silences, deaf=deafness).run()
     finally:
         link.close()
     path = write_track(run, out / "vehicle_track.csv")
     _say(f"vehicle-sim: {len(run.track)} steps, {run.end_reason}; {run.waited_steps} unanswered; wrote {path}")
+
+
+def _intervals(option: str, texts: list[str]) -> list[tuple[float, float]]:
+    """Repeated T0,T1 options as (t0, t1) pairs of mission time."""
+    out = []
+    for text in texts:
+        parts = text.split(",")
+        try:
+            t0, t1 = (float(v) for v in parts)
+        except ValueError:
+            raise ValueError(f"{option} {text!r}: expected T0,T1 in s of mission time") from None
+        if not t0 < t1:
+            raise ValueError(f"{option} {text!r}: expected T0 < T1")
+        out.append((t0, t1))
+    return out
 
 
 def main() -> None:  # pragma: no cover
