@@ -35,9 +35,10 @@ set -e
 if [ "$rc" -ne 2 ] || ! grep -q "needs a token" serve_refused.txt; then cat serve_refused.txt; exit 1; fi
 PORT=$(python -c "import socket; s = socket.socket(); s.bind(('127.0.0.1', 0)); print(s.getsockname()[1])")
 echo "+ bloomtrack serve (port $PORT)"
-bloomtrack serve -o con --set data.kernel="\"$WORK/kernel.json\"" --port "$PORT" --token ci-token-0123456789abc > serve.txt 2>&1 &
+FOXPORT=$(python -c "import socket; s = socket.socket(); s.bind(('127.0.0.1', 0)); print(s.getsockname()[1])")
+bloomtrack serve -o con --set data.kernel="\"$WORK/kernel.json\"" --port "$PORT" --token ci-token-0123456789abc --foxglove "$FOXPORT" > serve.txt 2>&1 &
 SPID=$!
-python - "$PORT" <<'PY' || { kill "$SPID"; cat serve.txt; exit 1; }
+python - "$PORT" "$FOXPORT" <<'PY' || { kill "$SPID"; cat serve.txt; exit 1; }
 import json, sys, time, urllib.request
 url = f"http://127.0.0.1:{sys.argv[1]}"
 for _ in range(600):  # at most 2 minutes: the scenario, the layers
@@ -51,10 +52,13 @@ else:
 page = urllib.request.urlopen(url + "/", timeout=5).read().decode()
 js = urllib.request.urlopen(url + "/static/vendor/leaflet/leaflet.js", timeout=5).read()
 assert "console.js" in page and len(js) > 100_000 and info["mission_day"], info
-print("serve: page, assets and API answer on", url)
+import socket
+socket.create_connection(("127.0.0.1", int(sys.argv[2])), timeout=5).close()  # the Foxglove WebSocket server
+print("serve: page, assets and API answer on", url, "; Foxglove on port", sys.argv[2])
 PY
 kill "$SPID"; wait "$SPID" 2>/dev/null || true
 grep -q "?token=ci-token-0123456789abc" serve.txt || { cat serve.txt; exit 1; }
+grep -q "Foxglove: open ws://127.0.0.1:$FOXPORT" serve.txt || { cat serve.txt; exit 1; }
 # field trial export and replay need the real data beside the project (as in the tests)
 if [ -d "$ROOT/../shared/data/cmems_pori_2021-04" ]; then
   D="$ROOT/../shared/data/cmems_pori_2021-04"

@@ -373,3 +373,65 @@ def test_a_fleet_mission_in_the_console(browser, tmp_path):
     for k, ds in enumerate(logs):
         np.testing.assert_allclose([r[lon] for r in recs if r[v] == k], ds["lon"].values, rtol=0, atol=1e-9)
         assert any("delta_ref = 7.2" in e["text"] for e in log_events(ds)), f"vehicle {k}"
+
+
+def test_missions_stream_to_foxglove_and_record_to_mcap(tmp_path):
+    """serve --foxglove: a Foxglove client (the foxglove.sdk.v1 WebSocket protocol) sees the topics and
+    gets the vehicle's fixes live; the mission's MCAP holds every step, the plan and the front."""
+    import json as _json
+
+    from mcap.reader import make_reader
+    from starlette.testclient import TestClient
+    from websockets.sync.client import connect
+
+    from bloomtrack.console.app import build_console, create_app
+    from bloomtrack.console.foxglove_stream import FoxgloveStream
+    from bloomtrack.console.session import code_tables
+    from conftest import OLCI_KERNEL_FILE
+
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml", [f'data.kernel="{OLCI_KERNEL_FILE}"', "limits.max_time_s=300.0"]
+    )
+    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=TOKEN)
+    con.foxglove = FoxgloveStream("127.0.0.1", 0, codes=code_tables())
+    try:
+        with connect(con.foxglove.url, subprotocols=["foxglove.sdk.v1"], open_timeout=10) as fox:
+            info = _json.loads(fox.recv(timeout=10))
+            assert info["op"] == "serverInfo"
+            topics = {}
+            while set(topics) != {"/vehicle", "/plan", "/front", "/chlorophyll", "/gradient"}:
+                msg = _json.loads(fox.recv(timeout=10))
+                if msg["op"] == "advertise":
+                    topics.update({c["topic"]: c for c in msg["channels"]})
+            assert topics["/vehicle"]["schemaName"] == "foxglove.LocationFix"
+            assert topics["/chlorophyll"]["schemaName"] == "bloomtrack.Chlorophyll"
+            fox.send(
+                _json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": topics["/vehicle"]["id"]}]})
+            )
+            with TestClient(create_app(con), headers={"X-Bloomtrack-Token": TOKEN}) as client:
+                r = client.post("/api/mission/start", json={"plan": plan(), "speedup": 100})
+                name = r.json()["session"]
+                live = 0
+                while live < 5:  # binary messageData frames of the subscribed channel
+                    frame = fox.recv(timeout=10)
+                    live += isinstance(frame, bytes) and frame[0] == 1
+                session = con.sessions[name]
+                session.join(60.0)
+        assert session.state == "ended"
+    finally:
+        con.stop_all()
+    mcap = tmp_path / "console" / "missions" / name / "mission.mcap"
+    counts, chl, plan_bytes = {}, [], b""
+    with open(mcap, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/chlorophyll":
+                chl.append(_json.loads(message.data))
+            if channel.topic == "/plan":
+                plan_bytes = message.data  # foxglove.GeoJSON (protobuf): its GeoJSON text inside
+    n = len(session.telemetry.records)
+    assert counts == {"/plan": 1, "/front": 1, "/vehicle": n, "/chlorophyll": n, "/gradient": n}
+    measured = RECORD_FIELDS.index("chl_measured")
+    assert [c["measured"] for c in chl] == [r[measured] for r in session.telemetry.records]
+    assert {c["phase"] for c in chl} <= {"seek", "track"}
+    assert b'"name": "start"' in plan_bytes and b"20.93" in plan_bytes  # the plan's start point

@@ -530,6 +530,13 @@ def serve(
     token: str | None = typer.Option(None, "--token", help="access token for control (default: a random one)"),
     no_token: bool = typer.Option(False, "--no-token", help="no token: any local page may control"),
     logs: list[Path] = typer.Option([], "--logs", help="a folder of recorded mission logs to offer for replay"),
+    foxglove_port: int | None = typer.Option(
+        None,
+        "--foxglove",
+        min=0,
+        max=65535,
+        help="also stream missions to Foxglove on a WebSocket at PORT, and to MCAP",
+    ),
 ) -> None:
     """The operator console: plan, run (x1 to x1000), watch and replay missions in the browser."""
     import secrets
@@ -558,6 +565,15 @@ def serve(
         progress=lambda k, n, r: _say(f"  kernel start {k}/{n}: nll {r.nll:.2f}"),
     )
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    if foxglove_port is not None:
+        from .console.foxglove_stream import FoxgloveStream
+        from .console.session import code_tables
+
+        console_state.foxglove = FoxgloveStream(host, foxglove_port, codes=code_tables())
+        _say(
+            f"Foxglove: open ws://{shown}:{console_state.foxglove.port} "
+            "(watch only; each mission is also recorded to its mission.mcap)"
+        )
     _say(f"bloomtrack console on http://{shown}:{port}/" + (f"?token={access}" if access else ""))
     _say("open that URL in a browser (the token gives control; without it a page may only watch); Ctrl-C stops")
     try:

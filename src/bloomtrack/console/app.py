@@ -55,6 +55,7 @@ class Console:
     data_dir: Path | None = None
     token: str | None = None  # None: no token, control is open (loopback only)
     log_dirs: list[Path] = field(default_factory=list)  # recorded logs to offer for replay
+    foxglove: object | None = None  # a foxglove_stream.FoxgloveStream: missions also go to Foxglove
     sessions: dict = field(default_factory=dict)
     _listeners: dict = field(default_factory=dict)  # session name -> set of asyncio.Event
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -113,7 +114,7 @@ class Console:
                 speedup=speedup,
                 vehicles=cfg.fleet.vehicles,
             )
-            return self._begin(session, loop)
+            return self._begin(session, loop, cfg, out / "mission.mcap")
 
     def attach_live(self, name: str, run, logdir: Path, loop=None) -> MissionSession:
         """A mission on a live vehicle (a bridge) as a session: run(hooks) drives it (e.g. run_bridge(...,
@@ -122,9 +123,16 @@ class Console:
             if self.active_mission() is not None:
                 raise MissionConfigError("a mission is already running: abort it or wait for its end")
             session = MissionSession(name, run, self.world.frame, None, logdir, speedup=None, live=True)
-            return self._begin(session, loop)
+            return self._begin(session, loop, self.cfg, Path(logdir).parent / "mission.mcap")
 
-    def _begin(self, session: MissionSession, loop) -> MissionSession:
+    def _begin(self, session: MissionSession, loop, cfg: MissionConfig, mcap: Path) -> MissionSession:
+        if self.foxglove is not None:  # the same records on the Foxglove server, and to the mission's MCAP
+            mcap.parent.mkdir(parents=True, exist_ok=True)
+            from .foxglove_stream import plan_geojson
+
+            self.foxglove.begin(mcap, cfg.data.day, plan_geojson(cfg), self.layers.front)
+            session.telemetry.listeners.append(self.foxglove.record)
+            session.on_end.append(self.foxglove.end)
         if loop is not None:  # else the first viewer's stream watches it (a session begun off the app's loop)
             self._watch(session, loop)
         self.sessions[session.name] = session
@@ -161,7 +169,7 @@ class Console:
             for ev in list(events):
                 ev.set()
 
-        def on_append() -> None:
+        def on_append(_record) -> None:
             now = time.monotonic()
             if now - last[0] >= 0.01:  # a record left unannounced goes with the next heartbeat
                 last[0] = now
@@ -173,6 +181,9 @@ class Console:
         for s in self.sessions.values():
             if isinstance(s, MissionSession):
                 s.stop()
+        if self.foxglove is not None:
+            self.foxglove.close()
+            self.foxglove = None
 
 
 # ---------------------------------------------------------------------------------------------- requests

@@ -62,7 +62,7 @@ class Telemetry:
     records: list[list] = field(default_factory=list)
     alarms: list[dict] = field(default_factory=list)
     changed: threading.Condition = field(default_factory=threading.Condition)
-    listeners: list[Callable[[], None]] = field(default_factory=list)  # called after each append
+    listeners: list[Callable[[list], None]] = field(default_factory=list)  # called with each record appended
 
     def append(self, record: list, alarm: dict | None = None) -> None:
         """Append a record; its first field (the record index) is set here, under the lock (a fleet's
@@ -76,7 +76,7 @@ class Telemetry:
                 self.alarms.append(alarm)
             self.changed.notify_all()
         for listener in self.listeners:
-            listener()
+            listener(record)
 
     def since(self, k: int) -> tuple[list[list], int]:
         """Records from index k on, and the index after them."""
@@ -125,6 +125,7 @@ class MissionSession:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._main, name=f"mission-{name}", daemon=True)
         self.result = None
+        self.on_end: list[Callable[[], None]] = []  # called once the mission's thread is done
 
     # ------------------------------------------------------------------ the thread
     def start(self) -> None:
@@ -145,6 +146,8 @@ class MissionSession:
             self.state = "failed"
         finally:
             self._fail_pending("the mission is over")
+            for callback in self.on_end:
+                callback()
             with self.telemetry.changed:
                 self.telemetry.changed.notify_all()
 
