@@ -565,6 +565,12 @@ def serve(
         progress=lambda k, n, r: _say(f"  kernel start {k}/{n}: nll {r.nll:.2f}"),
     )
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    if port == 0:  # any free port: chosen here, so the URL printed is the one served
+        import socket
+
+        with socket.socket() as sock:
+            sock.bind((host, 0))
+            port = sock.getsockname()[1]
     if foxglove_port is not None:
         from .console.foxglove_stream import FoxgloveStream
         from .console.session import code_tables
