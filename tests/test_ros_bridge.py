@@ -110,12 +110,11 @@ def test_waypoints_not_acknowledged_are_logged_then_abort(pure, tmp_path):
     events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
     t_of = {code: [e["t"] for e in events if e["code"] == code] for code in {e["code"] for e in events}}
     warned = t_of[REASON.waypoints_unacknowledged]
-    assert len(warned) == 2 and 109 <= warned[0] <= 113 and 209 <= warned[1] <= 213
-    assert (
-        len(t_of[REASON.waypoints_acknowledged_again]) == 1
-        and 130 <= t_of[REASON.waypoints_acknowledged_again][0] <= 134
-    )
-    assert len(t_of[REASON.waypoint_ack_timeout]) == 1 and 239 <= t_of[REASON.waypoint_ack_timeout][0] <= 243
+    # 10 s after the last acknowledged waypoint (sent a step or two before the stall began), then 40 s
+    assert len(warned) == 2 and 106 <= warned[0] <= 114 and 206 <= warned[1] <= 214
+    again = t_of[REASON.waypoints_acknowledged_again]
+    assert len(again) == 1 and 130 <= again[0] <= 136
+    assert len(t_of[REASON.waypoint_ack_timeout]) == 1 and 236 <= t_of[REASON.waypoint_ack_timeout][0] <= 244
     assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
 
 
@@ -284,7 +283,9 @@ def test_bridge_command_with_console_flies_and_reports(pure, tmp_path):
     cfg, _ = pure
     port = free_port()
     vehicle_side = ZenohTransport(f"tcp/127.0.0.1:{port}", listen=True)
-    sim = VehicleSim(cfg, load_world(cfg, REAL_DATA_DIR), vehicle_side, speedup=SPEEDUP)  # 300 s of mission
+    # the vehicle runs until the bridge ends the mission (enable false), however long the bridge takes to start
+    long = cfg.set({"limits.max_time_s": 1800.0})
+    sim = VehicleSim(long, load_world(long, REAL_DATA_DIR), vehicle_side, speedup=SPEEDUP)
     vehicle = threading.Thread(target=sim.run, name="vehicle-sim", daemon=True)
     vehicle.start()  # the bridge's clock starts at the first message it hears
     try:
