@@ -3,8 +3,10 @@
 Six water points around the front (west and north of it on the low side, inside the bloom on the high
 side), each started on the 8 compass bearings: the GP mission with the library's defaults (the seek heads
 for the nearest front of the previous days' images, with a zig-zag near it while the gradient estimate
-is blind across the track), no latitude bound, 3 hours.  The front counts as reached when tracking
-engages (the filtered measurement at 0.95 delta_ref).  `--seek bearing` runs the straight seek on the
+is blind across the track), no latitude bound, 3 hours.  The front counts as reached when the vehicle
+is on it: the true chlorophyll at the vehicle crosses delta_ref, or the vehicle comes within
+REACHED_M of the true front (engaging the tracking law is not enough: inside the bloom it engages at
+once, kilometres from the front).  `--seek bearing` runs the straight seek on the
 start bearing instead, for comparison.
 
 Run:  python benchmarks/front_finding.py [--data-dir ../shared/data/cmems_pori_2021-04] [--seek bearing]
@@ -23,13 +25,13 @@ from common import DEFAULT_DATA, ROOT
 
 POINTS = [(20.80, 61.45), (20.86, 61.95), (21.10, 62.05), (20.90, 61.75), (21.30, 61.75), (21.22, 61.55)]
 BEARINGS = (0, 45, 90, 135, 180, 225, 270, 315)
+REACHED_M = 50.0  # within this of the true front counts as on it
 _cache: dict = {}
 
 
 def run(args) -> tuple:
     lon, lat, bearing, seek, data_dir, kernel_path = args
     from bloomtrack.gp.training import KernelFit
-    from bloomtrack.metrics import compute_metrics
     from bloomtrack.mission import build_estimator, load_config, load_world, simulate
     from bloomtrack.mission.pipeline import prior_front
     from bloomtrack.missionlog import read_log
@@ -58,8 +60,19 @@ def run(args) -> tuple:
         kernel=kernel,
         prior_front=prior if seek == "prior_front" else None,
     )
-    m = compute_metrics(read_log(res.logdir))
-    return lon, lat, bearing, m["reached_front"], m["time_to_front_s"], res.end_reason
+    ds = read_log(res.logdir)
+    t_on = time_on_front(ds["time"].values, ds["chl_true"].values - cfg.control.delta_ref, ds["front_dist"].values)
+    return lon, lat, bearing, t_on is not None, t_on, res.end_reason
+
+
+def time_on_front(t: np.ndarray, err: np.ndarray, front_dist_m: np.ndarray) -> float | None:
+    """The first time the vehicle is on the front: err (true chlorophyll - delta_ref) changes sign, or
+    the true front is within REACHED_M; None if never."""
+    finite = np.isfinite(err)
+    first = np.sign(err[finite][0]) if finite.any() else 0.0
+    on = (finite & (np.sign(err) != first)) | (np.nan_to_num(front_dist_m, nan=np.inf) <= REACHED_M)
+    k = np.flatnonzero(on)
+    return float(t[k[0]]) if k.size else None
 
 
 def main() -> None:
