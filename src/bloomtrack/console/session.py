@@ -167,8 +167,8 @@ class MissionSession:
 
     # ------------------------------------------------------------------ StepHooks
     def vehicle_hooks(self, k: int) -> _FleetVehicleHooks:
-        """The hooks of vehicle k of a fleet mission (one thread each): every vehicle gets every command;
-        vehicle 0 answers it; records carry the vehicle's index."""
+        """The hooks of vehicle k of a fleet mission (one thread each): every vehicle gets every command,
+        the first to apply it answers; records carry the vehicle's index."""
         if not 0 <= k < len(self._fleet_commands):
             raise ValueError(f"vehicle {k}: this session was made for {max(len(self._fleet_commands), 1)} vehicle(s)")
         return _FleetVehicleHooks(self, k)
@@ -266,9 +266,9 @@ class MissionSession:
         if self.state in ("ended", "failed") or not self.alive:
             return False, f"{kind} refused: the mission is over"
         reply: queue.Queue = queue.Queue()
-        if self._fleet_commands:  # a fleet: every vehicle takes it, vehicle 0 answers
-            for k, q in enumerate(self._fleet_commands):
-                q.put((kind, value, reply if k == 0 else queue.Queue()))
+        if self._fleet_commands:  # a fleet: every vehicle takes it; the first to apply it answers
+            for q in self._fleet_commands:
+                q.put((kind, value, reply))
         else:
             self._commands.put((kind, value, reply))
         if not wait:
