@@ -13,6 +13,7 @@ may know of the drift is its own setting (estimator.field_drift_*).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -66,18 +67,29 @@ class CurrentSeriesDrift:
 
     def displacement(self, t) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        return np.stack([self._integral(self.u, t), self._integral(self.v, t)], axis=-1)
+        return np.stack([self._integral("u", t), self._integral("v", t)], axis=-1)
 
     def velocity(self, t) -> tuple[np.ndarray, np.ndarray]:
         return np.interp(t, self.t_s, self.u), np.interp(t, self.t_s, self.v)
 
-    def _integral(self, c: np.ndarray, t: np.ndarray) -> np.ndarray:
-        return self._primitive(c, t) - self._primitive(c, np.zeros(1))[0]
+    @cached_property
+    def _knots(self) -> dict:
+        """Per component: its integral at each of t_s (from t_s[0]) and at t = 0, computed once."""
+        ts = np.asarray(self.t_s, dtype=float)
+        out = {}
+        for name in ("u", "v"):
+            c = getattr(self, name)
+            knots = np.concatenate([[0.0], np.cumsum(np.diff(ts) * (c[1:] + c[:-1]) / 2.0)])
+            out[name] = (knots, self._primitive(c, knots, np.zeros(1))[0])
+        return out
 
-    def _primitive(self, c: np.ndarray, t: np.ndarray) -> np.ndarray:
+    def _integral(self, name: str, t: np.ndarray) -> np.ndarray:
+        knots, at_zero = self._knots[name]
+        return self._primitive(getattr(self, name), knots, t) - at_zero
+
+    def _primitive(self, c: np.ndarray, knots: np.ndarray, t: np.ndarray) -> np.ndarray:
         """The integral of the piecewise-linear, end-held c from t_s[0] to t (held c before t_s[0])."""
         ts = np.asarray(self.t_s, dtype=float)
-        knots = np.concatenate([[0.0], np.cumsum(np.diff(ts) * (c[1:] + c[:-1]) / 2.0)])
         tt = np.atleast_1d(t)
         k = np.clip(np.searchsorted(ts, tt, side="right") - 1, 0, max(ts.size - 2, 0))
         out = np.empty(tt.shape)
