@@ -3,6 +3,7 @@ and the tracker that knows the drift (samples in the drifting frame, the course 
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -210,3 +211,90 @@ def test_bad_current_files_are_named(real_files, tmp_path):
     )
     with pytest.raises(DataError, match="expected times on the mission day 2021-04-20"):
         field_drift(other_day, REAL_DATA_DIR)
+
+
+# ------------------------------------------------------------------------------ a field that changes between images
+@pytest.fixture(scope="module")
+def olci_16_17(real_files):
+    da = open_chlorophyll(real_files[1])
+    f16 = Field.from_dataarray(da, day="2021-04-16")
+    return f16, Field.from_dataarray(da, day="2021-04-17", frame=f16.frame)
+
+
+def test_the_image_series_world_is_linear_in_time_between_the_images(olci_16_17):
+    from bloomtrack.moving import ImageSeriesWorld, front_distance_at, gradient_at
+
+    f16, f17 = olci_16_17
+    world = ImageSeriesWorld([f16, f17], [0.0, 86_400.0], front_step_s=900.0)
+    rng = np.random.default_rng(1)
+    gx, gy = f16.grid_xy()
+    pts = np.column_stack([gx[::6, ::6].ravel(), gy[::6, ::6].ravel()])
+    pts = pts[np.isfinite(f16.value(pts)) & np.isfinite(f17.value(pts))]
+    pts = pts[rng.choice(len(pts), 300, replace=False)] + rng.normal(0, 40, (300, 2))
+    pts = pts[np.isfinite(f16.value(pts)) & np.isfinite(f17.value(pts))]
+    for t, w in [(-3600.0, 0.0), (0.0, 0.0), (21_600.0, 0.25), (86_400.0, 1.0), (90_000.0, 1.0)]:
+        world.set_time(t)
+        np.testing.assert_allclose(world.value(pts), (1 - w) * f16.value(pts) + w * f17.value(pts), rtol=1e-12)
+    world.set_time(30_000.0)
+    assert world.value_at(*pts[3]) == pytest.approx(world.value(pts[3]), rel=1e-12)
+    # the gradient is the exact derivative of the blended value
+    fd = central_difference_gradient(world.value, pts, h_m=0.5)
+    g = world.gradient(pts)
+    ok = np.all(np.isfinite(fd) & np.isfinite(g), axis=1)
+    assert ok.sum() > 150
+    assert np.mean(np.abs(fd[ok] - g[ok]).max(axis=1) < 1e-3 * np.abs(g[ok]).max()) > 0.95
+    # rows at their own times: the truth of each is the world's at that time
+    times = np.linspace(0.0, 40_000.0, len(pts))
+    got = gradient_at(world, pts, times)
+    for k in (0, 77, len(pts) - 1):
+        world.set_time(times[k])
+        np.testing.assert_allclose(got[k], world.gradient(pts[k]), rtol=1e-12)
+    # the front of the blend: on its level set; between two front steps the signed distances are interpolated
+    world.set_time(9_000.0)  # a front step: the blend's own distance
+    line = max(world.front(7.45), key=lambda f: len(f.xy))
+    assert np.nanmedian(np.abs(world.value(line.xy) - 7.45)) < 1e-6
+    near = line.xy[::20] + rng.normal(0, 200, (len(line.xy[::20]), 2))
+    blend = world.field_at(9_000.0)
+    np.testing.assert_allclose(world.distance_to_front(near, 7.45), blend.distance_to_front(near, 7.45))
+    fine = ImageSeriesWorld([f16, f17], [0.0, 86_400.0], front_step_s=60.0)  # 9 420 s is one of its steps
+    coarse = front_distance_at(world, near, np.full(len(near), 9_420.0), 7.45)
+    exact = front_distance_at(fine, near, np.full(len(near), 9_420.0), 7.45)
+    # m, against a front that moves 3.5 m (median; p95 18 m) in a front step of 900 s
+    assert np.median(np.abs(coarse - exact)) < 0.1
+    assert np.percentile(np.abs(coarse - exact), 95) < 2.0
+    with pytest.raises(ValueError, match="ascending"):
+        ImageSeriesWorld([f16, f17], [0.0, 0.0])
+
+
+def test_a_mission_on_the_interpolated_images(real_files, tmp_path):
+    from bloomtrack.moving import ImageSeriesWorld
+
+    ov = ["data.day=2021-04-16", "data.days_before=2", "limits.max_time_s=6600.0", "plan.seek=bearing",
+          "environment.field_images=interpolated", "environment.field_start_h=6.0"]  # fmt: skip
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov)
+    assert cfg.data.day == "2021-04-16"  # a bare TOML date in --set is the day's ISO text
+    r = run_pipeline(cfg, tmp_path / "m", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+    ds = read_log(r.mission.logdir)
+    m = compute_metrics(ds)
+    assert m["reached_front"] and m["tracking_rms_settled"] < 0.01
+    # the log's truth is the blend of the 16th and the 17th at each row's time (06:00 + t)
+    da = open_chlorophyll(real_files[1])
+    f16 = Field.from_dataarray(da, day="2021-04-16")
+    f17 = Field.from_dataarray(da, day="2021-04-17", frame=f16.frame)
+    k = np.arange(0, ds.sizes["obs"], 97)
+    xy = np.column_stack([ds["x"].values[k], ds["y"].values[k]])
+    w = (6 * 3600.0 + ds["time"].values[k]) / 86_400.0
+    np.testing.assert_allclose(ds["chl_true"].values[k], (1 - w) * f16.value(xy) + w * f17.value(xy), rtol=1e-12)
+    assert json.loads(ds.attrs["meta"])["config"]["environment"]["field_images"] == "interpolated"
+    from bloomtrack.mission.pipeline import load_world
+
+    world = load_world(cfg, REAL_DATA_DIR)
+    assert isinstance(world, ImageSeriesWorld)
+    np.testing.assert_allclose(world.t_s, np.array([-2, -1, 0, 1]) * 86_400.0 - 6 * 3600.0)
+    # a mission after the file's last image is that image, frozen, and says so
+    late = load_config(ROOT / "configs" / "paper_mission.toml", ["environment.field_images=interpolated"])
+    with pytest.warns(UserWarning, match="last image .* is not after the mission start"):
+        load_world(late, REAL_DATA_DIR)
+    trial = load_config(ROOT / "configs" / "field_trial.toml", ["environment.field_images=interpolated"])
+    with pytest.raises(MissionConfigError, match="field_images"):
+        load_world(trial, REAL_DATA_DIR)

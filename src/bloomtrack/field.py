@@ -10,6 +10,7 @@ off the grid or in a cell with a NaN corner (land, cloud) gives NaN, never an ex
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import contourpy
@@ -71,6 +72,7 @@ class Field:
         self._fronts: dict[float, tuple[list[FrontLine], object]] = {}
         self._chart: LandChart | None = None
         self._jacobian: JacobianGrid | None = None
+        self._refined: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @classmethod
     def from_dataarray(
@@ -204,13 +206,36 @@ class Field:
     FRONT_REFINE = 4  # the bicubic surface sampled 4 x finer than the grid for its level set
 
     def refined(self, factor: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(lon, lat, values) of the interpolant on a grid `factor` times finer (NaN where it is NaN)."""
+        """(lon, lat, values) of the interpolant on a grid `factor` times finer (NaN where it is NaN); kept."""
+        if factor not in self._refined:
+            self._refined[factor] = self._refine(factor)
+        return self._refined[factor]
+
+    def _refine(self, factor: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         lon = np.interp(np.arange((self.lon.size - 1) * factor + 1) / factor, np.arange(self.lon.size), self.lon)
         lat = np.interp(np.arange((self.lat.size - 1) * factor + 1) / factor, np.arange(self.lat.size), self.lat)
         lon2, lat2 = np.meshgrid(lon, lat)
         out = np.empty((3, lon2.size))
         interp.many(self.lon, self.lat, self._grid, lon2.ravel(), lat2.ravel(), _EDGE_TOLERANCE_DEG, self._bicubic, out)
         return lon, lat, out[0].reshape(lon2.shape)
+
+    def blended(self, other: Field, w: float) -> Field:
+        """The field (1 - w) self + w other on the same grid and land: its interpolant (value, gradient,
+        refined grid) is exactly that blend of theirs (both are linear in the node values); NaN where
+        either is NaN.  A time between two images (moving.ImageSeriesWorld)."""
+        if self.values.shape != other.values.shape or not (
+            np.array_equal(self.lon, other.lon) and np.array_equal(self.lat, other.lat)
+        ):
+            raise ValueError("blended: the two fields must share one grid")
+        out = copy.copy(self)
+        out.values = (1.0 - w) * self.values + w * other.values
+        out._grid = (1.0 - w) * self._grid + w * other._grid
+        out._fronts = {}
+        out._refined = {}
+        for k in self._refined.keys() & other._refined.keys():
+            lon, lat, a = self._refined[k]
+            out._refined[k] = (lon, lat, (1.0 - w) * a + w * other._refined[k][2])
+        return out
 
     def _front_index(self, level: float):
         key = float(level)
@@ -223,16 +248,18 @@ class Field:
             gen = contourpy.contour_generator(
                 lon, lat, np.ma.masked_invalid(values), line_type=contourpy.LineType.Separate
             )
+            segs = [seg for seg in gen.lines(key) if len(seg) >= 2]
             lines = []
-            for seg in gen.lines(key):
-                if len(seg) < 2:
-                    continue
-                x, y = self.frame.to_xy(seg[:, 0], seg[:, 1])
+            if segs:  # every line's vertices at once (the Newton steps are per point)
+                ends = np.cumsum([len(seg) for seg in segs])[:-1]
+                ll = np.concatenate(segs)
+                x, y = self.frame.to_xy(ll[:, 0], ll[:, 1])
                 xy = np.column_stack([x, y])
                 if self._bicubic:
                     xy = self._onto_level(xy, key)
                 lon, lat = self.frame.to_lonlat(xy[:, 0], xy[:, 1])
-                lines.append(FrontLine(xy=xy, lonlat=np.column_stack([lon, lat])))
+                for p, q in zip(np.split(xy, ends), np.split(np.column_stack([lon, lat]), ends), strict=True):
+                    lines.append(FrontLine(xy=p, lonlat=q))
             lines.sort(key=lambda line: -line.length_m)
             self._fronts[key] = (lines, SegmentIndex.build(lines, max_seg_m=0.25 * min(self.grid_spacing_m())))
         return self._fronts[key]
@@ -241,13 +268,17 @@ class Field:
         """Points moved onto the level set by Newton steps along the gradient (the refined contour's
         vertices are within about 1e-4 mg m-3 of it; a few steps bring them to round-off)."""
         xy = xy.copy()
+        active = np.arange(len(xy))  # points not yet on the level to round-off (most are after 3 steps)
         for _ in range(iterations):
-            v = self.value(xy)
-            g = self.gradient(xy)
+            p = xy[active]
+            v = self.value(p)
+            g = self.gradient(p)
             g2 = np.sum(g * g, axis=1)
-            ok = np.isfinite(v) & np.isfinite(g2) & (g2 > 0)
-            step = np.where(ok, (v - level) / np.where(ok, g2, 1.0), 0.0)
-            xy -= step[:, None] * np.where(ok[:, None], g, 0.0)
+            ok = np.isfinite(v) & np.isfinite(g2) & (g2 > 0) & (np.abs(v - level) > 1e-12 * max(1.0, abs(level)))
+            active = active[ok]
+            if active.size == 0:
+                break
+            xy[active] -= ((v[ok] - level) / g2[ok])[:, None] * g[ok]
         return xy
 
     def distance_to_front(self, xy, level: float) -> np.ndarray:
@@ -276,7 +307,8 @@ class SegmentIndex:
             p = line.xy
             seg_len = np.hypot(*np.diff(p, axis=0).T)
             n_sub = np.maximum(1, np.ceil(seg_len / max_seg_m).astype(int))
-            t = np.concatenate([np.arange(n) / n for n in n_sub])
+            per = np.repeat(n_sub, n_sub)  # t = 0, 1/n, ..., (n - 1)/n along each segment of n sub-segments
+            t = (np.arange(per.size) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)) / per
             k = np.repeat(np.arange(len(p) - 1), n_sub)
             dense = np.vstack([p[k] + t[:, None] * (p[k + 1] - p[k]), p[-1:]])
             chunks.append(dense)

@@ -8,10 +8,18 @@ point (exact), the distance to the front the field's front's distance from the a
 simulation loop sets the time each step (`set_time`); the truth columns of a block of rows use each
 row's own time (`lagrangian`).  The tracker core never sees this: it gets the (static) chart; what it
 may know of the drift is its own setting (estimator.field_drift_*).
+
+A world whose chlorophyll changes between the daily images (`ImageSeriesWorld`): value(x, y, t) is
+linear in time between the two images bracketing t (held before the first and after the last), its
+gradient the same blend of the images' exact gradients; a drift can move it too (MovingWorld over it).
+
+Worlds that change in time answer the truth of rows at their own times: `gradient_at(world, xy, t)`
+and `front_distance_at(world, xy, t, level)` (a frozen world ignores t).
 """
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -132,12 +140,21 @@ class MovingWorld:
 
     def copy(self) -> MovingWorld:
         """Another view of the same moving field with its own time (one per vehicle of a fleet)."""
-        return MovingWorld(self.base, self.drift)
+        return MovingWorld(self.base.copy() if hasattr(self.base, "set_time") else self.base, self.drift)
 
     def set_time(self, t: float) -> None:
         self.t = float(t)
         dx, dy = self.drift.displacement(self.t)
         self._d = (float(dx), float(dy))
+        if hasattr(self.base, "set_time"):  # an image series under the drift
+            self.base.set_time(t)
+
+    def gradient_at_times(self, xy, t) -> np.ndarray:
+        """The true gradient at points (N, 2), each at its own time (N,)."""
+        return gradient_at(self.base, self.lagrangian(xy, t), t)
+
+    def distance_to_front_at_times(self, xy, t, level: float) -> np.ndarray:
+        return front_distance_at(self.base, self.lagrangian(xy, t), t, level)
 
     def lagrangian(self, xy, t) -> np.ndarray:
         """Points (N, 2) at times t (N,) in the field's own (drifting) frame."""
@@ -187,3 +204,144 @@ class MovingWorld:
             lon, lat = self.frame.to_lonlat(xy[:, 0], xy[:, 1])
             lines.append(replace(line, xy=xy, lonlat=np.column_stack([lon, lat])))
         return lines
+
+
+def gradient_at(world, xy, t, lonlat=None) -> np.ndarray:
+    """The world's true gradient at points (N, 2) at times t (N,): each row's own time for a world that
+    changes in time, the (static) gradient otherwise."""
+    if hasattr(world, "gradient_at_times"):
+        return world.gradient_at_times(xy, t)
+    return world.gradient(xy, lonlat=lonlat)
+
+
+def front_distance_at(world, xy, t, level: float) -> np.ndarray:
+    """The distance from points (N, 2) to the world's front at times t (N,) (see gradient_at)."""
+    if hasattr(world, "distance_to_front_at_times"):
+        return world.distance_to_front_at_times(xy, t, level)
+    return world.distance_to_front(xy, level)
+
+
+class ImageSeriesWorld:
+    """A World (world.py) whose chlorophyll is linear in time between images: `fields` (Field, one grid
+    and land) at times `t_s` (s of mission time, ascending), held before the first and after the last.
+
+    value and gradient are exact at every time (Field.blended).  The front is that of the blend at
+    times `front_step_s` apart (cached); the distance to it at a time between two of them is the linear
+    interpolation of the two signed distances (negative on the low side), which is exact for a front
+    moving at constant velocity and keeps a crossing at zero."""
+
+    def __init__(self, fields: list, t_s, front_step_s: float = 900.0, _cache: dict | None = None) -> None:
+        t_s = np.asarray(t_s, dtype=float)
+        if len(fields) < 1 or len(fields) != t_s.size or np.any(np.diff(t_s) <= 0):
+            raise ValueError("ImageSeriesWorld needs one field per time, at strictly ascending times")
+        if front_step_s <= 0:
+            raise ValueError(f"front_step_s must be > 0; got {front_step_s}")
+        self.fields, self.t_s, self.front_step_s = list(fields), t_s, float(front_step_s)
+        self.frame, self.attrs = fields[0].frame, fields[0].attrs
+        self._fronts = {} if _cache is None else _cache  # (k, w) -> the blended Field; shared by copies
+        self._t_list = self.t_s.tolist()
+        self.set_time(0.0)
+
+    def __getattr__(self, name):  # the grid, the land mask, lon/lat ...: the first image's (one grid)
+        if name == "fields":
+            raise AttributeError(name)
+        return getattr(self.fields[0], name)
+
+    def copy(self) -> ImageSeriesWorld:
+        """Another view with its own time (one per vehicle of a fleet); the front cache is shared."""
+        return ImageSeriesWorld(self.fields, self.t_s, self.front_step_s, _cache=self._fronts)
+
+    def bracket(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """(k, w) per time: the value is (1 - w) fields[k] + w fields[k + 1] (k + 1 capped at the last)."""
+        t = np.asarray(t, dtype=float)
+        if self.t_s.size == 1:
+            return np.zeros(t.shape, int), np.zeros(t.shape)
+        k = np.clip(np.searchsorted(self.t_s, t, side="right") - 1, 0, self.t_s.size - 2)
+        w = np.clip((t - self.t_s[k]) / (self.t_s[k + 1] - self.t_s[k]), 0.0, 1.0)
+        return k, w
+
+    def set_time(self, t: float) -> None:
+        self.t = float(t)
+        ts, n = self._t_list, len(self.fields)
+        if n == 1:
+            k, w = 0, 0.0
+        else:  # bracket() of one time in plain floats (once per simulated step)
+            k = min(max(bisect.bisect_right(ts, self.t) - 1, 0), n - 2)
+            w = min(max((self.t - ts[k]) / (ts[k + 1] - ts[k]), 0.0), 1.0)
+        self._k, self._w = k, w
+        self._a, self._b = self.fields[k], self.fields[min(k + 1, n - 1)]
+
+    def _blend(self, fa: np.ndarray, fb: np.ndarray, w) -> np.ndarray:
+        w = np.asarray(w, dtype=float)
+        return (1.0 - w) * fa + w * fb
+
+    def value_at(self, x: float, y: float) -> float:
+        a = self._a.value_at(x, y)
+        return a if self._w == 0.0 else (1.0 - self._w) * a + self._w * self._b.value_at(x, y)
+
+    def value(self, xy) -> np.ndarray:
+        return self._blend(self._a.value(xy), self._b.value(xy), self._w)
+
+    def gradient(self, xy, lonlat=None) -> np.ndarray:
+        return self._blend(self._a.gradient(xy, lonlat), self._b.gradient(xy, lonlat), self._w)
+
+    def _pair(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        k, w = self.bracket(t)
+        return k, np.minimum(k + 1, len(self.fields) - 1), w
+
+    def gradient_at_times(self, xy, t) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        k, k1, w = self._pair(np.broadcast_to(t, (len(xy),)))
+        out = np.empty((len(xy), 2))
+        for a, b in set(zip(k.tolist(), k1.tolist())):  # one or two image pairs per block of rows
+            sel = (k == a) & (k1 == b)
+            out[sel] = self._blend(self.fields[a].gradient(xy[sel]), self.fields[b].gradient(xy[sel]), w[sel][:, None])
+        return out
+
+    def is_water(self, xy) -> np.ndarray:
+        return self.fields[0].is_water(xy)
+
+    def distance_to_land(self, xy) -> np.ndarray:
+        return self.fields[0].distance_to_land(xy)
+
+    def chart(self):
+        return self.fields[0].chart()
+
+    def field_at(self, t: float):
+        """The Field of the blend at time t (cached by its image pair and weight)."""
+        k, w = self.bracket(t)
+        key = (int(k), round(float(w), 12))
+        if key not in self._fronts:
+            a = self.fields[key[0]]
+            b = self.fields[min(key[0] + 1, len(self.fields) - 1)]
+            if len(self._fronts) >= 8:  # a few steps' worth: missions go forwards in time
+                self._fronts.pop(next(iter(self._fronts)))
+            if 0.0 < key[1] < 1.0 and a.interpolation == "bicubic":  # each image refined once, then blended
+                a.refined(a.FRONT_REFINE), b.refined(b.FRONT_REFINE)
+            self._fronts[key] = a if key[1] == 0.0 else (b if key[1] == 1.0 else a.blended(b, key[1]))
+        return self._fronts[key]
+
+    def front(self, level: float):
+        """The front at the current time (the blend at the nearest front step)."""
+        return self.field_at(round(self.t / self.front_step_s) * self.front_step_s).front(level)
+
+    def distance_to_front(self, xy, level: float) -> np.ndarray:
+        pts, single = as_points(xy)
+        d = self.distance_to_front_at_times(pts, np.full(len(pts), self.t), level)
+        return d[0] if single else d
+
+    def distance_to_front_at_times(self, xy, t, level: float) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        t = np.broadcast_to(np.asarray(t, dtype=float), (len(xy),))
+        j = np.floor(t / self.front_step_s)
+        s = t / self.front_step_s - j
+        out = np.zeros(len(xy))
+        for jj in np.unique(j):
+            sel = j == jj
+            for step, weight in ((jj, 1.0 - s[sel]), (jj + 1, s[sel])):
+                f = self.field_at(step * self.front_step_s)
+                d = f.distance_to_front(xy[sel], level)
+                v = f.value(xy[sel])
+                signed = np.where(np.isfinite(v) & (v < level), -d, d)
+                out[sel] += np.where(weight > 0, weight * signed, 0.0)
+        return np.abs(out)

@@ -13,6 +13,7 @@ compass degrees (0 = north, 90 = east); inside the library angles are radians fr
 
 from __future__ import annotations
 
+import datetime
 import math
 import tomllib
 import types
@@ -215,6 +216,11 @@ class EnvironmentConfig:
     # averaged over field_current_radius_m around the start, moves the field too ("": none)
     field_current_file: str = _spec("")
     field_current_radius_m: float = _spec(10_000.0, _pos, "> 0 (m around the start)")
+    # "day": the frozen image of data.day; "interpolated": linear in time between the world file's images
+    # (held before the first and after the last), the mission starting field_start_h after data.day 00:00
+    field_images: str = _spec("day", lambda v: v in ("day", "interpolated"), "'day' or 'interpolated'")
+    field_start_h: float = _spec(0.0, lambda v: -240 <= v <= 240, "hours after data.day 00:00 UTC, in [-240, 240]")
+    field_front_step_s: float = _spec(900.0, lambda v: 60 <= v <= 86_400, "in [60, 86400] s (the front's time step)")
 
 
 @dataclass(frozen=True)
@@ -352,6 +358,8 @@ def _convert(value, tp, name: str, source: str):
             raise wrong
         return value
     if tp is str:
+        if isinstance(value, datetime.date):  # a TOML date written bare (day = 2021-04-17): its ISO text
+            return value.isoformat()
         if not isinstance(value, str):
             raise wrong
         return value

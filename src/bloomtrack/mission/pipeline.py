@@ -67,14 +67,17 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     da = open_chlorophyll(resolve(cfg.data.world, data_dir))
     world = Field.from_dataarray(da, day=cfg.data.day or None, interpolation=cfg.data.interpolation)
     tr = cfg.trial
+    env = cfg.environment
     drift = field_drift(cfg, data_dir)
+    if tr.enabled and (drift is not None or env.field_images != "day"):
+        names = [n for n in ("field_drift_m_s", "field_tide_m_s", "field_current_file") if getattr(env, n)]
+        names += ["field_images"] if env.field_images != "day" else []
+        raise MissionConfigError(
+            f"environment.{', '.join(names)}: a changing field is not built for field trials (trial.enabled)"
+        )
+    if env.field_images == "interpolated":
+        world = image_series(cfg, da, world)
     if drift is not None:
-        if tr.enabled:
-            env = cfg.environment
-            names = [n for n in ("field_drift_m_s", "field_tide_m_s", "field_current_file") if getattr(env, n)]
-            raise MissionConfigError(
-                f"environment.{', '.join(names)}: a drifting field is not built for field trials (trial.enabled)"
-            )
         from ..moving import MovingWorld
 
         return MovingWorld(world, drift)
@@ -90,6 +93,37 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     if cfg.start.lon is None or cfg.start.lat is None:
         raise MissionConfigError("a field trial needs its real start: start.lat and start.lon")
     return ScaledMapWorld(world, tr.scale, origin, (tr.anchor_lon, tr.anchor_lat), (cfg.start.lon, cfg.start.lat))
+
+
+def image_series(cfg: MissionConfig, da, day_field: Field):
+    """The world file's images as one field linear in time (environment.field_images = "interpolated"):
+    mission time 0 is data.day 00:00 UTC + field_start_h; the images keep the file's time stamps."""
+    import warnings
+
+    import numpy as np
+
+    from ..moving import ImageSeriesWorld
+
+    env, source = cfg.environment, da.attrs.get("source_file", cfg.data.world)
+    if not cfg.data.day:
+        raise MissionConfigError("environment.field_images = 'interpolated' needs data.day (the mission's date)")
+    t0 = np.datetime64(cfg.data.day, "s") + np.timedelta64(round(env.field_start_h * 3600), "s")
+    t_s = (da["time"].values.astype("datetime64[s]") - t0).astype(float)
+    if np.any(np.diff(t_s) <= 0):
+        raise MissionConfigError(f"{source}: time: the images' times must be strictly ascending to interpolate them")
+    land = day_field.land_mask
+    fields = [
+        Field(da.isel(time=k), frame=day_field.frame, land_mask=land, interpolation=day_field.interpolation)
+        for k in range(t_s.size)
+    ]
+    if t_s[-1] <= 0:
+        warnings.warn(
+            f"{source}: environment.field_images = 'interpolated' but its last image "
+            f"({np.datetime_as_string(da['time'].values[-1], unit='m')}) is not after the mission start "
+            f"({np.datetime_as_string(t0, unit='m')}): the field is that image, frozen",
+            stacklevel=2,
+        )
+    return ImageSeriesWorld(fields, t_s, front_step_s=env.field_front_step_s)
 
 
 def prior_front(cfg: MissionConfig, data_dir: Path | None, world) -> list:

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..logschema import COL, DECISION_COLUMNS, REASON
 from ..missionlog import MissionLogWriter, StepLog
+from ..moving import front_distance_at, gradient_at
 from ..sensors import GPS, ChlorophyllSensor
 from ..vehicle import AUV3DOF, MODELS, KinematicVehicle
 from .config import EnvironmentConfig, MissionConfig
@@ -96,17 +97,14 @@ def truth_block(world, rows: np.ndarray) -> None:
     lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
     rows[:, COL.lon] = lon
     rows[:, COL.lat] = lat
-    if hasattr(world, "lagrangian"):  # a drifting field: each row's truth at its own time
-        xy = world.lagrangian(xy, rows[:, COL.time])
-        world = world.base
-        lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
-    g = world.gradient(xy, lonlat=(lon, lat))
+    t = rows[:, COL.time]  # a world that changes in time (moving.py): each row's truth at its own time
+    g = gradient_at(world, xy, t, lonlat=(lon, lat))
     rows[:, COL.grad_true_x] = g[:, 0]
     rows[:, COL.grad_true_y] = g[:, 1]
     levels = rows[:, COL.delta_ref]
     for level in np.unique(levels[np.isfinite(levels)]):
         sel = levels == level
-        rows[sel, COL.front_dist] = world.distance_to_front(xy[sel], float(level))
+        rows[sel, COL.front_dist] = front_distance_at(world, xy[sel], t[sel], float(level))
 
 
 def simulate(
