@@ -7,7 +7,14 @@ and against LSQ, with the frozen map as the reference; per seed, then the mean. 
 the map moved by an M2 tidal current of amplitude A m/s along each bearing (no mean drift), which
 the tracker's steady-drift setting cannot describe: the GP (assuming a frozen field) and LSQ.
 
+With --images: instead, a field that changes between the daily images.  Missions on 16 April 2021 from
+00:00 UTC (the 16th and 17th OLCI images are 24 h apart), straight east from the paper's start
+(plan.seek = bearing; the prior front of the 14th-15th is elsewhere): the frozen 16 April map against
+the images interpolated in time (environment.field_images = interpolated), GP and LSQ, and the
+interpolated images drifting too.
+
 Run:  python benchmarks/moving_front.py [--drift 0.2] [--bearings 270,0,90] [--seeds 3] [--tide 0.3] [--data-dir DIR]
+      python benchmarks/moving_front.py --images [--duration-s 21600] [--seeds 3]
 """
 
 from __future__ import annotations
@@ -34,13 +41,28 @@ def main() -> None:
     ap.add_argument("--bearings", default="270,0,90")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--tide", type=float, default=0.0, help="m/s amplitude of an M2 tide moving the map (0: none)")
-    ap.add_argument("--duration-s", type=float, default=10800.0)
+    ap.add_argument("--images", action="store_true", help="the field interpolated between the daily images")
+    ap.add_argument("--duration-s", type=float, default=None, help="s (default 10800; 21600 with --images)")
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     args = ap.parse_args()
-    base = [f"limits.max_time_s={args.duration_s}"]
-    print(f"| drift towards | case | end | {' | '.join(KEYS)} | settled vs frozen map |")
-    print("|---|---|---|---|---|---|---|")
+    duration = args.duration_s or (21600.0 if args.images else 10800.0)
+    base = [f"limits.max_time_s={duration}"]
+    print(f"| drift towards | case | end | {' | '.join(KEYS)} | settled vs frozen map | mission wall (s) |")
+    print("|---|---|---|---|---|---|---|---|")
     with TemporaryDirectory(prefix="bloomtrack-moving-") as tmp:
+        if args.images:
+            day16 = base + ["data.day=2021-04-16", "data.days_before=2", "plan.seek=bearing"]
+            images = day16 + ["environment.field_images=interpolated"]
+            drift = [f"environment.field_drift_m_s={args.drift}", "environment.field_drift_bearing_deg=270"]
+            know = [f"estimator.field_drift_m_s={args.drift}", "estimator.field_drift_bearing_deg=270"]
+            cases = {
+                "frozen 16 April map, GP": day16,
+                "images 16-17 April interpolated, GP": images,
+                "images interpolated, LSQ": images + ["estimator.kind='lsq'"],
+                f"images interpolated and drifting {args.drift:g} m/s, GP knowing the drift": images + drift + know,
+            }
+            run_cases(cases, "-", args, tmp)
+            return
         for bearing in [float(b) for b in args.bearings.split(",")]:
             drift = [f"environment.field_drift_m_s={args.drift}", f"environment.field_drift_bearing_deg={bearing}"]
             know = [f"estimator.field_drift_m_s={args.drift}", f"estimator.field_drift_bearing_deg={bearing}"]
@@ -54,24 +76,27 @@ def main() -> None:
                 tide = [f"environment.field_tide_m_s={args.tide}", f"environment.field_tide_bearing_deg={bearing}"]
                 cases[f"tide {args.tide:g} m/s, GP"] = base + tide
                 cases[f"tide {args.tide:g} m/s, LSQ"] = base + tide + ["estimator.kind='lsq'"]
-            ref = None
-            for name, ov in cases.items():
-                vals, ends = [], set()
-                for seed in range(args.seeds):
-                    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov + [f"run.seed={seed}"])
-                    out = Path(tmp) / f"{bearing:g}_{name.replace(' ', '_')}_{seed}"
-                    r = run_pipeline(cfg, out, data_dir=args.data_dir, kernel=OLCI_KERNEL, report=False)
-                    m = compute_metrics(read_log(r.mission.logdir))
-                    vals.append([m[k] if m[k] is not None else np.nan for k in KEYS])
-                    ends.add(r.mission.end_reason.split(" (")[0])
-                mean = np.nanmean(np.array(vals, dtype=float), axis=0)
-                ref = mean[0] if ref is None else ref
-                cells = " | ".join(
-                    f"{v:.4f}" if k != "front_distance_mean_m" else f"{v:.1f}" for k, v in zip(KEYS, mean)
-                )
-                print(
-                    f"| {bearing:g} | {name} | {', '.join(sorted(ends))} | {cells} | {mean[0] / ref:.2f}x |", flush=True
-                )
+            run_cases(cases, f"{bearing:g}", args, tmp)
+
+
+def run_cases(cases: dict, label: str, args, tmp: str) -> None:
+    """Each case over the seeds; one table row of means per case, the first case the reference."""
+    ref = None
+    for name, ov in cases.items():
+        vals, ends, wall = [], set(), 0.0
+        for seed in range(args.seeds):
+            cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov + [f"run.seed={seed}"])
+            out = Path(tmp) / f"{label}_{name.replace(' ', '_')}_{seed}"
+            r = run_pipeline(cfg, out, data_dir=args.data_dir, kernel=OLCI_KERNEL, report=False)
+            m = compute_metrics(read_log(r.mission.logdir))
+            vals.append([m[k] if m[k] is not None else np.nan for k in KEYS])
+            ends.add(r.mission.end_reason.split(" (")[0])
+            wall += r.mission.wall_time_s
+        mean = np.nanmean(np.array(vals, dtype=float), axis=0)
+        ref = mean[0] if ref is None else ref
+        cells = " | ".join(f"{v:.4f}" if k != "front_distance_mean_m" else f"{v:.1f}" for k, v in zip(KEYS, mean))
+        ended = ", ".join(sorted(ends))
+        print(f"| {label} | {name} | {ended} | {cells} | {mean[0] / ref:.2f}x | {wall / args.seeds:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

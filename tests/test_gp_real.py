@@ -91,3 +91,36 @@ def test_train_and_fit_cli_on_the_synthetic_scenario(synthetic_scenario, tmp_pat
     assert "average relative error" in r.output and png.exists() and png.stat().st_size > 20_000
     r = runner.invoke(app, ["train", "--data", str(synthetic_scenario.model_path), "--day", "2024-05-02"])
     assert r.exit_code == 2 and "3 days before 2024-05-02" in r.output
+
+
+def test_the_space_time_kernel_finds_its_time_scale():
+    """On samples of a known separable space-time GP the ML time scale is the true one (within 20 %)."""
+    from bloomtrack.gp.kernels import Matern32
+    from bloomtrack.gp.training import fit_time_scale, matern32_time
+
+    k = Matern32(4.0, (2000.0, 1500.0))
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 10_000, (150, 2))
+    t = np.arange(6) * 86_400.0
+    for tau in (20 * 3600.0, 60 * 3600.0):  # daily images resolve time scales of about a day and more
+        K = np.kron(matern32_time(np.subtract.outer(t, t), tau), k(X)) + 1e-6 * np.eye(900)
+        Y = (np.linalg.cholesky(K) @ rng.standard_normal(900)).reshape(6, 150)
+        fit = fit_time_scale(X, Y, t, k, 1e-3)
+        assert fit.tau_s == pytest.approx(tau, rel=0.2)
+        assert fit.nll < fit.nll_independent_days and fit.nll < fit.nll_persistent
+    with pytest.raises(ValueError, match="days >= 2"):
+        fit_time_scale(X, Y[:1], t[:1], k, 1e-3)
+
+
+def test_train_fits_the_time_scale_of_the_real_days(real_files, tmp_path):
+    """`bloomtrack train --time-scale-cells`: the OLCI days before 17 April are correlated over about a day
+    (independent days, the paper's assumption, are less likely), and the kernel JSON keeps tau."""
+    from bloomtrack.gp.training import KernelFit
+
+    out = tmp_path / "k.json"
+    args = ["train", "--data", str(real_files[1]), "--day", "2021-04-17", "--points", "200", "--starts", "1"]
+    r = CliRunner().invoke(app, [*args, "--workers", "1", "--time-scale-cells", "200", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "against" in r.output and "for independent days" in r.output
+    tau_h = KernelFit.load(out).time_scale_s / 3600.0
+    assert 6.0 < tau_h < 120.0

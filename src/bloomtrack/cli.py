@@ -199,6 +199,9 @@ def train(
     starts: int = typer.Option(10, "--starts", min=1, help="multi-start count (Latin hypercube)"),
     workers: int = typer.Option(0, "--workers", help="parallel processes (0: one per core)"),
     seed: int = typer.Option(0, "--seed"),
+    time_scale_cells: int = typer.Option(
+        0, "--time-scale-cells", min=0, help="also fit the space-time kernel's time scale on this many cells (0: no)"
+    ),
     out: Path = typer.Option(Path("kernel.json"), "-o", "--out"),
 ) -> None:
     """Maximum-likelihood Matern 3/2 hyperparameters from the days before DAY (paper eq. 3)."""
@@ -209,9 +212,8 @@ def train(
     from .outputs import check_output_file
 
     check_output_file(out)
-    days, frame, labels = training_days(
-        open_chlorophyll(data), day, days_before=days_before, n_points=points, seed=seed
-    )
+    da = open_chlorophyll(data)
+    days, frame, labels = training_days(da, day, days_before=days_before, n_points=points, seed=seed)
     n_workers = workers or min(starts, os.cpu_count() or 1)
     _say(f"training on {', '.join(labels)}: {points} points a day, {starts} starts, {n_workers} workers")
 
@@ -222,6 +224,18 @@ def train(
         )
 
     fit = train_kernel(days, noise_std, n_starts=starts, seed=seed, workers=n_workers, frame=frame, progress=progress)
+    if time_scale_cells:
+        from .gp.training import fit_time_scale
+        from .gp.training import time_scale_cells as cells_of
+
+        X, Y, t_s = cells_of(da, day, days_before=days_before, n_cells=time_scale_cells, frame=frame, seed=seed)
+        ts = fit_time_scale(X, Y, t_s, fit.kernel, noise_std)
+        fit.time_scale_s = ts.tau_s
+        _say(
+            f"space-time kernel on {ts.n_cells} cells x {len(t_s)} days: tau {ts.tau_s / 3600:.1f} h "
+            f"(correlation {ts.correlation(86_400.0):.3f} at 1 day, 1 - {1 - ts.correlation(200.0):.1e} at 200 s); "
+            f"NLL {ts.nll:.1f} against {ts.nll_independent_days:.1f} for independent days"
+        )
     fit.save(out)
     lon_deg, lat_deg = fit.lengthscales_deg
     _table(

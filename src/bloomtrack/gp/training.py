@@ -134,6 +134,7 @@ class KernelFit:
     starts: list[StartResult] = field(default_factory=list)
     wall_time_s: float = 0.0
     frame_origin: tuple[float, float] | None = None  # (lat0, lon0)
+    time_scale_s: float | None = None  # the separable space-time kernel's tau (fit_time_scale), when fitted
 
     @property
     def kernel(self) -> Matern32:
@@ -314,3 +315,85 @@ def training_days(
         out.append((np.column_stack([gx[pick], gy[pick]]), values[pick].astype(float)))
         labels.append(str(day_stamps[k]))
     return out, frame, labels
+
+
+# ---------------------------------------------------------------------------------------------- time
+def matern32_time(dt_s, tau_s: float) -> np.ndarray:
+    """The Matern 3/2 correlation in time, (1 + r) exp(-r) with r = sqrt(3) |dt| / tau."""
+    r = np.sqrt(3.0) * np.abs(np.asarray(dt_s, dtype=float)) / tau_s
+    return (1.0 + r) * np.exp(-r)
+
+
+@dataclass
+class TimeScaleFit:
+    """A separable space-time kernel k_s(x, x') k_t(t - t') fitted on images of several days: the spatial
+    kernel held, the time length scale tau by maximum likelihood over the days jointly."""
+
+    tau_s: float
+    nll: float
+    nll_independent_days: float  # tau -> 0: the days independent (what train_kernel assumes)
+    nll_persistent: float  # tau -> infinity: one field, the days its noisy repeats
+    n_cells: int
+    day_times_s: list[float]
+
+    def correlation(self, dt_s) -> np.ndarray:
+        return matern32_time(dt_s, self.tau_s)
+
+
+def _space_time_nll(Ks: np.ndarray, Kt: np.ndarray, y: np.ndarray, noise_var: float) -> float:
+    K = np.kron(Kt, Ks)
+    K[np.diag_indices_from(K)] += noise_var
+    L, info = lapack.dpotrf(K, lower=1, clean=1)
+    if info != 0:
+        return _FAILED_NLL
+    a = lapack.dpotrs(L, y, lower=1)[0]
+    return float(0.5 * y @ a + np.sum(np.log(np.diag(L))) + 0.5 * len(y) * LOG_2PI)
+
+
+def fit_time_scale(
+    X: np.ndarray, Y: np.ndarray, day_times_s, kernel: Matern32, noise_std: float, bounds_s=(600.0, 1e8)
+) -> TimeScaleFit:
+    """tau of k_t by maximum likelihood: X (n, 2) cells (metres) seen on every day, Y (days, n) their
+    values, day_times_s the days' times.  The spatial kernel is the one trained per day (train_kernel)."""
+    from scipy.optimize import minimize_scalar
+
+    X, Y = np.asarray(X, dtype=float), np.asarray(Y, dtype=float)
+    t = np.asarray(day_times_s, dtype=float)
+    if Y.shape != (t.size, len(X)) or t.size < 2 or not np.all(np.isfinite(Y)):
+        raise ValueError("fit_time_scale needs finite Y (days >= 2, n) for X (n, 2) and one time per day")
+    Ks, y, nv = kernel(X), Y.ravel(), float(noise_std) ** 2
+    dt = np.subtract.outer(t, t)
+
+    def nll(log_tau: float) -> float:
+        return _space_time_nll(Ks, matern32_time(dt, np.exp(log_tau)), y, nv)
+
+    res = minimize_scalar(nll, bounds=np.log(bounds_s), method="bounded", options={"xatol": 1e-3})
+    return TimeScaleFit(
+        tau_s=float(np.exp(res.x)),
+        nll=float(res.fun),
+        nll_independent_days=_space_time_nll(Ks, np.eye(t.size), y, nv),
+        nll_persistent=_space_time_nll(Ks, np.ones((t.size, t.size)) + 1e-9 * np.eye(t.size), y, nv),
+        n_cells=len(X),
+        day_times_s=[float(v) for v in t],
+    )
+
+
+def time_scale_cells(
+    da: xr.DataArray, mission_day, *, days_before: int = 3, n_cells: int = 400, frame: LocalFrame, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X (n, 2) m, Y (days, n), day times (s)) for fit_time_scale: n random cells with a value on every
+    one of the days_before days before mission_day (the same cells each day, so the days can be compared)."""
+    stamps = da["time"].values
+    earlier = np.flatnonzero(stamps.astype("datetime64[D]") < np.datetime64(mission_day, "D"))[-days_before:]
+    source = da.attrs.get("source_file", "data")
+    if earlier.size < 2:
+        raise ValueError(f"{source}: the time scale needs 2 or more days before {mission_day}")
+    values = da.values[earlier].reshape(earlier.size, -1).astype(float)
+    seen = np.flatnonzero(np.all(np.isfinite(values), axis=0))
+    if seen.size < 10:
+        raise ValueError(f"{source}: fewer than 10 cells have a value on every day")
+    pick = np.random.default_rng(seed).choice(seen, min(n_cells, seen.size), replace=False)
+    lon2, lat2 = np.meshgrid(da.lon.values, da.lat.values)
+    gx, gy = frame.to_xy(lon2.ravel()[pick], lat2.ravel()[pick])
+    t_s = (stamps[earlier] - stamps[earlier[0]]) / np.timedelta64(1, "s")
+    return np.column_stack([gx, gy]), values[:, pick], t_s.astype(float)
