@@ -4,8 +4,9 @@ The 17 April 2021 OLCI map advected at --drift m/s (towards each of --bearings),
 mission from the paper's start: the GP that knows the drift (samples in the drifting frame, the
 course crabbed against the drift: estimator.field_drift_*) against the GP that assumes a frozen field
 and against LSQ, with the frozen map as the reference; per seed, then the mean.  With --tide A, also
-the map moved by an M2 tidal current of amplitude A m/s along each bearing (no mean drift), which
-the tracker's steady-drift setting cannot describe: the GP (assuming a frozen field) and LSQ.
+the map moved by an M2 tidal current of amplitude A m/s along each bearing (no mean drift): the GP
+assuming a frozen field, the GP knowing the tide (estimator.field_tide_*, a tide prediction),
+and LSQ.
 
 With --images: instead, a field that changes between the daily images.  Missions on 16 April 2021 from
 00:00 UTC (the 16th and 17th OLCI images are 24 h apart), straight east from the paper's start
@@ -74,7 +75,9 @@ def main() -> None:
             }
             if args.tide > 0:
                 tide = [f"environment.field_tide_m_s={args.tide}", f"environment.field_tide_bearing_deg={bearing}"]
+                knows = [f"estimator.field_tide_m_s={args.tide}", f"estimator.field_tide_bearing_deg={bearing}"]
                 cases[f"tide {args.tide:g} m/s, GP"] = base + tide
+                cases[f"tide {args.tide:g} m/s, GP knowing the tide"] = base + tide + knows
                 cases[f"tide {args.tide:g} m/s, LSQ"] = base + tide + ["estimator.kind='lsq'"]
             run_cases(cases, f"{bearing:g}", args, tmp)
 

@@ -89,6 +89,32 @@ def test_a_drifting_front_is_tracked_by_the_gp_that_knows_the_drift(real_files, 
     assert out["aware"]["gradient_median_rad"] < 0.03
 
 
+def test_a_tidal_front_is_tracked_by_the_gp_that_knows_the_tide(tmp_path):
+    """The map moved by an M2 tide of 0.3 m/s east-west; the tracker given the same tide (a tide prediction)
+    puts its samples where the water now is, so the reversing motion stops reading as gradient."""
+    from bloomtrack.moving import TidalDrift, steady_and_tidal_drift
+
+    tide = ["limits.max_time_s=3600.0", "environment.field_tide_m_s=0.3", "environment.field_tide_bearing_deg=270.0"]
+    know = ["estimator.field_tide_m_s=0.3", "estimator.field_tide_bearing_deg=270.0"]
+    out = {}
+    for name, ov in {"frozen": tide, "aware": tide + know}.items():
+        cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov)
+        r = run_pipeline(cfg, tmp_path / name, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+        out[name] = compute_metrics(read_log(r.mission.logdir))
+    assert out["aware"]["reached_front"] and out["frozen"]["reached_front"]
+    assert out["frozen"]["gradient_median_rad"] > 3 * out["aware"]["gradient_median_rad"]
+    assert out["aware"]["gradient_median_rad"] < 0.03
+    # the core's per-step drift is the world's: displacement and velocity in plain floats
+    d = steady_and_tidal_drift(0.1, 90.0, 0.3, 270.0, 44_714.0, 20.0)
+    for t in (0.0, 1234.5, 30_000.0):
+        dx, dy, u, v = d.at(t)
+        np.testing.assert_allclose([dx, dy], d.displacement(t), atol=1e-9)
+        h = 0.5
+        np.testing.assert_allclose([u, v], (d.displacement(t + h) - d.displacement(t - h)) / (2 * h), atol=1e-7)
+    assert isinstance(steady_and_tidal_drift(0, 0, 0.3, 270.0, 44_714.0, 0.0), TidalDrift)
+    assert steady_and_tidal_drift(0, 0, 0, 0, 44_714.0, 0.0) is None
+
+
 def test_a_drifting_field_trial_is_refused(tmp_path):
     cfg = load_config(ROOT / "configs" / "field_trial.toml", ["environment.field_drift_m_s=0.1"])
     from bloomtrack.mission.pipeline import load_world

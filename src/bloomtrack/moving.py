@@ -20,6 +20,7 @@ and `front_distance_at(world, xy, t, level)` (a frozen world ignores t).
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -45,6 +46,10 @@ class SteadyDrift:
         t = np.asarray(t, dtype=float)
         return np.stack([self.u * t, self.v * t], axis=-1)
 
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        """(D_x, D_y, u, v) at one time in plain floats (the tracker core's per-step path)."""
+        return self.u * t, self.v * t, self.u, self.v
+
 
 @dataclass(frozen=True)
 class TidalDrift:
@@ -63,6 +68,13 @@ class TidalDrift:
         ex, ey = drift_vector(1.0, self.bearing_deg)
         return np.stack([ex * along, ey * along], axis=-1)
 
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        w, ph = 2.0 * math.pi / self.period_s, math.radians(self.phase_deg)
+        along = self.amplitude_m_s / w * (math.sin(w * t + ph) - math.sin(ph))
+        speed = self.amplitude_m_s * math.cos(w * t + ph)
+        ex, ey = drift_vector(1.0, self.bearing_deg)
+        return ex * along, ey * along, ex * speed, ey * speed
+
 
 @dataclass(frozen=True)
 class CurrentSeriesDrift:
@@ -79,6 +91,11 @@ class CurrentSeriesDrift:
 
     def velocity(self, t) -> tuple[np.ndarray, np.ndarray]:
         return np.interp(t, self.t_s, self.u), np.interp(t, self.t_s, self.v)
+
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        dx, dy = self.displacement(t)
+        u, v = self.velocity(t)
+        return float(dx), float(dy), float(u), float(v)
 
     @cached_property
     def _knots(self) -> dict:
@@ -122,6 +139,26 @@ class SumDrift:
 
     def displacement(self, t) -> np.ndarray:
         return sum(p.displacement(t) for p in self.parts)
+
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        parts = [p.at(t) for p in self.parts]
+        return tuple(sum(q[k] for q in parts) for k in range(4))
+
+
+def steady_and_tidal_drift(
+    steady_m_s: float, steady_bearing_deg: float, tide_m_s: float, tide_bearing_deg: float, tide_period_s: float,
+    tide_phase_deg: float, more: tuple = (),
+):  # fmt: skip
+    """The drift of a steady current plus a tide (either 0: absent) plus `more` drifts; None for no drift."""
+    parts = []
+    if steady_m_s > 0:
+        parts.append(SteadyDrift(*drift_vector(steady_m_s, steady_bearing_deg)))
+    if tide_m_s > 0:
+        parts.append(TidalDrift(tide_m_s, tide_bearing_deg, tide_period_s, tide_phase_deg))
+    parts += list(more)
+    if not parts:
+        return None
+    return parts[0] if len(parts) == 1 else SumDrift(tuple(parts))
 
 
 class MovingWorld:

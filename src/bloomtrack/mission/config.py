@@ -94,6 +94,12 @@ class EstimatorConfig:
     # go to the estimator in the drifting frame (x - u t, y - v t), so old samples stay where the field is
     field_drift_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: a frozen field)")
     field_drift_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
+    # the tide as the tracker knows it (a tide prediction): amplitude cos(2 pi t / period + phase) towards
+    # the bearing, added to the steady drift; samples and course as above
+    field_tide_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: no tide)")
+    field_tide_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) (the flood)")
+    field_tide_period_s: float = _spec(44_714.0, _pos, "> 0 (s; the M2 tide by default)")
+    field_tide_phase_deg: float = _spec(0.0, lambda v: -360 <= v <= 360, "in [-360, 360] degrees")
 
 
 @dataclass(frozen=True)

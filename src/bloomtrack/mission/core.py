@@ -430,11 +430,17 @@ class TrackerCore:
         self.frame = frame
         self.estimator = estimator
         self.neighbours: list[tuple[float, float]] = []  # other vehicles' last known positions (a fleet)
-        self._drift = None
-        if cfg.estimator.field_drift_m_s > 0:
-            from ..moving import drift_vector
+        from ..moving import steady_and_tidal_drift
 
-            self._drift = drift_vector(cfg.estimator.field_drift_m_s, cfg.estimator.field_drift_bearing_deg)
+        e = cfg.estimator  # the field's drift as the tracker knows it (None: a frozen field)
+        self._drift = steady_and_tidal_drift(
+            e.field_drift_m_s,
+            e.field_drift_bearing_deg,
+            e.field_tide_m_s,
+            e.field_tide_bearing_deg,
+            e.field_tide_period_s,
+            e.field_tide_phase_deg,
+        )
         self.chart = chart
         ctl = cfg.control
         self.delta_ref = ctl.delta_ref
@@ -553,7 +559,8 @@ class TrackerCore:
         if not (math.isfinite(value) and self.cfg.sanity.valid_range[0] <= value <= self.cfg.sanity.valid_range[1]):
             return
         if self._drift is not None:
-            x, y = x - self._drift[0] * t, y - self._drift[1] * t
+            dx, dy, _, _ = self._drift.at(t)
+            x, y = x - dx, y - dy
         self.estimator.receive(x, y, value)
 
     def set_neighbours(self, positions: list[tuple[float, float]]) -> None:
@@ -748,7 +755,8 @@ class TrackerCore:
                 if self._set_position_noise is not None:  # the navigation filter's position std (NIGP)
                     self._set_position_noise(nav.position_std_m)
                 if self._drift is not None:  # the estimator works in the drifting field's frame
-                    px, py = px - self._drift[0] * t, py - self._drift[1] * t
+                    ddx, ddy, _, _ = self._drift.at(t)
+                    px, py = px - ddx, py - ddy
                 est = self.estimator.step(px, py, chl)
                 if est is not None:
                     gx, gy = est
@@ -817,7 +825,9 @@ class TrackerCore:
             if have_grad:
                 dx, dy, sx_, sy_, fx, fy = self.law.command_xy(filtered, ux, uy)
                 self.course = (
-                    math.atan2(dy, dx) if self._drift is None else crab_course(dx, dy, self.speed, self._drift)
+                    math.atan2(dy, dx)
+                    if self._drift is None
+                    else crab_course(dx, dy, self.speed, self._drift.at(t)[2:])
                 )
             c = self.course
             if self.neighbours:

@@ -30,18 +30,10 @@ def resolve(path_text: str, data_dir: Path | None) -> Path:
 def field_drift(cfg: MissionConfig, data_dir: Path | None = None):
     """How the chlorophyll field moves ([environment] field_drift_*, field_tide_*, field_current_file),
     or None for the frozen map of the day."""
-    from ..moving import CurrentSeriesDrift, SteadyDrift, SumDrift, TidalDrift, drift_vector
+    from ..moving import CurrentSeriesDrift, steady_and_tidal_drift
 
     env = cfg.environment
-    parts = []
-    if env.field_drift_m_s > 0:
-        parts.append(SteadyDrift(*drift_vector(env.field_drift_m_s, env.field_drift_bearing_deg)))
-    if env.field_tide_m_s > 0:
-        parts.append(
-            TidalDrift(
-                env.field_tide_m_s, env.field_tide_bearing_deg, env.field_tide_period_s, env.field_tide_phase_deg
-            )
-        )
+    more = ()
     if env.field_current_file:
         from ..data.currents import area_mean_current
 
@@ -54,10 +46,16 @@ def field_drift(cfg: MissionConfig, data_dir: Path | None = None):
             env.field_current_radius_m,
             cfg.data.day,
         )
-        parts.append(CurrentSeriesDrift(t_s, u, v))
-    if not parts:
-        return None
-    return parts[0] if len(parts) == 1 else SumDrift(tuple(parts))
+        more = (CurrentSeriesDrift(t_s, u, v),)
+    return steady_and_tidal_drift(
+        env.field_drift_m_s,
+        env.field_drift_bearing_deg,
+        env.field_tide_m_s,
+        env.field_tide_bearing_deg,
+        env.field_tide_period_s,
+        env.field_tide_phase_deg,
+        more,
+    )
 
 
 def load_world(cfg: MissionConfig, data_dir: Path | None = None):
