@@ -317,6 +317,15 @@ def test_a_mission_on_the_interpolated_images(real_files, tmp_path):
     world = load_world(cfg, REAL_DATA_DIR)
     assert isinstance(world, ImageSeriesWorld)
     np.testing.assert_allclose(world.t_s, np.array([-2, -1, 0, 1]) * 86_400.0 - 6 * 3600.0)
+    # the report draws the front at the mission's end too: the blend at its last time
+    from bloomtrack.mission.report import front_at_end
+
+    end = front_at_end(json.loads(ds.attrs["meta"])["config"], REAL_DATA_DIR, ds, 7.45)
+    world.set_time(float(ds["time"].values[-1]))
+    expect = [line.lonlat for line in world.front(7.45)]
+    assert len(end) == len(expect) and all(np.array_equal(a, b) for a, b in zip(end, expect))
+    assert sum(map(len, end)) != sum(len(line.lonlat) for line in f16.front(7.45))
+    assert front_at_end(load_config(ROOT / "configs" / "paper_mission.toml").to_dict(), REAL_DATA_DIR, ds, 7.45) is None
     # a mission after the file's last image is that image, frozen, and says so
     late = load_config(ROOT / "configs" / "paper_mission.toml", ["environment.field_images=interpolated"])
     with pytest.warns(UserWarning, match="last image .* is not after the mission start"):

@@ -114,8 +114,10 @@ def plot_mission_overview(
     land_mask: np.ndarray | None = None,
     bbox=None,
     front_lines: list[np.ndarray] | None = None,
+    end_front_lines: list[np.ndarray] | None = None,
 ) -> Path:
-    """Field (cmocean algae), front black, trajectory red, start star, end square."""
+    """Field (cmocean algae), front black, trajectory red, start star, end square; for a field that changes
+    in time, end_front_lines: the front at the mission's end (dashed)."""
     fig, ax = plt.subplots(figsize=(8, 7), constrained_layout=True)
     lon, lat = _track(ds)
     if image is not None:
@@ -129,6 +131,8 @@ def plot_mission_overview(
             land = land_mask
         mesh = draw_chlorophyll_map(ax, image, land_mask=land, level=level, front_lines=front_lines)
         fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
+    for k, line in enumerate(end_front_lines or []):
+        ax.plot(line[:, 0], line[:, 1], color="black", lw=1.0, ls="--", label=None if k else "front at the end")
     ax.plot(lon, lat, color="red", lw=1.2, label="AUV trajectory")
     ax.plot(lon[0], lat[0], marker="*", ms=14, color="red", mec="black", ls="none", label="start")
     ax.plot(lon[-1], lat[-1], marker="s", ms=9, color="red", mec="black", ls="none", label="end")

@@ -76,6 +76,7 @@ def write_report(
             except (DataError, KeyError):
                 image = None
             break
+    end_front = front_at_end(cfg, data_dir, ds, level) if front_lines is not None else None
     figures = {}
     tr = cfg.get("trial", {})
     if tr.get("enabled") and ds.sizes["obs"] > 0 and image is not None:
@@ -94,8 +95,15 @@ def write_report(
         bbox = mission_bbox(lon, lat, also)
         figures = {
             "overview": plot_mission_overview(
-                ds, image, outdir / "overview.png", level, land, bbox=bbox, front_lines=front_lines
-            ),
+                ds,
+                image,
+                outdir / "overview.png",
+                level,
+                land,
+                bbox=bbox,
+                front_lines=front_lines,
+                end_front_lines=end_front,
+            ),  # fmt: skip
             "zooms": plot_mission_zooms(ds, image, outdir / "zooms.png", level, land, front_lines=front_lines),
             "timeseries": plot_mission_timeseries(ds, outdir / "timeseries.png", level),
         }
@@ -119,6 +127,21 @@ def write_report(
     lines += [f"![{name}]({p.name})" for name, p in figures.items()] or ["No step was logged: no figures."]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
     return metrics, figures
+
+
+def front_at_end(cfg: dict, data_dir: Path | None, ds, level: float) -> list[np.ndarray] | None:
+    """The front at the mission's last time when the world changed in time (a drift, a tide, a current
+    file, interpolated images), as lon/lat polylines; None for a frozen map."""
+    env = cfg.get("environment", {})
+    changing = any(env.get(k) for k in ("field_drift_m_s", "field_tide_m_s", "field_current_file"))
+    if not (changing or env.get("field_images", "day") != "day") or ds.sizes["obs"] == 0:
+        return None
+    from .config import from_dict
+    from .pipeline import load_world
+
+    world = load_world(from_dict(cfg, "the log's config"), data_dir)
+    world.set_time(float(ds["time"].values[-1]))
+    return [line.lonlat for line in world.front(level)]
 
 
 def _nearest_front_point(lines: list[np.ndarray], lon: float, lat: float) -> np.ndarray:
