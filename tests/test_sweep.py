@@ -98,6 +98,28 @@ def test_fleet_missions_run_in_the_dask_sweep_like_single_ones(base, tmp_path):
     assert list(summary["runs"]) == [1, 1] and np.isfinite(summary["gradient_median_rad_mean"]).all()
 
 
+def test_a_sweep_of_a_moving_world_runs_on_the_moving_world(base, tmp_path):
+    """The world a run flies is the one its environment describes (a drifting field here): the row is the
+    mission flown directly with the drift, not the frozen map of a world cached for another config."""
+    from bloomtrack.gp.training import KernelFit
+    from bloomtrack.metrics import compute_metrics
+    from bloomtrack.mission.pipeline import run_pipeline
+    from bloomtrack.missionlog import read_log
+
+    specs = grid([0.01], ["lsq"], 1)
+    frozen = run_sweep(base, specs, tmp_path / "frozen", kernel=KERNEL, data_dir=None, duration_s=None)
+    drift = base.set({"environment.field_drift_m_s": 0.1, "environment.field_drift_bearing_deg": 270.0})
+    moving = run_sweep(drift, specs, tmp_path / "moving", kernel=KERNEL, data_dir=None, duration_s=None)
+    cfg = sweep_mod.run_config(sweep_mod.study_config(drift, None), specs[0])
+    direct = run_pipeline(cfg, tmp_path / "direct", kernel=KernelFit(**KERNEL), report=False)
+    m = compute_metrics(read_log(direct.mission.logdir))
+    row = moving.iloc[0]
+    assert row["status"] == "ok"
+    for key in ("gradient_median_rad", "tracking_rms", "front_distance_mean_m"):
+        assert row[key] == pytest.approx(m[key], rel=1e-12), key
+    assert row["gradient_median_rad"] != pytest.approx(frozen.iloc[0]["gradient_median_rad"], rel=1e-3)
+
+
 def test_a_failing_run_is_recorded_and_the_others_complete(base, tmp_path, monkeypatch):
     real = sweep_mod.run_one
 

@@ -167,10 +167,13 @@ def run_one(
     logdir = Path(keep_log) / rid if keep_log else Path(tempfile.mkdtemp(prefix="bloomtrack-run-"))
     try:
         d = cfg.to_dict()
-        key = json.dumps(
-            {"data": d["data"], "trial": d["trial"], "start": d["start"], "control": d["control"]}, sort_keys=True
-        )
+        # what the world is made of: the data, the trial, the start, the level, and the environment (a drift,
+        # a tide, a current file, interpolated images make the world change in time)
+        parts = ("data", "trial", "start", "control", "environment")
+        key = json.dumps({k: d[k] for k in parts}, sort_keys=True)
         world = _world(key, data_dir)
+        if hasattr(world, "set_time"):  # a world with a time: this run's own view of the cached one
+            world = world.copy()
         fit = KernelFit(**kernel) if kernel is not None else None
         from ..mission.pipeline import mission_kernel
 
