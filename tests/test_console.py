@@ -85,6 +85,11 @@ def test_plan_rules_are_the_plan_files(client, console, tmp_path):
     )
     assert area.status_code == 422 and "outside plan.area" in area.json()["error"]
     assert client.post("/api/plan/validate", content=b"{not json").status_code == 422
+    # the world is the console's: a plan that would move the field is refused, one with a vehicle current is not
+    drift = client.post("/api/plan/validate", json={**plan(), "environment": {"field_drift_m_s": 0.2}})
+    assert drift.status_code == 422 and "environment.field_drift_m_s" in drift.json()["error"]
+    current = client.post("/api/plan/validate", json={**plan(), "environment": {"current_m_s": 0.1}})
+    assert current.status_code == 200
     # saved as a plan file that `bloomtrack mission --plan` reads back to the same route
     saved = client.post("/api/plans", json={"name": "two-legs", "plan": plan(waypoints=WATER, delta_ref=7.0)})
     assert saved.status_code == 200

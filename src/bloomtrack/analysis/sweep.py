@@ -151,7 +151,7 @@ def run_one(
     """One mission; returns its result row (never raises: failures are rows with status 'error')."""
     from ..gp.training import KernelFit
     from ..metrics import compute_metrics
-    from ..mission.pipeline import build_estimator
+    from ..mission.pipeline import build_estimator, world_settings
     from ..mission.simulate import simulate
     from ..missionlog import read_log
 
@@ -166,11 +166,7 @@ def run_one(
     t0 = time.perf_counter()
     logdir = Path(keep_log) / rid if keep_log else Path(tempfile.mkdtemp(prefix="bloomtrack-run-"))
     try:
-        d = cfg.to_dict()
-        # what the world is made of: the data, the trial, the start, the level, and the environment (a drift,
-        # a tide, a current file, interpolated images make the world change in time)
-        parts = ("data", "trial", "start", "control", "environment")
-        key = json.dumps({k: d[k] for k in parts}, sort_keys=True)
+        key = json.dumps(world_settings(cfg), sort_keys=True)  # a drift or interpolated images included
         world = _world(key, data_dir)
         if hasattr(world, "set_time"):  # a world with a time: this run's own view of the cached one
             world = world.copy()

@@ -65,7 +65,16 @@ class Console:
         """The base config with a plan document merged over it, validated against the chart."""
         if not isinstance(doc, dict):
             raise MissionConfigError(f"{source}: expected a plan document {{plan: {{...}}, limits: {{...}}}}")
+        from ..mission.pipeline import world_settings
+
         cfg = apply_plan(doc, self.cfg, source)
+        old, new = world_settings(self.cfg)["environment"], world_settings(cfg)["environment"]
+        changed = [k for k in new if new[k] != old[k]]
+        if changed:  # the console's world was loaded once, at its start
+            raise MissionConfigError(
+                f"{source}: environment.{', '.join(changed)}: the console's world is loaded at its start; "
+                "start the console with this setting (--set) to fly it"
+            )
         validate_route(cfg, self.world.chart(), source)
         return cfg
 

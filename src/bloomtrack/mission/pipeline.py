@@ -58,6 +58,13 @@ def field_drift(cfg: MissionConfig, data_dir: Path | None = None):
     )
 
 
+def world_settings(cfg: MissionConfig) -> dict:
+    """The settings load_world reads: two configs with the same ones have the same world (and prior front)."""
+    d = cfg.to_dict()
+    env = {k: v for k, v in d["environment"].items() if k.startswith("field_")}
+    return {"data": d["data"], "trial": d["trial"], "start": d["start"], "control": d["control"], "environment": env}
+
+
 def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     """The world: the mission day's Field, or with [trial] enabled the scaled map placed at the start."""
     if not cfg.data.world:
