@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import threading
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -267,7 +268,7 @@ class ImageSeriesWorld:
     interpolation of the two signed distances (negative on the low side), which is exact for a front
     moving at constant velocity and keeps a crossing at zero."""
 
-    def __init__(self, fields: list, t_s, front_step_s: float = 900.0, _cache: dict | None = None) -> None:
+    def __init__(self, fields: list, t_s, front_step_s: float = 900.0, _shared: tuple | None = None) -> None:
         t_s = np.asarray(t_s, dtype=float)
         if len(fields) < 1 or len(fields) != t_s.size or np.any(np.diff(t_s) <= 0):
             raise ValueError("ImageSeriesWorld needs one field per time, at strictly ascending times")
@@ -275,7 +276,8 @@ class ImageSeriesWorld:
             raise ValueError(f"front_step_s must be > 0; got {front_step_s}")
         self.fields, self.t_s, self.front_step_s = list(fields), t_s, float(front_step_s)
         self.frame, self.attrs = fields[0].frame, fields[0].attrs
-        self._fronts = {} if _cache is None else _cache  # (k, w) -> the blended Field; shared by copies
+        # (k, w) -> the blended Field, and its lock: shared by the copies (a fleet's vehicles, in threads)
+        self._fronts, self._lock = _shared if _shared is not None else ({}, threading.Lock())
         self._t_list = self.t_s.tolist()
         self.set_time(0.0)
 
@@ -286,7 +288,7 @@ class ImageSeriesWorld:
 
     def copy(self) -> ImageSeriesWorld:
         """Another view with its own time (one per vehicle of a fleet); the front cache is shared."""
-        return ImageSeriesWorld(self.fields, self.t_s, self.front_step_s, _cache=self._fronts)
+        return ImageSeriesWorld(self.fields, self.t_s, self.front_step_s, _shared=(self._fronts, self._lock))
 
     def bracket(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(k, w) per time: the value is (1 - w) fields[k] + w fields[k + 1] (k + 1 capped at the last)."""
@@ -348,15 +350,16 @@ class ImageSeriesWorld:
         """The Field of the blend at time t (cached by its image pair and weight)."""
         k, w = self.bracket(t)
         key = (int(k), round(float(w), 12))
-        if key not in self._fronts:
-            a = self.fields[key[0]]
-            b = self.fields[min(key[0] + 1, len(self.fields) - 1)]
-            if len(self._fronts) >= 8:  # a few steps' worth: missions go forwards in time
-                self._fronts.pop(next(iter(self._fronts)))
-            if 0.0 < key[1] < 1.0 and a.interpolation == "bicubic":  # each image refined once, then blended
-                a.refined(a.FRONT_REFINE), b.refined(b.FRONT_REFINE)
-            self._fronts[key] = a if key[1] == 0.0 else (b if key[1] == 1.0 else a.blended(b, key[1]))
-        return self._fronts[key]
+        with self._lock:
+            if key not in self._fronts:
+                a = self.fields[key[0]]
+                b = self.fields[min(key[0] + 1, len(self.fields) - 1)]
+                if len(self._fronts) >= 8:  # a few steps' worth: missions go forwards in time
+                    self._fronts.pop(next(iter(self._fronts)))
+                if 0.0 < key[1] < 1.0 and a.interpolation == "bicubic":  # each image refined once, then blended
+                    a.refined(a.FRONT_REFINE), b.refined(b.FRONT_REFINE)
+                self._fronts[key] = a if key[1] == 0.0 else (b if key[1] == 1.0 else a.blended(b, key[1]))
+            return self._fronts[key]
 
     def front(self, level: float):
         """The front at the current time (the blend at the nearest front step)."""
