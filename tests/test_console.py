@@ -380,6 +380,52 @@ def test_a_fleet_mission_in_the_console(browser, tmp_path):
         assert any("delta_ref = 7.2" in e["text"] for e in log_events(ds)), f"vehicle {k}"
 
 
+def test_a_moving_front_in_the_console(browser, tmp_path):
+    """A drifting field (0.5 m/s west): /api/front.geojson?t= is the front at that mission time (the day's
+    front translated by the drift), and the page redraws the front as the mission's time passes."""
+    import httpx
+
+    from bloomtrack.console.app import ServerThread, build_console, create_app
+    from conftest import OLCI_KERNEL_FILE
+
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml",
+        [f'data.kernel="{OLCI_KERNEL_FILE}"', "limits.max_time_s=600.0", "environment.field_drift_m_s=0.5",
+         "environment.field_drift_bearing_deg=270.0", "environment.field_front_step_s=60.0"],
+    )  # fmt: skip
+    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=TOKEN)
+
+    def xy(geo):
+        ll = np.array(geo["features"][0]["geometry"]["coordinates"])
+        return np.column_stack(con.world.frame.to_xy(ll[:, 0], ll[:, 1]))
+
+    try:
+        with ServerThread(create_app(con)) as srv:
+            api = httpx.Client(base_url=srv.url, timeout=30.0)
+            assert api.get("/api/info").json()["front_step_s"] == 60.0
+            at0, at300 = api.get("/api/front.geojson?t=0").json(), api.get("/api/front.geojson?t=300").json()
+            assert at300["features"][0]["properties"]["t_s"] == 300.0
+            shift = xy(at300) - xy(at0)  # 150 m west, to the GeoJSON's 1e-6 degrees (0.1 m)
+            np.testing.assert_allclose(shift, np.tile([-150.0, 0.0], (len(shift), 1)), atol=0.2)
+            bad = api.get("/api/front.geojson?t=soon")
+            assert bad.status_code == 422 and "expected mission seconds" in bad.json()["error"]
+            page, errors = open_page(browser, f"{srv.url}/?token={TOKEN}")
+            page.fill("#speedup", "100")
+            page.click("#start")
+            wait_for(lambda: (page.evaluate("bloomtrack.frontT") or 0) >= 300, what="the front of t >= 300 s drawn")
+            t_drawn = page.evaluate("bloomtrack.frontT")
+            drawn = page.evaluate(
+                "(() => { const f = bloomtrack.frontLayer.toGeoJSON().features[0]; return f.geometry.coordinates; })()"
+            )
+            want = api.get(f"/api/front.geojson?t={t_drawn}").json()
+            np.testing.assert_allclose(np.array(drawn), want["features"][0]["geometry"]["coordinates"], atol=1e-6)
+            api.close()
+            assert errors == [], errors
+            page.close()
+    finally:
+        con.stop_all()
+
+
 def test_missions_stream_to_foxglove_and_record_to_mcap(tmp_path):
     """serve --foxglove: a Foxglove client (the foxglove.sdk.v1 WebSocket protocol) sees the topics and
     gets the vehicle's fixes live; the mission's MCAP holds every step, the plan and the front."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import re
 import secrets
 import threading
@@ -272,6 +273,8 @@ async def info(request: Request):
             "speedup": {"min": MIN_SPEEDUP, "max": MAX_SPEEDUP},
             "control": _may_control(console, request) is None,
             "token_required": console.token is not None,
+            # a front that moves (a drift, a tide, interpolated images): the page fetches it this often
+            "front_step_s": console.cfg.environment.field_front_step_s if hasattr(console.world, "set_time") else None,
         }
     )
 
@@ -285,7 +288,23 @@ async def layer_png(request: Request):
 
 
 async def front_geojson(request: Request):
-    return JSONResponse(request.app.state.console.layers.front)
+    """The front (the world's level set); ?t=SECONDS: at that mission time, for a world that changes in time."""
+    from .layers import front_geojson as to_geojson
+
+    console: Console = request.app.state.console
+    t_text = request.query_params.get("t")
+    if t_text is None or not hasattr(console.world, "set_time"):
+        return JSONResponse(console.layers.front)
+    try:
+        t = float(t_text)
+        if not (math.isfinite(t) and 0.0 <= t <= 10 * 86_400.0):
+            raise ValueError
+    except ValueError:
+        return _error(422, f"front.geojson: t = {t_text!r}; expected mission seconds in [0, 864000]")
+    world = console.world.copy()  # the running mission keeps its own time on the console's world
+    world.set_time(t)
+    lines = await asyncio.to_thread(lambda: [line.lonlat for line in world.front(console.layers.level)])
+    return JSONResponse(to_geojson(lines, console.layers.level, t))
 
 
 @_posted(token=False)

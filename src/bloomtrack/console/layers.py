@@ -39,6 +39,21 @@ def _png(values: np.ndarray, land: np.ndarray, norm: LogNorm) -> bytes:
     return buf.getvalue()
 
 
+def front_geojson(front_lines: list[np.ndarray], level: float, t_s: float | None = None) -> dict:
+    """The front's polylines (lon/lat) as a GeoJSON FeatureCollection (t_s: the mission time it is of)."""
+    props = {"level_mg_m3": level} | ({} if t_s is None else {"t_s": t_s})
+    features = [
+        {
+            "type": "Feature",
+            "properties": props,
+            "geometry": {"type": "LineString", "coordinates": np.round(line, 6).tolist()},
+        }
+        for line in front_lines
+        if len(line) > 1
+    ]
+    return {"type": "FeatureCollection", "features": features}
+
+
 def build_layers(da: xr.DataArray, mission_day: str, front_lines: list[np.ndarray], level: float) -> MapLayers:
     """Layers from a canonical (time, lat, lon) DataArray: every day up to the mission day."""
     from ..data.loader import day_slice
@@ -58,21 +73,12 @@ def build_layers(da: xr.DataArray, mission_day: str, front_lines: list[np.ndarra
         [float(lat[0] - dlat / 2), float(lon[0] - dlon / 2)],
         [float(lat[-1] + dlat / 2), float(lon[-1] + dlon / 2)],
     ]
-    features = [
-        {
-            "type": "Feature",
-            "properties": {"level_mg_m3": level},
-            "geometry": {"type": "LineString", "coordinates": np.round(line, 6).tolist()},
-        }
-        for line in front_lines
-        if len(line) > 1
-    ]
     stops = [[float(f), to_hex(cmocean.cm.algae(f))] for f in np.linspace(0.0, 1.0, 9)]
     return MapLayers(
         days=days,
         pngs={d: _png(img, land, norm) for d, img in images.items()},
         bounds=bounds,
-        front={"type": "FeatureCollection", "features": features},
+        front=front_geojson(front_lines, level),
         scale={"vmin": norm.vmin, "vmax": norm.vmax, "units": "mg m-3", "stops": stops, "log": True},
         level=level,
         mission_day=mission_day,

@@ -103,6 +103,7 @@ async function initMap() {
   days[`${info.mission_day} (mission day)`].addTo(map);
   const front = await (await fetch("/api/front.geojson")).json();
   const frontLayer = L.geoJSON(front, { style: { color: "#e6194b", weight: 2.5 }, interactive: false }).addTo(map);
+  S.frontLayer = frontLayer;
   const grid = graticule(info.bounds).addTo(map);
   S.track = L.polyline([], { color: "#111", weight: 2 }).addTo(map);
   S.vehicle = L.circleMarker([0, 0], { radius: 6, color: "#fff", weight: 2, fillColor: "#111", fillOpacity: 1 });
@@ -188,7 +189,7 @@ function escapeHtml(s) {
 // ------------------------------------------------------------------------------------------------ stream
 function subscribe(name, kind) {
   if (S.ws) { S.wsWanted = null; S.ws.close(); }
-  S.session = name; S.kind = kind; S.records = []; S.alarms = []; S.reconnects = 0; S.listed = false;
+  S.session = name; S.kind = kind; S.records = []; S.alarms = []; S.reconnects = 0; S.listed = false; S.frontStep = null;
   S.main = [];
   for (const f of Object.values(S.fleet)) { f.line.remove(); f.marker.remove(); }
   S.fleet = {};
@@ -230,9 +231,25 @@ function onBatch(msg) {
     S.fleet[v].points.push([rec[S.F.lat], rec[S.F.lon]]);
   });
   if (msg.records.length && S.onReceive) S.onReceive(msg, now);
+  if (S.main.length) updateFront(S.main[S.main.length - 1][S.F.t]);
   for (const a of msg.alarms) addAlarm(a);
   S.status = msg.status;
   S.dirty = true;
+}
+
+// a front that moves (info.front_step_s): the world's front at the mission's time, one fetch per step
+async function updateFront(t) {
+  const fs = S.info.front_step_s;
+  if (!fs || !S.frontLayer) return;
+  const step = Math.floor(t / fs);
+  if (step === S.frontStep) return;
+  S.frontStep = step;
+  const r = await fetch(`/api/front.geojson?t=${step * fs}`);
+  if (!r.ok || S.frontStep !== step) return;
+  const geo = await r.json();
+  S.frontLayer.clearLayers();
+  S.frontLayer.addData(geo);
+  S.frontT = step * fs;
 }
 
 function addAlarm(a) {
