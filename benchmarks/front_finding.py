@@ -6,8 +6,9 @@ for the nearest front of the previous days' images, with a zig-zag near it while
 is blind across the track), no latitude bound, 3 hours.  The front counts as reached when the vehicle
 is on it: the true chlorophyll at the vehicle crosses delta_ref, or the vehicle comes within
 REACHED_M of the true front (engaging the tracking law is not enough: inside the bloom it engages at
-once, kilometres from the front).  `--seek bearing` runs the straight seek on the
-start bearing instead, for comparison.
+once, kilometres from the front).  `--seek prior_gradient` follows the gradient of the previous days'
+smoothed log mean instead (up it below delta_ref, down it above; tracking engages only near delta_ref);
+`--seek bearing` runs the straight seek on the start bearing, for comparison.
 
 Run:  python benchmarks/front_finding.py [--data-dir ../shared/data/cmems_pori_2021-04] [--seek bearing]
 """
@@ -33,7 +34,7 @@ def run(args) -> tuple:
     lon, lat, bearing, seek, data_dir, kernel_path = args
     from bloomtrack.gp.training import KernelFit
     from bloomtrack.mission import build_estimator, load_config, load_world, simulate
-    from bloomtrack.mission.pipeline import prior_front
+    from bloomtrack.mission.pipeline import prior_knowledge
     from bloomtrack.missionlog import read_log
 
     cfg = load_config(
@@ -49,8 +50,9 @@ def run(args) -> tuple:
     )
     if "world" not in _cache:
         _cache["world"] = load_world(cfg, Path(data_dir))
-        _cache["prior"] = prior_front(cfg, Path(data_dir), _cache["world"])
-    world, prior = _cache["world"], _cache["prior"]
+    if seek not in _cache:  # the prior does not depend on the start
+        _cache[seek] = prior_knowledge(cfg, Path(data_dir), _cache["world"])
+    world, prior = _cache["world"], _cache[seek]
     kernel = KernelFit.load(kernel_path)
     res = simulate(
         cfg,
@@ -58,7 +60,7 @@ def run(args) -> tuple:
         build_estimator(cfg, kernel, world),
         Path(tempfile.mkdtemp()) / "log",
         kernel=kernel,
-        prior_front=prior if seek == "prior_front" else None,
+        prior=prior,
     )
     ds = read_log(res.logdir)
     t_on = time_on_front(ds["time"].values, ds["chl_true"].values - cfg.control.delta_ref, ds["front_dist"].values)
@@ -78,7 +80,7 @@ def time_on_front(t: np.ndarray, err: np.ndarray, front_dist_m: np.ndarray) -> f
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
-    ap.add_argument("--seek", default="prior_front", choices=("prior_front", "bearing"))
+    ap.add_argument("--seek", default="prior_front", choices=("prior_front", "prior_gradient", "bearing"))
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     from bloomtrack.mission import load_config, load_world, prepare_kernel

@@ -25,7 +25,7 @@ import numpy as np
 from bloomtrack.logschema import PHASE
 from bloomtrack.metrics import compute_metrics, settled
 from bloomtrack.mission import build_estimator, load_config, load_world, prepare_kernel, simulate
-from bloomtrack.mission.pipeline import prior_front
+from bloomtrack.mission.pipeline import Prior, prior_front
 from bloomtrack.missionlog import read_log
 from common import DEFAULT_DATA, ROOT
 
@@ -122,7 +122,7 @@ def main() -> None:
                 est,
                 tmp / f"case{case_no}_seed{seed}",
                 kernel=k,
-                prior_front=prior if cfg.plan.seek == "prior_front" else None,
+                prior=Prior(front=prior) if cfg.plan.seek == "prior_front" else None,
             )
             m = compute_metrics(read_log(res.logdir))
             rows.append(m)
@@ -174,7 +174,7 @@ def bearing_table(args, world, kernel, tmp: Path, prior) -> None:
         for kind in ("gp", "oracle"):
             cfg = load_config(ROOT / "configs" / "paper_mission.toml", [f"start.bearing_deg={bearing}"])
             est = TrueGradient(world, cfg.estimator.window) if kind == "oracle" else build_estimator(cfg, kernel, world)
-            res = simulate(cfg, world, est, tmp / f"bearing{bearing:g}_{kind}", kernel=kernel, prior_front=prior)
+            res = simulate(cfg, world, est, tmp / f"bearing{bearing:g}_{kind}", kernel=kernel, prior=Prior(front=prior))
             ds = read_log(res.logdir)
             m = compute_metrics(ds)
             track = ds["phase"].values == PHASE.track

@@ -18,7 +18,7 @@ from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import MissionConfigError, load_config, run_pipeline
 from bloomtrack.mission.report import write_report
 from bloomtrack.missionlog import MissionLogWriter, export_log, read_log
-from conftest import LOW_RES_KERNEL
+from conftest import LOW_RES_KERNEL, REAL_DATA_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -92,6 +92,52 @@ def test_short_real_data_mission_reaches_and_keeps_the_front(real_files, tmp_pat
     a, b = read_log(res.logdir), read_log(again.logdir)
     for name in ("x", "y", "chl_measured", "grad_est_x"):
         np.testing.assert_array_equal(a[name].values, b[name].values)
+
+
+def test_the_prior_gradient_seek_walks_out_of_the_bloom_to_the_front(real_files, tmp_path):
+    """From inside the bloom, 3 km off the 17 April front: the seek towards the previous days' front point
+    circles in the bloom's local lows; plan.seek = "prior_gradient" goes down the previous days' smoothed
+    log mean, engages only near delta_ref, and is on the front within the hour.  The replay of its log
+    rebuilds the same prior and reproduces every decision."""
+    from bloomtrack.analysis.replay import replay
+    from bloomtrack.logschema import PHASE
+    from bloomtrack.mission.pipeline import load_world, smoothed_prior
+    from conftest import OLCI_KERNEL
+
+    inside = ["start.lon=21.22", "start.lat=61.55", "limits.max_time_s=4200", "limits.max_lat=none"]
+    on_front = {}
+    for seek in ("prior_front", "prior_gradient"):
+        cfg = load_config(ROOT / "configs" / "paper_mission.toml", [*inside, f"plan.seek={seek}"])
+        r = run_pipeline(cfg, tmp_path / seek, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+        ds = read_log(r.mission.logdir)
+        err = ds["chl_true"].values - 7.45
+        on_front[seek] = bool(np.any(err < 0))  # it started above delta_ref: below it is across the front
+        if seek == "prior_gradient":
+            track = np.flatnonzero(ds["phase"].values == PHASE.track)
+            assert track.size > 0 and abs(ds["chl_filtered"].values[track[0]] - 7.45) <= 0.05 * 7.45 + 1e-9
+            assert err[0] > 3.0  # started well inside the bloom, and did not engage there
+            own = replay(r.mission.logdir, tmp_path / "replay", data_dir=REAL_DATA_DIR)
+            assert own["decisions_reproduced"]
+    assert on_front == {"prior_front": False, "prior_gradient": True}
+    # the prior: the previous days' log mean, a Gaussian average over the cells with a value (here at one
+    # node, by brute force over scipy's 4-sigma window)
+    from bloomtrack.data.loader import open_chlorophyll
+
+    world = load_world(cfg, REAL_DATA_DIR)
+    prior = smoothed_prior(cfg, REAL_DATA_DIR, world)
+    da = open_chlorophyll(REAL_DATA_DIR / "finland_ocean_color_14_04_17_04.nc")
+    with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning):
+        logmean = np.log(np.nanmean(da.values[:3], axis=0))
+    dx, dy = world.grid_spacing_m()
+    sy, sx = 6000.0 / dy, 6000.0 / dx
+    j, i = 140, 80
+    ry, rx = int(4 * sy + 0.5), int(4 * sx + 0.5)
+    jj, ii = np.mgrid[j - ry : j + ry + 1, i - rx : i + rx + 1]
+    inside = (jj >= 0) & (jj < logmean.shape[0]) & (ii >= 0) & (ii < logmean.shape[1])
+    w = np.exp(-0.5 * (((jj - j) / sy) ** 2 + ((ii - i) / sx) ** 2)) * inside
+    v = logmean[np.clip(jj, 0, logmean.shape[0] - 1), np.clip(ii, 0, logmean.shape[1] - 1)]
+    ok = inside & np.isfinite(v)
+    assert prior.values[j, i] == pytest.approx(np.sum(w[ok] * v[ok]) / np.sum(w[ok]), rel=1e-4)
 
 
 def test_lsq_mission_runs_side_by_side(real_files, tmp_path):

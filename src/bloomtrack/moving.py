@@ -191,6 +191,10 @@ class MovingWorld:
         """The true gradient at points (N, 2), each at its own time (N,)."""
         return gradient_at(self.base, self.lagrangian(xy, t), t)
 
+    def value_at_times(self, xy, t) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        return np.where(self.base.is_water(xy), value_at(self.base, self.lagrangian(xy, t), t), np.nan)
+
     def distance_to_front_at_times(self, xy, t, level: float) -> np.ndarray:
         return front_distance_at(self.base, self.lagrangian(xy, t), t, level)
 
@@ -242,6 +246,13 @@ class MovingWorld:
             lon, lat = self.frame.to_lonlat(xy[:, 0], xy[:, 1])
             lines.append(replace(line, xy=xy, lonlat=np.column_stack([lon, lat])))
         return lines
+
+
+def value_at(world, xy, t) -> np.ndarray:
+    """The world's chlorophyll at points (N, 2) at times t (N,) (see gradient_at)."""
+    if hasattr(world, "value_at_times"):
+        return world.value_at_times(xy, t)
+    return world.value(xy)
 
 
 def gradient_at(world, xy, t, lonlat=None) -> np.ndarray:
@@ -328,14 +339,22 @@ class ImageSeriesWorld:
         k, w = self.bracket(t)
         return k, np.minimum(k + 1, len(self.fields) - 1), w
 
-    def gradient_at_times(self, xy, t) -> np.ndarray:
+    def _at_times(self, xy, t, of: str, width: int) -> np.ndarray:
+        """Field method `of` (value, gradient) blended at each point's own time."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         k, k1, w = self._pair(np.broadcast_to(t, (len(xy),)))
-        out = np.empty((len(xy), 2))
+        out = np.empty((len(xy), width)) if width > 1 else np.empty(len(xy))
         for a, b in set(zip(k.tolist(), k1.tolist())):  # one or two image pairs per block of rows
             sel = (k == a) & (k1 == b)
-            out[sel] = self._blend(self.fields[a].gradient(xy[sel]), self.fields[b].gradient(xy[sel]), w[sel][:, None])
+            fa, fb = getattr(self.fields[a], of)(xy[sel]), getattr(self.fields[b], of)(xy[sel])
+            out[sel] = self._blend(fa, fb, w[sel][:, None] if width > 1 else w[sel])
         return out
+
+    def gradient_at_times(self, xy, t) -> np.ndarray:
+        return self._at_times(xy, t, "gradient", 2)
+
+    def value_at_times(self, xy, t) -> np.ndarray:
+        return self._at_times(xy, t, "value", 1)
 
     def is_water(self, xy) -> np.ndarray:
         return self.fields[0].is_water(xy)

@@ -335,7 +335,7 @@ def replay(
     return _replay_ros(logdir, outdir, geo, data_dir, strict=strict, max_gap_s=max_gap_s, bag=bag)
 
 
-def _recompute(cfg, messages, kernel, frame, prior_front=None) -> dict:
+def _recompute(cfg, messages, kernel, frame, prior=None) -> dict:
     """This project's tracker (GP with the mission-scale kernel, and LSQ) fed the recorded messages, with
     no chart (it recomputes; it does not fly): its decisions per step, as decisions_table arrays."""
     from ..mission.core import TrackerCore
@@ -350,7 +350,7 @@ def _recompute(cfg, messages, kernel, frame, prior_front=None) -> dict:
         if kernel is None and c.control.gradient_filter == "kalman":  # its increments come from the kernel
             c = c.set({"control.gradient_filter": "lowpass"}, "replay (no kernel: the low-pass filter)")
         core = TrackerCore(
-            c, estimator_for(c, kernel), None, frame, kernel=kernel.kernel if kernel else None, prior_front=prior_front
+            c, estimator_for(c, kernel), None, frame, kernel=kernel.kernel if kernel else None, prior=prior
         )
         try:
             out[kind] = decisions_table(replay_messages(core, messages))
@@ -411,9 +411,10 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     """One of this project's logs: truth recomputed from the world, the tracker re-run on the logged inputs."""
     from ..gp.training import KernelFit
     from ..mission.config import from_dict
-    from ..mission.pipeline import load_world, mission_kernel
+    from ..mission.pipeline import Prior, load_world, mission_kernel, prior_knowledge
     from ..mission.replay import messages_from_log
     from ..mission.simulate import truth_block
+    from ..moving import value_at
 
     ds = read_log(logdir)
     meta = log_meta(ds)
@@ -421,7 +422,7 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     world = load_world(cfg, data_dir)
     logged = _rows_of(ds)
     rows = logged.copy()
-    rows[:, COL.chl_true] = world.value(rows[:, [COL.x, COL.y]])
+    rows[:, COL.chl_true] = value_at(world, rows[:, [COL.x, COL.y]], rows[:, COL.time])  # each row at its time
     truth_block(world, rows)
     kernel = None  # at the mission's scale: the log's own, or --kernel (map scale) shrunk for a trial
     if kernel_path:
@@ -435,10 +436,11 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
             noise_std=cfg.sensor.noise_std,
             n_points_per_day=[],
         )
-    target = meta.get("seek_target_xy")
-    recomputed = _recompute(
-        cfg, messages_from_log(ds), kernel, world.frame, prior_front=[np.array([target])] if target else None
-    )
+    target = meta.get("seek_target_xy")  # the prior front's point the seek headed for; or the smoothed prior
+    prior = Prior(front=[np.array([target])]) if target else None
+    if cfg.plan.seek == "prior_gradient" and not cfg.plan.waypoints:
+        prior = prior_knowledge(cfg, data_dir, world)
+    recomputed = _recompute(cfg, messages_from_log(ds), kernel, world.frame, prior=prior)
     extra = _comparisons(rows, recomputed, np.arange(len(rows)))
     same = recomputed.get(cfg.estimator.kind)
     if same is not None:

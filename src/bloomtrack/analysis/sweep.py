@@ -139,10 +139,10 @@ def _world(key: str, data_dir: str | None):
 @lru_cache(maxsize=4)
 def _prior(key: str, data_dir: str | None):
     """The prior front for a world config, once per worker process."""
-    from ..mission.pipeline import prior_front
+    from ..mission.pipeline import prior_knowledge
 
     cfg = from_dict(json.loads(key))
-    return prior_front(cfg, Path(data_dir) if data_dir else None, _world(key, data_dir))
+    return prior_knowledge(cfg, Path(data_dir) if data_dir else None, _world(key, data_dir))
 
 
 def run_one(
@@ -183,14 +183,14 @@ def run_one(
             row["reached_front"] = all(fm["reached_front"])
             ends = fr.end_reasons
         else:
-            prior = _prior(key, data_dir) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else None
+            prior = _prior(key, data_dir)
             res = simulate(
                 cfg,
                 world,
                 build_estimator(cfg, fit, world),
                 logdir,
                 kernel=mission_kernel(cfg, fit, world) if fit is not None else None,
-                prior_front=prior,
+                prior=prior,
             )
             row.update(compute_metrics(read_log(logdir)))
             ends = [res.end_reason]

@@ -135,8 +135,14 @@ class PlanConfig:
     end_action: str = _spec("surface", lambda v: v in ("surface", "return_to_start"), "'surface' or 'return_to_start'")
     waypoint_radius_m: float = _spec(20.0, _pos, "> 0")
     # with no waypoints, before the front is found: head for the nearest front of the previous days'
-    # images ("prior_front"), or keep the start bearing ("bearing")
-    seek: str = _spec("prior_front", lambda v: v in ("prior_front", "bearing"), "'prior_front' or 'bearing'")
+    # images ("prior_front"), follow the gradient of their smoothed log mean, up it below delta_ref and down
+    # it above ("prior_gradient"), or keep the start bearing ("bearing")
+    seek: str = _spec(
+        "prior_front",
+        lambda v: v in ("prior_front", "prior_gradient", "bearing"),
+        "'prior_front', 'prior_gradient' or 'bearing'",
+    )
+    seek_smoothing_m: float = _spec(6000.0, _pos, "> 0 (m: the Gaussian that smooths the prior for 'prior_gradient')")
     seek_radius_m: float = _spec(300.0, _pos, "> 0 (near the prior front: seek along the estimated gradient)")
     zigzag_deg: float = _spec(30.0, lambda v: 0 <= v < 90, "in [0, 90) (0: no cross-track excitation)")
     zigzag_period_s: float = _spec(120.0, _pos, "> 0")

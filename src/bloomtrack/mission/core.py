@@ -217,11 +217,20 @@ class SampleSanity:
 
 
 class Engagement:
-    """Front tracking engages once filtered >= engage_fraction * delta_ref with a gradient; it is lost after
-    front_lost_s off the front band (None: never)."""
+    """Front tracking engages once filtered >= engage_fraction * delta_ref with a gradient (near_only: once
+    filtered is within (1 - engage_fraction) delta_ref of delta_ref, from either side: inside the bloom it
+    waits for the front); it is lost after front_lost_s off the front band (None: never)."""
 
-    def __init__(self, delta_ref: float, engage_fraction: float, front_band: float, front_lost_s: float | None) -> None:
+    def __init__(
+        self,
+        delta_ref: float,
+        engage_fraction: float,
+        front_band: float,
+        front_lost_s: float | None,
+        near_only: bool = False,
+    ) -> None:
         self.engage_fraction = engage_fraction
+        self.near_only = near_only
         self.band = front_band
         self.lost_s = math.inf if front_lost_s is None else front_lost_s
         self.set_reference(delta_ref)
@@ -240,7 +249,8 @@ class Engagement:
         if on and abs(filtered - self.delta_ref) <= self.band:
             self.last_on_front = t
         if not self.engaged:
-            if self.have_gradient and on and filtered >= self.level:
+            near = abs(filtered - self.delta_ref) <= self.delta_ref - self.level if self.near_only else True
+            if self.have_gradient and on and filtered >= self.level and near:
                 self.engaged = True
                 self.last_on_front = t
                 return REASON.front_engaged
@@ -420,8 +430,10 @@ class TrackerCore:
         autostart: bool = True,
         tick_every_step: bool = False,
         kernel=None,
-        prior_front=None,
+        prior=None,
     ) -> None:
+        """prior: what the seek knows of the previous days (pipeline.Prior: their front, or their smoothed log
+        mean); None or empty: the start bearing."""
         from . import tree
 
         if cfg.start.lon is None or cfg.start.lat is None:
@@ -459,16 +471,19 @@ class TrackerCore:
         self.start_xy = (float(sx), float(sy))
         wps = [tuple(float(v) for v in frame.to_xy(lon, lat)) for lon, lat in cfg.plan.waypoints]
         target = None
-        if not wps and cfg.plan.seek == "prior_front" and prior_front:
+        front = getattr(prior, "front", None)
+        if not wps and cfg.plan.seek == "prior_front" and front:
             import numpy as np
 
-            verts = np.vstack([np.asarray(line, dtype=float) for line in prior_front])
+            verts = np.vstack([np.asarray(line, dtype=float) for line in front])
             k = int(np.argmin(np.hypot(verts[:, 0] - sx, verts[:, 1] - sy)))
             target = (float(verts[k, 0]), float(verts[k, 1]))
         self.route = Route(
             wps, bearing_to_math_rad(cfg.start.bearing_deg), cfg.plan.waypoint_radius_m, target, cfg.plan.seek_radius_m
         )
         self._seek_course: float | None = None
+        # plan.seek = "prior_gradient": the previous days' smoothed log mean, whose gradient the seek follows
+        self._prior_field = getattr(prior, "field", None) if not wps and cfg.plan.seek == "prior_gradient" else None
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
             if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
@@ -478,7 +493,13 @@ class TrackerCore:
         self.sanity = SampleSanity(
             cfg.sanity.valid_range, cfg.sanity.stuck_s, cfg.sanity.spike_window, cfg.sanity.spike_threshold, cfg.dt_s
         )
-        self.engagement = Engagement(ctl.delta_ref, ctl.engage_fraction, cfg.limits.front_band, cfg.limits.front_lost_s)
+        self.engagement = Engagement(
+            ctl.delta_ref,
+            ctl.engage_fraction,
+            cfg.limits.front_band,
+            cfg.limits.front_lost_s,
+            near_only=self._prior_field is not None,
+        )
         self.safety = Safety(cfg, chart, self.start_xy)
         self.progress_check = Progress(cfg.limits.no_progress_s, cfg.limits.no_progress_returns, cfg.vehicle.speed_m_s)
         self.speed = cfg.vehicle.speed_m_s
@@ -701,6 +722,12 @@ class TrackerCore:
         across the track (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg,
         so that the first estimate is not blind."""
         route, plan = self.route, self.cfg.plan
+        if self._prior_field is not None:  # up the previous days' large-scale gradient below delta_ref, down above
+            px, py = self._prior_field.gradient((x, y))
+            if math.isfinite(filtered) and math.isfinite(px) and math.hypot(px, py) > 0:
+                sign = 1.0 if filtered < self.delta_ref else -1.0
+                self._seek_course = math.atan2(sign * py, sign * px)
+            return self._seek_course if self._seek_course is not None else course
         g = math.hypot(gx, gy) if have_grad else 0.0
         sees = have_grad and across_std < 0.3 * g
         if route.at_prior:
@@ -817,7 +844,8 @@ class TrackerCore:
         sa = sc = NAN
         if have_grad and self._covariance is not None:
             sa, sc = along_across(gx, gy, self._covariance())
-        seeking = branch == "plan" and route.seek_target is not None and not route.waypoints
+        guided = route.seek_target is not None or self._prior_field is not None  # a seek with prior knowledge
+        seeking = branch == "plan" and guided and not route.waypoints
         if have_grad and (branch == "track" or (seeking and route.at_prior)):
             ux, uy = self._filter(x, y, gx, gy)
             ex, ey = at_norm(ux, uy, math.hypot(gx, gy))

@@ -194,7 +194,7 @@ def run_fleet(
     import time
 
     from ..outputs import check_output_dir
-    from .pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_front
+    from .pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_knowledge
     from .plan import PlanError, validate_route
     from .simulate import simulate
 
@@ -208,7 +208,7 @@ def run_fleet(
             validate_route(c, world.chart(), f"fleet vehicle {k}")
         except PlanError as exc:
             raise PlanError(f"fleet vehicle {k} (fleet.starts[{k}]): {exc}") from None
-    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
+    prior = prior_knowledge(cfg, data_dir, world)
     needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"
     if kernel is None and needs_kernel:
         kernel = prepare_kernel(cfg, data_dir, world)
@@ -227,7 +227,7 @@ def run_fleet(
                 build_estimator(cfgs[k], kernel, w),
                 out / f"vehicle_{k}" / "log",
                 kernel=mission_kernel(cfgs[k], kernel, w) if kernel is not None else None,
-                prior_front=prior,
+                prior=prior,
                 hooks=hub.hooks(k) if vehicle_hooks is None else _Chain((hub.hooks(k), vehicle_hooks(k))),
                 meta_extra={"fleet_vehicle": k, "fleet_size": len(cfgs)},
             )

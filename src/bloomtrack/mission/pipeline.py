@@ -131,28 +131,81 @@ def image_series(cfg: MissionConfig, da, day_field: Field):
     return ImageSeriesWorld(fields, t_s, front_step_s=env.field_front_step_s)
 
 
-def prior_front(cfg: MissionConfig, data_dir: Path | None, world) -> list:
-    """The front as the previous days saw it: the delta_ref level set of the mean of the `days_before` days
-    before the mission day in the world file (clouds of one day filled by the others), as polylines (N, 2) in
-    the world's frame.  [] when the file holds no earlier day.  Prior knowledge, like the chart."""
+def _previous_days_mean(cfg: MissionConfig, data_dir: Path | None):
+    """The mean of the `days_before` days before the mission day in the world file (clouds of one day
+    filled by the others; all-NaN cells stay NaN), or None when the file holds no earlier day."""
+    import warnings
+
     import numpy as np
 
     da = open_chlorophyll(resolve(cfg.data.world, data_dir))
     days = da["time"].values.astype("datetime64[D]")
     earlier = np.flatnonzero(days < np.datetime64(cfg.data.day, "D")) if cfg.data.day else np.array([], int)
     if earlier.size == 0:
-        return []
-    import warnings
-
+        return None
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN cells (land, clouds every day) stay NaN
-        mean = da.isel(time=earlier[-cfg.data.days_before :]).mean("time", skipna=True)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return da.isel(time=earlier[-cfg.data.days_before :]).mean("time", skipna=True)
+
+
+def prior_front(cfg: MissionConfig, data_dir: Path | None, world) -> list:
+    """The front as the previous days saw it: the delta_ref level set of the mean of the `days_before` days
+    before the mission day in the world file (clouds of one day filled by the others), as polylines (N, 2) in
+    the world's frame.  [] when the file holds no earlier day.  Prior knowledge, like the chart."""
+    mean = _previous_days_mean(cfg, data_dir)
+    if mean is None:
+        return []
     base = getattr(world, "map", getattr(world, "base", world))
     prior = Field(mean, frame=base.frame, land_mask=base.land_mask, interpolation=base.interpolation)
     lines = prior.front(cfg.control.delta_ref)
     if hasattr(world, "at_sea"):  # a field trial: the prior front scaled and placed at sea
         lines = world.at_sea(lines)
     return [line.xy for line in lines if len(line.xy) >= 2]
+
+
+def smoothed_prior(cfg: MissionConfig, data_dir: Path | None, world) -> Field | None:
+    """The previous days' mean, its log smoothed by a Gaussian of plan.seek_smoothing_m (normalised over the
+    cells with a value: land and clouds do not count), as a Field of the world's frame: the large-scale
+    shape of the bloom, whose gradient the "prior_gradient" seek follows.  None without an earlier day."""
+    import numpy as np
+    import xarray as xr
+    from scipy.ndimage import gaussian_filter
+
+    if hasattr(world, "at_sea"):
+        raise MissionConfigError("plan.seek = 'prior_gradient' is not built for field trials (trial.enabled)")
+    mean = _previous_days_mean(cfg, data_dir)
+    if mean is None:
+        return None
+    base = getattr(world, "base", world)
+    v = np.log(np.where(mean.values > 0, mean.values, np.nan))
+    ok = np.isfinite(v)
+    dx, dy = base.grid_spacing_m()
+    sigma = (cfg.plan.seek_smoothing_m / dy, cfg.plan.seek_smoothing_m / dx)  # (lat, lon) in cells
+    num = gaussian_filter(np.where(ok, v, 0.0), sigma, mode="constant")
+    den = gaussian_filter(ok.astype(float), sigma, mode="constant")
+    smooth = np.where(den > 1e-3, num / np.maximum(den, 1e-12), np.nan)
+    smooth[base.land()] = np.nan
+    image = xr.DataArray(smooth, coords={"lat": mean["lat"].values, "lon": mean["lon"].values}, dims=("lat", "lon"))
+    return Field(image, frame=base.frame, land_mask=base.land_mask)
+
+
+@dataclass(frozen=True)
+class Prior:
+    """What the vehicle knows before the mission from the previous days' images (like the chart): their front
+    (polylines; plan.seek = "prior_front" heads for its nearest point) or their smoothed log mean
+    (plan.seek = "prior_gradient" follows its gradient).  Empty with waypoints or the bearing seek."""
+
+    front: list = field(default_factory=list)
+    field: Field | None = None
+
+
+def prior_knowledge(cfg: MissionConfig, data_dir: Path | None, world) -> Prior:
+    """The Prior a mission's seek needs (plan.seek, none with waypoints)."""
+    if cfg.plan.waypoints or cfg.plan.seek == "bearing":
+        return Prior()
+    if cfg.plan.seek == "prior_front":
+        return Prior(front=prior_front(cfg, data_dir, world))
+    return Prior(field=smoothed_prior(cfg, data_dir, world))
 
 
 def prepare_kernel(cfg: MissionConfig, data_dir: Path | None, world, progress: Callable | None = None) -> KernelFit:
@@ -238,7 +291,7 @@ def run_pipeline(
     world = world if world is not None else load_world(cfg, data_dir)
     validate_route(cfg, world.chart(), "start and plan")
     # the prior front before training: a world file without the days before fails in the first second
-    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
+    prior = prior_knowledge(cfg, data_dir, world)
     needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"  # the filter's increments
     if kernel is None and needs_kernel and (estimator is None or cfg.control.gradient_filter == "kalman"):
         if on_kernel:
@@ -257,7 +310,7 @@ def run_pipeline(
         out / "log",
         kernel=mission_kernel(cfg, kernel, world) if kernel else None,
         progress=progress,
-        prior_front=prior,
+        prior=prior,
         hooks=hooks,
     )
     res = PipelineResult(out=out, mission=result, kernel=kernel)

@@ -118,7 +118,7 @@ def simulate(
     record_inputs: bool = False,
     meta_extra: dict | None = None,
     core: TrackerCore | None = None,
-    prior_front=None,
+    prior=None,
     hooks: StepHooks | None = None,
 ) -> MissionResult:
     """Run one simulated mission; the log goes to logdir (see missionlog).  progress(t, fraction) every
@@ -128,7 +128,7 @@ def simulate(
     waiting for a core."""
     with one_blas_thread():
         return _simulate(
-            cfg, world, estimator, Path(logdir), kernel, progress, record_inputs, meta_extra, core, prior_front, hooks
+            cfg, world, estimator, Path(logdir), kernel, progress, record_inputs, meta_extra, core, prior, hooks
         )
 
 
@@ -142,7 +142,7 @@ class StepHooks(Protocol):
         """After: the step's log row (driver columns + decision + compute; truth columns not yet filled)."""
 
 
-def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core, prior_front, hooks):
+def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core, prior, hooks):
     rng = np.random.default_rng(cfg.run.seed)
     chl_rng, gps_rng = rng.spawn(2)
     core = core or TrackerCore(
@@ -151,7 +151,7 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
         world.chart(),
         world.frame,
         kernel=kernel.kernel if kernel is not None else None,
-        prior_front=prior_front,
+        prior=prior,
     )
     vehicle = build_vehicle(cfg, core.start_xy, core.heading0)
     dt = cfg.dt_s

@@ -231,7 +231,7 @@ def run_bridge(
     listens (start the vehicle then).  Returns (LiveResult, BridgeLink)."""
     from ..mission.core import TrackerCore
     from ..mission.live import run_live
-    from ..mission.pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_front
+    from ..mission.pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_knowledge
     from ..mission.simulate import mission_meta
     from ..missionlog import MissionLogWriter
     from ..outputs import check_output_dir
@@ -241,7 +241,7 @@ def run_bridge(
     needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"
     if kernel is None and needs_kernel:
         kernel = prepare_kernel(cfg, data_dir, world)
-    prior = prior_front(cfg, data_dir, world) if cfg.plan.seek == "prior_front" and not cfg.plan.waypoints else []
+    prior = prior_knowledge(cfg, data_dir, world)
     mk = mission_kernel(cfg, kernel, world) if kernel is not None else None
     core = TrackerCore(
         cfg,
@@ -249,7 +249,7 @@ def run_bridge(
         world.chart(),
         world.frame,
         kernel=mk.kernel if mk is not None else None,
-        prior_front=prior,
+        prior=prior,
     )
     link = BridgeLink(transport, world.frame, clock_rate=clock_rate)
     writer = MissionLogWriter(out / "log", mission_meta(cfg, world, mk, core, {"driver": "bridge"}))
