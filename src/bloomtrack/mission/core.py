@@ -720,7 +720,9 @@ class TrackerCore:
         measures it) once the estimate can see across the track (its across-track std under 0.3 of its norm),
         else on the last such course.  Within zigzag_within_m of the prior point, while the estimate is blind
         across the track (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg,
-        so that the first estimate is not blind."""
+        so that the first estimate is not blind.  With plan.seek = "prior_gradient": along the gradient of the
+        previous days' smoothed log mean at the vehicle (up it below delta_ref, down it above), else on the
+        last such course."""
         route, plan = self.route, self.cfg.plan
         if self._prior_field is not None:  # up the previous days' large-scale gradient below delta_ref, down above
             px, py = self._prior_field.gradient((x, y))
