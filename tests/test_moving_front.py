@@ -209,6 +209,26 @@ def test_a_cmems_physics_file_moves_the_front(real_files, tmp_path):
     np.testing.assert_allclose(ds["chl_true"].values, world.base.value(world.lagrangian(xy, ds["time"].values)))
 
 
+def test_the_tracker_given_the_current_forecast_tracks_the_moving_front(real_files, tmp_path):
+    """The front moved by a physics file's current; the tracker given the same file as its forecast
+    (estimator.field_current_file) samples in the water's frame: the gradient error is the frozen map's
+    again.  Its replay reads the forecast too and reproduces every decision."""
+    from bloomtrack.analysis.replay import replay
+
+    path = _physics_file(tmp_path / "cmems_phy.nc", u_top=-0.2, v_amp=0.2)
+    moved = ["limits.max_time_s=3600.0", f'environment.field_current_file="{path}"']
+    out = {}
+    for name, ov in {"frozen": moved, "aware": [*moved, f'estimator.field_current_file="{path}"']}.items():
+        cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov)
+        r = run_pipeline(cfg, tmp_path / name, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+        out[name] = compute_metrics(read_log(r.mission.logdir))
+    assert out["aware"]["reached_front"] and out["frozen"]["reached_front"]
+    assert out["frozen"]["gradient_median_rad"] > 3 * out["aware"]["gradient_median_rad"]
+    assert out["aware"]["gradient_median_rad"] < 0.03
+    own = replay(r.mission.logdir, tmp_path / "replay", data_dir=REAL_DATA_DIR)
+    assert own["decisions_reproduced"]
+
+
 def test_bad_current_files_are_named(real_files, tmp_path):
     from bloomtrack.data.loader import DataError
     from bloomtrack.mission.pipeline import field_drift

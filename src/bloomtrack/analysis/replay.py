@@ -436,10 +436,10 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
             noise_std=cfg.sensor.noise_std,
             n_points_per_day=[],
         )
-    target = meta.get("seek_target_xy")  # the prior front's point the seek headed for; or the smoothed prior
-    prior = Prior(front=[np.array([target])]) if target else None
-    if cfg.plan.seek == "prior_gradient" and not cfg.plan.waypoints:
-        prior = prior_knowledge(cfg, data_dir, world)
+    prior = prior_knowledge(cfg, data_dir, world)  # the mission's own (its seek target is in the log too)
+    target = meta.get("seek_target_xy")
+    if target and not prior.front:  # the world file without the earlier days: the logged seek target
+        prior = Prior(front=[np.array([target])], current=prior.current)
     recomputed = _recompute(cfg, messages_from_log(ds), kernel, world.frame, prior=prior)
     extra = _comparisons(rows, recomputed, np.arange(len(rows)))
     same = recomputed.get(cfg.estimator.kind)

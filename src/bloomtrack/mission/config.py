@@ -100,6 +100,9 @@ class EstimatorConfig:
     field_tide_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) (the flood)")
     field_tide_period_s: float = _spec(44_714.0, _pos, "> 0 (s; the M2 tide by default)")
     field_tide_phase_deg: float = _spec(0.0, lambda v: -360 <= v <= 360, "in [-360, 360] degrees")
+    # a current forecast the tracker has (a CMEMS physics NetCDF, read as environment.field_current_file is)
+    field_current_file: str = _spec("")
+    field_current_radius_m: float = _spec(10_000.0, _pos, "> 0 (m around the start)")
 
 
 @dataclass(frozen=True)

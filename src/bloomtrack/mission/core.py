@@ -445,6 +445,7 @@ class TrackerCore:
         from ..moving import steady_and_tidal_drift
 
         e = cfg.estimator  # the field's drift as the tracker knows it (None: a frozen field)
+        current = getattr(prior, "current", None)  # a current forecast (estimator.field_current_file)
         self._drift = steady_and_tidal_drift(
             e.field_drift_m_s,
             e.field_drift_bearing_deg,
@@ -452,6 +453,7 @@ class TrackerCore:
             e.field_tide_bearing_deg,
             e.field_tide_period_s,
             e.field_tide_phase_deg,
+            (current,) if current is not None else (),
         )
         self.chart = chart
         ctl = cfg.control

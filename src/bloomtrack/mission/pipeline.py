@@ -30,23 +30,12 @@ def resolve(path_text: str, data_dir: Path | None) -> Path:
 def field_drift(cfg: MissionConfig, data_dir: Path | None = None):
     """How the chlorophyll field moves ([environment] field_drift_*, field_tide_*, field_current_file),
     or None for the frozen map of the day."""
-    from ..moving import CurrentSeriesDrift, steady_and_tidal_drift
+    from ..moving import steady_and_tidal_drift
 
     env = cfg.environment
     more = ()
     if env.field_current_file:
-        from ..data.currents import area_mean_current
-
-        if cfg.start.lon is None or cfg.start.lat is None or not cfg.data.day:
-            raise MissionConfigError("environment.field_current_file needs start.lon, start.lat and data.day")
-        t_s, u, v = area_mean_current(
-            resolve(env.field_current_file, data_dir),
-            cfg.start.lon,
-            cfg.start.lat,
-            env.field_current_radius_m,
-            cfg.data.day,
-        )
-        more = (CurrentSeriesDrift(t_s, u, v),)
+        more = (file_current(cfg, data_dir, "environment"),)
     return steady_and_tidal_drift(
         env.field_drift_m_s,
         env.field_drift_bearing_deg,
@@ -56,6 +45,20 @@ def field_drift(cfg: MissionConfig, data_dir: Path | None = None):
         env.field_tide_phase_deg,
         more,
     )
+
+
+def file_current(cfg: MissionConfig, data_dir: Path | None, section: str):
+    """The current of [section] field_current_file (a CMEMS physics NetCDF): its surface velocity averaged
+    over field_current_radius_m around the start at each of its times, as a CurrentSeriesDrift."""
+    from ..data.currents import area_mean_current
+    from ..moving import CurrentSeriesDrift
+
+    sec = getattr(cfg, section)
+    if cfg.start.lon is None or cfg.start.lat is None or not cfg.data.day:
+        raise MissionConfigError(f"{section}.field_current_file needs start.lon, start.lat and data.day")
+    path = resolve(sec.field_current_file, data_dir)
+    t_s, u, v = area_mean_current(path, cfg.start.lon, cfg.start.lat, sec.field_current_radius_m, cfg.data.day)
+    return CurrentSeriesDrift(t_s, u, v)
 
 
 def world_settings(cfg: MissionConfig) -> dict:
@@ -191,21 +194,24 @@ def smoothed_prior(cfg: MissionConfig, data_dir: Path | None, world) -> Field | 
 
 @dataclass(frozen=True)
 class Prior:
-    """What the vehicle knows before the mission from the previous days' images (like the chart): their front
-    (polylines; plan.seek = "prior_front" heads for its nearest point) or their smoothed log mean
-    (plan.seek = "prior_gradient" follows its gradient).  Empty with waypoints or the bearing seek."""
+    """What the vehicle knows before the mission, like the chart: the previous days' front (polylines;
+    plan.seek = "prior_front" heads for its nearest point) or their smoothed log mean (plan.seek =
+    "prior_gradient" follows its gradient), and a current forecast.  Empty by default."""
 
     front: list = field(default_factory=list)
     field: Field | None = None
+    current: object | None = None  # a current forecast (estimator.field_current_file): the field's motion
 
 
 def prior_knowledge(cfg: MissionConfig, data_dir: Path | None, world) -> Prior:
-    """The Prior a mission's seek needs (plan.seek, none with waypoints)."""
+    """The Prior a mission needs: for its seek (plan.seek, none with waypoints) and the current forecast the
+    tracker is given (estimator.field_current_file)."""
+    current = file_current(cfg, data_dir, "estimator") if cfg.estimator.field_current_file else None
     if cfg.plan.waypoints or cfg.plan.seek == "bearing":
-        return Prior()
+        return Prior(current=current)
     if cfg.plan.seek == "prior_front":
-        return Prior(front=prior_front(cfg, data_dir, world))
-    return Prior(field=smoothed_prior(cfg, data_dir, world))
+        return Prior(front=prior_front(cfg, data_dir, world), current=current)
+    return Prior(field=smoothed_prior(cfg, data_dir, world), current=current)
 
 
 def prepare_kernel(cfg: MissionConfig, data_dir: Path | None, world, progress: Callable | None = None) -> KernelFit:
