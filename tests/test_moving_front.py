@@ -89,21 +89,28 @@ def test_a_drifting_front_is_tracked_by_the_gp_that_knows_the_drift(real_files, 
     assert out["aware"]["gradient_median_rad"] < 0.03
 
 
-def test_a_tidal_front_is_tracked_by_the_gp_that_knows_the_tide(tmp_path):
-    """The map moved by an M2 tide of 0.3 m/s east-west; the tracker given the same tide (a tide prediction)
-    puts its samples where the water now is, so the reversing motion stops reading as gradient."""
-    from bloomtrack.moving import TidalDrift, steady_and_tidal_drift
-
-    tide = ["limits.max_time_s=3600.0", "environment.field_tide_m_s=0.3", "environment.field_tide_bearing_deg=270.0"]
-    know = ["estimator.field_tide_m_s=0.3", "estimator.field_tide_bearing_deg=270.0"]
+def unaware_then_aware(tmp_path: Path, moved: list[str], knows: list[str]) -> Path:
+    """The paper's mission on a moving field (`moved`), by a GP assuming a frozen field and by one that knows
+    the motion (`knows`): both reach the front; knowing it, the gradient error is at least 3x lower and under
+    0.03 rad.  Returns the aware mission's log."""
     out = {}
-    for name, ov in {"frozen": tide, "aware": tide + know}.items():
+    for name, ov in {"frozen": moved, "aware": [*moved, *knows]}.items():
         cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov)
         r = run_pipeline(cfg, tmp_path / name, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
         out[name] = compute_metrics(read_log(r.mission.logdir))
     assert out["aware"]["reached_front"] and out["frozen"]["reached_front"]
     assert out["frozen"]["gradient_median_rad"] > 3 * out["aware"]["gradient_median_rad"]
     assert out["aware"]["gradient_median_rad"] < 0.03
+    return r.mission.logdir
+
+
+def test_a_tidal_front_is_tracked_by_the_gp_that_knows_the_tide(tmp_path):
+    """The map moved by an M2 tide of 0.3 m/s east-west; the tracker given the same tide (a tide prediction)
+    puts its samples where the water now is, so the reversing motion stops reading as gradient."""
+    from bloomtrack.moving import TidalDrift, steady_and_tidal_drift
+
+    tide = ["limits.max_time_s=3600.0", "environment.field_tide_m_s=0.3", "environment.field_tide_bearing_deg=270.0"]
+    unaware_then_aware(tmp_path, tide, ["estimator.field_tide_m_s=0.3", "estimator.field_tide_bearing_deg=270.0"])
     # the core's per-step drift is the world's: displacement and velocity in plain floats
     d = steady_and_tidal_drift(0.1, 90.0, 0.3, 270.0, 44_714.0, 20.0)
     for t in (0.0, 1234.5, 30_000.0):
@@ -217,15 +224,8 @@ def test_the_tracker_given_the_current_forecast_tracks_the_moving_front(real_fil
 
     path = _physics_file(tmp_path / "cmems_phy.nc", u_top=-0.2, v_amp=0.2)
     moved = ["limits.max_time_s=3600.0", f'environment.field_current_file="{path}"']
-    out = {}
-    for name, ov in {"frozen": moved, "aware": [*moved, f'estimator.field_current_file="{path}"']}.items():
-        cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov)
-        r = run_pipeline(cfg, tmp_path / name, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
-        out[name] = compute_metrics(read_log(r.mission.logdir))
-    assert out["aware"]["reached_front"] and out["frozen"]["reached_front"]
-    assert out["frozen"]["gradient_median_rad"] > 3 * out["aware"]["gradient_median_rad"]
-    assert out["aware"]["gradient_median_rad"] < 0.03
-    own = replay(r.mission.logdir, tmp_path / "replay", data_dir=REAL_DATA_DIR)
+    logdir = unaware_then_aware(tmp_path, moved, [f'estimator.field_current_file="{path}"'])
+    own = replay(logdir, tmp_path / "replay", data_dir=REAL_DATA_DIR)
     assert own["decisions_reproduced"]
 
 
