@@ -146,6 +146,16 @@ class SumDrift:
         return tuple(sum(q[k] for q in parts) for k in range(4))
 
 
+def drift_of(motion, more: tuple = ()):
+    """The drift of a config section's field motion (config.FieldMotion: its steady drift and tide) plus
+    `more` drifts (e.g. a current file's); None for none."""
+    m = motion
+    return steady_and_tidal_drift(
+        m.field_drift_m_s, m.field_drift_bearing_deg, m.field_tide_m_s, m.field_tide_bearing_deg,
+        m.field_tide_period_s, m.field_tide_phase_deg, more,
+    )  # fmt: skip
+
+
 def steady_and_tidal_drift(
     steady_m_s: float, steady_bearing_deg: float, tide_m_s: float, tide_bearing_deg: float, tide_period_s: float,
     tide_phase_deg: float, more: tuple = (),

@@ -83,26 +83,34 @@ class ControlConfig:
 
 
 @dataclass(frozen=True)
-class EstimatorConfig:
+class FieldMotion:
+    """How the chlorophyll field moves (moving.drift_of): in [environment] the simulated world's motion, in
+    [estimator] what the tracker knows of it (a current product, a tide prediction, a current forecast:
+    its samples go to the estimator in the drifting frame, x - D(t), and its course is crabbed).  The parts
+    add up; all zero and no file: a frozen field."""
+
+    # a steady drift (a front advected by a current)
+    field_drift_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: a frozen field)")
+    field_drift_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
+    # a tide: amplitude cos(2 pi t / period + phase) towards the bearing (the other way on the ebb)
+    field_tide_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: no tide)")
+    field_tide_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) (the flood)")
+    field_tide_period_s: float = _spec(44_714.0, _pos, "> 0 (s; the M2 tide by default)")
+    field_tide_phase_deg: float = _spec(0.0, lambda v: -360 <= v <= 360, "in [-360, 360] degrees")
+    # a CMEMS physics NetCDF (eastward/northward sea water velocity by standard_name): its surface current,
+    # averaged over field_current_radius_m around the start ("": none)
+    field_current_file: str = _spec("")
+    field_current_radius_m: float = _spec(10_000.0, _pos, "> 0 (m around the start)")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig(FieldMotion):
     kind: str = _spec("gp", lambda v: v in ("gp", "lsq"), "'gp' or 'lsq'")
     # the GP's cost per sample grows as window^2, its memory as window^2 x 8 bytes: 5000 is 200 MB
     window: int = _spec(200, lambda v: 3 <= v <= 5000, "in [3, 5000]")
     lsq_window: int = _spec(20, lambda v: 3 <= v <= 100_000, "in [3, 100000]")
     noise_std: float | None = _spec(None, _pos, "> 0 (the GP's noise std; none: learned from the samples)")
     position_noise_m: float | None = _spec(None, _nonneg, ">= 0 (the GP's position noise; none: sensor.gps_noise_m)")
-    # the field's drift as the tracker knows it (a current product, the previous days' motion): samples
-    # go to the estimator in the drifting frame (x - u t, y - v t), so old samples stay where the field is
-    field_drift_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: a frozen field)")
-    field_drift_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
-    # the tide as the tracker knows it (a tide prediction): amplitude cos(2 pi t / period + phase) towards
-    # the bearing, added to the steady drift; samples and course as above
-    field_tide_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: no tide)")
-    field_tide_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) (the flood)")
-    field_tide_period_s: float = _spec(44_714.0, _pos, "> 0 (s; the M2 tide by default)")
-    field_tide_phase_deg: float = _spec(0.0, lambda v: -360 <= v <= 360, "in [-360, 360] degrees")
-    # a current forecast the tracker has (a CMEMS physics NetCDF, read as environment.field_current_file is)
-    field_current_file: str = _spec("")
-    field_current_radius_m: float = _spec(10_000.0, _pos, "> 0 (m around the start)")
 
 
 @dataclass(frozen=True)
@@ -213,24 +221,14 @@ class Faults:
 
 
 @dataclass(frozen=True)
-class EnvironmentConfig:
-    """The simulated sea around the vehicle: a steady current, or a tidal one reversing every half period."""
+class EnvironmentConfig(FieldMotion):
+    """The simulated sea around the vehicle: a steady current, or a tidal one reversing every half period,
+    that carries the vehicle (current_*); the chlorophyll field's own motion (FieldMotion's field_*); the
+    field between the daily images (field_images)."""
 
     current_m_s: float = _spec(0.0, _nonneg, ">= 0")
     current_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) it flows towards")
     tidal_period_s: float | None = _spec(None, _pos, "> 0 (none: a steady current)")
-    # the chlorophyll field itself drifting (a front advected by a current; 0: the frozen map of the day)
-    field_drift_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s")
-    field_drift_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360)")
-    # a tidal current moving the field too: amplitude cos(2 pi t / period + phase) towards the bearing
-    field_tide_m_s: float = _spec(0.0, lambda v: 0 <= v <= 5, "in [0, 5] m/s (0: no tide)")
-    field_tide_bearing_deg: float = _spec(0.0, lambda v: 0 <= v < 360, "a compass bearing in [0, 360) (the flood)")
-    field_tide_period_s: float = _spec(44_714.0, _pos, "> 0 (s; the M2 tide by default)")
-    field_tide_phase_deg: float = _spec(0.0, lambda v: -360 <= v <= 360, "in [-360, 360] degrees")
-    # a CMEMS physics NetCDF (eastward/northward sea water velocity by standard_name): its surface current,
-    # averaged over field_current_radius_m around the start, moves the field too ("": none)
-    field_current_file: str = _spec("")
-    field_current_radius_m: float = _spec(10_000.0, _pos, "> 0 (m around the start)")
     # "day": the frozen image of data.day; "interpolated": linear in time between the world file's images
     # (held before the first and after the last), the mission starting field_start_h after data.day 00:00
     field_images: str = _spec("day", lambda v: v in ("day", "interpolated"), "'day' or 'interpolated'")

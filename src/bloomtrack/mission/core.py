@@ -442,19 +442,11 @@ class TrackerCore:
         self.frame = frame
         self.estimator = estimator
         self.neighbours: list[tuple[float, float]] = []  # other vehicles' last known positions (a fleet)
-        from ..moving import steady_and_tidal_drift
+        from ..moving import drift_of
 
-        e = cfg.estimator  # the field's drift as the tracker knows it (None: a frozen field)
-        current = getattr(prior, "current", None)  # a current forecast (estimator.field_current_file)
-        self._drift = steady_and_tidal_drift(
-            e.field_drift_m_s,
-            e.field_drift_bearing_deg,
-            e.field_tide_m_s,
-            e.field_tide_bearing_deg,
-            e.field_tide_period_s,
-            e.field_tide_phase_deg,
-            (current,) if current is not None else (),
-        )
+        # the field's drift as the tracker knows it (None: a frozen field), with its current forecast
+        current = getattr(prior, "current", None)  # (estimator.field_current_file, read by the pipeline)
+        self._drift = drift_of(cfg.estimator, (current,) if current is not None else ())
         self.chart = chart
         ctl = cfg.control
         self.delta_ref = ctl.delta_ref

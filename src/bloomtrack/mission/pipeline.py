@@ -30,21 +30,10 @@ def resolve(path_text: str, data_dir: Path | None) -> Path:
 def field_drift(cfg: MissionConfig, data_dir: Path | None = None):
     """How the chlorophyll field moves ([environment] field_drift_*, field_tide_*, field_current_file),
     or None for the frozen map of the day."""
-    from ..moving import steady_and_tidal_drift
+    from ..moving import drift_of
 
     env = cfg.environment
-    more = ()
-    if env.field_current_file:
-        more = (file_current(cfg, data_dir, "environment"),)
-    return steady_and_tidal_drift(
-        env.field_drift_m_s,
-        env.field_drift_bearing_deg,
-        env.field_tide_m_s,
-        env.field_tide_bearing_deg,
-        env.field_tide_period_s,
-        env.field_tide_phase_deg,
-        more,
-    )
+    return drift_of(env, (file_current(cfg, data_dir, "environment"),) if env.field_current_file else ())
 
 
 def file_current(cfg: MissionConfig, data_dir: Path | None, section: str):
