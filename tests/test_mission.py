@@ -94,31 +94,32 @@ def test_short_real_data_mission_reaches_and_keeps_the_front(real_files, tmp_pat
         np.testing.assert_array_equal(a[name].values, b[name].values)
 
 
-def test_the_prior_gradient_seek_walks_out_of_the_bloom_to_the_front(real_files, tmp_path):
-    """From inside the bloom, 3 km off the 17 April front: the seek towards the previous days' front point
-    circles in the bloom's local lows; plan.seek = "prior_gradient" goes down the previous days' smoothed
-    log mean, engages only near delta_ref, and is on the front within the hour.  The replay of its log
-    rebuilds the same prior and reproduces every decision."""
+def test_the_prior_seeks_walk_out_of_the_bloom_to_the_front(real_files, tmp_path):
+    """From inside the bloom, 3 km off the 17 April front: the straight seek on the start bearing circles in
+    the bloom's local lows; plan.seek = "prior_gradient" goes down the previous days' smoothed log mean from
+    the start, "prior_front" from the previous days' front point (500 m away, the front is not there); both
+    engage only near delta_ref and are on the front within 80 minutes.  The replay of their logs rebuilds
+    the same prior and reproduces every decision."""
     from bloomtrack.analysis.replay import replay
     from bloomtrack.logschema import PHASE
     from bloomtrack.mission.pipeline import load_world, smoothed_prior
     from conftest import OLCI_KERNEL
 
-    inside = ["start.lon=21.22", "start.lat=61.55", "limits.max_time_s=4200", "limits.max_lat=none"]
+    inside = ["start.lon=21.22", "start.lat=61.55", "limits.max_time_s=4800", "limits.max_lat=none"]
     on_front = {}
-    for seek in ("prior_front", "prior_gradient"):
+    for seek in ("bearing", "prior_front", "prior_gradient"):
         cfg = load_config(ROOT / "configs" / "paper_mission.toml", [*inside, f"plan.seek={seek}"])
         r = run_pipeline(cfg, tmp_path / seek, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
         ds = read_log(r.mission.logdir)
         err = ds["chl_true"].values - 7.45
         on_front[seek] = bool(np.any(err < 0))  # it started above delta_ref: below it is across the front
-        if seek == "prior_gradient":
+        if seek != "bearing":
             track = np.flatnonzero(ds["phase"].values == PHASE.track)
             assert track.size > 0 and abs(ds["chl_filtered"].values[track[0]] - 7.45) <= 0.05 * 7.45 + 1e-9
             assert err[0] > 3.0  # started well inside the bloom, and did not engage there
-            own = replay(r.mission.logdir, tmp_path / "replay", data_dir=REAL_DATA_DIR)
+            own = replay(r.mission.logdir, tmp_path / f"replay_{seek}", data_dir=REAL_DATA_DIR)
             assert own["decisions_reproduced"]
-    assert on_front == {"prior_front": False, "prior_gradient": True}
+    assert on_front == {"bearing": False, "prior_front": True, "prior_gradient": True}
     # the prior: the previous days' log mean, a Gaussian average over the cells with a value (here at one
     # node, by brute force over scipy's 4-sigma window)
     from bloomtrack.data.loader import open_chlorophyll

@@ -145,9 +145,9 @@ class PlanConfig:
     )
     end_action: str = _spec("surface", lambda v: v in ("surface", "return_to_start"), "'surface' or 'return_to_start'")
     waypoint_radius_m: float = _spec(20.0, _pos, "> 0")
-    # with no waypoints, before the front is found: head for the nearest front of the previous days'
-    # images ("prior_front"), follow the gradient of their smoothed log mean, up it below delta_ref and down
-    # it above ("prior_gradient"), or keep the start bearing ("bearing")
+    # with no waypoints, before the front is found: head for the nearest front of the previous days' images,
+    # and from there follow the gradient of their smoothed log mean, up it below delta_ref and down it above
+    # ("prior_front"); follow that gradient from the start ("prior_gradient"); or keep the start bearing ("bearing")
     seek: str = _spec(
         "prior_front",
         lambda v: v in ("prior_front", "prior_gradient", "bearing"),

@@ -475,9 +475,12 @@ class TrackerCore:
         self.route = Route(
             wps, bearing_to_math_rad(cfg.start.bearing_deg), cfg.plan.waypoint_radius_m, target, cfg.plan.seek_radius_m
         )
+        # the previous days' smoothed log mean, whose gradient the seek follows: from the start (plan.seek =
+        # "prior_gradient"), or from the prior front's point on when the front was not met before it ("prior_front")
+        seeks_prior = cfg.plan.seek in ("prior_gradient", "prior_front")
+        self._prior_field = getattr(prior, "field", None) if not wps and seeks_prior else None
+        self._prior_from_start = cfg.plan.seek == "prior_gradient"
         self._seek_course: float | None = None
-        # plan.seek = "prior_gradient": the previous days' smoothed log mean, whose gradient the seek follows
-        self._prior_field = getattr(prior, "field", None) if not wps and cfg.plan.seek == "prior_gradient" else None
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
             if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
@@ -710,15 +713,17 @@ class TrackerCore:
 
     def _seek(self, t, x, y, course, have_grad, gx, gy, filtered, across_std) -> float:
         """The open leg before the front is found: towards the prior front's nearest point; from there, along
-        the filtered gradient (up it below delta_ref, down it above: the direction to the front as the vehicle
-        measures it) once the estimate can see across the track (its across-track std under 0.3 of its norm),
-        else on the last such course.  Within zigzag_within_m of the prior point, while the estimate is blind
-        across the track (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg,
-        so that the first estimate is not blind.  With plan.seek = "prior_gradient": along the gradient of the
-        previous days' smoothed log mean at the vehicle (up it below delta_ref, down it above), else on the
-        last such course."""
+        the gradient of the previous days' smoothed log mean at the vehicle (up it below delta_ref, down it
+        above; on the last such course where it has none).  Without that prior field (a field trial): from the
+        prior point along the filtered gradient (the direction to the front as the vehicle measures it) once
+        the estimate can see across the track (its across-track std under 0.3 of its norm), else on the last
+        such course.  Within zigzag_within_m of the prior point, while the estimate is blind across the track
+        (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg, so that the
+        first estimate is not blind.  With plan.seek = "prior_gradient": along the prior field's gradient from
+        the start."""
         route, plan = self.route, self.cfg.plan
-        if self._prior_field is not None:  # up the previous days' large-scale gradient below delta_ref, down above
+        if self._prior_field is not None and (self._prior_from_start or route.at_prior):
+            # up the previous days' large-scale gradient below delta_ref, down above
             px, py = self._prior_field.gradient((x, y))
             if math.isfinite(filtered) and math.isfinite(px) and math.hypot(px, py) > 0:
                 sign = 1.0 if filtered < self.delta_ref else -1.0

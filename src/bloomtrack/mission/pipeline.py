@@ -184,8 +184,9 @@ def smoothed_prior(cfg: MissionConfig, data_dir: Path | None, world) -> Field | 
 @dataclass(frozen=True)
 class Prior:
     """What the vehicle knows before the mission, like the chart: the previous days' front (polylines;
-    plan.seek = "prior_front" heads for its nearest point) or their smoothed log mean (plan.seek =
-    "prior_gradient" follows its gradient), and a current forecast.  Empty by default."""
+    plan.seek = "prior_front" heads for its nearest point) and their smoothed log mean (whose gradient
+    "prior_gradient" follows from the start, "prior_front" from that point on), and a current forecast.
+    Empty by default."""
 
     front: list = field(default_factory=list)
     field: Field | None = None
@@ -198,8 +199,9 @@ def prior_knowledge(cfg: MissionConfig, data_dir: Path | None, world) -> Prior:
     current = file_current(cfg, data_dir, "estimator") if cfg.estimator.field_current_file else None
     if cfg.plan.waypoints or cfg.plan.seek == "bearing":
         return Prior(current=current)
-    if cfg.plan.seek == "prior_front":
-        return Prior(front=prior_front(cfg, data_dir, world), current=current)
+    if cfg.plan.seek == "prior_front":  # the smoothed prior too, for after its point (not built for a field trial)
+        smooth = None if hasattr(world, "at_sea") else smoothed_prior(cfg, data_dir, world)
+        return Prior(front=prior_front(cfg, data_dir, world), field=smooth, current=current)
     return Prior(field=smoothed_prior(cfg, data_dir, world), current=current)
 
 
