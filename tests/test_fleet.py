@@ -94,3 +94,23 @@ def test_fleet_config_errors(world, tmp_path):
         load_config(PAPER, ["fleet.vehicles=40"])
     with pytest.raises(MissionConfigError, match=r"fleet vehicle 1.*on land"):
         fly(world, tmp_path, ["fleet.vehicles=2", "fleet.starts=[[20.925, 61.492], [21.70, 61.492]]"], "land")
+
+
+def test_front_coverage_is_taken_in_the_water_frame_of_a_drifting_world(world):
+    """A vehicle that stays on a front drifting at 0.5 m/s east covers it as one on the frozen front does;
+    compared with the front of t = 0 (what the metric did before), the same track, 1.8-3.6 km off it, covers
+    a quarter of that."""
+    from bloomtrack.mission.fleet import front_coverage
+    from bloomtrack.moving import MovingWorld
+
+    moving = MovingWorld(world, (0.5, 0.0))
+    line = max(world.front(7.45), key=lambda ln: len(ln.xy)).xy
+    seg = line[: min(len(line), 400)]
+    t = np.linspace(3600.0, 7200.0, len(seg))  # on the front, an hour after the start: 1.8-3.6 km east
+    on_moving_front = seg + np.column_stack([0.5 * t, np.zeros_like(t)])
+    frozen_m, frozen_region = front_coverage(seg, t, world, 7.45)
+    moving_m, moving_region = front_coverage(on_moving_front, t, moving, 7.45)
+    assert frozen_m > 5000.0
+    assert moving_m == pytest.approx(frozen_m, rel=1e-9) and moving_region == pytest.approx(frozen_region, rel=1e-9)
+    stale_m, _ = front_coverage(on_moving_front, t, world, 7.45)
+    assert stale_m < 0.5 * frozen_m  # 0.24: only where the shifted track passes other parts of the front

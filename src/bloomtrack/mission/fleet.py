@@ -262,33 +262,52 @@ def run_fleet(
     return FleetResult(out, logdirs, [r.end_reason for r in results], metrics, time.perf_counter() - t0)
 
 
-def fleet_metrics(logdirs: list[Path], world, level: float) -> dict:
-    """Per-vehicle metrics; the front (the mission day's, at t = 0) length within COVER_M of some track,
-    per hour and as a share of the front within the tracks' region (their bounding box + 2 km); the
-    smallest distance between two vehicles at the same time."""
+def front_coverage(xy: np.ndarray, t: np.ndarray, world, level: float) -> tuple[float, float]:
+    """(front length within COVER_M of some track point, front length within the tracks' bounding box + 2 km),
+    in metres.  The front is the level set of the world's field, densified to 25 m.  In a drifting world
+    (one with `lagrangian`: a steady drift, a tide, a current) the track points are taken into the water's
+    frame of t = 0 and compared with that front, so a vehicle that stays on a moving front covers it; a
+    world whose images change in time (and no drift) gives the front of the tracks' middle time."""
     from scipy.spatial import cKDTree
 
+    xy, t = np.asarray(xy, dtype=float), np.asarray(t, dtype=float)
+    if hasattr(world, "lagrangian"):
+        xy, front_world = world.lagrangian(xy, t), world.base
+    elif hasattr(world, "set_time"):
+        front_world = world.copy()
+        front_world.set_time(0.5 * (float(t.min()) + float(t.max())))
+    else:
+        front_world = world
+    pts, seg = [], []
+    for line in front_world.front(level):
+        fxy = line.xy
+        n = np.maximum(1, np.ceil(np.hypot(*np.diff(fxy, axis=0).T) / 25.0).astype(int))
+        for a, b, m in zip(fxy[:-1], fxy[1:], n):  # densified to 25 m
+            f = (np.arange(m) + 0.5) / m
+            pts.append(a + f[:, None] * (b - a))
+            seg.append(np.full(m, np.hypot(*(b - a)) / m))
+    if not pts:
+        return 0.0, 0.0
+    pts, seg = np.vstack(pts), np.concatenate(seg)
+    lo, hi = xy.min(axis=0) - 2000.0, xy.max(axis=0) + 2000.0
+    region = np.all((pts >= lo) & (pts <= hi), axis=1)
+    covered = cKDTree(xy).query(pts[region], distance_upper_bound=COVER_M)[0] <= COVER_M
+    return float(seg[region][covered].sum()), float(seg[region].sum())
+
+
+def fleet_metrics(logdirs: list[Path], world, level: float) -> dict:
+    """Per-vehicle metrics; the front length within COVER_M of some track (front_coverage: in the water's
+    frame for a drifting world), per hour and as a share of the front within the tracks' region (their
+    bounding box + 2 km); the smallest distance between two vehicles at the same time."""
     from ..metrics import compute_metrics
     from ..missionlog import read_log
 
     logs = [read_log(d) for d in logdirs]
     per = [compute_metrics(ds) for ds in logs]
     tracks = np.vstack([np.column_stack([ds["x"].values, ds["y"].values]) for ds in logs])
+    times = np.concatenate([ds["time"].values for ds in logs])
     hours = max(float(ds["time"].values[-1]) for ds in logs) / 3600.0
-    base = getattr(world, "base", world)
-    pts, seg = [], []
-    for line in base.front(level):
-        xy = line.xy
-        n = np.maximum(1, np.ceil(np.hypot(*np.diff(xy, axis=0).T) / 25.0).astype(int))
-        for a, b, m in zip(xy[:-1], xy[1:], n):  # densified to 25 m
-            f = (np.arange(m) + 0.5) / m
-            pts.append(a + f[:, None] * (b - a))
-            seg.append(np.full(m, np.hypot(*(b - a)) / m))
-    pts, seg = np.vstack(pts), np.concatenate(seg)
-    lo, hi = tracks.min(axis=0) - 2000.0, tracks.max(axis=0) + 2000.0
-    region = np.all((pts >= lo) & (pts <= hi), axis=1)
-    covered = cKDTree(tracks).query(pts[region], distance_upper_bound=COVER_M)[0] <= COVER_M
-    covered_m = float(seg[region][covered].sum())
+    covered_m, region_m = front_coverage(tracks, times, world, level)
     sep = math.inf
     for a in range(len(logs)):
         for b in range(a + 1, len(logs)):
@@ -306,7 +325,7 @@ def fleet_metrics(logdirs: list[Path], world, level: float) -> dict:
         "vehicle_hours": float(sum(float(ds["time"].values[-1]) for ds in logs) / 3600.0),
         "front_covered_m": covered_m,
         "front_covered_m_per_h": covered_m / hours if hours > 0 else math.nan,
-        "front_share_covered": covered_m / float(seg[region].sum()) if region.any() else math.nan,
+        "front_share_covered": covered_m / region_m if region_m > 0 else math.nan,
         "min_separation_m": sep if len(logs) > 1 else None,
         "gradient_median_rad": float(np.median(grad)) if grad.size else None,
         # every vehicle's tracking steps together (the RMS of all of them)
