@@ -426,6 +426,43 @@ def test_a_moving_front_in_the_console(browser, tmp_path):
         con.stop_all()
 
 
+def test_the_foxglove_stream_sends_a_moving_front_again_every_front_step(tmp_path):
+    """In a world that changes in time the stream sends the front of each front step as the mission's
+    records pass it (logged at that step's mission time), besides the one of t = 0; a frozen world's
+    stream sends one front."""
+    import json as _json
+
+    from mcap.reader import make_reader
+
+    from bloomtrack.console.foxglove_stream import FoxgloveStream
+    from bloomtrack.console.session import code_tables
+
+    def fronts(front_at, path):
+        fox = FoxgloveStream("127.0.0.1", 0, codes=code_tables())
+        try:
+            fox.begin(path, "2021-04-17", {"type": "FeatureCollection", "features": []}, {"t": 0.0}, front_at, 60.0)
+            for t in range(0, 301):
+                rec = [0] * len(RECORD_FIELDS)
+                rec[RECORD_FIELDS.index("t")] = float(t)
+                rec[RECORD_FIELDS.index("lat")], rec[RECORD_FIELDS.index("lon")] = 61.5, 21.0
+                fox.record(rec)
+            fox.end()
+        finally:
+            fox.close()
+        t0 = int(np.datetime64("2021-04-17T00:00:00", "ns").astype("int64"))
+        with open(path, "rb") as f:
+            return [
+                ((message.log_time - t0) / 1e9, message.data)
+                for _schema, channel, message in make_reader(f).iter_messages(topics=["/front"])
+            ]
+
+    moving = fronts(lambda t: {"t": t}, tmp_path / "moving.mcap")
+    assert [t for t, _ in moving] == [0.0, 60.0, 120.0, 180.0, 240.0, 300.0]
+    for t, data in moving:  # foxglove.GeoJSON (protobuf) with the front_at(t) text inside
+        assert _json.dumps({"t": t}).encode() in data
+    assert [t for t, _ in fronts(None, tmp_path / "frozen.mcap")] == [0.0]
+
+
 def test_missions_stream_to_foxglove_and_record_to_mcap(tmp_path):
     """serve --foxglove: a Foxglove client (the foxglove.sdk.v1 WebSocket protocol) sees the topics and
     gets the vehicle's fixes live; the mission's MCAP holds every step, the plan and the front."""

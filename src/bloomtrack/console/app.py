@@ -17,6 +17,7 @@ import secrets
 import threading
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -140,7 +141,12 @@ class Console:
             mcap.parent.mkdir(parents=True, exist_ok=True)
             from .foxglove_stream import plan_geojson
 
-            self.foxglove.begin(mcap, cfg.data.day, plan_geojson(cfg), self.layers.front)
+            front_at = None
+            if hasattr(self.world, "set_time"):  # a moving front: the stream sends it again every front step
+                front_at = partial(front_of_time, self.world, self.layers.level)
+            self.foxglove.begin(
+                mcap, cfg.data.day, plan_geojson(cfg), self.layers.front, front_at, cfg.environment.field_front_step_s
+            )
             session.telemetry.listeners.append(self.foxglove.record)
             session.on_end.append(self.foxglove.end)
         if loop is not None:  # else the first viewer's stream watches it (a session begun off the app's loop)
@@ -287,10 +293,18 @@ async def layer_png(request: Request):
     return Response(lay.pngs[day], media_type="image/png", headers={"Cache-Control": "max-age=3600"})
 
 
-async def front_geojson(request: Request):
-    """The front (the world's level set); ?t=SECONDS: at that mission time, for a world that changes in time."""
+def front_of_time(world, level: float, t: float) -> dict:
+    """The front (GeoJSON) of a world that changes in time at mission time t (on a copy: the running
+    mission keeps its own time on the console's world)."""
     from .layers import front_geojson as to_geojson
 
+    world = world.copy()
+    world.set_time(t)
+    return to_geojson([line.lonlat for line in world.front(level)], level, t)
+
+
+async def front_geojson(request: Request):
+    """The front (the world's level set); ?t=SECONDS: at that mission time, for a world that changes in time."""
     console: Console = request.app.state.console
     t_text = request.query_params.get("t")
     if t_text is None or not hasattr(console.world, "set_time"):
@@ -301,10 +315,7 @@ async def front_geojson(request: Request):
             raise ValueError
     except ValueError:
         return _error(422, f"front.geojson: t = {t_text!r}; expected mission seconds in [0, 864000]")
-    world = console.world.copy()  # the running mission keeps its own time on the console's world
-    world.set_time(t)
-    lines = await asyncio.to_thread(lambda: [line.lonlat for line in world.front(console.layers.level)])
-    return JSONResponse(to_geojson(lines, console.layers.level, t))
+    return JSONResponse(await asyncio.to_thread(front_of_time, console.world, console.layers.level, t))
 
 
 @_posted(token=False)

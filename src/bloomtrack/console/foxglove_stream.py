@@ -2,7 +2,8 @@
 opens ws://127.0.0.1:PORT live) and recorded to an MCAP file per mission (opened afterwards).
 
 Topics: `/vehicle` (foxglove.LocationFix; frame_id `vehicle_<k>`), `/plan` and `/front` (foxglove.
-GeoJSON: the start, waypoints and area; the delta_ref front), `/chlorophyll` (measured, filtered,
+GeoJSON: the start, waypoints and area; the delta_ref front, again every front step of mission time
+in a world that changes in time), `/chlorophyll` (measured, filtered,
 delta_ref, phase and branch) and `/gradient` (the estimated and, in simulation, true gradient as unit
 east/north vectors, with the seek and follow terms), both JSON with a JSON schema.  Message times are
 the mission's (UNIX ns from 00:00 UTC of the mission day plus mission time).
@@ -11,7 +12,9 @@ the mission's (UNIX ns from 00:00 UTC of the mission day plus mission time).
 from __future__ import annotations
 
 import json
+import math
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -106,29 +109,47 @@ class FoxgloveStream:
         self._lock = threading.Lock()
         self._mcap = None
         self._t0_ns = 0
+        self._front_at, self._front_step_s, self._next_front_s = None, 900.0, math.inf
 
     @property
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
-    def begin(self, mcap_path: Path, day: str, plan: dict, front: dict) -> None:
-        """A mission starts: record it to mcap_path; send the plan and the front."""
+    def begin(
+        self,
+        mcap_path: Path,
+        day: str,
+        plan: dict,
+        front: dict,
+        front_at: Callable[[float], dict] | None = None,
+        front_step_s: float = 900.0,
+    ) -> None:
+        """A mission starts: record it to mcap_path; send the plan and the front.  front_at(t): the front
+        (GeoJSON) at mission time t of a world that changes in time, sent again every front_step_s of
+        mission time as the records pass it."""
         import foxglove
 
         with self._lock:
             self._end_locked()
             self._mcap = foxglove.open_mcap(str(mcap_path), context=self.ctx)
             self._t0_ns = int(np.datetime64((day or "1970-01-01")[:10] + "T00:00:00", "ns").astype("int64"))
+            self._front_at, self._front_step_s, self._next_front_s = front_at, float(front_step_s), front_step_s
         from foxglove.messages import GeoJson
 
         self.plan.log(GeoJson(geojson=json.dumps(plan)), log_time=self._t0_ns)
         self.front.log(GeoJson(geojson=json.dumps(front)), log_time=self._t0_ns)
 
     def record(self, rec: list) -> None:
-        """One telemetry record (console.session.RECORD_FIELDS) on every topic."""
-        from foxglove.messages import LocationFix, Timestamp
+        """One telemetry record (console.session.RECORD_FIELDS) on every topic (and the front, when it moved)."""
+        from foxglove.messages import GeoJson, LocationFix, Timestamp
 
         t_ns = self._t0_ns + int(round(rec[F["t"]] * 1e9))
+        if self._front_at is not None and rec[F["t"]] >= self._next_front_s:
+            t_front = math.floor(rec[F["t"]] / self._front_step_s) * self._front_step_s
+            self._next_front_s = t_front + self._front_step_s
+            self.front.log(
+                GeoJson(geojson=json.dumps(self._front_at(t_front))), log_time=self._t0_ns + int(t_front * 1e9)
+            )
         stamp = Timestamp(t_ns // 1_000_000_000, t_ns % 1_000_000_000)
         self.vehicle.log(
             LocationFix(
