@@ -221,6 +221,9 @@ def test_kill_and_resume_does_every_run_once(tmp_path):
         r = CliRunner().invoke(app, args)
         assert r.exit_code == 2 and "holds a study with other settings" in r.output, r.output
         assert differs in " ".join(r.output.split())
+        assert (
+            "kernel.lengthscales" not in r.output
+        )  # the same kernel (lists in the folder's JSON, tuples asked) is no difference
     assert {p.name: p.stat().st_mtime_ns for p in runs.glob("*.parquet")} == after
     import json
 

@@ -252,8 +252,9 @@ def check_folder(out: Path, record: dict) -> None:
     old = json.loads(spec.read_text())
     if old.get("study_id") == record["study_id"]:
         return
+    asked = {"config": record["config"], "kernel": record["kernel"], "gp_noise": record.get("gp_noise", "config")}
     diff = _differences(
-        {"config": record["config"], "kernel": record["kernel"], "gp_noise": record.get("gp_noise", "config")},
+        json.loads(json.dumps(asked)),  # as the folder's JSON holds it (tuples are lists there)
         {"config": old.get("config"), "kernel": old.get("kernel"), "gp_noise": old.get("gp_noise", "config")},
     )
     raise SweepError(
