@@ -114,3 +114,18 @@ def test_front_coverage_is_taken_in_the_water_frame_of_a_drifting_world(world):
     assert moving_m == pytest.approx(frozen_m, rel=1e-9) and moving_region == pytest.approx(frozen_region, rel=1e-9)
     stale_m, _ = front_coverage(on_moving_front, t, world, 7.45)
     assert stale_m < 0.5 * frozen_m  # 0.24: only where the shifted track passes other parts of the front
+
+
+def test_a_neighbour_is_carried_forward_over_the_link_delay():
+    """Spacing and separation act on where a neighbour is now: its last fix carried forward at the velocity
+    of its last batch (30 s of delay at 1 m/s is 30 m), for at most PREDICT_MAX_S; one sample: no velocity."""
+    from bloomtrack.mission.fleet import PREDICT_MAX_S, last_fix_and_velocity, predicted_xy
+
+    batch = [(float(t), 10.0 + 0.6 * t, 20.0 - 0.8 * t, 7.0) for t in range(100, 110)]
+    known = last_fix_and_velocity(batch)
+    assert known == pytest.approx((109.0, 75.4, -67.2, 0.6, -0.8))
+    assert predicted_xy(known, 139.0) == pytest.approx((75.4 + 18.0, -67.2 - 24.0))
+    assert predicted_xy(known, 109.0 + 10 * PREDICT_MAX_S) == pytest.approx(
+        (75.4 + 0.6 * PREDICT_MAX_S, -67.2 - 0.8 * PREDICT_MAX_S)
+    )
+    assert predicted_xy(last_fix_and_velocity(batch[:1]), 500.0) == pytest.approx((70.0, -60.0))

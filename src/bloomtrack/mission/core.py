@@ -441,7 +441,8 @@ class TrackerCore:
         self.cfg = cfg
         self.frame = frame
         self.estimator = estimator
-        self.neighbours: list[tuple[float, float]] = []  # other vehicles' last known positions (a fleet)
+        self.neighbours: list[tuple[float, float]] = []  # the others' positions now (the fleet driver's estimate)
+        self._neighbour_fixes: list[tuple[float, float]] = []  # their last fixes: separation keeps clear of both
         from ..moving import drift_of
 
         # the field's drift as the tracker knows it (None: a frozen field), with its current forecast
@@ -581,23 +582,33 @@ class TrackerCore:
             x, y = x - dx, y - dy
         self.estimator.receive(x, y, value)
 
-    def set_neighbours(self, positions: list[tuple[float, float]]) -> None:
-        """The other vehicles' last known positions (m, this frame): spacing and separation use them."""
+    def set_neighbours(
+        self, positions: list[tuple[float, float]], last_fixes: list[tuple[float, float]] | None = None
+    ) -> None:
+        """The other vehicles' positions now (m, this frame; the driver's estimate from what the link brought),
+        for spacing and separation, and their last fixes as received, which separation also keeps clear of
+        (an estimate carried over a delayed link can be wrong where a vehicle turned)."""
         self.neighbours = list(positions)
+        self._neighbour_fixes = list(last_fixes) if last_fixes is not None else []
 
     def _fleet_adjust(self, x: float, y: float, course: float, speed: float, fx: float, fy: float, tracking: bool):
-        """Minimum separation (steer straight away from a vehicle nearer than fleet.min_separation_m) and,
+        """Minimum separation (steer straight away from a vehicle, its estimated position now or its last fix,
+        nearer than fleet.min_separation_m) and,
         while tracking, spacing along the front (fx, fy: the follow direction): a neighbour ahead nearer
         than fleet.spacing_m slows this vehicle, one behind speeds it up.  Returns (course, speed, too_close)."""
         fl = self.cfg.fleet
         near = None
         factor = 0.0
         fn = math.hypot(fx, fy) if tracking and math.isfinite(fx) else 0.0
+        if fl.min_separation_m > 0:
+            for nx, ny in (*self.neighbours, *self._neighbour_fixes):
+                dx, dy = nx - x, ny - y
+                d = math.hypot(dx, dy)
+                if d < fl.min_separation_m and (near is None or d < near[0]):
+                    near = (d, dx, dy)
         for nx, ny in self.neighbours:
             dx, dy = nx - x, ny - y
             d = math.hypot(dx, dy)
-            if fl.min_separation_m > 0 and d < fl.min_separation_m and (near is None or d < near[0]):
-                near = (d, dx, dy)
             if fn > 0 and d < fl.spacing_m:
                 ahead = (dx * fx + dy * fy) / fn
                 factor += (-1.0 if ahead > 0 else 1.0) * (1.0 - d / fl.spacing_m)

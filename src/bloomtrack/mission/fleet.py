@@ -41,7 +41,7 @@ class FleetHub:
         self.done_steps = [0] * n
         self.active = [True] * n
         self.inbox = [deque() for _ in range(n)]  # (deliver at, sender, t, x, y, value)
-        self.known = [dict() for _ in range(n)]  # receiver -> {sender: (x, y)}
+        self.known = [dict() for _ in range(n)]  # receiver -> {sender: (t, x, y, vx, vy) of its last batch}
         self.true_xy = list(start_xy) if start_xy is not None else [(math.nan, math.nan)] * n
         self.rng = np.random.default_rng([cfg.run.seed, 7919])
         self.sent = self.delivered = self.lost = self.out_of_range = 0
@@ -74,9 +74,10 @@ class FleetHub:
                 if self.fl.share_samples and math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r:
                     core.receive_sample(ts, x, y, value)
             if batch:
-                self.known[k][sender] = batch[-1][1:3]
+                self.known[k][sender] = last_fix_and_velocity(batch)
         self.delivered += len(due)
-        core.set_neighbours(list(self.known[k].values()))
+        known = self.known[k].values()
+        core.set_neighbours([predicted_xy(kn, t) for kn in known], [kn[1:3] for kn in known])
 
     def _record(self, k: int, t: float, row: tuple) -> None:
         """After a step: the sample into this vehicle's batch; at the batch's end, send it."""
@@ -104,6 +105,25 @@ class FleetHub:
                 self.inbox[j].append((deliver_at, k, batch))
             self.done_steps[k] = step
             self.cond.notify_all()
+
+
+PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this long after its last fix
+
+
+def last_fix_and_velocity(batch: list) -> tuple[float, float, float, float, float]:
+    """(t, x, y, vx, vy): a batch's last position and the velocity over the batch (0 from one sample)."""
+    t0, x0, y0, _ = batch[0]
+    t1, x1, y1, _ = batch[-1]
+    dt = t1 - t0
+    return (t1, x1, y1, (x1 - x0) / dt, (y1 - y0) / dt) if dt > 0 else (t1, x1, y1, 0.0, 0.0)
+
+
+def predicted_xy(known: tuple[float, float, float, float, float], t: float) -> tuple[float, float]:
+    """A neighbour's position at t, carried forward from its last fix at its velocity then (dead reckoning
+    over the link's delay, up to PREDICT_MAX_S): what spacing and minimum separation act on."""
+    t1, x, y, vx, vy = known
+    age = min(max(t - t1, 0.0), PREDICT_MAX_S)
+    return x + vx * age, y + vy * age
 
 
 @dataclass
