@@ -78,9 +78,19 @@ def test_fleet_outputs_link_and_separation(world, tmp_path):
 
 
 def test_a_lossy_link_and_the_range(world, tmp_path):
-    _, fr = fly(world, tmp_path, ["fleet.vehicles=3", "fleet.link_loss=0.5", "fleet.link_delay_s=30.0"], "lossy")
+    """Half the batches lost; config + seed give the same fleet mission again (the losses and the order of
+    delivery do not hang on how the vehicles' threads run); out of range nothing arrives."""
+    lossy = ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.link_loss=0.5", "fleet.link_delay_s=30.0",
+             "limits.max_time_s=2400.0"]  # fmt: skip
+    _, fr = fly(world, tmp_path, lossy, "lossy")
     link = fr.metrics["link"]
     assert 0.35 < link["lost"] / link["sent"] < 0.65
+    _, again = fly(world, tmp_path, lossy, "lossy_again")
+    assert again.metrics["link"] == link
+    for a, b in zip(fr.logdirs, again.logdirs):
+        la, lb = read_log(a), read_log(b)
+        for name in ("x", "y", "grad_est_x", "course"):
+            np.testing.assert_array_equal(la[name].values, lb[name].values)
     _, far = fly(
         world, tmp_path, ["fleet.vehicles=2", "fleet.link_range_m=100.0", "fleet.start_spacing_m=1000.0"], "far"
     )

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import threading
-from collections import deque
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -40,10 +39,11 @@ class FleetHub:
         self.cond = threading.Condition()
         self.done_steps = [0] * n
         self.active = [True] * n
-        self.inbox = [deque() for _ in range(n)]  # (deliver at, sender, t, x, y, value)
+        self.inbox = [[] for _ in range(n)]  # (deliver at, sender, boundary step, batch)
         self.known = [dict() for _ in range(n)]  # receiver -> {sender: (t, x, y, vx, vy) of its last batch}
-        self.true_xy = list(start_xy) if start_xy is not None else [(math.nan, math.nan)] * n
-        self.rng = np.random.default_rng([cfg.run.seed, 7919])
+        # each vehicle's true position at each batch boundary (the link's range is decided on them)
+        start = list(start_xy) if start_xy is not None else [(math.nan, math.nan)] * n
+        self.boundary_xy: list[dict[int, tuple[float, float]]] = [{0: xy} for xy in start]
         self.sent = self.delivered = self.lost = self.out_of_range = 0
 
     def hooks(self, k: int) -> _VehicleHooks:
@@ -61,22 +61,40 @@ class FleetHub:
                 lambda: all(not self.active[j] or self.done_steps[j] >= step for j in range(self.n) if j != k)
             )
 
+    def _routed(self, sender: int, receiver: int, step: int) -> bool:
+        """Whether the batch `sender` sent at boundary `step` reaches `receiver`: in range (their true
+        positions at that boundary) and not lost (a draw of its own per sender, receiver and boundary, so
+        the outcome does not hang on the order in which the vehicles' threads run).  Counted once."""
+        a = self.boundary_xy[sender].get(step)
+        b = self.boundary_xy[receiver].get(step, self.boundary_xy[receiver].get(0))
+        self.sent += 1
+        if a is not None and b is not None and math.hypot(a[0] - b[0], a[1] - b[1]) > self.fl.link_range_m:
+            self.out_of_range += 1
+            return False
+        if self.fl.link_loss > 0:
+            draw = np.random.default_rng([self.cfg.run.seed, 7919, sender, receiver, step]).random()
+            if draw < self.fl.link_loss:
+                self.lost += 1
+                return False
+        return True
+
     def _deliver(self, k: int, t: float, core) -> None:
         with self.cond:
             box = self.inbox[k]
-            due = []
-            while box and box[0][0] <= t + 1e-9:
-                due.append(box.popleft())
+            due = sorted((m for m in box if m[0] <= t + 1e-9), key=lambda m: (m[0], m[1]))
+            if due:
+                self.inbox[k] = [m for m in box if m[0] > t + 1e-9]
+                due = [m for m in due if self._routed(m[1], k, m[2])]
+                self.delivered += len(due)
         here = (core.nav.x, core.nav.y)
         r = self.fl.share_radius_m
-        for _, sender, batch in due:
+        for _, sender, _, batch in due:
             for ts, x, y, value in batch:
                 if self.fl.share_samples and math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r:
                     core.receive_sample(ts, x, y, value)
             if batch:
                 self.known[k][sender] = last_fix_and_velocity(batch)
-        self.delivered += len(due)
-        known = self.known[k].values()
+        known = [self.known[k][j] for j in sorted(self.known[k])]
         core.set_neighbours([predicted_xy(kn, t) for kn in known], [kn[1:3] for kn in known])
 
     def _record(self, k: int, t: float, row: tuple) -> None:
@@ -87,22 +105,18 @@ class FleetHub:
             self._send(k, t, (row[COL.x], row[COL.y]), step)
 
     def _send(self, k: int, t: float, xy: tuple[float, float], step: int) -> None:
+        """The batch to every other vehicle's inbox; whether it arrives is decided on delivery (_routed)."""
         batch, self.outbox[k] = self.outbox[k], []
         deliver_at = t + self.dt + self.fl.link_delay_s  # the next step after the boundary, plus the delay
+        keep = step - self.period * (2 + int(self.fl.link_delay_s / (self.period * self.dt)))
         with self.cond:
-            self.true_xy[k] = xy
+            here = self.boundary_xy[k]
+            here[step] = xy
+            for old in [s_ for s_ in here if 0 < s_ < keep]:  # boundaries no message can still be due from
+                del here[old]
             for j in range(self.n):
-                if j == k or not self.active[j]:
-                    continue
-                self.sent += 1
-                ox, oy = self.true_xy[j]
-                if math.isfinite(ox) and math.hypot(ox - xy[0], oy - xy[1]) > self.fl.link_range_m:
-                    self.out_of_range += 1
-                    continue
-                if self.fl.link_loss > 0 and self.rng.random() < self.fl.link_loss:
-                    self.lost += 1
-                    continue
-                self.inbox[j].append((deliver_at, k, batch))
+                if j != k and self.active[j]:
+                    self.inbox[j].append((deliver_at, k, step, batch))
             self.done_steps[k] = step
             self.cond.notify_all()
 
