@@ -382,7 +382,8 @@ def _grad_errors(ds) -> np.ndarray:
 
 
 def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Path:
-    """The mission day's field and front with every vehicle's track."""
+    """The mission day's field and front with every vehicle's track (and, for a front that moves, the front
+    at the mission's end, dashed)."""
     import matplotlib.pyplot as plt
 
     from ..data.loader import day_slice, open_chlorophyll
@@ -404,6 +405,12 @@ def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Pat
         fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
         ax.set_xlim(w, e)
         ax.set_ylim(s, n)
+    if hasattr(world, "set_time"):  # a front that moves: where it is at the mission's end (dashed)
+        end = world.copy()
+        end.set_time(max(float(ds["time"].values[-1]) for ds in logs if ds.sizes["obs"]))
+        for k, line in enumerate(end.front(cfg.control.delta_ref)):
+            lonlat = line.lonlat
+            ax.plot(lonlat[:, 0], lonlat[:, 1], color="black", lw=1.0, ls="--", label=None if k else "front at the end")
     colours = plt.cm.tab10.colors
     for k, ds in enumerate(logs):
         c = colours[k % len(colours)]
