@@ -593,9 +593,9 @@ class TrackerCore:
 
     def _fleet_adjust(self, x: float, y: float, course: float, speed: float, fx: float, fy: float, tracking: bool):
         """Minimum separation (steer straight away from a vehicle, its estimated position now or its last fix,
-        nearer than fleet.min_separation_m) and,
-        while tracking, spacing along the front (fx, fy: the follow direction): a neighbour ahead nearer
-        than fleet.spacing_m slows this vehicle, one behind speeds it up.  Returns (course, speed, too_close)."""
+        nearer than fleet.min_separation_m) and, while tracking, spacing along the front (fx, fy: the follow
+        direction): a neighbour ahead nearer than fleet.spacing_m slows this vehicle, one behind speeds it up.
+        Returns (course, speed, too_close)."""
         fl = self.cfg.fleet
         near = None
         factor = 0.0
