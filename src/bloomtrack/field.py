@@ -290,6 +290,16 @@ class Field:
         return d[0] if single else d
 
 
+def densified(p: np.ndarray, max_seg_m: float) -> np.ndarray:
+    """The polyline p (N, 2) with each segment cut into equal pieces of at most max_seg_m (its vertices kept)."""
+    seg_len = np.hypot(*np.diff(p, axis=0).T)
+    n_sub = np.maximum(1, np.ceil(seg_len / max_seg_m).astype(int))
+    per = np.repeat(n_sub, n_sub)  # t = 0, 1/n, ..., (n - 1)/n along each segment of n sub-segments
+    t = (np.arange(per.size) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)) / per
+    k = np.repeat(np.arange(len(p) - 1), n_sub)
+    return np.vstack([p[k] + t[:, None] * (p[k + 1] - p[k]), p[-1:]])
+
+
 class SegmentIndex:
     """Exact point-to-polyline distance, accelerated by a KD-tree on densified vertices."""
 
@@ -302,17 +312,8 @@ class SegmentIndex:
     def build(cls, lines: list[FrontLine], max_seg_m: float) -> SegmentIndex | None:
         if not lines:
             return None
-        chunks, ok = [], []
-        for line in lines:
-            p = line.xy
-            seg_len = np.hypot(*np.diff(p, axis=0).T)
-            n_sub = np.maximum(1, np.ceil(seg_len / max_seg_m).astype(int))
-            per = np.repeat(n_sub, n_sub)  # t = 0, 1/n, ..., (n - 1)/n along each segment of n sub-segments
-            t = (np.arange(per.size) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)) / per
-            k = np.repeat(np.arange(len(p) - 1), n_sub)
-            dense = np.vstack([p[k] + t[:, None] * (p[k + 1] - p[k]), p[-1:]])
-            chunks.append(dense)
-            ok.append(np.r_[np.ones(len(dense) - 1, bool), False])
+        chunks = [densified(line.xy, max_seg_m) for line in lines]
+        ok = [np.r_[np.ones(len(dense) - 1, bool), False] for dense in chunks]
         return cls(np.vstack(chunks), np.concatenate(ok))
 
     def distance(self, pts: np.ndarray) -> np.ndarray:

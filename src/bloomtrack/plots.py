@@ -131,8 +131,7 @@ def plot_mission_overview(
             land = land_mask
         mesh = draw_chlorophyll_map(ax, image, land_mask=land, level=level, front_lines=front_lines)
         fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
-    for k, line in enumerate(end_front_lines or []):
-        ax.plot(line[:, 0], line[:, 1], color="black", lw=1.0, ls="--", label=None if k else "front at the end")
+    draw_front_at_end(ax, end_front_lines or [])
     ax.plot(lon, lat, color="red", lw=1.2, label="AUV trajectory")
     ax.plot(lon[0], lat[0], marker="*", ms=14, color="red", mec="black", ls="none", label="start")
     ax.plot(lon[-1], lat[-1], marker="s", ms=9, color="red", mec="black", ls="none", label="end")
@@ -140,6 +139,12 @@ def plot_mission_overview(
     t_h = float(ds["time"].values[-1]) / 3600.0 if ds.sizes["obs"] else 0.0
     ax.set_title(f"mission overview: {t_h:.2f} h")
     return _save(fig, out)
+
+
+def draw_front_at_end(ax, lines: list[np.ndarray]) -> None:
+    """The front at the mission's end (lon/lat polylines) of a field that changes in time: black, dashed."""
+    for k, line in enumerate(lines):
+        ax.plot(line[:, 0], line[:, 1], color="black", lw=1.0, ls="--", label=None if k else "front at the end")
 
 
 def _one_legend(ax, loc: str = "lower left", fontsize: int = 8) -> None:

@@ -236,6 +236,14 @@ class EnvironmentConfig(FieldMotion):
     field_front_step_s: float = _spec(900.0, lambda v: 60 <= v <= 86_400, "in [60, 86400] s (the front's time step)")
 
 
+def changing_field(env: EnvironmentConfig | dict) -> list[str]:
+    """The [environment] settings that make the world's field change in time (none: the frozen map of the
+    day); env as parsed, or a log's config section as a dict (missing keys: their defaults)."""
+    get = env.get if isinstance(env, dict) else lambda k, default=None: getattr(env, k, default)
+    names = [n for n in ("field_drift_m_s", "field_tide_m_s", "field_current_file") if get(n)]
+    return names + (["field_images"] if get("field_images", "day") != "day" else [])
+
+
 @dataclass(frozen=True)
 class TrialConfig:
     """The field-trial world: the map shrunk by `scale` about `origin`, placed so the start maps to `anchor`."""

@@ -304,6 +304,8 @@ def front_coverage(xy: np.ndarray, t: np.ndarray, world, level: float) -> tuple[
     world whose images change in time (and no drift) gives the front of the tracks' middle time."""
     from scipy.spatial import cKDTree
 
+    from ..field import densified
+
     xy, t = np.asarray(xy, dtype=float), np.asarray(t, dtype=float)
     if hasattr(world, "lagrangian"):
         xy, front_world = world.lagrangian(xy, t), world.base
@@ -312,17 +314,11 @@ def front_coverage(xy: np.ndarray, t: np.ndarray, world, level: float) -> tuple[
         front_world.set_time(0.5 * (float(t.min()) + float(t.max())))
     else:
         front_world = world
-    pts, seg = [], []
-    for line in front_world.front(level):
-        fxy = line.xy
-        n = np.maximum(1, np.ceil(np.hypot(*np.diff(fxy, axis=0).T) / 25.0).astype(int))
-        for a, b, m in zip(fxy[:-1], fxy[1:], n):  # densified to 25 m
-            f = (np.arange(m) + 0.5) / m
-            pts.append(a + f[:, None] * (b - a))
-            seg.append(np.full(m, np.hypot(*(b - a)) / m))
-    if not pts:
+    dense = [densified(line.xy, 25.0) for line in front_world.front(level) if len(line.xy) >= 2]
+    if not dense:
         return 0.0, 0.0
-    pts, seg = np.vstack(pts), np.concatenate(seg)
+    pts = np.vstack([0.5 * (d[1:] + d[:-1]) for d in dense])  # the 25-m pieces' midpoints and lengths
+    seg = np.concatenate([np.hypot(*np.diff(d, axis=0).T) for d in dense])
     lo, hi = xy.min(axis=0) - 2000.0, xy.max(axis=0) + 2000.0
     region = np.all((pts >= lo) & (pts <= hi), axis=1)
     covered = cKDTree(xy).query(pts[region], distance_upper_bound=COVER_M)[0] <= COVER_M
@@ -388,7 +384,7 @@ def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Pat
 
     from ..data.loader import day_slice, open_chlorophyll
     from ..missionlog import read_log
-    from ..plots import _save, draw_chlorophyll_map, mission_bbox
+    from ..plots import _save, draw_chlorophyll_map, draw_front_at_end, mission_bbox
 
     base = getattr(world, "base", world)
     logs = [read_log(d) for d in logdirs]
@@ -408,9 +404,7 @@ def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Pat
     if hasattr(world, "set_time"):  # a front that moves: where it is at the mission's end (dashed)
         end = world.copy()
         end.set_time(max(float(ds["time"].values[-1]) for ds in logs if ds.sizes["obs"]))
-        for k, line in enumerate(end.front(cfg.control.delta_ref)):
-            lonlat = line.lonlat
-            ax.plot(lonlat[:, 0], lonlat[:, 1], color="black", lw=1.0, ls="--", label=None if k else "front at the end")
+        draw_front_at_end(ax, [line.lonlat for line in end.front(cfg.control.delta_ref)])
     colours = plt.cm.tab10.colors
     for k, ds in enumerate(logs):
         c = colours[k % len(colours)]

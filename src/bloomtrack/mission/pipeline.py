@@ -15,7 +15,7 @@ from ..data.loader import open_chlorophyll
 from ..estimators import GPGradientEstimator, LSQGradientEstimator
 from ..field import Field
 from ..gp.training import KernelFit, train_kernel, training_days
-from .config import MissionConfig, MissionConfigError
+from .config import MissionConfig, MissionConfigError, changing_field
 from .simulate import MissionResult, simulate
 
 
@@ -66,11 +66,10 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     tr = cfg.trial
     env = cfg.environment
     drift = field_drift(cfg, data_dir)
-    if tr.enabled and (drift is not None or env.field_images != "day"):
-        names = [n for n in ("field_drift_m_s", "field_tide_m_s", "field_current_file") if getattr(env, n)]
-        names += ["field_images"] if env.field_images != "day" else []
+    if tr.enabled and changing_field(env):
         raise MissionConfigError(
-            f"environment.{', '.join(names)}: a changing field is not built for field trials (trial.enabled)"
+            f"environment.{', '.join(changing_field(env))}: a changing field is not built for field trials "
+            "(trial.enabled)"
         )
     if env.field_images == "interpolated":
         world = image_series(cfg, da, world)

@@ -132,13 +132,11 @@ def write_report(
 def front_at_end(cfg: dict, data_dir: Path | None, ds, level: float) -> list[np.ndarray] | None:
     """The front at the mission's last time when the world changed in time (a drift, a tide, a current
     file, interpolated images), as lon/lat polylines; None for a frozen map."""
-    env = cfg.get("environment", {})
-    changing = any(env.get(k) for k in ("field_drift_m_s", "field_tide_m_s", "field_current_file"))
-    if not (changing or env.get("field_images", "day") != "day") or ds.sizes["obs"] == 0:
-        return None
-    from .config import from_dict
+    from .config import changing_field, from_dict
     from .pipeline import load_world
 
+    if not changing_field(cfg.get("environment", {})) or ds.sizes["obs"] == 0:
+        return None
     world = load_world(from_dict(cfg, "the log's config"), data_dir)
     world.set_time(float(ds["time"].values[-1]))
     return [line.lonlat for line in world.front(level)]
