@@ -5,7 +5,8 @@ paper's start; the others deployed 500 m on the low side of the day's front, --s
 that further along it, the way the single vehicle follows it), against one vehicle for three times as long
 (equal vehicle-hours), over --seeds seeds.  Fleet variants: sharing samples and positions (the
 default), three independent vehicles (nothing shared, no spacing control), and sharing over a bad
-link (50 % of the batches lost, 30 s delay).  Per variant: gradient error median (all vehicles'
+link (50 % of the batches lost, 30 s delay); the sharing fleet again with its vehicles as threads of
+one process instead of forked processes (fleet.parallel: the same tracks, on one core).  Per variant: gradient error median (all vehicles'
 tracking steps), front length within 500 m of a track per hour, its share of the front in the
 region, minimum separation, wall time; then the Welch tests and ratios the issue asks for.
 
@@ -15,6 +16,7 @@ Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
@@ -23,7 +25,7 @@ import numpy as np
 from scipy import stats
 
 from bloomtrack.mission.config import load_config
-from bloomtrack.mission.fleet import fleet_metrics, run_fleet
+from bloomtrack.mission.fleet import fleet_metrics, fleet_parallelism, run_fleet
 from bloomtrack.mission.pipeline import load_world, run_pipeline
 from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
@@ -63,6 +65,8 @@ def main() -> None:
                  "fleet.spacing_gain=0.0"]  # fmt: skip
     variants = {
         "fleet of 3, sharing": fleet,
+        # the same missions with the vehicles as threads of one process (one core), for the cost
+        "fleet of 3, sharing, as threads": fleet + ["fleet.parallel=threads"],
         "3 independent vehicles": fleet + ["fleet.share_samples=false", "fleet.spacing_gain=0.0"],
         "fleet of 3, 50 % loss, 30 s delay": fleet + ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"],
         # a level-set formation: one start, 200 m apart, tracking delta_ref - 0.5, delta_ref, delta_ref + 0.5
@@ -118,7 +122,12 @@ def main() -> None:
     p2 = stats.ttest_ind(lossy_g, ind_g, equal_var=False, alternative="less").pvalue if len(lossy_g) > 1 else np.nan
     print(f"lossy fleet gradient error below three independent vehicles': p = {p2:.3g}")
     one_wall = summary["one vehicle, as long"][3]
-    print(f"cost: fleet {fl_wall:.1f} s against one vehicle for as long {one_wall:.1f} s = {fl_wall / one_wall:.2f}x")
+    parallel = fleet_parallelism(load_config(paper, variants["fleet of 3, sharing"]))
+    print(f"cost: fleet {fl_wall:.1f} s against one vehicle for as long {one_wall:.1f} s = {fl_wall / one_wall:.2f}x "
+          f"(the vehicles as {parallel}, {os.cpu_count()} cores)")  # fmt: skip
+    th_g, _, _, th_wall = summary["fleet of 3, sharing, as threads"]
+    print(f"cost with the vehicles as threads of one process: {th_wall:.1f} s = {th_wall / one_wall:.2f}x; "
+          f"same gradient errors as the processes' fleet: {bool(np.array_equal(th_g, fl_g))}")  # fmt: skip
     fm_g = summary["formation across the front"][0]
     p3 = stats.ttest_ind(fm_g, one_g, equal_var=False, alternative="less").pvalue if len(fm_g) > 1 else np.nan
     print(f"formation gradient error below one vehicle's: p = {p3:.3g}")

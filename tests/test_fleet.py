@@ -11,7 +11,7 @@ import pytest
 
 from bloomtrack.logschema import REASON
 from bloomtrack.mission.config import MissionConfigError, load_config
-from bloomtrack.mission.fleet import fleet_starts, run_fleet
+from bloomtrack.mission.fleet import fleet_parallelism, fleet_starts, run_fleet
 from bloomtrack.mission.pipeline import load_world, run_pipeline
 from bloomtrack.missionlog import read_log
 from conftest import OLCI_KERNEL, REAL_DATA_DIR
@@ -78,15 +78,16 @@ def test_fleet_outputs_link_and_separation(world, tmp_path):
 
 
 def test_a_lossy_link_and_the_range(world, tmp_path):
-    """Half the batches lost; config + seed give the same fleet mission again (the losses and the order of
-    delivery do not hang on how the vehicles' threads run); out of range nothing arrives."""
+    """Half the batches lost; config + seed give the same fleet mission again, with the vehicles as
+    processes or as threads (the losses and the order of delivery do not hang on how the vehicles run);
+    out of range nothing arrives."""
     lossy = ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.link_loss=0.5", "fleet.link_delay_s=30.0",
              "limits.max_time_s=2400.0"]  # fmt: skip
-    _, fr = fly(world, tmp_path, lossy, "lossy")
+    _, fr = fly(world, tmp_path, [*lossy, "fleet.parallel=processes"], "lossy")
     link = fr.metrics["link"]
-    assert 0.35 < link["lost"] / link["sent"] < 0.65
-    _, again = fly(world, tmp_path, lossy, "lossy_again")
-    assert again.metrics["link"] == link
+    assert fr.metrics["parallel"] == "processes" and 0.35 < link["lost"] / link["sent"] < 0.65
+    _, again = fly(world, tmp_path, [*lossy, "fleet.parallel=threads"], "lossy_again")
+    assert again.metrics["parallel"] == "threads" and again.metrics["link"] == link
     for a, b in zip(fr.logdirs, again.logdirs):
         la, lb = read_log(a), read_log(b)
         for name in ("x", "y", "grad_est_x", "course"):
@@ -95,6 +96,20 @@ def test_a_lossy_link_and_the_range(world, tmp_path):
         world, tmp_path, ["fleet.vehicles=2", "fleet.link_range_m=100.0", "fleet.start_spacing_m=1000.0"], "far"
     )
     assert far.metrics["link"]["delivered"] == 0 and far.metrics["link"]["out_of_range"] > 0
+
+
+def test_how_the_fleet_runs():
+    """Processes where forking is safe; threads where the caller watches each vehicle in this process."""
+    cfg = load_config(PAPER, ["fleet.vehicles=3"])
+    assert fleet_parallelism(cfg) in ("processes", "threads")  # threads if another thread runs here
+    assert fleet_parallelism(cfg, vehicle_hooks=lambda k: None) == "threads"
+    assert fleet_parallelism(load_config(PAPER, ["fleet.vehicles=3", "fleet.parallel=threads"])) == "threads"
+    forced = load_config(PAPER, ["fleet.vehicles=3", "fleet.parallel=processes"])
+    assert fleet_parallelism(forced) == "processes"
+    with pytest.raises(MissionConfigError, match="fleet.parallel = 'processes' is not possible here: the caller"):
+        fleet_parallelism(forced, vehicle_hooks=lambda k: None)
+    with pytest.raises(MissionConfigError, match="fleet.parallel"):
+        load_config(PAPER, ["fleet.parallel=greenlets"])
 
 
 def test_fleet_config_errors(world, tmp_path):

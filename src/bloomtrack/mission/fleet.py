@@ -1,12 +1,13 @@
 """Several vehicles in one mission: each vehicle is the one simulation loop (simulate) with its own
-tracker core, sensors, vehicle and log, run in its own thread; a `FleetHub` keeps them in lock step
-(through the loop's StepHooks) and carries their messages over a simulated acoustic/radio link:
-every `fleet.link_period_s` a vehicle broadcasts the samples it took since its last batch (where its
-navigation put each one, and the value); a receiver in range (`fleet.link_range_m`, true distance at
-sending) gets the batch at the next period boundary plus `fleet.link_delay_s`, unless it is lost
-(`fleet.link_loss`, per batch).  The loops wait for each other only at the period boundaries.
-A receiver's GP takes the samples (`fleet.share_samples`), and its core keeps the sender's last
-position for spacing along the front and minimum separation (core._fleet_adjust).
+tracker core, sensors, vehicle and log; a `_VehicleLink` in its StepHooks keeps the loops in lock step
+and carries their messages over a simulated acoustic/radio link: every `fleet.link_period_s` a vehicle
+broadcasts the samples it took since its last batch (where its navigation put each one, and the value);
+a receiver in range (`fleet.link_range_m`, true distance at sending) gets the batch at the next period
+boundary plus `fleet.link_delay_s`, unless it is lost (`fleet.link_loss`, per batch).  The loops wait
+for each other only at the period boundaries.  A receiver's GP takes the samples (`fleet.share_samples`),
+and its core keeps the sender's last position for spacing along the front and minimum separation
+(core._fleet_adjust).  The vehicles run as forked processes linked by pipes (on every core) or as
+threads of this process (`fleet.parallel`, fleet_parallelism); the tracks are the same bit for bit.
 
 Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle) and `metrics.json`, `out/fleet.json` (per-vehicle
 metrics and the fleet's: front length covered, its share, minimum separation), `out/fleet.png`.
@@ -29,96 +30,177 @@ COVER_M = 500.0  # a front point within this of some vehicle's track is covered
 
 
 class FleetHub:
-    """Lock step and the link between the fleet's simulation loops (one thread each)."""
+    """The link's exchange and the lock step when the vehicles are threads of one process (under a lock:
+    _ThreadChannel): each boundary's batch of every vehicle goes to the others' queues; a vehicle goes
+    past boundary b once every other active vehicle has sent its batch of b."""
 
-    def __init__(self, cfg: MissionConfig, n: int, start_xy: list[tuple[float, float]] | None = None) -> None:
-        self.cfg, self.n, self.fl = cfg, n, cfg.fleet
-        self.dt = cfg.dt_s
-        self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
-        self.outbox = [[] for _ in range(n)]  # the samples of the batch being filled
-        self.cond = threading.Condition()
+    def __init__(self, n: int) -> None:
+        self.n = n
         self.done_steps = [0] * n
         self.active = [True] * n
-        self.inbox = [[] for _ in range(n)]  # (deliver at, sender, boundary step, batch)
-        self.known = [dict() for _ in range(n)]  # receiver -> {sender: (t, x, y, vx, vy) of its last batch}
-        # each vehicle's true position at each batch boundary (the link's range is decided on them)
-        start = list(start_xy) if start_xy is not None else [(math.nan, math.nan)] * n
-        self.boundary_xy: list[dict[int, tuple[float, float]]] = [{0: xy} for xy in start]
-        self.sent = self.delivered = self.lost = self.out_of_range = 0
+        self.queues: list[list] = [[] for _ in range(n)]
 
-    def hooks(self, k: int) -> _VehicleHooks:
-        return _VehicleHooks(self, k)
+    def submit(self, k: int, step: int, message: tuple) -> None:
+        for j in range(self.n):
+            if j != k and self.active[j]:
+                self.queues[j].append(message)
+        self.done_steps[k] = step
+
+    def ready(self, k: int, step: int) -> bool:
+        return all(not self.active[j] or self.done_steps[j] >= step for j in range(self.n) if j != k)
+
+    def take(self, k: int) -> list:
+        out, self.queues[k] = self.queues[k], []
+        return out
 
     def finish(self, k: int) -> None:
+        self.active[k] = False
+
+
+class _ThreadChannel:
+    """A vehicle's way to the hub when the vehicles are threads of one process."""
+
+    def __init__(self, hub: FleetHub, cond: threading.Condition, k: int) -> None:
+        self.hub, self.cond, self.k = hub, cond, k
+
+    def submit(self, step: int, message: tuple) -> None:
         with self.cond:
-            self.active[k] = False
+            self.hub.submit(self.k, step, message)
             self.cond.notify_all()
 
-    def _wait(self, k: int, step: int) -> None:
-        """At a batch boundary: until every other active vehicle has sent the batch before it."""
+    def exchange(self, step: int, message: tuple | None) -> list:
+        """At boundary step: this vehicle's batch of it (if any) out, then, once every other active vehicle
+        has sent its own, what they sent."""
         with self.cond:
-            self.cond.wait_for(
-                lambda: all(not self.active[j] or self.done_steps[j] >= step for j in range(self.n) if j != k)
-            )
+            if message is not None:
+                self.hub.submit(self.k, step, message)
+                self.cond.notify_all()
+            self.cond.wait_for(lambda: self.hub.ready(self.k, step))
+            return self.hub.take(self.k)
 
-    def _routed(self, sender: int, receiver: int, step: int) -> bool:
-        """Whether the batch `sender` sent at boundary `step` reaches `receiver`: in range (their true
-        positions at that boundary) and not lost (a draw of its own per sender, receiver and boundary, so
-        the outcome does not hang on the order in which the vehicles' threads run).  Counted once."""
-        a = self.boundary_xy[sender].get(step)
-        b = self.boundary_xy[receiver].get(step, self.boundary_xy[receiver].get(0))
-        self.sent += 1
-        if a is not None and b is not None and math.hypot(a[0] - b[0], a[1] - b[1]) > self.fl.link_range_m:
-            self.out_of_range += 1
-            return False
-        if self.fl.link_loss > 0:
-            draw = np.random.default_rng([self.cfg.run.seed, 7919, sender, receiver, step]).random()
-            if draw < self.fl.link_loss:
-                self.lost += 1
-                return False
-        return True
 
-    def _deliver(self, k: int, t: float, core) -> None:
-        with self.cond:
-            box = self.inbox[k]
-            due = sorted((m for m in box if m[0] <= t + 1e-9), key=lambda m: (m[0], m[1]))
-            if due:
-                self.inbox[k] = [m for m in box if m[0] > t + 1e-9]
-                due = [m for m in due if self._routed(m[1], k, m[2])]
-                self.delivered += len(due)
+class _PeerChannel:
+    """A vehicle's link to the others when each vehicle is a process of its own: a one-way pipe to and
+    from every other vehicle.  At each boundary it sends every other active vehicle one item (this
+    boundary's batch, or None) and reads one from each; a vehicle that ends sends "end" (its last batch
+    first).  No hub in between: the lock step is the reads."""
+
+    def __init__(self, k: int, outgoing: dict, incoming: dict) -> None:
+        self.k, self.outgoing, self.incoming = k, outgoing, incoming
+
+    def _send(self, item) -> None:
+        for j, conn in list(self.outgoing.items()):
+            try:
+                conn.send(item)
+            except (BrokenPipeError, OSError):  # that vehicle's process is gone
+                del self.outgoing[j]
+
+    def submit(self, step: int, message: tuple) -> None:
+        self._send(message)
+
+    def exchange(self, step: int, message: tuple | None) -> list:
+        self._send(message)
+        got = []
+        for j, conn in list(self.incoming.items()):
+            if not conn.poll(FLEET_STALL_S):
+                raise RuntimeError(f"fleet vehicle {self.k}: no word from vehicle {j} for {FLEET_STALL_S:g} s")
+            try:
+                item = conn.recv()
+            except EOFError:
+                item = "end"
+            if item == "end":
+                del self.incoming[j]
+                self.outgoing.pop(j, None)
+            elif item is not None:
+                got.append(item)
+        return got
+
+    def close(self) -> None:
+        self._send("end")
+        for conn in [*self.outgoing.values(), *self.incoming.values()]:
+            conn.close()
+
+
+class _VehicleLink:
+    """One vehicle's end of the link, as StepHooks of its simulation loop.  After each step its sample
+    (where its navigation put it, and the value) goes into the batch; every `fleet.link_period_s` the
+    batch is sent with the vehicle's true position.  A message from boundary b is due at b + the link's
+    delay; whether it arrives is decided then (_routed): in range (both vehicles' true positions at b)
+    and not lost (a draw of its own per seed, sender, receiver and boundary), so a fleet mission does
+    not hang on the order in which its vehicles run.  Due messages are taken in (time, sender) order."""
+
+    def __init__(self, cfg: MissionConfig, k: int, start_xy: tuple[float, float], channel) -> None:
+        self.cfg, self.fl, self.k, self.channel = cfg, cfg.fleet, k, channel
+        self.dt = cfg.dt_s
+        self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
+        self.outbox: list = []  # the samples of the batch being filled
+        self.unsent: tuple | None = None  # the batch of the boundary ahead
+        self.inbox: list = []  # (deliver at, sender, boundary step, sender's true xy, batch)
+        self.known: dict = {}  # sender -> (t, x, y, vx, vy) of its last batch
+        self.boundary_xy: dict[int, tuple[float, float]] = {0: start_xy}  # this vehicle's true position
+        self.counts = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0}
+
+    def before_step(self, t: float, core) -> None:
+        step = int(round(t / self.dt))
+        if step % self.period == 0:  # lock step: this boundary's batch out, every other one's in
+            message, self.unsent = self.unsent, None
+            self.inbox += self.channel.exchange(step, message)
+        if self.inbox:
+            self._deliver(t, core)
+        if self.known:
+            known = [self.known[j] for j in sorted(self.known)]
+            core.set_neighbours([predicted_xy(kn, t) for kn in known], [kn[1:3] for kn in known])
+
+    def after_step(self, t: float, row: tuple, decision) -> None:
+        self.outbox.append((t, row[COL.nav_x], row[COL.nav_y], row[COL.chl_measured]))
+        step = int(round(t / self.dt)) + 1
+        if step % self.period == 0:
+            self._send(t, (row[COL.x], row[COL.y]), step)
+
+    def _send(self, t: float, xy: tuple[float, float], step: int) -> None:
+        batch, self.outbox = self.outbox, []
+        deliver_at = t + self.dt + self.fl.link_delay_s  # the next step after the boundary, plus the delay
+        self.boundary_xy[step] = xy
+        keep = step - self.period * (2 + int(self.fl.link_delay_s / (self.period * self.dt)))
+        for old in [s_ for s_ in self.boundary_xy if 0 < s_ < keep]:  # no message can still be due from these
+            del self.boundary_xy[old]
+        self.unsent = (deliver_at, self.k, step, xy, batch)  # goes out at the boundary (before_step)
+
+    def flush(self) -> None:
+        """At the mission's end: the batch of the boundary it ended on, if not yet out."""
+        if self.unsent is not None:
+            self.channel.submit(self.unsent[2], self.unsent)
+            self.unsent = None
+
+    def _deliver(self, t: float, core) -> None:
+        due = sorted((m for m in self.inbox if m[0] <= t + 1e-9), key=lambda m: (m[0], m[1]))
+        if not due:
+            return
+        self.inbox = [m for m in self.inbox if m[0] > t + 1e-9]
         here = (core.nav.x, core.nav.y)
         r = self.fl.share_radius_m
-        for _, sender, _, batch in due:
+        for _, sender, step, sender_xy, batch in due:
+            if not self._routed(sender, step, sender_xy):
+                continue
+            self.counts["delivered"] += 1
             for ts, x, y, value in batch:
                 if self.fl.share_samples and math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r:
                     core.receive_sample(ts, x, y, value)
             if batch:
-                self.known[k][sender] = last_fix_and_velocity(batch)
-        known = [self.known[k][j] for j in sorted(self.known[k])]
-        core.set_neighbours([predicted_xy(kn, t) for kn in known], [kn[1:3] for kn in known])
+                self.known[sender] = last_fix_and_velocity(batch)
 
-    def _record(self, k: int, t: float, row: tuple) -> None:
-        """After a step: the sample into this vehicle's batch; at the batch's end, send it."""
-        self.outbox[k].append((t, row[COL.nav_x], row[COL.nav_y], row[COL.chl_measured]))
-        step = int(round(t / self.dt)) + 1
-        if step % self.period == 0:
-            self._send(k, t, (row[COL.x], row[COL.y]), step)
-
-    def _send(self, k: int, t: float, xy: tuple[float, float], step: int) -> None:
-        """The batch to every other vehicle's inbox; whether it arrives is decided on delivery (_routed)."""
-        batch, self.outbox[k] = self.outbox[k], []
-        deliver_at = t + self.dt + self.fl.link_delay_s  # the next step after the boundary, plus the delay
-        keep = step - self.period * (2 + int(self.fl.link_delay_s / (self.period * self.dt)))
-        with self.cond:
-            here = self.boundary_xy[k]
-            here[step] = xy
-            for old in [s_ for s_ in here if 0 < s_ < keep]:  # boundaries no message can still be due from
-                del here[old]
-            for j in range(self.n):
-                if j != k and self.active[j]:
-                    self.inbox[j].append((deliver_at, k, step, batch))
-            self.done_steps[k] = step
-            self.cond.notify_all()
+    def _routed(self, sender: int, step: int, a: tuple[float, float]) -> bool:
+        b = self.boundary_xy.get(step, self.boundary_xy[0])
+        self.counts["sent"] += 1
+        if math.hypot(a[0] - b[0], a[1] - b[1]) > self.fl.link_range_m:
+            self.counts["out_of_range"] += 1
+            return False
+        if self.fl.link_loss > 0:
+            draw = np.random.default_rng([self.cfg.run.seed, 7919, sender, self.k, step]).random()
+            if draw < self.fl.link_loss:
+                self.counts["lost"] += 1
+                return False
+        return True
 
 
 PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this long after its last fix
@@ -138,21 +220,6 @@ def predicted_xy(known: tuple[float, float, float, float, float], t: float) -> t
     t1, x, y, vx, vy = known
     age = min(max(t - t1, 0.0), PREDICT_MAX_S)
     return x + vx * age, y + vy * age
-
-
-@dataclass
-class _VehicleHooks:
-    hub: FleetHub
-    k: int
-
-    def before_step(self, t: float, core) -> None:
-        step = int(round(t / self.hub.dt))
-        if step % self.hub.period == 0:
-            self.hub._wait(self.k, step)
-        self.hub._deliver(self.k, t, core)
-
-    def after_step(self, t: float, row: tuple, decision) -> None:
-        self.hub._record(self.k, t, row)
 
 
 @dataclass
@@ -247,34 +314,31 @@ def run_fleet(
     if kernel is None and needs_kernel:
         kernel = prepare_kernel(cfg, data_dir, world)
         kernel.save(out / "kernel.json")
-    hub = FleetHub(cfg, len(cfgs), [world.frame.to_xy_scalar(*s) for s in starts])
-    results: list = [None] * len(cfgs)
+    n = len(cfgs)
+    start_xy = [world.frame.to_xy_scalar(*s) for s in starts]
 
-    def fly(k: int) -> None:
-        w = world
-        if hasattr(world, "set_time"):  # a moving world keeps a time: one view of it per vehicle
-            w = world.copy()
+    def fly(k: int, channel) -> tuple:
+        """Vehicle k's mission: (MissionResult, its link's counts)."""
+        w = world.copy() if hasattr(world, "set_time") else world  # a moving world keeps a time: a view each
+        link = _VehicleLink(cfg, k, start_xy[k], channel)  # the fleet's seed draws the losses
         try:
-            results[k] = simulate(
+            result = simulate(
                 cfgs[k],
                 w,
                 build_estimator(cfgs[k], kernel, w),
                 out / f"vehicle_{k}" / "log",
                 kernel=mission_kernel(cfgs[k], kernel, w) if kernel is not None else None,
                 prior=prior,
-                hooks=hub.hooks(k) if vehicle_hooks is None else _Chain((hub.hooks(k), vehicle_hooks(k))),
-                meta_extra={"fleet_vehicle": k, "fleet_size": len(cfgs)},
+                hooks=link if vehicle_hooks is None else _Chain((link, vehicle_hooks(k))),
+                meta_extra={"fleet_vehicle": k, "fleet_size": n},
             )
-        except Exception as exc:  # the others go on; the log says why this one stopped
-            results[k] = exc
         finally:
-            hub.finish(k)
+            link.flush()
+        return result, link.counts
 
-    threads = [threading.Thread(target=fly, args=(k,), name=f"vehicle-{k}") for k in range(len(cfgs))]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
+    parallel = fleet_parallelism(cfg, vehicle_hooks)
+    runs = _fly_processes(fly, n) if parallel == "processes" else _fly_threads(fly, n)
+    results = [r if isinstance(r, Exception) else r[0] for r in runs]
     errors = [r for r in results if isinstance(r, Exception)]
     if errors:
         raise errors[0]
@@ -283,7 +347,8 @@ def run_fleet(
     if not report:
         return FleetResult(out, logdirs, [r.end_reason for r in results], {}, sim_wall)
     metrics = fleet_metrics(logdirs, world, cfg.control.delta_ref)
-    metrics["link"] = {"sent": hub.sent, "delivered": hub.delivered, "lost": hub.lost, "out_of_range": hub.out_of_range}
+    metrics["link"] = {key: sum(r[1][key] for r in runs) for key in ("sent", "delivered", "lost", "out_of_range")}
+    metrics["parallel"] = parallel
     from ..missionlog import dumps
 
     (out / "fleet.json").write_text(dumps(metrics, indent=2))
@@ -294,6 +359,118 @@ def run_fleet(
 
     write_fleet_report(out, metrics, [r.end_reason for r in results], Path(figure))
     return FleetResult(out, logdirs, [r.end_reason for r in results], metrics, time.perf_counter() - t0)
+
+
+FLEET_STALL_S = 600.0  # no word from any vehicle's process for this long: the fleet mission is stopped
+
+
+def fleet_parallelism(cfg: MissionConfig, vehicle_hooks=None) -> str:
+    """How the fleet's vehicles run (fleet.parallel): "processes", one forked process each, on as many
+    cores as the machine has; or "threads" of this process, one core for all.  "auto" takes processes
+    where forking is safe: no per-vehicle hooks from the caller (the console's live in this process),
+    not inside a daemon process (a Dask worker's), no other thread running."""
+    import multiprocessing as mp
+
+    mode = cfg.fleet.parallel
+    if mode == "threads" or cfg.fleet.vehicles == 1:
+        return "threads"
+    why_not = (
+        "this system cannot fork" if "fork" not in mp.get_all_start_methods() else
+        "the caller watches each vehicle's steps in this process" if vehicle_hooks is not None else
+        "this is a daemon process (e.g. a Dask worker), which may not have children"
+        if mp.current_process().daemon else ""
+    )  # fmt: skip
+    if mode == "processes":
+        if why_not:
+            from .config import MissionConfigError
+
+            raise MissionConfigError(f"fleet.parallel = 'processes' is not possible here: {why_not}")
+        return "processes"
+    return "processes" if not why_not and threading.active_count() == 1 else "threads"
+
+
+def _fly_threads(fly, n: int) -> list:
+    """Every vehicle's fly(k, channel) in a thread of its own; an exception is its vehicle's result (the
+    others go on; its log says why it stopped)."""
+    hub, cond = FleetHub(n), threading.Condition()
+    runs: list = [None] * n
+
+    def one(k: int) -> None:
+        try:
+            runs[k] = fly(k, _ThreadChannel(hub, cond, k))
+        except Exception as exc:
+            runs[k] = exc
+        finally:
+            with cond:
+                hub.finish(k)
+                cond.notify_all()
+
+    threads = [threading.Thread(target=one, args=(k,), name=f"vehicle-{k}") for k in range(n)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    return runs
+
+
+def _fly_processes(fly, n: int) -> list:
+    """Every vehicle's fly(k, channel) in a forked process of its own (the world, kernel and prior are
+    inherited, not copied), linked to each other by pipes (_PeerChannel); this process waits for their
+    results.  An exception, or a process that dies, is its vehicle's result."""
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("fork")
+    pipes = {(j, k): ctx.Pipe(duplex=False) for j in range(n) for k in range(n) if j != k}  # j -> k: (read, write)
+    results = [ctx.Pipe(duplex=False) for _ in range(n)]
+    runs: list = [None] * n
+
+    def child(k: int) -> None:
+        for (j, i), (r, w) in pipes.items():  # keep this vehicle's ends only
+            if i != k:
+                r.close()
+            if j != k:
+                w.close()
+        channel = _PeerChannel(k, {i: w for (j, i), (_, w) in pipes.items() if j == k},
+                               {j: r for (j, i), (r, _) in pipes.items() if i == k})  # fmt: skip
+        out = results[k][1]
+        try:
+            out.send(("done", fly(k, channel)))
+        except Exception as exc:
+            try:
+                out.send(("error", exc))
+            except Exception:  # an exception that cannot be pickled: its text
+                out.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+        finally:
+            channel.close()
+            out.close()
+
+    procs = [ctx.Process(target=child, args=(k,), name=f"bloomtrack-vehicle-{k}", daemon=True) for k in range(n)]
+    for p in procs:
+        p.start()
+    for r, w in pipes.values():
+        r.close()
+        w.close()
+    waiting = {}
+    for k, (r, w) in enumerate(results):
+        w.close()
+        waiting[r] = k
+    try:
+        while waiting:
+            for conn in wait(list(waiting)):
+                k = waiting.pop(conn)
+                try:
+                    runs[k] = conn.recv()[1]
+                except EOFError:
+                    runs[k] = RuntimeError(f"fleet vehicle {k}: its process ended without a result")
+                conn.close()
+    finally:
+        for p in procs:
+            p.join(timeout=10.0)
+            if p.is_alive():
+                p.kill()
+                p.join()
+    return runs
 
 
 def front_coverage(xy: np.ndarray, t: np.ndarray, world, level: float) -> tuple[float, float]:
