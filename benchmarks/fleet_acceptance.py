@@ -6,9 +6,10 @@ that further along it, the way the single vehicle follows it), against one vehic
 (equal vehicle-hours), over --seeds seeds.  Fleet variants: sharing samples and positions (the
 default), three independent vehicles (nothing shared, no spacing control), and sharing over a bad
 link (50 % of the batches lost, 30 s delay); the sharing fleet again with its vehicles as threads of
-one process instead of forked processes (fleet.parallel: the same tracks, on one core).  Per variant: gradient error median (all vehicles'
-tracking steps), front length within 500 m of a track per hour, its share of the front in the
-region, minimum separation, wall time; then the Welch tests and ratios the issue asks for.
+one process instead of forked processes (fleet.parallel: the same tracks, on one core).  Per variant:
+gradient error median (all vehicles' tracking steps), front length within 500 m of a track per hour,
+its share of the front in the region, minimum separation, wall time; then the Welch tests and ratios
+the issue asks for.
 
 Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 3000] [--data-dir DIR]
 """

@@ -308,10 +308,13 @@ def mission(
             )
 
     if cfg.fleet.vehicles > 1:
-        from .mission.fleet import run_fleet
+        from .mission.fleet import fleet_parallelism, run_fleet
         from .mission.report import fleet_summary
 
-        _say(f"a fleet of {cfg.fleet.vehicles} vehicles, one simulation loop each, in lock step")
+        _say(
+            f"a fleet of {cfg.fleet.vehicles} vehicles, one simulation loop each, in lock step, "
+            f"as {fleet_parallelism(cfg)} (fleet.parallel)"
+        )
         fr = run_fleet(cfg, out, data_dir=data_dir)
         for line in fleet_summary(fr.metrics, fr.end_reasons):
             _say(line)
