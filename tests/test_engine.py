@@ -190,6 +190,22 @@ def test_operator_commands_pause_resume_retune_and_abort(scenario):
     core.close()
 
 
+def test_a_neighbour_inside_the_separation_margin_is_steered_away_from(scenario):
+    """fleet.min_separation_m 50 m + separation_margin_m 10 m: a neighbour 55 m north turns the vehicle due
+    south (logged as vehicle_too_close); with no margin the same neighbour leaves its course alone."""
+    cfg, world = scenario
+    courses = {}
+    for margin in (10.0, 0.0):
+        core = synthetic_core(cfg.set({"fleet.min_separation_m": 50.0, "fleet.separation_margin_m": margin}), world)
+        x, y = core.start_xy
+        core.set_neighbours([(x, y + 55.0)], [(x, y + 55.0)])
+        d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
+        courses[margin] = (d.course, d.reason_code == REASONS.index("vehicle_too_close"))
+        core.close()
+    assert courses[10.0] == (pytest.approx(-math.pi / 2), True)
+    assert courses[0.0][1] is False and courses[0.0][0] != pytest.approx(-math.pi / 2)
+
+
 def test_no_sample_for_too_long_aborts(scenario):
     cfg, world = scenario
     cfg = cfg.set({"limits.max_sample_gap_s": 30.0})

@@ -98,6 +98,31 @@ def test_a_lossy_link_and_the_range(world, tmp_path):
     assert far.metrics["link"]["delivered"] == 0 and far.metrics["link"]["out_of_range"] > 0
 
 
+@pytest.mark.parametrize("failure", ["raises", "dies"])
+def test_a_vehicle_that_fails_does_not_stop_the_others(world, tmp_path, monkeypatch, failure):
+    """Vehicle 1's process raises (or dies without a word) before its first step: the others fly their
+    missions to the end (they stop waiting for it), then the fleet mission raises what happened."""
+    import importlib
+    import os
+
+    sim = importlib.import_module("bloomtrack.mission.simulate")
+    real = sim.simulate
+
+    def flaky(cfg, w, estimator, logdir, **kw):
+        if "vehicle_1" in str(logdir):
+            if failure == "dies":
+                os._exit(3)
+            raise ValueError("vehicle 1's sensor is unplugged")
+        return real(cfg, w, estimator, logdir, **kw)
+
+    monkeypatch.setattr(sim, "simulate", flaky)
+    expected = "unplugged" if failure == "raises" else "vehicle 1: its process ended without a result"
+    with pytest.raises((ValueError, RuntimeError), match=expected):
+        fly(world, tmp_path, ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.parallel=processes"])
+    for k in (0, 2):
+        assert read_log(tmp_path / "fleet" / f"vehicle_{k}" / "log").sizes["obs"] == 901
+
+
 def test_how_the_fleet_runs():
     """Processes where forking is safe; threads where the caller watches each vehicle in this process."""
     cfg = load_config(PAPER, ["fleet.vehicles=3"])

@@ -287,6 +287,9 @@ class FleetConfig:
     spacing_m: float = _spec(1000.0, _pos, "> 0 (along the front: a nearer neighbour ahead slows, behind speeds up)")
     spacing_gain: float = _spec(0.5, lambda v: 0 <= v <= 1, "in [0, 1] (0: no spacing control)")
     min_separation_m: float = _spec(50.0, _nonneg, ">= 0 (nearer: steer away; 0: no check)")
+    # steer away already this much farther out than min_separation_m: the neighbour's position is an
+    # estimate, and the vehicles close in while they turn
+    separation_margin_m: float = _spec(10.0, _nonneg, ">= 0 (m beyond min_separation_m)")
     # a level-set formation: vehicle k tracks delta_ref + delta_ref_offsets[k] (mg m-3), so the fleet
     # runs along the front on both sides of it; empty: every vehicle tracks delta_ref
     delta_ref_offsets: tuple[float, ...] = _spec((), lambda v: True, "a list of mg m-3 offsets, one per vehicle")

@@ -601,10 +601,11 @@ class TrackerCore:
         factor = 0.0
         fn = math.hypot(fx, fy) if tracking and math.isfinite(fx) else 0.0
         if fl.min_separation_m > 0:
+            keep_m = fl.min_separation_m + fl.separation_margin_m
             for nx, ny in (*self.neighbours, *self._neighbour_fixes):
                 dx, dy = nx - x, ny - y
                 d = math.hypot(dx, dy)
-                if d < fl.min_separation_m and (near is None or d < near[0]):
+                if d < keep_m and (near is None or d < near[0]):
                     near = (d, dx, dy)
         for nx, ny in self.neighbours:
             dx, dy = nx - x, ny - y
