@@ -426,10 +426,14 @@ def _fly_processes(fly, n: int) -> list:
     runs: list = [None] * n
 
     def child(k: int) -> None:
-        for (j, i), (r, w) in pipes.items():  # keep this vehicle's ends only
+        for (j, i), (r, w) in pipes.items():  # keep this vehicle's ends only (a peer that dies is then seen)
             if i != k:
                 r.close()
             if j != k:
+                w.close()
+        for i, (r, w) in enumerate(results):
+            r.close()
+            if i != k:
                 w.close()
         channel = _PeerChannel(k, {i: w for (j, i), (_, w) in pipes.items() if j == k},
                                {j: r for (j, i), (r, _) in pipes.items() if i == k})  # fmt: skip
