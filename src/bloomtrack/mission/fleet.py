@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..logschema import COL
-from .config import MissionConfig
+from .config import MissionConfig, MissionConfigError
 from .plan import with_route
 
 COVER_M = 500.0  # a front point within this of some vehicle's track is covered
@@ -243,8 +243,6 @@ def fleet_starts(cfg: MissionConfig, frame) -> list[tuple[float, float]]:
     fl = cfg.fleet
     if fl.starts:
         if len(fl.starts) != fl.vehicles:
-            from .config import MissionConfigError
-
             raise MissionConfigError(f"fleet.starts has {len(fl.starts)} points; fleet.vehicles = {fl.vehicles}")
         return [tuple(map(float, s)) for s in fl.starts]
     x0, y0 = frame.to_xy_scalar(cfg.start.lon, cfg.start.lat)
@@ -263,15 +261,11 @@ def vehicle_config(cfg: MissionConfig, k: int, start: tuple[float, float]) -> Mi
     offsets = cfg.fleet.delta_ref_offsets
     if offsets:
         if len(offsets) != cfg.fleet.vehicles:
-            from .config import MissionConfigError
-
             raise MissionConfigError(
                 f"fleet.delta_ref_offsets has {len(offsets)} values; fleet.vehicles = {cfg.fleet.vehicles}"
             )
         level = cfg.control.delta_ref + offsets[k]
         if level <= 0:
-            from .config import MissionConfigError
-
             raise MissionConfigError(f"fleet.delta_ref_offsets[{k}] = {offsets[k]}: delta_ref would be {level:g}")
         c = replace(c, control=replace(c.control, delta_ref=level))
     return replace(c, run=replace(c.run, seed=cfg.run.seed + 1000 * k))
@@ -374,16 +368,15 @@ def fleet_parallelism(cfg: MissionConfig, vehicle_hooks=None) -> str:
     mode = cfg.fleet.parallel
     if mode == "threads" or cfg.fleet.vehicles == 1:
         return "threads"
-    why_not = (
-        "this system cannot fork" if "fork" not in mp.get_all_start_methods() else
-        "the caller watches each vehicle's steps in this process" if vehicle_hooks is not None else
-        "this is a daemon process (e.g. a Dask worker), which may not have children"
-        if mp.current_process().daemon else ""
-    )  # fmt: skip
+    why_not = ""
+    if "fork" not in mp.get_all_start_methods():
+        why_not = "this system cannot fork"
+    elif vehicle_hooks is not None:
+        why_not = "the caller watches each vehicle's steps in this process"
+    elif mp.current_process().daemon:
+        why_not = "this is a daemon process (e.g. a Dask worker), which may not have children"
     if mode == "processes":
         if why_not:
-            from .config import MissionConfigError
-
             raise MissionConfigError(f"fleet.parallel = 'processes' is not possible here: {why_not}")
         return "processes"
     return "processes" if not why_not and threading.active_count() == 1 else "threads"

@@ -66,10 +66,10 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     tr = cfg.trial
     env = cfg.environment
     drift = field_drift(cfg, data_dir)
-    if tr.enabled and changing_field(env):
+    changing = changing_field(env)
+    if tr.enabled and changing:
         raise MissionConfigError(
-            f"environment.{', '.join(changing_field(env))}: a changing field is not built for field trials "
-            "(trial.enabled)"
+            f"environment.{', '.join(changing)}: a changing field is not built for field trials (trial.enabled)"
         )
     if env.field_images == "interpolated":
         world = image_series(cfg, da, world)
