@@ -6,12 +6,15 @@ that further along it, the way the single vehicle follows it), against one vehic
 (equal vehicle-hours), over --seeds seeds.  Fleet variants: sharing samples and positions (the
 default), three independent vehicles (nothing shared, no spacing control), and sharing over a bad
 link (50 % of the batches lost, 30 s delay); the sharing fleet again with its vehicles as threads of
-one process instead of forked processes (fleet.parallel: the same tracks, on one core).  Per variant:
+one process instead of forked processes (fleet.parallel: the same tracks, on one core); a level-set
+formation (one start, the vehicles on delta_ref and 0.5 below and above it), and a tighter one (0.15 below
+and above) whose GPs re-fit their kernel online on the pooled samples, each against the same formation
+sharing nothing.  Per variant:
 gradient error median (all vehicles' tracking steps), front length within 500 m of a track per hour,
 its share of the front in the region, minimum separation, wall time; then the Welch tests and ratios
 the issue asks for.
 
-Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 3000] [--data-dir DIR]
+Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 3000] [--noise 0.001] [--data-dir DIR]
 """
 
 from __future__ import annotations
@@ -55,31 +58,42 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--hours", type=float, default=2.0)
     ap.add_argument("--spacing", type=float, default=10000.0, help="m along the front between deployments")
+    ap.add_argument("--noise", type=float, default=1e-3, help="sensor noise std (mg m-3; the paper's 1e-3)")
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     args = ap.parse_args()
     T = args.hours * 3600.0
+    noise = [f"sensor.noise_std={args.noise}"]
     paper = ROOT / "configs" / "paper_mission.toml"
     world = load_world(load_config(paper), args.data_dir)
     starts = starts_along_front(world, load_config(paper), 3, args.spacing)
     fleet = ["fleet.vehicles=3", f"fleet.starts={starts}", f"fleet.spacing_m={min(args.spacing, 3000.0)}"]
     formation = ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.delta_ref_offsets=[0.0, -0.5, 0.5]",
                  "fleet.spacing_gain=0.0"]  # fmt: skip
+    # a tighter formation (contours delta_ref -+ 0.15, about 100 m apart) whose GPs re-fit their kernel on the
+    # pooled samples every minute, with room in the window for the others' samples (600: own 200 and theirs)
+    tight = ["fleet.vehicles=3", "fleet.start_spacing_m=60.0", "fleet.delta_ref_offsets=[0.0, -0.15, 0.15]",
+             "fleet.spacing_gain=0.0"]  # fmt: skip
+    refit = ["estimator.refit_kernel_s=60.0", "estimator.window=600"]
+    lossy = ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"]
     variants = {
         "fleet of 3, sharing": fleet,
         # the same missions with the vehicles as threads of one process (one core), for the cost
         "fleet of 3, sharing, as threads": fleet + ["fleet.parallel=threads"],
         "3 independent vehicles": fleet + ["fleet.share_samples=false", "fleet.spacing_gain=0.0"],
-        "fleet of 3, 50 % loss, 30 s delay": fleet + ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"],
+        "fleet of 3, 50 % loss, 30 s delay": fleet + lossy,
         # a level-set formation: one start, 200 m apart, tracking delta_ref - 0.5, delta_ref, delta_ref + 0.5
         "formation across the front": formation,
-        "formation, 50 % loss, 30 s delay": formation + ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"],
+        "formation, 50 % loss, 30 s delay": formation + lossy,
         "formation, nothing shared": formation + ["fleet.share_samples=false"],
+        "tight formation, kernel re-fitted online": tight + refit,
+        "tight formation, re-fitted, 50 % loss, 30 s delay": tight + refit + lossy,
+        "tight formation, nothing shared": tight + ["fleet.share_samples=false"],
     }
     rows = {name: [] for name in ["one vehicle, 3x as long", "one vehicle, as long", *variants]}
     with TemporaryDirectory(prefix="bloomtrack-fleet-") as tmp:
         for seed in range(args.seeds):
             for name, hours in (("one vehicle, 3x as long", 3 * T), ("one vehicle, as long", T)):
-                cfg = load_config(paper, [f"limits.max_time_s={hours}", f"run.seed={seed}"])
+                cfg = load_config(paper, [f"limits.max_time_s={hours}", f"run.seed={seed}", *noise])
                 t0 = time.perf_counter()
                 r = run_pipeline(cfg, Path(tmp) / f"{name}_{seed}", data_dir=args.data_dir, world=world,
                                  kernel=OLCI_KERNEL, report=False)  # fmt: skip
@@ -87,7 +101,7 @@ def main() -> None:
                 m = fleet_metrics([r.mission.logdir], world, cfg.control.delta_ref)
                 rows[name].append((m, wall))
             for name, ov in variants.items():
-                cfg = load_config(paper, ov + [f"limits.max_time_s={T}", f"run.seed={seed}"])
+                cfg = load_config(paper, ov + [f"limits.max_time_s={T}", f"run.seed={seed}", *noise])
                 t0 = time.perf_counter()
                 r = run_fleet(cfg, Path(tmp) / f"{name}_{seed}".replace(" ", "_"), data_dir=args.data_dir,
                               kernel=OLCI_KERNEL, world=world, report=False)  # fmt: skip
@@ -136,6 +150,17 @@ def main() -> None:
     alone_fm = summary["formation, nothing shared"][0]
     p4 = stats.ttest_ind(lossy_fm, alone_fm, equal_var=False, alternative="less").pvalue if len(fm_g) > 1 else np.nan
     print(f"lossy formation gradient error below the same formation sharing nothing: p = {p4:.3g}")
+    rf_g, _, rf_sep, rf_wall = summary["tight formation, kernel re-fitted online"]
+    rf_lossy = summary["tight formation, re-fitted, 50 % loss, 30 s delay"][0]
+    rf_alone, _, _, alone_wall = summary["tight formation, nothing shared"]
+    tests = (("re-fitting tight formation below one vehicle's", rf_g, one_g),
+             ("re-fitting tight formation below the same formation sharing nothing", rf_g, rf_alone),
+             ("lossy re-fitting tight formation below the same sharing nothing", rf_lossy, rf_alone))  # fmt: skip
+    for text, a, b in tests:
+        pv = stats.ttest_ind(a, b, equal_var=False, alternative="less").pvalue if len(a) > 1 else np.nan
+        print(f"{text}: {a.mean():.4f} against {b.mean():.4f}, p = {pv:.3g}")
+    print(f"tight formation: minimum separation {min(rf_sep):.0f} m; cost {rf_wall:.1f} s re-fitting against "
+          f"{alone_wall:.1f} s sharing nothing ({rf_wall / one_wall:.2f}x one vehicle)")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -206,6 +206,28 @@ def test_a_neighbour_inside_the_separation_margin_is_steered_away_from(scenario)
     assert courses[0.0][1] is False and courses[0.0][0] != pytest.approx(-math.pi / 2)
 
 
+def test_a_core_refits_its_kernel_on_the_samples_other_vehicles_send(scenario):
+    """estimator.refit_kernel_s = 60: the GP's kernel is re-fitted each minute once the pooled samples (own
+    and received, 30 m and 60 m to the side) spread across (at 60 s they spread 17 m along the track, under
+    the 20 m needed: no fit; then at 120, 180, 240 and 300 s); without the others' samples it never is."""
+    cfg, world = scenario
+    cfg = cfg.set({"estimator.refit_kernel_s": 60.0, "estimator.window": 120})
+    refits = {}
+    for share in (True, False):
+        core = synthetic_core(cfg, world)
+        assert core.estimator.refit_every == 60
+        x0, y0 = core.start_xy
+        for k in range(300):
+            x, y = x0 + k, y0
+            if share:
+                for side in (30.0, 60.0):
+                    core.receive_sample(float(k), x, y + side, float(world.value((x, y + side))))
+            core.step(float(k), float(world.value((x, y))), (x, y), 0.0, 1.0)
+        refits[share] = (core.estimator.refits, core.estimator.gp.kernel != SYNTHETIC_KERNEL.kernel)
+        core.close()
+    assert refits == {True: (4, True), False: (0, False)}
+
+
 def test_no_sample_for_too_long_aborts(scenario):
     cfg, world = scenario
     cfg = cfg.set({"limits.max_sample_gap_s": 30.0})

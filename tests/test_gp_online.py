@@ -187,3 +187,55 @@ def test_a_deferred_noise_level_takes_effect_at_the_next_scheduled_rebuild():
     prev = P[i - 59 : i]
     K = kernel(prev) + 0.05**2 * np.eye(len(prev))
     np.testing.assert_allclose(g, KERNEL_GRAD(kernel, P[i], prev).T @ np.linalg.solve(K, y[i - 59 : i]), rtol=1e-6)
+
+
+def test_a_new_kernel_and_mean_give_the_fresh_fit_of_the_shifted_window_and_later_pushes_agree():
+    """set_kernel (the online re-fit): the window's gradient is then the fresh GP with the new kernel on
+    the held values minus the new mean, and stays so as samples are pushed and dropped afterwards."""
+    rng = np.random.default_rng(3)
+    P = track(160, rng)
+    y = field(P) + rng.normal(0, NOISE, len(P))
+    old, new, mean = Matern32(60.0, (900.0, 700.0)), Matern32(2.5, (180.0, 90.0)), 5.2
+    gp = SlidingWindowGP(old, NOISE, window=40)
+    for p, v in zip(P[:100], y[:100]):
+        gp.push(p, v)
+    gp.set_kernel(new, value_shift=-mean)
+    for k in range(100, 160):
+        g = gp.push_gradient(P[k, 0], P[k, 1], y[k] - mean)
+        W, yw = P[k - 39 : k], y[k - 39 : k] - mean  # the window before the newest sample
+        alpha = np.linalg.solve(new(W) + NOISE**2 * np.eye(len(W)), yw)
+        np.testing.assert_allclose(g, KERNEL_GRAD(new, P[k], W).T @ alpha, rtol=1e-6, atol=1e-9)
+    assert gp.kernel == new
+
+
+def test_the_local_kernel_fit_recovers_length_scales_and_refuses_a_line():
+    from bloomtrack.gp.training import fit_local_kernel
+
+    rng = np.random.default_rng(0)
+    truth = Matern32(2.0, (150.0, 60.0))
+    X = rng.uniform(0, 400, (300, 2))
+    f = np.linalg.cholesky(truth(X) + 1e-9 * np.eye(300)) @ rng.standard_normal(300)
+    y = 7.0 + f + rng.normal(0, 0.01, 300)
+    kernel, mean = fit_local_kernel(X, y, 0.01, Matern32(10.0, (1000.0, 1000.0)))
+    assert abs(mean - y.mean()) < 1e-12
+    ratio = np.asarray(kernel.lengthscales) / truth.lengthscales
+    assert np.all((ratio > 0.6) & (ratio < 1.6)), kernel
+    line = np.column_stack([np.arange(300.0), 0.5 * np.arange(300.0) + rng.normal(0, 2.0, 300)])
+    assert fit_local_kernel(line, y, 0.01, Matern32(10.0, (1000.0, 1000.0))) is None
+
+
+def test_the_gp_estimator_refits_only_on_pooled_samples_that_spread_across():
+    rng = np.random.default_rng(1)
+    kernel = Matern32(60.0, (900.0, 700.0))
+    alone = GPGradientEstimator(kernel, 0.01, window=50, refit_every=100, refit_samples=300)
+    fleet = GPGradientEstimator(kernel, 0.01, window=50, refit_every=100, refit_samples=300)
+    for k in range(400):  # along x at 1 m/s; the peers 40 m and 80 m to the side, sending theirs
+        p = np.array([float(k), 0.0])
+        for est in (alone, fleet):
+            est.step(p[0], p[1], float(field(p[None])[0]) + rng.normal(0, 0.01))
+        for side in (40.0, 80.0):
+            q = np.array([float(k), side])
+            fleet.receive(q[0], q[1], float(field(q[None])[0]) + rng.normal(0, 0.01))
+    assert alone.refits == 0 and alone.mean_value == 0.0  # one line of own samples: nothing to fit
+    assert fleet.refits == 4 and fleet.gp.kernel != kernel
+    assert 2.0 < fleet.mean_value < 8.0  # the pooled samples' average: the GP's constant mean

@@ -16,6 +16,7 @@ import numpy as np
 
 from .gp.kernels import Matern32
 from .gp.online import SlidingWindowGP
+from .gp.training import fit_local_kernel
 
 
 class GradientEstimator(Protocol):
@@ -59,10 +60,24 @@ class GPGradientEstimator:
     grad . dx, so the GP's noise becomes sqrt(s^2 + position_noise^2 |grad|^2), the noisy-input GP's
     first-order correction (McHutchon and Rasmussen 2011) with one noise level for the window.
     A noise level that moves by more than 25 % is taken at the GP's next scheduled rebuild.
+    refit_every: re-fit the kernel by maximum likelihood every this many own samples (0: never) on the last
+    `refit_samples` samples, own and received (another vehicle's): a formation's samples, spread across the
+    front, tell the local length scales and variance, which one vehicle's track (a line) cannot; the fit
+    (at most `refit_points` of them, drawn at random) also gives the GP a constant mean, their average.
+    Only samples within `refit_radius_m` of the vehicle count; a refit happens only when at least a tenth
+    of them were received and their spread allows it (gp.training.fit_local_kernel).
     """
 
     def __init__(
-        self, kernel: Matern32, noise_std: float | None, window: int = 200, position_noise_m: float = 0.0
+        self,
+        kernel: Matern32,
+        noise_std: float | None,
+        window: int = 200,
+        position_noise_m: float = 0.0,
+        refit_every: int = 0,
+        refit_samples: int = 600,
+        refit_points: int = 200,
+        refit_radius_m: float = 1000.0,
     ) -> None:
         self.window = int(window)
         self.fixed_noise = noise_std
@@ -73,6 +88,10 @@ class GPGradientEstimator:
         self._grad_norm = 0.0
         self._pos_now = self.position_noise_m
         self._k = 0
+        self.refit_every, self.refit_points, self.refit_radius_m = int(refit_every), int(refit_points), refit_radius_m
+        self._pool: deque[tuple[float, float, float, bool]] = deque(maxlen=int(refit_samples))  # x, y, value, own
+        self.mean_value = 0.0  # the GP's constant mean (0: the paper's zero-mean GP; set by a refit)
+        self.refits = 0
 
     def update(self, xy, value: float) -> np.ndarray | None:
         g = self.step(float(xy[0]), float(xy[1]), float(value))
@@ -97,7 +116,9 @@ class GPGradientEstimator:
             self.gp.set_noise(target, defer=True)  # at the next scheduled rebuild (every 50 samples): free
 
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
-        g = self.gp.push_gradient(x, y, value)
+        g = self.gp.push_gradient(x, y, value - self.mean_value)
+        if self.refit_every:
+            self._pool.append((x, y, value, True))
         if self.learned is not None:
             self.learned.add(value)
         if self.position_noise_m > 0.0:
@@ -107,7 +128,25 @@ class GPGradientEstimator:
         self._k += 1
         if (self.learned is not None or self.position_noise_m > 0.0) and self._k % 25 == 0:
             self._retune()
+        if self.refit_every and self._k % self.refit_every == 0:
+            self._refit(x, y)
         return g if self.gp.is_full else None
+
+    def _refit(self, x: float, y: float) -> None:
+        """Re-fit at own position (x, y): only the samples near it describe the field here."""
+        pool = np.array(self._pool)
+        pool = pool[np.hypot(pool[:, 0] - x, pool[:, 1] - y) <= self.refit_radius_m]
+        if np.count_nonzero(pool[:, 3] == 0.0) < 0.1 * len(pool):
+            return
+        if len(pool) > self.refit_points:  # a random subset (seeded: the same on every run); a stride would alias
+            pick = np.random.default_rng(self._k).choice(len(pool), self.refit_points, replace=False)
+            pool = pool[np.sort(pick)]
+        fit = fit_local_kernel(pool[:, :2], pool[:, 2], self.noise_std(), self.gp.kernel)
+        if fit is not None:
+            kernel, mean = fit
+            self.gp.set_kernel(kernel, value_shift=self.mean_value - mean)
+            self.mean_value = mean
+            self.refits += 1
 
     def covariance(self) -> tuple[float, float, float]:
         """(c00, c01, c11): the last gradient's posterior covariance (SlidingWindowGP.gradient_covariance)."""
@@ -115,7 +154,9 @@ class GPGradientEstimator:
 
     def receive(self, x: float, y: float, value: float) -> None:
         """Another vehicle's sample: into the window, no gradient (the next own sample's uses it)."""
-        self.gp.push(np.array([x, y]), value)
+        self.gp.push(np.array([x, y]), value - self.mean_value)
+        if self.refit_every:
+            self._pool.append((x, y, value, False))
 
 
 class LSQGradientEstimator:

@@ -166,6 +166,23 @@ class SlidingWindowGP:
         self._apply_noise(float(noise_std))
         self.rebuild()
 
+    def set_kernel(self, kernel: Matern32, value_shift: float = 0.0) -> None:
+        """A new kernel for the window (re-fitted online), the held values shifted by value_shift (a new
+        constant mean): the kernel matrix of the held samples is recomputed and the factor rebuilt now."""
+        self.kernel = kernel
+        ls = np.asarray(kernel.lengthscales, dtype=float)
+        inv, m_diag = SQRT3 / ls, 3.0 / np.square(ls)
+        fp = self._fp
+        fp[_k.INV_L0], fp[_k.INV_L1], fp[_k.VARIANCE] = inv[0], inv[1], kernel.variance
+        fp[_k.M0], fp[_k.M1] = m_diag[0], m_diag[1]
+        self._m_diag = (float(m_diag[0]), float(m_diag[1]))
+        m = self.m
+        self._Py[:m, 2] += value_shift
+        s = self._slot[:m]
+        self._K_slots[np.ix_(s, s)] = kernel(self._Py[:m, :2])
+        self._apply_noise(self._pending_noise if self._pending_noise is not None else self.noise_std)
+        self.rebuild()
+
     def _apply_noise(self, noise_std: float) -> None:
         self._pending_noise = None
         self.noise_std = float(noise_std)

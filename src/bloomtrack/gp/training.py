@@ -272,6 +272,39 @@ def train_kernel(
     )
 
 
+LOCAL_LENGTHSCALE_BOUNDS_M = (20.0, 50_000.0)
+
+
+def fit_local_kernel(
+    X: np.ndarray, y: np.ndarray, noise_std: float, start: Matern32, min_spread_m: float = 20.0
+) -> tuple[Matern32, float] | None:
+    """(kernel, mean): the Matern 3/2 kernel of maximum likelihood (eq. 3) for samples y - mean at X, the
+    mean their average, from `start` (warm: the last fit), at a fixed noise std; the online re-fit of a
+    fleet's pooled samples.  None when the samples cannot tell the two length scales apart: positions
+    spread less than `min_spread_m` (std) across their main axis (one vehicle's track is a line), or a
+    length scale at its lower bound (20 m: the fit explains noise).  At the upper bound (50 km) the field is
+    a plane over the samples, which the GP then is too."""
+    X, y = np.asarray(X, dtype=float), np.asarray(y, dtype=float)
+    if len(y) < 10:
+        return None
+    Xc = X - X.mean(axis=0)
+    spread = np.sqrt(np.linalg.eigvalsh(Xc.T @ Xc / len(y)))  # std along the minor, then the major axis
+    if spread[0] < min_spread_m:
+        return None
+    mean = float(y.mean())
+    lo, hi = np.log(LOCAL_LENGTHSCALE_BOUNDS_M)
+    v = max(float(np.var(y)), 1e-12)
+    bounds = [(np.log(1e-4 * v), np.log(1e4 * v)), (lo, hi), (lo, hi)]
+    x0 = np.clip(start.theta, [b[0] for b in bounds], [b[1] for b in bounds])
+    res = minimize(day_nll_and_grad, x0, args=(Xc, y - mean, float(noise_std) ** 2), jac=True, method="L-BFGS-B",
+                   bounds=bounds, options={"maxiter": 60})  # fmt: skip
+    if not np.all(np.isfinite(res.x)) or res.fun >= _FAILED_NLL:
+        return None
+    if np.any(res.x[1:] <= lo + 1e-3):  # the shortest length scale allowed: fitting the noise
+        return None
+    return Matern32.from_theta(res.x), mean
+
+
 def training_days(
     da: xr.DataArray,
     mission_day,

@@ -111,6 +111,9 @@ class EstimatorConfig(FieldMotion):
     lsq_window: int = _spec(20, lambda v: 3 <= v <= 100_000, "in [3, 100000]")
     noise_std: float | None = _spec(None, _pos, "> 0 (the GP's noise std; none: learned from the samples)")
     position_noise_m: float | None = _spec(None, _nonneg, ">= 0 (the GP's position noise; none: sensor.gps_noise_m)")
+    # a fleet's GP re-fits its kernel on the pooled samples (GPGradientEstimator.refit_every)
+    refit_kernel_s: float | None = _spec(None, _pos, "> 0 s between kernel re-fits (none: never)")
+    refit_samples: int = _spec(600, lambda v: 10 <= v <= 5000, "in [10, 5000] (the last samples a re-fit uses)")
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ One step (`step`), at the sample rate:
   command        the active branch's course: seek + follow law (paper eq. 12), the plan's leg, hold, stop
 The tree is ticked when one of the verdicts it reads changes (and at the first step): it is a
 function of them, so the branch is the same as ticking every step, at a fraction of the cost
-(a py_trees tick of this tree is about 100-150 us, a whole step about 10 us plus the estimator;
+(a py_trees tick of this tree is about 100-150 us, a whole step of the core about 40 us plus the estimator's 20-30;
 `tick_every_step=True` ticks anyway, and a test checks both give the same decisions).
 """
 
