@@ -136,7 +136,8 @@ class GPGradientEstimator:
         """Re-fit at own position (x, y): only the samples near it describe the field here."""
         pool = np.array(self._pool)
         pool = pool[np.hypot(pool[:, 0] - x, pool[:, 1] - y) <= self.refit_radius_m]
-        if np.count_nonzero(pool[:, 3] == 0.0) < 0.1 * len(pool):
+        received = np.count_nonzero(pool[:, 3] == 0.0)  # column 3: 1 for own samples, 0 for received ones
+        if received < 0.1 * len(pool):
             return
         if len(pool) > self.refit_points:  # a random subset (seeded: the same on every run); a stride would alias
             pick = np.random.default_rng(self._k).choice(len(pool), self.refit_points, replace=False)
