@@ -45,36 +45,15 @@ class SlidingWindowGP:
             raise ValueError(f"window must be >= 2; got {window}")
         if noise_std < 0:
             raise ValueError(f"noise_std must be >= 0; got {noise_std}")
-        self.kernel = kernel
         self.noise_std = float(noise_std)
         self.window = cap = int(window)
         # rebuild period: a rebuild costs ~n^3/3 flops once, a drop ~|N|^2 each push; 50 is the fastest at
         # n = 150 and 200 on this machine (benchmarks/bench_gp.py --rebuild-sweep)
         self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(50, cap // 2))
-        self._noise_var = self.noise_std**2
-        self._diag = kernel.variance + self._noise_var
         self.min_pivot_rel = float(min_pivot_rel)
-        self._min_pivot2 = max(min_pivot_rel * self._diag, 1e-300)
-        inv = SQRT3 / np.asarray(kernel.lengthscales, dtype=float)  # sqrt(3) / l
-        m_diag = 3.0 / np.square(np.asarray(kernel.lengthscales, dtype=float))  # diagonal of M (eq. 2)
-        self._fp = np.array(
-            [
-                inv[0],
-                inv[1],
-                kernel.variance,
-                m_diag[0],
-                m_diag[1],
-                self._diag,
-                self._min_pivot2,
-                self._noise_var,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-            ]
-        )
-        self._m_diag = (float(m_diag[0]), float(m_diag[1]))
+        self._fp = np.zeros(13)  # the compiled kernels' parameters and outputs (see _online_kernels)
+        self._load_kernel(kernel)
+        self._apply_noise(self.noise_std)
         self._st = np.array([0, 0, 0, 0, self.rebuild_every], dtype=np.int64)
         self._Py = np.zeros((cap, 3))  # x, y, value by buffer index
         self._L = np.eye(cap)  # C order: a row left of the diagonal is contiguous
@@ -166,9 +145,8 @@ class SlidingWindowGP:
         self._apply_noise(float(noise_std))
         self.rebuild()
 
-    def set_kernel(self, kernel: Matern32, value_shift: float = 0.0) -> None:
-        """A new kernel for the window (re-fitted online), the held values shifted by value_shift (a new
-        constant mean): the kernel matrix of the held samples is recomputed and the factor rebuilt now."""
+    def _load_kernel(self, kernel: Matern32) -> None:
+        """The kernel's parameters into fp: sqrt(3) / l, the variance and M's diagonal 3 / l^2 (eq. 2)."""
         self.kernel = kernel
         ls = np.asarray(kernel.lengthscales, dtype=float)
         inv, m_diag = SQRT3 / ls, 3.0 / np.square(ls)
@@ -176,6 +154,11 @@ class SlidingWindowGP:
         fp[_k.INV_L0], fp[_k.INV_L1], fp[_k.VARIANCE] = inv[0], inv[1], kernel.variance
         fp[_k.M0], fp[_k.M1] = m_diag[0], m_diag[1]
         self._m_diag = (float(m_diag[0]), float(m_diag[1]))
+
+    def set_kernel(self, kernel: Matern32, value_shift: float = 0.0) -> None:
+        """A new kernel for the window (re-fitted online), the held values shifted by value_shift (a new
+        constant mean): the kernel matrix of the held samples is recomputed and the factor rebuilt now."""
+        self._load_kernel(kernel)
         m = self.m
         self._Py[:m, 2] += value_shift
         s = self._slot[:m]
