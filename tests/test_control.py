@@ -68,3 +68,38 @@ def test_kinematic_vehicle_turn_rate_and_step():
     lim.step(1.0, np.pi / 2, current_m_s=(0.5, 0.0))
     assert lim.xy[0] == pytest.approx(np.cos(np.radians(10)) + np.cos(np.radians(20)) + 0.5)
     assert float(wrap_angle(3 * np.pi)) == pytest.approx(np.pi)
+
+
+def test_nearest_psd_2x2_leaves_a_covariance_alone_and_mends_an_indefinite_one():
+    """A positive semi-definite matrix comes back as it is (bit for bit); an indefinite one as numpy's
+    eigendecomposition with the negative eigenvalues set to 0."""
+    from bloomtrack.gp.online import nearest_psd_2x2
+
+    for m in [(1.0, 0.0, 1.0), (2e-8, 1e-8, 3e-8), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)]:
+        assert nearest_psd_2x2(*m) == m
+    for m in [(1.0, 2.0, 1.0), (-1.0, 0.0, 2.0), (-2.1e-7, 3.2e-8, -2.8e-7), (0.0, 4.4e-7, 0.0), (1.0, 0.3, -0.5)]:
+        w, v = np.linalg.eigh(np.array([[m[0], m[1]], [m[1], m[2]]]))
+        ref = v @ np.diag(np.maximum(w, 0.0)) @ v.T
+        out = nearest_psd_2x2(*m)
+        np.testing.assert_allclose(out, [ref[0, 0], ref[0, 1], ref[1, 1]], atol=1e-15 * max(1.0, abs(w).max()))
+        assert out[0] >= 0 and out[2] >= 0 and out[0] * out[2] - out[1] ** 2 >= -1e-12 * max(out) ** 2
+
+
+def test_the_gradient_kalman_filter_survives_an_indefinite_measurement_covariance():
+    """A re-fitted GP in a fleet once gave the Kalman filter a gradient covariance with negative variances
+    (rounding in M - W^T W): the filter's own covariance came out indefinite (its variances clipped at 0, the
+    covariance kept) and a later estimate, pointing the right way, flipped the filtered gradient by 3 rad for
+    the rest of the mission.  Recorded inputs: the filter stays positive semi-definite and with the estimate."""
+    from bloomtrack.control import GradientKalman
+
+    kf = GradientKalman(85.0, (1700.0, 2000.0))
+    kf._g, kf._P = (5.77e-4, -3.57e-3), (3.35e-8, 2.20e-8, 8.59e-8)
+    steps = [((4.21e-4, -3.78e-3), (-2.10e-7, 3.21e-8, -2.77e-7))] + [
+        ((4.21e-4, -3.78e-3), (2.99e-8, 2.5e-8, 9.75e-8))
+    ] * 5
+    for (gx, gy), cov in steps:
+        fx, fy = kf.update_xy(gx, gy, cov, 1.0)
+        angle = abs(np.arctan2(gx * fy - gy * fx, gx * fx + gy * fy))
+        assert angle < 0.2, angle
+        p00, p01, p11 = kf._P
+        assert p00 >= 0 and p11 >= 0 and p00 * p11 >= p01 * p01

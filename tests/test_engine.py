@@ -206,6 +206,25 @@ def test_a_neighbour_inside_the_separation_margin_is_steered_away_from(scenario)
     assert courses[0.0][1] is False and courses[0.0][0] != pytest.approx(-math.pi / 2)
 
 
+def test_separation_keeps_farther_clear_of_an_older_fix(scenario):
+    """The keep-out grows by fleet.separation_growth_m_s per second since the neighbour's fix: 70 m north is
+    outside 50 + 10 m when the fix is fresh, inside 60 + 0.3 x 60 = 78 m when it is a minute old (steer due
+    south); with no growth the old fix is as good as a fresh one."""
+    cfg, world = scenario
+    steered = {}
+    for growth, age_s in ((0.3, 0.0), (0.3, 60.0), (0.0, 60.0)):
+        c = cfg.set({"fleet.min_separation_m": 50.0, "fleet.separation_margin_m": 10.0})
+        core = synthetic_core(c.set({"fleet.separation_growth_m_s": growth}), world)
+        x, y = core.start_xy
+        core.set_neighbours([(x, y + 70.0)], [(x, y + 70.0)], [age_s])
+        d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
+        steered[growth, age_s] = d.reason_code == REASONS.index("vehicle_too_close")
+        if steered[growth, age_s]:
+            assert d.course == pytest.approx(-math.pi / 2)
+        core.close()
+    assert steered == {(0.3, 0.0): False, (0.3, 60.0): True, (0.0, 60.0): False}
+
+
 def test_a_core_refits_its_kernel_on_the_samples_other_vehicles_send(scenario):
     """estimator.refit_kernel_s = 60: the GP's kernel is re-fitted each minute once the pooled samples (own
     and received, 30 m and 60 m to the side) spread across (at 60 s they spread 17 m along the track, under

@@ -179,3 +179,30 @@ def test_a_neighbour_is_carried_forward_over_the_link_delay():
         (75.4 + 0.6 * PREDICT_MAX_S, -67.2 - 0.8 * PREDICT_MAX_S)
     )
     assert predicted_xy(last_fix_and_velocity(batch[:1]), 500.0) == pytest.approx((70.0, -60.0))
+
+
+def test_before_any_message_a_vehicle_knows_where_the_others_start():
+    """The deployment plan: until a batch arrives, a vehicle's core has the others at their starts (for
+    spacing and separation), their age counting from t = 0; a batch replaces that with the sender's track."""
+    from bloomtrack.mission.fleet import _VehicleLink
+
+    class Core:
+        nav = type("Nav", (), {"x": 0.0, "y": 0.0})()
+
+        def set_neighbours(self, positions, fixes, ages):
+            self.seen = (positions, fixes, ages)
+
+        def receive_sample(self, *sample):
+            pass
+
+    cfg = load_config(PAPER, ["fleet.vehicles=3", "fleet.link_delay_s=0.0"])
+    starts = [(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)]
+    link = _VehicleLink(cfg, 1, starts, channel=None)
+    core = Core()
+    link.before_step(5.0, core)  # not a link boundary: nothing exchanged
+    assert core.seen == ([(0.0, 0.0), (120.0, 0.0)], [(0.0, 0.0), (120.0, 0.0)], [5.0, 5.0])
+    batch = [(float(t), 1.0 * t, 2.0, 7.0) for t in range(6)]  # east at 1 m/s, last fix (5, 2) at 5 s
+    link.inbox = [(6.0, 0, 10, (5.0, 2.0), batch)]  # vehicle 0's first batch, due at 6 s, in range
+    link.before_step(7.0, core)
+    assert core.seen[0][0] == pytest.approx((7.0, 2.0)) and core.seen[1][0] == (5.0, 2.0)
+    assert core.seen[2] == [2.0, 7.0] and core.seen[0][1] == (120.0, 0.0)

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .gp.online import nearest_psd_2x2
+
 
 @dataclass(frozen=True)
 class LawOutput:
@@ -159,6 +161,8 @@ class GradientKalman:
     def update_xy(self, gx: float, gy: float, cov: tuple[float, float, float], ds_m: float) -> tuple[float, float]:
         """One estimate (gx, gy) with covariance cov = (c00, c01, c11), ds_m metres after the previous one."""
         c00, c01, c11 = cov
+        if math.isfinite(c00) and math.isfinite(c01) and math.isfinite(c11):
+            c00, c01, c11 = nearest_psd_2x2(c00, c01, c11)
         if not (math.isfinite(gx) and math.isfinite(gy)):
             return self._g if self._g is not None else (1.0, 0.0)
         if self._g is None or not (math.isfinite(c00) and math.isfinite(c11)):
@@ -180,9 +184,9 @@ class GradientKalman:
         k10, k11 = p01 * i00 + p11 * i01, p01 * i01 + p11 * i11
         ex, ey = gx - self._g[0], gy - self._g[1]
         self._g = (self._g[0] + k00 * ex + k01 * ey, self._g[1] + k10 * ex + k11 * ey)
-        # P = (I - K) P, symmetrised
+        # P = (I - K) P, symmetrised (and positive semi-definite again where rounding left it indefinite)
         n00 = (1 - k00) * p00 - k01 * p01
         n01 = 0.5 * ((1 - k00) * p01 - k01 * p11 + (-k10 * p00 + (1 - k11) * p01))
         n11 = -k10 * p01 + (1 - k11) * p11
-        self._P = (max(n00, 0.0), n01, max(n11, 0.0))
+        self._P = nearest_psd_2x2(n00, n01, n11)
         return self._g

@@ -23,11 +23,26 @@ the fixed-size buffer hold the identity.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import blas, lapack
 
 from . import _online_kernels as _k
 from .kernels import SQRT3, Matern32
+
+
+def nearest_psd_2x2(c00: float, c01: float, c11: float) -> tuple[float, float, float]:
+    """The symmetric 2x2 matrix (c00, c01; c01, c11) if it is positive semi-definite, else the nearest one that
+    is (its negative eigenvalues set to 0): a covariance that rounding has left indefinite."""
+    if c00 >= 0.0 and c11 >= 0.0 and c00 * c11 >= c01 * c01:
+        return c00, c01, c11
+    mean, half = 0.5 * (c00 + c11), 0.5 * (c00 - c11)
+    r = math.hypot(half, c01)
+    big, small = max(mean + r, 0.0), max(mean - r, 0.0)
+    cos2, sin2 = (half / r, c01 / r) if r > 0 else (1.0, 0.0)  # cos and sin of twice the big axis' angle
+    avg, diff = 0.5 * (big + small), 0.5 * (big - small)
+    return avg + diff * cos2, diff * sin2, avg - diff * cos2
 
 
 class SlidingWindowGP:
@@ -132,7 +147,11 @@ class SlidingWindowGP:
         samples before it: variance M - W^T W with W = L^-1 dK/dx (M = diag(3 / l^2), eq. 2)."""
         fp = self._fp
         v = self.kernel.variance
-        return (v * self._m_diag[0] - float(fp[_k.WW00]), -float(fp[_k.WW01]), v * self._m_diag[1] - float(fp[_k.WW11]))
+        c00, c11 = v * self._m_diag[0] - float(fp[_k.WW00]), v * self._m_diag[1] - float(fp[_k.WW11])
+        c01 = -float(fp[_k.WW01])
+        # M - W^T W cancels where the samples pin the gradient down far below the prior (long length scales,
+        # dense samples): rounding can leave it indefinite, which no covariance is
+        return nearest_psd_2x2(c00, c01, c11)
 
     def set_noise(self, noise_std: float, defer: bool = False) -> None:
         """A new noise std for every sample in the window: the factor is rebuilt now, or (defer) at the

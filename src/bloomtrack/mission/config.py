@@ -293,6 +293,9 @@ class FleetConfig:
     # steer away already this much farther out than min_separation_m: the neighbour's position is an
     # estimate, and the vehicles close in while they turn
     separation_margin_m: float = _spec(10.0, _nonneg, ">= 0 (m beyond min_separation_m)")
+    # ... and farther out still by this much per second since the neighbour's last fix that came over the link
+    # (its position carried forward from there grows uncertain: a delayed, lossy link)
+    separation_growth_m_s: float = _spec(0.3, _nonneg, ">= 0 (m of keep-out per second since the last fix)")
     # a level-set formation: vehicle k tracks delta_ref + delta_ref_offsets[k] (mg m-3), so the fleet
     # runs along the front on both sides of it; empty: every vehicle tracks delta_ref
     delta_ref_offsets: tuple[float, ...] = _spec((), lambda v: True, "a list of mg m-3 offsets, one per vehicle")

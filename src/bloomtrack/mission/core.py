@@ -443,6 +443,7 @@ class TrackerCore:
         self.estimator = estimator
         self.neighbours: list[tuple[float, float]] = []  # the others' positions now (the fleet driver's estimate)
         self._neighbour_fixes: list[tuple[float, float]] = []  # their last fixes: separation keeps clear of both
+        self._neighbour_ages: list[float] = []  # seconds since each last fix
         from ..moving import drift_of
 
         # the field's drift as the tracker knows it (None: a frozen field), with its current forecast
@@ -583,29 +584,36 @@ class TrackerCore:
         self.estimator.receive(x, y, value)
 
     def set_neighbours(
-        self, positions: list[tuple[float, float]], last_fixes: list[tuple[float, float]] | None = None
+        self,
+        positions: list[tuple[float, float]],
+        last_fixes: list[tuple[float, float]] | None = None,
+        ages_s: list[float] | None = None,
     ) -> None:
         """The other vehicles' positions now (m, this frame; the driver's estimate from what the link brought),
-        for spacing and separation, and their last fixes as received, which separation also keeps clear of
-        (an estimate carried over a delayed link can be wrong where a vehicle turned)."""
+        for spacing and separation, their last fixes as received, which separation also keeps clear of (an
+        estimate carried over a delayed link can be wrong where a vehicle turned), and the seconds since each
+        fix (separation keeps fleet.separation_growth_m_s farther out per second: None, 0)."""
         self.neighbours = list(positions)
         self._neighbour_fixes = list(last_fixes) if last_fixes is not None else []
+        self._neighbour_ages = list(ages_s) if ages_s is not None else [0.0] * len(self.neighbours)
 
     def _fleet_adjust(self, x: float, y: float, course: float, speed: float, fx: float, fy: float, tracking: bool):
         """Minimum separation (steer straight away from a vehicle, its estimated position now or its last fix,
-        nearer than fleet.min_separation_m) and, while tracking, spacing along the front (fx, fy: the follow
-        direction): a neighbour ahead nearer than fleet.spacing_m slows this vehicle, one behind speeds it up.
-        Returns (course, speed, too_close)."""
+        nearer than fleet.min_separation_m + separation_margin_m + separation_growth_m_s x the fix's age) and,
+        while tracking, spacing along the front (fx, fy: the follow direction): a neighbour ahead nearer than
+        fleet.spacing_m slows this vehicle, one behind speeds it up.  Returns (course, speed, too_close)."""
         fl = self.cfg.fleet
         near = None
         factor = 0.0
         fn = math.hypot(fx, fy) if tracking and math.isfinite(fx) else 0.0
         if fl.min_separation_m > 0:
             keep_m = fl.min_separation_m + fl.separation_margin_m
-            for nx, ny in (*self.neighbours, *self._neighbour_fixes):
+            keeps = [keep_m + fl.separation_growth_m_s * age for age in self._neighbour_ages]
+            fixes = self._neighbour_fixes
+            for (nx, ny), keep in zip((*self.neighbours, *fixes), keeps + keeps if fixes else keeps):
                 dx, dy = nx - x, ny - y
                 d = math.hypot(dx, dy)
-                if d < keep_m and (near is None or d < near[0]):
+                if d < keep and (near is None or d < near[0]):
                     near = (d, dx, dy)
         for nx, ny in self.neighbours:
             dx, dy = nx - x, ny - y

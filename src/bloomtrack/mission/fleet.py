@@ -5,9 +5,11 @@ broadcasts the samples it took since its last batch (where its navigation put ea
 a receiver in range (`fleet.link_range_m`, true distance at sending) gets the batch at the next period
 boundary plus `fleet.link_delay_s`, unless it is lost (`fleet.link_loss`, per batch).  The loops wait
 for each other only at the period boundaries.  A receiver's GP takes the samples (`fleet.share_samples`),
-and its core keeps the sender's last position for spacing along the front and minimum separation
-(core._fleet_adjust).  The vehicles run as forked processes linked by pipes (on every core) or as
-threads of this process (`fleet.parallel`, fleet_parallelism); the tracks are the same bit for bit.
+and its core keeps the sender's last position (before its first message: its start, from the deployment
+plan) for spacing along the front and minimum separation (core._fleet_adjust), which keeps the farther
+clear the older that position is (`fleet.separation_growth_m_s`).  The vehicles run as forked processes
+linked by pipes (on every core) or as threads of this process (`fleet.parallel`, fleet_parallelism); the
+tracks are the same bit for bit.
 
 Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle) and `metrics.json`, `out/fleet.json` (per-vehicle
 metrics and the fleet's: front length covered, its share, minimum separation), `out/fleet.png`.
@@ -129,14 +131,16 @@ class _VehicleLink:
     and not lost (a draw of its own per seed, sender, receiver and boundary), so a fleet mission does
     not hang on the order in which its vehicles run.  Due messages are taken in (time, sender) order."""
 
-    def __init__(self, cfg: MissionConfig, k: int, start_xy: tuple[float, float], channel) -> None:
+    def __init__(self, cfg: MissionConfig, k: int, starts_xy: list[tuple[float, float]], channel) -> None:
         self.cfg, self.fl, self.k, self.channel = cfg, cfg.fleet, k, channel
+        start_xy = starts_xy[k]
         self.dt = cfg.dt_s
         self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
         self.outbox: list = []  # the samples of the batch being filled
         self.unsent: tuple | None = None  # the batch of the boundary ahead
         self.inbox: list = []  # (deliver at, sender, boundary step, sender's true xy, batch)
-        self.known: dict = {}  # sender -> (t, x, y, vx, vy) of its last batch
+        # sender -> (t, x, y, vx, vy) of its last batch; before any, its start at t = 0 (the deployment plan)
+        self.known: dict = {j: (0.0, *xy, 0.0, 0.0) for j, xy in enumerate(starts_xy) if j != k}
         self.boundary_xy: dict[int, tuple[float, float]] = {0: start_xy}  # this vehicle's true position
         self.counts = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0}
 
@@ -149,7 +153,11 @@ class _VehicleLink:
             self._deliver(t, core)
         if self.known:
             known = [self.known[j] for j in sorted(self.known)]
-            core.set_neighbours([predicted_xy(kn, t) for kn in known], [kn[1:3] for kn in known])
+            core.set_neighbours(
+                [predicted_xy(kn, t) for kn in known],
+                [kn[1:3] for kn in known],
+                [min(max(t - kn[0], 0.0), PREDICT_MAX_S) for kn in known],
+            )
 
     def after_step(self, t: float, row: tuple, decision) -> None:
         self.outbox.append((t, row[COL.nav_x], row[COL.nav_y], row[COL.chl_measured]))
@@ -314,7 +322,7 @@ def run_fleet(
     def fly(k: int, channel) -> tuple:
         """Vehicle k's mission: (MissionResult, its link's counts)."""
         w = world.copy() if hasattr(world, "set_time") else world  # a moving world keeps a time: a view each
-        link = _VehicleLink(cfg, k, start_xy[k], channel)  # the fleet's seed draws the losses
+        link = _VehicleLink(cfg, k, start_xy, channel)  # the fleet's seed draws the losses
         try:
             result = simulate(
                 cfgs[k],
