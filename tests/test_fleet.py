@@ -185,15 +185,14 @@ def test_before_any_message_a_vehicle_knows_where_the_others_start():
     """The deployment plan: until a batch arrives, a vehicle's core has the others at their starts (for
     spacing and separation), their age counting from t = 0; a batch replaces that with the sender's track."""
     from bloomtrack.mission.fleet import _VehicleLink
+    from bloomtrack.mission.messages import Neighbours
 
     class Core:
         nav = type("Nav", (), {"x": 0.0, "y": 0.0})()
 
-        def set_neighbours(self, positions, fixes, ages):
-            self.seen = (positions, fixes, ages)
-
-        def receive_sample(self, *sample):
-            pass
+        def feed(self, msg):  # what the link gives a TrackerCore: Shared samples, then the Neighbours
+            if isinstance(msg, Neighbours):
+                self.seen = (list(msg.positions), list(msg.fixes), list(msg.ages_s))
 
     cfg = load_config(PAPER, ["fleet.vehicles=3", "fleet.link_delay_s=0.0"])
     starts = [(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)]
@@ -206,3 +205,41 @@ def test_before_any_message_a_vehicle_knows_where_the_others_start():
     link.before_step(7.0, core)
     assert core.seen[0][0] == pytest.approx((7.0, 2.0)) and core.seen[1][0] == (5.0, 2.0)
     assert core.seen[2] == [2.0, 7.0] and core.seen[0][1] == (120.0, 0.0)
+
+
+def test_a_fleet_vehicles_log_replays_with_what_its_link_gave_it(world, tmp_path):
+    """Each vehicle's log holds its link journal (link.jsonl: the samples delivered to its core and the
+    others' positions as the link knew them), so `bloomtrack replay` of one vehicle of a sharing,
+    re-fitting, lossy formation reproduces every decision; without the journal it does not."""
+    from bloomtrack.analysis.replay import replay
+    from bloomtrack.mission.fleet import LINK_JOURNAL, read_link_journal
+
+    tight = ["fleet.vehicles=3", "fleet.start_spacing_m=60.0", "fleet.delta_ref_offsets=[0.0, -0.15, 0.15]",
+             "fleet.spacing_gain=0.0", "estimator.refit_kernel_s=60.0", "estimator.window=400",
+             "fleet.link_loss=0.5", "fleet.link_delay_s=30.0"]  # fmt: skip
+    _, fr = fly(world, tmp_path, tight, "tight")
+    for k, logdir in enumerate(fr.logdirs):
+        shared, known = read_link_journal(logdir / LINK_JOURNAL)
+        assert sum(len(v) for v in shared.values()) > 100 and len(known) > 5
+        assert set(known[0.0]) == {0, 1, 2} - {k}  # the others' starts, before any message
+        own = replay(logdir, tmp_path / f"replay_{k}", data_dir=REAL_DATA_DIR)
+        assert own["decisions_reproduced"], k
+    codes = {json.loads(x)["code"] for x in (fr.logdirs[0] / "events.jsonl").read_text().splitlines()}
+    (fr.logdirs[0] / LINK_JOURNAL).rename(tmp_path / "journal_aside.jsonl")
+    alone = replay(fr.logdirs[0], tmp_path / "replay_alone", data_dir=REAL_DATA_DIR)
+    assert not alone["decisions_reproduced"]
+    assert REASON.vehicle_too_close in codes or fr.metrics["min_separation_m"] > 60.0
+
+
+def test_a_link_journal_cut_short_by_a_crash_reads_up_to_its_last_whole_line(tmp_path):
+    from bloomtrack.mission.fleet import read_link_journal
+    from bloomtrack.mission.messages import Shared
+
+    lines = ['{"t": 0.0, "known": {"1": [0.0, 60.0, 0.0, 0.0, 0.0]}}', '{"t": 41.0, "shared": [[30.0, 1.5, 2.5, 7.2]]}']
+    path = tmp_path / "link.jsonl"
+    path.write_text("\n".join(lines) + '\n{"t": 51.0, "sha')
+    shared, known = read_link_journal(path)
+    assert shared == {41.0: [Shared(41.0, 30.0, 1.5, 2.5, 7.2)]} and known == {0.0: {1: (0.0, 60.0, 0.0, 0.0, 0.0)}}
+    path.write_text(lines[0] + "\nnot json\n" + lines[1] + "\n")
+    with pytest.raises(ValueError, match=r"link.jsonl: line 2 is not JSON"):
+        read_link_journal(path)

@@ -411,6 +411,7 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     """One of this project's logs: truth recomputed from the world, the tracker re-run on the logged inputs."""
     from ..gp.training import KernelFit
     from ..mission.config import from_dict
+    from ..mission.fleet import LINK_JOURNAL
     from ..mission.pipeline import Prior, load_world, mission_kernel, prior_knowledge
     from ..mission.replay import messages_from_log
     from ..mission.simulate import truth_block
@@ -436,11 +437,14 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
             noise_std=cfg.sensor.noise_std,
             n_points_per_day=[],
         )
-    prior = prior_knowledge(cfg, data_dir, world)  # the mission's own (its seek target is in the log too)
+    prior = prior_knowledge(cfg, data_dir, world)  # the mission's own
     target = meta.get("seek_target_xy")
-    if target and not prior.front:  # the world file without the earlier days: the logged seek target
-        prior = Prior(front=[np.array([target])], current=prior.current)
-    recomputed = _recompute(cfg, messages_from_log(ds), kernel, world.frame, prior=prior)
+    if target:  # the seek target it had, from the log (also where the world file lacks the earlier days, and
+        # for a fleet vehicle, whose target the fleet took on the fleet's delta_ref contour, not on its own)
+        prior = Prior(front=[np.array([target])], field=prior.field, current=prior.current)
+    journal = Path(logdir) / LINK_JOURNAL  # a fleet vehicle's: what its link gave its core
+    messages = messages_from_log(ds, journal if journal.exists() else None)
+    recomputed = _recompute(cfg, messages, kernel, world.frame, prior=prior)
     extra = _comparisons(rows, recomputed, np.arange(len(rows)))
     same = recomputed.get(cfg.estimator.kind)
     if same is not None:

@@ -35,7 +35,7 @@ from ..control import FrontTrackingLaw, GradientKalman, LowPassGradient, Weighte
 from ..geo import LocalFrame
 from ..logschema import BRANCH, PHASE, REASON
 from .config import MissionConfig, MissionConfigError
-from .messages import Attitude, Command, Fix, Sample, Tick, WaypointAck
+from .messages import Attitude, Command, Fix, Neighbours, Sample, Shared, Tick, WaypointAck
 
 NAN = math.nan
 WP_ACK_WARN_S = 10.0  # unacknowledged waypoints for longer than this: logged (the abort is limits.max_wp_ack_s)
@@ -536,7 +536,8 @@ class TrackerCore:
 
     # ----------------------------------------------------------------------------- messages
     def feed(self, msg) -> Decision | None:
-        """One message: a Sample or Tick makes a step (returns its Decision); Fix, Attitude, Command return None."""
+        """One message: a Sample or Tick makes a step (returns its Decision); Fix, Attitude, Command, WaypointAck
+        and a fleet link's Shared and Neighbours return None."""
         if isinstance(msg, Sample):
             pos = None if math.isnan(msg.x) else (msg.x, msg.y)
             fix, self._pending_fix = self._pending_fix, None
@@ -552,6 +553,10 @@ class TrackerCore:
             self.command(msg)
         elif isinstance(msg, WaypointAck):
             self._acked_wp_t = msg.wp_t if self._acked_wp_t is None else max(self._acked_wp_t, msg.wp_t)
+        elif isinstance(msg, Shared):
+            self.receive_sample(msg.sample_t, msg.x, msg.y, msg.value)
+        elif isinstance(msg, Neighbours):
+            self.set_neighbours(list(msg.positions), list(msg.fixes), list(msg.ages_s))
         else:
             raise TypeError(f"TrackerCore.feed: not a message: {msg!r}")
         return None

@@ -11,12 +11,14 @@ clear the older that position is (`fleet.separation_growth_m_s`).  The vehicles 
 linked by pipes (on every core) or as threads of this process (`fleet.parallel`, fleet_parallelism); the
 tracks are the same bit for bit.
 
-Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle) and `metrics.json`, `out/fleet.json` (per-vehicle
+Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle, with `link.jsonl`: the samples and the others'
+positions its link gave its core, line by line, for replay) and `metrics.json`, `out/fleet.json` (per-vehicle
 metrics and the fleet's: front length covered, its share, minimum separation), `out/fleet.png`.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 from dataclasses import dataclass, replace
@@ -26,9 +28,11 @@ import numpy as np
 
 from ..logschema import COL
 from .config import MissionConfig, MissionConfigError
+from .messages import Neighbours, Shared
 from .plan import with_route
 
 COVER_M = 500.0  # a front point within this of some vehicle's track is covered
+LINK_JOURNAL = "link.jsonl"  # in a vehicle's log directory: the samples and positions its link gave its core
 
 
 class FleetHub:
@@ -131,8 +135,16 @@ class _VehicleLink:
     and not lost (a draw of its own per seed, sender, receiver and boundary), so a fleet mission does
     not hang on the order in which its vehicles run.  Due messages are taken in (time, sender) order."""
 
-    def __init__(self, cfg: MissionConfig, k: int, starts_xy: list[tuple[float, float]], channel) -> None:
+    def __init__(
+        self,
+        cfg: MissionConfig,
+        k: int,
+        starts_xy: list[tuple[float, float]],
+        channel,
+        journal: Path | None = None,
+    ) -> None:
         self.cfg, self.fl, self.k, self.channel = cfg, cfg.fleet, k, channel
+        self.journal_path, self._journal = journal, None  # what the link gave the core (LINK_JOURNAL), for replay
         start_xy = starts_xy[k]
         self.dt = cfg.dt_s
         self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
@@ -149,15 +161,13 @@ class _VehicleLink:
         if step % self.period == 0:  # lock step: this boundary's batch out, every other one's in
             message, self.unsent = self.unsent, None
             self.inbox += self.channel.exchange(step, message)
+        if self.journal_path is not None and self._journal is None:  # the log's directory exists by now
+            self._journal = open(self.journal_path, "a", buffering=1)  # a line at a time: readable after a crash
+            self._write(0.0, known=self.known)
         if self.inbox:
             self._deliver(t, core)
         if self.known:
-            known = [self.known[j] for j in sorted(self.known)]
-            core.set_neighbours(
-                [predicted_xy(kn, t) for kn in known],
-                [kn[1:3] for kn in known],
-                [min(max(t - kn[0], 0.0), PREDICT_MAX_S) for kn in known],
-            )
+            core.feed(neighbours_at(self.known, t))
 
     def after_step(self, t: float, row: tuple, decision) -> None:
         self.outbox.append((t, row[COL.nav_x], row[COL.nav_y], row[COL.chl_measured]))
@@ -175,10 +185,17 @@ class _VehicleLink:
         self.unsent = (deliver_at, self.k, step, xy, batch)  # goes out at the boundary (before_step)
 
     def flush(self) -> None:
-        """At the mission's end: the batch of the boundary it ended on, if not yet out."""
+        """At the mission's end: the batch of the boundary it ended on, if not yet out; the journal closed."""
         if self.unsent is not None:
             self.channel.submit(self.unsent[2], self.unsent)
             self.unsent = None
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+
+    def _write(self, t: float, **record) -> None:
+        if self._journal is not None:
+            self._journal.write(json.dumps({"t": t, **record}) + "\n")
 
     def _deliver(self, t: float, core) -> None:
         due = sorted((m for m in self.inbox if m[0] <= t + 1e-9), key=lambda m: (m[0], m[1]))
@@ -191,11 +208,18 @@ class _VehicleLink:
             if not self._routed(sender, step, sender_xy):
                 continue
             self.counts["delivered"] += 1
-            for ts, x, y, value in batch:
-                if self.fl.share_samples and math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r:
-                    core.receive_sample(ts, x, y, value)
+            shared = [
+                (ts, x, y, value)
+                for ts, x, y, value in batch
+                if self.fl.share_samples and math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r
+            ]
+            for ts, x, y, value in shared:
+                core.feed(Shared(t, ts, x, y, value))
+            if shared:
+                self._write(t, shared=shared)
             if batch:
                 self.known[sender] = last_fix_and_velocity(batch)
+                self._write(t, known={sender: self.known[sender]})
 
     def _routed(self, sender: int, step: int, a: tuple[float, float]) -> bool:
         b = self.boundary_xy.get(step, self.boundary_xy[0])
@@ -212,6 +236,36 @@ class _VehicleLink:
 
 
 PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this long after its last fix
+
+
+def neighbours_at(known: dict, t: float) -> Neighbours:
+    """What a link that knows `known` (vehicle -> (t, x, y, vx, vy) of its last batch) tells the core at t:
+    each vehicle's position carried forward (predicted_xy), its last fix and the fix's age (s)."""
+    kns = [known[j] for j in sorted(known)]
+    ages = tuple(min(max(t - kn[0], 0.0), PREDICT_MAX_S) for kn in kns)
+    return Neighbours(t, tuple(predicted_xy(kn, t) for kn in kns), tuple(kn[1:3] for kn in kns), ages)
+
+
+def read_link_journal(path: Path) -> tuple[dict[float, list], dict[float, dict]]:
+    """A fleet vehicle's link journal (LINK_JOURNAL): the Shared messages delivered at each step's time, and
+    the link's knowledge of the others where it changed ({t: {vehicle: (t, x, y, vx, vy)}}, for
+    neighbours_at).  A last line cut short by a crash is dropped; any other line that is not JSON is an error."""
+    shared: dict[float, list] = {}
+    known: dict[float, dict] = {}
+    lines = Path(path).read_text().splitlines()
+    for n, line in enumerate(lines, start=1):
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            if n == len(lines):
+                break
+            raise ValueError(f"{path}: line {n} is not JSON") from None
+        t = float(rec["t"])
+        if "shared" in rec:
+            shared.setdefault(t, []).extend(Shared(t, *sample) for sample in rec["shared"])
+        if "known" in rec:
+            known.setdefault(t, {}).update({int(j): tuple(v) for j, v in rec["known"].items()})
+    return shared, known
 
 
 def last_fix_and_velocity(batch: list) -> tuple[float, float, float, float, float]:
@@ -322,7 +376,8 @@ def run_fleet(
     def fly(k: int, channel) -> tuple:
         """Vehicle k's mission: (MissionResult, its link's counts)."""
         w = world.copy() if hasattr(world, "set_time") else world  # a moving world keeps a time: a view each
-        link = _VehicleLink(cfg, k, start_xy, channel)  # the fleet's seed draws the losses
+        logdir = out / f"vehicle_{k}" / "log"
+        link = _VehicleLink(cfg, k, start_xy, channel, logdir / LINK_JOURNAL)  # the fleet's seed draws the losses
         try:
             result = simulate(
                 cfgs[k],

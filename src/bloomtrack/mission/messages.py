@@ -39,6 +39,26 @@ class Tick(NamedTuple):
     t: float
 
 
+class Shared(NamedTuple):
+    """Another vehicle's sample as the fleet's link brought it (t: when it came): taken at sample_t at (x, y)."""
+
+    t: float
+    sample_t: float
+    x: float
+    y: float
+    value: float
+
+
+class Neighbours(NamedTuple):
+    """The other vehicles as the fleet's link knows them at t: their estimated positions now, their last
+    fixes, and the seconds since each fix (TrackerCore.set_neighbours)."""
+
+    t: float
+    positions: tuple
+    fixes: tuple
+    ages_s: tuple
+
+
 class WaypointAck(NamedTuple):
     """The vehicle took the waypoint of the decision at wp_t (a live vehicle's echo; t: when it came)."""
 
@@ -58,4 +78,4 @@ class Command(NamedTuple):
     value: Any = None
 
 
-Message = Sample | Fix | Attitude | Tick | Command | WaypointAck
+Message = Sample | Fix | Attitude | Tick | Command | WaypointAck | Shared | Neighbours

@@ -10,25 +10,36 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from ..logschema import REASON
 from .core import Decision, TrackerCore, one_blas_thread
+from .fleet import neighbours_at, read_link_journal
 from .messages import Attitude, Fix, Sample, Tick
 
 
-def messages_from_log(ds: xr.Dataset) -> list:
-    """The core's inputs of a logged mission, in order: [Fix], Attitude, Sample (or Tick) per step."""
+def messages_from_log(ds: xr.Dataset, link_journal: Path | None = None) -> list:
+    """The core's inputs of a logged mission, in order: [Fix], Attitude, Sample (or Tick) per step; for a
+    fleet vehicle, with its link journal (fleet.LINK_JOURNAL in its log), first the samples the link
+    delivered at that step (Shared) and the others' positions (Neighbours)."""
     t = ds["time"].values
     fx, fy = ds["fix_x"].values, ds["fix_y"].values
     h, v = ds["heading"].values, ds["speed"].values
     chl = ds["chl_measured"].values
     no_sample = ds["reason_code"].values == REASON.no_sample
+    shared, updates = read_link_journal(link_journal) if link_journal is not None else ({}, {})
+    known: dict = {}
     out = []
     for k in range(len(t)):
         tk = float(t[k])
+        if link_journal is not None:
+            out += shared.get(tk, [])
+            known.update(updates.get(tk, {}))
+            if known:
+                out.append(neighbours_at(known, tk))
         if math.isfinite(fx[k]):
             out.append(Fix(tk, float(fx[k]), float(fy[k])))
         out.append(Attitude(tk, float(h[k]), float(v[k])))
