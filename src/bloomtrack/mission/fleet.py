@@ -162,7 +162,8 @@ class _VehicleLink:
             message, self.unsent = self.unsent, None
             self.inbox += self.channel.exchange(step, message)
         if self.journal_path is not None and self._journal is None:  # the log's directory exists by now
-            self._journal = open(self.journal_path, "a", buffering=1)  # a line at a time: readable after a crash
+            # a line at a time (readable after a crash); a new mission in the same directory starts it anew
+            self._journal = open(self.journal_path, "w", buffering=1)
             self._write(0.0, known=self.known)
         if self.inbox:
             self._deliver(t, core)
