@@ -597,7 +597,7 @@ class TrackerCore:
         """The other vehicles' positions now (m, this frame; the driver's estimate from what the link brought),
         for spacing and separation, their last fixes as received, which separation also keeps clear of (an
         estimate carried over a delayed link can be wrong where a vehicle turned), and the seconds since each
-        fix (separation keeps fleet.separation_growth_m_s farther out per second: None, 0)."""
+        fix, for which separation keeps fleet.separation_growth_m_s farther out per second (None: all fresh)."""
         self.neighbours = list(positions)
         self._neighbour_fixes = list(last_fixes) if last_fixes is not None else []
         self._neighbour_ages = list(ages_s) if ages_s is not None else [0.0] * len(self.neighbours)

@@ -1,7 +1,8 @@
 """The replay driver: recorded messages into a tracker core, and what the core decides on them.
 
 `messages_from_log` turns a mission log back into the messages its core received (the sample, the
-fix or its absence, heading and speed, step by step); `replay_messages` feeds any message list to a
+fix or its absence, heading and speed, step by step; a fleet vehicle's also what its link gave it, from
+the log's link journal); `replay_messages` feeds any message list to a
 fresh core.  On its own log a core reproduces its decisions exactly (tests/test_engine.py); on a
 vehicle's recording it recomputes what this project's tracker would have decided.
 """
