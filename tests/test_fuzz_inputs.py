@@ -141,7 +141,7 @@ IN_RANGE = st.sampled_from(PLAUSIBLE).flatmap(lambda k: st.tuples(st.just(k), pl
 CHANGE = st.one_of(IN_RANGE, IN_RANGE, IN_RANGE, st.tuples(ANY_KEY, VALUES))  # 3 in type and range : 1 anything
 
 
-@FUZZ
+@settings(FUZZ, max_examples=30)  # the slowest test of the suite (fleets of up to 16 vehicles): 30 draws
 @given(changes=st.lists(CHANGE, max_size=3))
 def test_random_config_values_run_or_fail_in_one_line(base, tmp_path_factory, changes):
     sections = json.loads(json.dumps(base))
