@@ -614,12 +614,12 @@ class TrackerCore:
         if fl.min_separation_m > 0:
             keep_m = fl.min_separation_m + fl.separation_margin_m
             keeps = [keep_m + fl.separation_growth_m_s * age for age in self._neighbour_ages]
-            fixes = self._neighbour_fixes
-            for (nx, ny), keep in zip((*self.neighbours, *fixes), keeps + keeps if fixes else keeps):
-                dx, dy = nx - x, ny - y
-                d = math.hypot(dx, dy)
-                if d < keep and (near is None or d < near[0]):
-                    near = (d, dx, dy)
+            for points in (self.neighbours, self._neighbour_fixes):  # vehicle j's keep-out for both of its points
+                for (nx, ny), keep in zip(points, keeps):
+                    dx, dy = nx - x, ny - y
+                    d = math.hypot(dx, dy)
+                    if d < keep and (near is None or d < near[0]):
+                        near = (d, dx, dy)
         for nx, ny in self.neighbours:
             dx, dy = nx - x, ny - y
             d = math.hypot(dx, dy)

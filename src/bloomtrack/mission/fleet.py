@@ -211,8 +211,8 @@ class _VehicleLink:
             self.counts["delivered"] += 1
             shared = [
                 (ts, x, y, value)
-                for ts, x, y, value in batch
-                if self.fl.share_samples and math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r
+                for ts, x, y, value in (batch if self.fl.share_samples else ())
+                if math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r
             ]
             for ts, x, y, value in shared:
                 core.feed(Shared(t, ts, x, y, value))
