@@ -8,10 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from bloomtrack.gp.training import KernelFit
 
 ROOT = Path(__file__).resolve().parents[1]
+# The property tests draw the same examples on every machine and every run (no example database):
+# CI sees what a developer saw, and the fuzz tests' share of runs and refusals is a fixed figure.
+settings.register_profile("bloomtrack", derandomize=True, database=None)
+settings.load_profile("bloomtrack")
 # What `bloomtrack train` finds on the days before 17 April 2021 (configs/kernels, shared with the
 # benchmarks): the three low-res model days, and the three 300 m OLCI days (the mission's scale).
 LOW_RES_KERNEL = KernelFit.load(ROOT / "configs" / "kernels" / "pori_2021-04-17_model.json")

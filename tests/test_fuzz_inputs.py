@@ -19,7 +19,7 @@ from bloomtrack.mission.config import SECTIONS
 from conftest import SYNTHETIC_KERNEL
 
 runner = CliRunner()
-OUTCOMES: dict[int, int] = {}  # exit code -> examples, over the module's fuzz tests
+OUTCOMES: dict[tuple[str, int], int] = {}  # (fuzz test, exit code) -> examples drawn
 FIELDS = {(sec, f.name): f for sec, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
 KEYS = list(FIELDS)
 OPTIONS = ["gp", "lsq", "kalman", "lowpass", "surface", "return_to_start", "kinematic", "auv3dof", "sam", "remus100"]
@@ -93,8 +93,8 @@ def base(synthetic_scenario, tmp_path_factory):
     }
 
 
-def _check(r, out) -> None:
-    OUTCOMES[r.exit_code] = OUTCOMES.get(r.exit_code, 0) + 1
+def _check(r, out, test: str) -> None:
+    OUTCOMES[test, r.exit_code] = OUTCOMES.get((test, r.exit_code), 0) + 1
     assert r.exit_code in (0, 2), (r.exit_code, r.output, r.exception)
     assert "Traceback" not in r.output, r.output
     if r.exit_code == 2:
@@ -150,37 +150,43 @@ def test_random_config_values_run_or_fail_in_one_line(base, tmp_path_factory, ch
             continue  # overridden on the command line
         sections.setdefault(sec, {})[key] = value
     r, out = _run(tmp_path_factory, sections)
-    _check(r, out)
+    _check(r, out, "config")
 
 
 # around the synthetic scenario's grid (20.39-21.51 E, 61.18-61.72 N): some points off it, some on land
 LONLAT = st.tuples(st.floats(20.3, 21.6, allow_nan=False), st.floats(61.1, 61.8, allow_nan=False))
+ON_GRID = st.tuples(st.floats(20.45, 21.2), st.floats(61.22, 61.68))  # west of the coast (clouds may hide some)
+
+
+# A plan of the right shape on the chart (most run; some points fall on land), or anything at all.
+PLAUSIBLE_PLAN = st.fixed_dictionaries(
+    {
+        "waypoints": st.lists(ON_GRID.map(list), min_size=1, max_size=4),
+        "end_action": st.sampled_from(["surface", "return_to_start"]),
+    },
+    optional={"delta_ref": st.floats(1.0, 15.0), "start": ON_GRID.map(list)},
+)
+ANY_PLAN = st.fixed_dictionaries(
+    {"waypoints": VALUES, "end_action": VALUES},
+    optional={"area": st.one_of(st.lists(LONLAT.map(list), max_size=5), VALUES), "delta_ref": NUMBERS, "start": VALUES},
+)
 
 
 @FUZZ
-@given(
-    waypoints=st.one_of(*[st.lists(LONLAT.map(list), min_size=1, max_size=4)] * 3, VALUES),
-    area=st.one_of(st.just(None), st.just(None), st.lists(LONLAT.map(list), min_size=0, max_size=5), VALUES),
-    end_action=st.one_of(*[st.sampled_from(["surface", "return_to_start"])] * 3, VALUES),
-    delta_ref=st.one_of(st.just(None), st.floats(1.0, 15.0), st.floats(1.0, 15.0), NUMBERS),
-    start=st.one_of(st.just(None), st.just(None), LONLAT.map(list), LONLAT.map(list), VALUES),
-)
-def test_random_plan_files_run_or_fail_in_one_line(
-    base, tmp_path_factory, waypoints, area, end_action, delta_ref, start
-):
-    plan = {"waypoints": waypoints, "end_action": end_action}
-    for key, value in (("area", area), ("delta_ref", delta_ref), ("start", start)):
-        if value is not None:
-            plan[key] = value
+@given(plan=st.one_of(PLAUSIBLE_PLAN, ANY_PLAN))
+def test_random_plan_files_run_or_fail_in_one_line(base, tmp_path_factory, plan):
     d = tmp_path_factory.mktemp("plan")
     (d / "plan.toml").write_text(toml({"plan": plan}))
     r, out = _run(tmp_path_factory, base, ["--plan", str(d / "plan.toml")])
-    _check(r, out)
+    _check(r, out, "plan")
 
 
-def test_the_fuzzing_drew_both_missions_that_run_and_inputs_that_fail():
-    """Not vacuous: a good share of the drawn inputs fly a mission, a good share are refused."""
-    if not OUTCOMES:
+@pytest.mark.parametrize("test", ["config", "plan"])
+def test_the_fuzzing_drew_both_missions_that_run_and_inputs_that_fail(test):
+    """Not vacuous: of each fuzz test's draws (the same on every run: derandomised in conftest), a good share fly a
+    mission and a good share are refused."""
+    outcomes = {code: n for (name, code), n in OUTCOMES.items() if name == test}
+    if not outcomes:
         pytest.skip("run with the fuzz tests above")
-    total = sum(OUTCOMES.values())
-    assert OUTCOMES.get(0, 0) >= 0.15 * total and OUTCOMES.get(2, 0) >= 0.15 * total, OUTCOMES
+    total = sum(outcomes.values())
+    assert outcomes.get(0, 0) >= 0.15 * total and outcomes.get(2, 0) >= 0.15 * total, outcomes
