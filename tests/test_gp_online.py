@@ -239,3 +239,20 @@ def test_the_gp_estimator_refits_only_on_pooled_samples_that_spread_across():
     assert alone.refits == 0 and alone.mean_value == 0.0  # one line of own samples: nothing to fit
     assert fleet.refits == 4 and fleet.gp.kernel != kernel
     assert 2.0 < fleet.mean_value < 8.0  # the pooled samples' average: the GP's constant mean
+
+
+def test_a_refit_takes_at_most_refit_points_of_the_pool_as_the_config_says(monkeypatch):
+    import bloomtrack.estimators as estimators
+    from bloomtrack.mission.config import MissionConfig
+    from bloomtrack.mission.pipeline import estimator_for
+
+    cfg = MissionConfig().set({"estimator.refit_kernel_s": 60.0, "estimator.refit_points": 40})
+    est = estimator_for(cfg, type("K", (), {"kernel": Matern32(60.0, (900.0, 700.0))})())
+    assert est.refit_points == 40
+    sizes = []
+    monkeypatch.setattr(estimators, "fit_local_kernel", lambda X, y, *a: sizes.append(len(y)))
+    rng = np.random.default_rng(2)
+    for k in range(180):  # own samples along x, a peer's 40 m to the side: the pool holds 360
+        est.step(float(k), 0.0, rng.normal())
+        est.receive(float(k), 40.0, rng.normal())
+    assert sizes == [40, 40, 40]  # at 60, 120 and 180 s, 40 of the 120, 240 and 360 pooled

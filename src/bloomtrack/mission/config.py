@@ -114,6 +114,8 @@ class EstimatorConfig(FieldMotion):
     # a fleet's GP re-fits its kernel on the pooled samples (GPGradientEstimator.refit_every)
     refit_kernel_s: float | None = _spec(None, _pos, "> 0 s between kernel re-fits (none: never)")
     refit_samples: int = _spec(600, lambda v: 10 <= v <= 5000, "in [10, 5000] (the last samples a re-fit uses)")
+    # ... at most this many of them, drawn at random: the fit's cost grows as its cube
+    refit_points: int = _spec(200, lambda v: 10 <= v <= 5000, "in [10, 5000] (the most samples one re-fit takes)")
 
 
 @dataclass(frozen=True)

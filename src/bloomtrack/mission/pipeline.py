@@ -245,7 +245,8 @@ def estimator_for(cfg: MissionConfig, kernel: KernelFit | None):
         pos = est.position_noise_m if est.position_noise_m is not None else cfg.sensor.gps_noise_m
         refit_every = max(1, round(est.refit_kernel_s * cfg.sensor.rate_hz)) if est.refit_kernel_s else 0
         return GPGradientEstimator(kernel.kernel, est.noise_std, window=est.window, position_noise_m=pos,
-                                   refit_every=refit_every, refit_samples=est.refit_samples)  # fmt: skip
+                                   refit_every=refit_every, refit_samples=est.refit_samples,
+                                   refit_points=est.refit_points)  # fmt: skip
     return LSQGradientEstimator(window=cfg.estimator.lsq_window)
 
 
