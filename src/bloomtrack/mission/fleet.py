@@ -384,7 +384,7 @@ def run_fleet(
                 cfgs[k],
                 w,
                 build_estimator(cfgs[k], kernel, w),
-                out / f"vehicle_{k}" / "log",
+                logdir,
                 kernel=mission_kernel(cfgs[k], kernel, w) if kernel is not None else None,
                 prior=prior,
                 hooks=link if vehicle_hooks is None else _Chain((link, vehicle_hooks(k))),
