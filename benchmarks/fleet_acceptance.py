@@ -9,12 +9,14 @@ link (50 % of the batches lost, 30 s delay); the sharing fleet again with its ve
 one process instead of forked processes (fleet.parallel: the same tracks, on one core); a level-set
 formation (one start, the vehicles on delta_ref and 0.5 below and above it), and a tighter one (0.15 below
 and above) whose GPs re-fit their kernel online on the pooled samples, each against the same formation
-sharing nothing.  Per variant:
+sharing nothing; three vehicles deployed together (200 m apart at the paper's start), with one follow side
+or each following the front away from its nearest neighbour (fleet.follow_away).  Per variant:
 gradient error median (all vehicles' tracking steps), front length within 500 m of a track per hour,
 its share of the front in the region, minimum separation, wall time; then the Welch tests and ratios
 the issue asks for.
 
-Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 3000] [--noise 0.001] [--data-dir DIR]
+Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 3000] [--noise 0.001]
+      [--data-dir DIR] [--cases NAME]
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ def main() -> None:
     ap.add_argument("--spacing", type=float, default=10000.0, help="m along the front between deployments")
     ap.add_argument("--noise", type=float, default=1e-3, help="sensor noise std (mg m-3; the paper's 1e-3)")
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--cases", default="", help="only the fleet cases whose name contains this (and one vehicle)")
     args = ap.parse_args()
     T = args.hours * 3600.0
     noise = [f"sensor.noise_std={args.noise}"]
@@ -73,6 +76,7 @@ def main() -> None:
     # pooled samples every minute, with room in the window for the others' samples (600: own 200 and theirs)
     tight = ["fleet.vehicles=3", "fleet.start_spacing_m=60.0", "fleet.delta_ref_offsets=[0.0, -0.15, 0.15]",
              "fleet.spacing_gain=0.0"]  # fmt: skip
+    together = ["fleet.vehicles=3", "fleet.start_spacing_m=200.0"]
     refit = ["estimator.refit_kernel_s=60.0", "estimator.window=600"]
     lossy = ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"]
     variants = {
@@ -88,7 +92,12 @@ def main() -> None:
         "tight formation, kernel re-fitted online": tight + refit,
         "tight formation, re-fitted, 50 % loss, 30 s delay": tight + refit + lossy,
         "tight formation, nothing shared": tight + ["fleet.share_samples=false"],
+        # deployed together at the paper's start, 200 m apart: one follow side for all, or at the first
+        # engagement the side that leads away from the nearest vehicle (fleet.follow_away)
+        "deployed together": together,
+        "deployed together, following away from each other": together + ["fleet.follow_away=true"],
     }
+    variants = {name: ov for name, ov in variants.items() if args.cases in name}
     rows = {name: [] for name in ["one vehicle, 3x as long", "one vehicle, as long", *variants]}
     with TemporaryDirectory(prefix="bloomtrack-fleet-") as tmp:
         for seed in range(args.seeds):
@@ -125,6 +134,16 @@ def main() -> None:
         print(f"| {name} | {g.mean():.4f} +- {g.std(ddof=1) if len(g) > 1 else 0:.4f} | {c.mean():.0f} | "
               f"{sh.mean():.2f} | {sep_text} | {reached:.1f} | {wall:.1f} |")  # fmt: skip
     one_g, one_c, _, _ = summary["one vehicle, 3x as long"]
+    if "deployed together" in summary and "deployed together, following away from each other" in summary:
+        tg_g, tg_c, _, _ = summary["deployed together"]
+        aw_g, aw_c, aw_sep, _ = summary["deployed together, following away from each other"]
+        pv = stats.ttest_ind(aw_g, tg_g, equal_var=False, alternative="less").pvalue if len(aw_g) > 1 else np.nan
+        print(f"\ndeployed together: front per hour against one vehicle {tg_c.mean() / one_c.mean():.2f}x, following "
+              f"away {aw_c.mean() / one_c.mean():.2f}x ({aw_c.mean() / tg_c.mean():.2f}x the one-side fleet); gradient "
+              f"{aw_g.mean():.4f} against {tg_g.mean():.4f}, p = {pv:.3g}; "
+              f"minimum separation {min(aw_sep):.0f} m")  # fmt: skip
+    if args.cases:
+        return
     fl_g, fl_c, fl_sep, fl_wall = summary["fleet of 3, sharing"]
     lossy_g = summary["fleet of 3, 50 % loss, 30 s delay"][0]
     ind_g = summary["3 independent vehicles"][0]

@@ -243,3 +243,36 @@ def test_a_link_journal_cut_short_by_a_crash_reads_up_to_its_last_whole_line(tmp
     path.write_text(lines[0] + "\nnot json\n" + lines[1] + "\n")
     with pytest.raises(ValueError, match=r"link.jsonl: line 2 is not JSON"):
         read_link_journal(path)
+
+
+def test_the_follow_side_away_from_the_nearest_neighbour():
+    from bloomtrack.mission.core import follow_side_away
+
+    # the gradient points east: follow side +1 goes north (R(+90 deg) g), -1 south
+    assert follow_side_away(0.0, 0.0, 1.0, 0.0, [(0.0, 200.0), (0.0, -900.0)]) == -1  # nearest to the north
+    assert follow_side_away(0.0, 0.0, 1.0, 0.0, [(50.0, -300.0), (0.0, 900.0)]) == 1
+    assert follow_side_away(0.0, 0.0, 1.0, 0.0, [(300.0, 0.0)]) == 0  # straight up the gradient: no side
+    assert follow_side_away(0.0, 0.0, 0.0, 2.0, [(300.0, 10.0)]) == 1  # gradient north: +1 goes west, away
+
+
+def test_vehicles_deployed_together_follow_the_front_away_from_each_other(world, tmp_path):
+    """fleet.follow_away: at its first engagement each vehicle takes the follow side that leads away from its
+    nearest neighbour (logged); without it both follow control.follow_side and stay together."""
+    common = ["fleet.vehicles=2", "fleet.start_spacing_m=200.0", "limits.max_time_s=3000.0"]
+    _, apart = fly(world, tmp_path, [*common, "fleet.follow_away=true"], "apart")
+    _, together = fly(world, tmp_path, common, "together")
+    sides = []
+    for logdir in apart.logdirs:
+        events = [json.loads(x) for x in (logdir / "events.jsonl").read_text().splitlines()]
+        engaged = [e["text"] for e in events if e["code"] == REASON.front_engaged]
+        assert engaged and "away from the nearest vehicle" in engaged[0]
+        sides.append(int(engaged[0].split("follow side ")[1].split(",")[0]))
+    assert sorted(sides) == [-1, 1]
+    end = [read_log(d).isel(obs=-1) for d in apart.logdirs]
+    end_together = [read_log(d).isel(obs=-1) for d in together.logdirs]
+
+    def gap(rows):
+        return float(np.hypot(rows[0]["x"] - rows[1]["x"], rows[0]["y"] - rows[1]["y"]))
+
+    assert gap(end) > 1500.0 and gap(end_together) < 1000.0  # 2050 m and 660 m
+    assert apart.metrics["front_covered_m"] > 1.2 * together.metrics["front_covered_m"]  # 4250 m against 3150 m

@@ -301,6 +301,9 @@ class FleetConfig:
     # a level-set formation: vehicle k tracks delta_ref + delta_ref_offsets[k] (mg m-3), so the fleet
     # runs along the front on both sides of it; empty: every vehicle tracks delta_ref
     delta_ref_offsets: tuple[float, ...] = _spec((), lambda v: True, "a list of mg m-3 offsets, one per vehicle")
+    # at its first engagement a vehicle takes the follow side that leads away from its nearest neighbour (else
+    # control.follow_side for all): vehicles that meet the front together spread both ways along it
+    follow_away: bool = _spec(False)
     # how the vehicles run: "processes" (one forked process each, on every core), "threads" (of one process,
     # one core), "auto" (processes where forking is safe: mission.fleet.fleet_parallelism); same tracks
     parallel: str = _spec("auto", lambda v: v in ("auto", "processes", "threads"), "'auto', 'processes' or 'threads'")

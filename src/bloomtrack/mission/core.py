@@ -51,6 +51,14 @@ def one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
+def follow_side_away(x: float, y: float, gx: float, gy: float, neighbours: list[tuple[float, float]]) -> int:
+    """The law's follow side whose follow direction R(side x 90 deg) g leads away from the nearest of the
+    neighbours (fleet.follow_away); 0 when that neighbour lies straight up or down the gradient."""
+    nx, ny = min(neighbours, key=lambda p: math.hypot(p[0] - x, p[1] - y))
+    towards = -gy * (nx - x) + gx * (ny - y)  # R(+90 deg) g . (neighbour - here)
+    return 0 if towards == 0 or not math.isfinite(towards) else (-1 if towards > 0 else 1)
+
+
 def along_across(gx: float, gy: float, cov: tuple[float, float, float]) -> tuple[float, float]:
     """Standard deviations of a gradient estimate along and across its own direction, from its covariance."""
     n = math.hypot(gx, gy)
@@ -453,6 +461,7 @@ class TrackerCore:
         ctl = cfg.control
         self.delta_ref = ctl.delta_ref
         self.law = FrontTrackingLaw(ctl.alpha_seek, ctl.alpha_follow, ctl.delta_ref, ctl.follow_side)
+        self._follow_away = cfg.fleet.follow_away  # until the first engagement (fleet.follow_away)
         self.wma = WeightedMovingAverage(ctl.measurement_weights) if ctl.measurement_weights else None
         self.lowpass = LowPassGradient(ctl.gradient_alpha)
         self.kalman = None
@@ -827,6 +836,13 @@ class TrackerCore:
         eng = self.engagement.update(t, filtered, have_grad)
         if eng and not code:
             code, detail = eng, ("front engaged" if eng == REASON.front_engaged else "front lost: back to the plan")
+        if eng == REASON.front_engaged and self._follow_away and self.neighbours and have_grad:
+            self._follow_away = False
+            side = follow_side_away(x, y, gx, gy, self.neighbours)
+            if side:
+                self.law = replace(self.law, follow_side=side)
+                if code == REASON.front_engaged:
+                    detail = f"front engaged: following it with follow side {side:+d}, away from the nearest vehicle"
         # safety and limits
         safety = self.safety
         lon = lat = NAN
