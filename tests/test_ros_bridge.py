@@ -47,14 +47,17 @@ def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, tmp_path
     live, link, vehicle = fly(cfg, kind, tmp_path / "bridge")
     assert live.end_reason == "time limit reached (limits.max_time_s = 300)"
     assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
-    assert live.steps == sim_log.sizes["obs"] == len(vehicle.track)
+    log = read_log(tmp_path / "bridge" / "log")
+    # one step per sample of the vehicle, and a silence tick where a sample came over 2 s of mission time late (0.1 s
+    # of wall at x20: a loaded machine's hiccup, met by the live driver's fault handling)
+    ticks = int(np.isnan(log["chl_measured"].values).sum())
+    assert ticks <= 3 and live.steps - ticks == sim_log.sizes["obs"] == len(vehicle.track)
     # the same track as the pure simulation, well within GPS noise (the first step or two may answer late)
     d = np.hypot(vehicle.track["x"] - sim_log["x"].values, vehicle.track["y"] - sim_log["y"].values)
     assert d.max() < 0.5, f"track differs by up to {d.max():.2f} m"
     # how many steps the waypoint came later than the step's 50 ms of wall time (vehicle.waited_steps) and the
     # latency are wall-clock figures of a shared machine: benchmarks/bench_bridge.py measures them, not this test
     # (rosbridge under load: 56 late steps of 301 in one CI run, with the track still the simulation's)
-    log = read_log(tmp_path / "bridge" / "log")
     assert log.sizes["obs"] == live.steps and np.all(np.diff(log["time"].values) > 0)
     assert np.isfinite(log["fix_x"].values).mean() > 0.99  # every step had its fix
     assert link.stats.sent == live.steps - 1 and len(link.stats.latency_s) > 0.9 * live.steps
@@ -259,7 +262,10 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
         vehicle_side.close()
         con.stop_all()
     log = read_log(tmp_path / "bridge" / "log")
-    assert len(recs) == log.sizes["obs"] == 121
+    assert len(recs) == log.sizes["obs"]  # every step in the page and in the log
+    # one per sample of the 120 s, and any silence tick of a loaded machine (a CI run had one: 122 steps)
+    sampled = np.isfinite(log["chl_measured"].values)
+    assert sampled.sum() == 121 and (~sampled).sum() <= 3
     f = {name: RECORD_FIELDS.index(name) for name in ("lon", "delta_ref", "chl_true", "grad_true_x")}
     np.testing.assert_allclose([r[f["lon"]] for r in recs], log["lon"].values, rtol=0, atol=1e-9)
     assert all(r[f["chl_true"]] is None and r[f["grad_true_x"]] is None for r in recs)  # a live vehicle: no truth
