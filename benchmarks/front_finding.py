@@ -12,6 +12,7 @@ smoothed log mean instead (up it below delta_ref, down it above; tracking engage
 `--seek bearing` runs the straight seek on the start bearing, for comparison.
 
 Run:  python benchmarks/front_finding.py [--data-dir ../shared/data/cmems_pori_2021-04] [--seek bearing]
+      [--set plan.seek_prior_gradient_after_s=2700]
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ _cache: dict = {}
 
 
 def run(args) -> tuple:
-    lon, lat, bearing, seek, data_dir, kernel_path = args
+    lon, lat, bearing, seek, data_dir, kernel_path, overrides = args
     from bloomtrack.gp.training import KernelFit
     from bloomtrack.mission import build_estimator, load_config, load_world, simulate
     from bloomtrack.mission.pipeline import prior_knowledge
@@ -47,6 +48,7 @@ def run(args) -> tuple:
             f"start.lat={lat}",
             f"start.bearing_deg={bearing}",
             f"plan.seek={seek}",
+            *overrides,
         ],
     )
     if "world" not in _cache:
@@ -83,6 +85,7 @@ def main() -> None:
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--seek", default="prior_front", choices=("prior_front", "prior_gradient", "bearing"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="more config overrides")
     args = ap.parse_args()
     from bloomtrack.mission import load_config, load_world, prepare_kernel
 
@@ -92,7 +95,11 @@ def main() -> None:
     prepare_kernel(cfg, args.data_dir, world).save(kernel_path)
     print("start (lon, lat) | distance to the front (m) | side |" + " | ".join(f"{b} deg" for b in BEARINGS))
     print("|---" * (3 + len(BEARINGS)) + "|")
-    jobs = [(lon, lat, b, args.seek, str(args.data_dir), str(kernel_path)) for lon, lat in POINTS for b in BEARINGS]
+    jobs = [
+        (lon, lat, b, args.seek, str(args.data_dir), str(kernel_path), tuple(args.set))
+        for lon, lat in POINTS
+        for b in BEARINGS
+    ]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(run, jobs))
     reached = 0
@@ -106,7 +113,8 @@ def main() -> None:
             reached += ok
             cells.append(f"{r[4] / 60:.0f} min" if ok else f"no ({r[5]})")
         print(f"| {lon:.2f} E {lat:.2f} N | {d:.0f} | {side} | " + " | ".join(cells) + " |")
-    print(f"front reached within 3 h: {reached} of {len(results)} (seek: {args.seek})")
+    settings = " ".join(args.set) or "defaults"
+    print(f"front reached within 3 h: {reached} of {len(results)} (seek: {args.seek}; {settings})")
 
 
 if __name__ == "__main__":

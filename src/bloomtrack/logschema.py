@@ -59,6 +59,8 @@ REASONS = (
     "waypoints_unacknowledged",
     "waypoints_acknowledged_again",
     "waypoint_ack_timeout",
+    # the seek (plan.seek_prior_gradient_after_s): no front yet, the prior's gradient from here on
+    "seek_prior_gradient",
 )
 PHASE = SimpleNamespace(**{n: i for i, n in enumerate(PHASES)})
 BRANCH = SimpleNamespace(**{n: i for i, n in enumerate(BRANCHES)})

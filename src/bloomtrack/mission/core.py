@@ -492,6 +492,8 @@ class TrackerCore:
         self._prior_field = getattr(prior, "field", None) if not wps and seeks_prior else None
         self._prior_from_start = cfg.plan.seek == "prior_gradient"
         self._seek_course: float | None = None
+        self._ever_engaged = False
+        self._seek_late = False  # following the prior's gradient since plan.seek_prior_gradient_after_s
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
             if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
@@ -754,9 +756,9 @@ class TrackerCore:
         such course.  Within zigzag_within_m of the prior point, while the estimate is blind across the track
         (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg, so that the
         first estimate is not blind.  With plan.seek = "prior_gradient": along the prior field's gradient from
-        the start."""
+        the start; with plan.seek_prior_gradient_after_s, from then on if the front was not engaged before."""
         route, plan = self.route, self.cfg.plan
-        if self._prior_field is not None and (self._prior_from_start or route.at_prior):
+        if self._prior_field is not None and (self._prior_from_start or route.at_prior or self._seek_late):
             # up the previous days' large-scale gradient below delta_ref, down above
             px, py = self._prior_field.gradient((x, y))
             if math.isfinite(filtered) and math.isfinite(px) and math.hypot(px, py) > 0:
@@ -843,6 +845,15 @@ class TrackerCore:
                 self.law = replace(self.law, follow_side=side)
                 if code == REASON.front_engaged:
                     detail = f"front engaged: following it with follow side {side:+d}, away from the nearest vehicle"
+        if eng == REASON.front_engaged:
+            self._ever_engaged = True
+        late_s = self.cfg.plan.seek_prior_gradient_after_s
+        if late_s is not None and t >= late_s and not (self._seek_late or self._ever_engaged):
+            if self._prior_field is not None and not (self._prior_from_start or self.route.at_prior):
+                self._seek_late = True
+                if not code:
+                    code = REASON.seek_prior_gradient
+                    detail = f"no front {late_s:g} s after the start: following the previous days' smoothed gradient"
         # safety and limits
         safety = self.safety
         lon = lat = NAN
