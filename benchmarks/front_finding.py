@@ -3,7 +3,8 @@
 Six water points around the front (west and north of it on the low side, inside the bloom on the high
 side), each started on the 8 compass bearings: the GP mission with the library's defaults (the seek heads
 for the nearest front of the previous days' images, with a zig-zag near it while the gradient estimate
-is blind across the track, and from that point follows the gradient of their smoothed log mean), no
+is blind across the track, and from that point, or from wherever it is when no measurement has come near
+delta_ref 30 minutes after the start, follows the gradient of their smoothed log mean), no
 latitude bound, 3 hours.  The front counts as reached when the vehicle
 is on it: the true chlorophyll at the vehicle crosses delta_ref, or the vehicle comes within
 REACHED_M of the true front (engaging the tracking law is not enough: inside the bloom it engages at

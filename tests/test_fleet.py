@@ -276,3 +276,19 @@ def test_vehicles_deployed_together_follow_the_front_away_from_each_other(world,
 
     assert gap(end) > 1500.0 and gap(end_together) < 1000.0  # 2050 m and 660 m
     assert apart.metrics["front_covered_m"] > 1.2 * together.metrics["front_covered_m"]  # 4250 m against 3150 m
+
+
+def test_a_formations_offset_vehicles_seek_without_the_switch_to_the_prior_gradient(world):
+    """plan.seek_prior_gradient_after_s is for a vehicle seeking its own front: a formation's vehicles on an
+    offset level seek the fleet's front with the others, and keep the seek without the switch."""
+    from bloomtrack.mission.fleet import vehicle_config
+
+    cfg = load_config(PAPER, ["fleet.vehicles=3", "fleet.delta_ref_offsets=[0.0, -0.5, 0.5]"])
+    starts = fleet_starts(cfg, world.frame)
+    switches = [vehicle_config(cfg, k, s).plan.seek_prior_gradient_after_s for k, s in enumerate(starts)]
+    assert switches == [1800.0, None, None]
+    plain = load_config(PAPER, ["fleet.vehicles=2"])
+    assert [vehicle_config(plain, k, s).plan.seek_prior_gradient_after_s for k, s in enumerate(starts[:2])] == [
+        1800.0,
+        1800.0,
+    ]

@@ -374,19 +374,20 @@ def test_stop_bounds_fire_on_the_right_side():
 
 
 def test_a_seek_that_has_not_found_the_front_turns_to_the_prior_gradient(real_files, tmp_path):
-    """plan.seek_prior_gradient_after_s: from 21.10 E 62.05 N the previous days' nearest front point leads
-    the default seek away from today's front for the 3 hours; switched to the smoothed prior's gradient after
-    30 minutes without a front, the vehicle is on the front within them (logged as seek_prior_gradient at
-    1800 s).  The paper's mission, which engages at 1610 s, is the same bit for bit with the switch.  The
-    replay reproduces the switched mission's decisions."""
+    """plan.seek_prior_gradient_after_s (1800 s by default): from 21.10 E 62.05 N the previous days' nearest
+    front point leads the seek without the switch (none) away from today's front for the 3 hours; switched
+    to the smoothed prior's gradient after 30 minutes without a front, the vehicle is on the front within
+    them (logged as seek_prior_gradient at 1800 s).  The paper's mission, which engages at 1610 s, is the
+    same bit for bit with and without the switch.  The replay reproduces the switched mission's decisions."""
     from bloomtrack.analysis.replay import replay
     from bloomtrack.logschema import REASON
     from conftest import OLCI_KERNEL
 
     far = ["start.lon=21.10", "start.lat=62.05", "limits.max_time_s=10800", "limits.max_lat=none"]
-    switch = "plan.seek_prior_gradient_after_s=1800"
+    switch, no_switch = "plan.seek_prior_gradient_after_s=1800", "plan.seek_prior_gradient_after_s=none"
+    assert load_config(ROOT / "configs" / "paper_mission.toml").plan.seek_prior_gradient_after_s == 1800.0
     on_front, logdirs = {}, {}
-    for name, ov in (("default", far), ("switched", [*far, switch])):
+    for name, ov in (("no switch", [*far, no_switch]), ("switched", [*far, switch])):
         cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov)
         r = run_pipeline(cfg, tmp_path / name, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
         logdirs[name] = r.mission.logdir
@@ -396,10 +397,10 @@ def test_a_seek_that_has_not_found_the_front_turns_to_the_prior_gradient(real_fi
         codes = ds["reason_code"].values
         switched = ds["time"].values[codes == REASON.seek_prior_gradient]
         assert switched.tolist() == ([1800.0] if name == "switched" else [])
-    assert on_front == {"default": False, "switched": True}
+    assert on_front == {"no switch": False, "switched": True}
     assert replay(logdirs["switched"], tmp_path / "replay", data_dir=REAL_DATA_DIR)["decisions_reproduced"]
     paper = {}
-    for name, ov in (("paper", []), ("paper_switched", [switch])):
+    for name, ov in (("paper", [no_switch]), ("paper_switched", [switch])):
         cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=2400", *ov])
         r = run_pipeline(cfg, tmp_path / name, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
         paper[name] = read_log(r.mission.logdir)

@@ -159,9 +159,9 @@ class PlanConfig:
         "'prior_front', 'prior_gradient' or 'bearing'",
     )
     seek_smoothing_m: float = _spec(6000.0, _pos, "> 0 (m: the Gaussian that smooths the prior for 'prior_gradient')")
-    # "prior_front": if the front was not engaged this long after the start, follow the smoothed prior's gradient
-    # from there on (as from the prior front's point, when that is reached first); none: only from that point
-    seek_prior_gradient_after_s: float | None = _spec(None, _pos, "> 0 (s after the start; none: never)")
+    # "prior_front": if no measurement came within limits.front_band of delta_ref this long after the start, follow
+    # the smoothed prior's gradient from there on (as from the prior front's point, when that is reached first)
+    seek_prior_gradient_after_s: float | None = _spec(1800.0, _pos, "> 0 (s after the start; none: never)")
     seek_radius_m: float = _spec(300.0, _pos, "> 0 (near the prior front: seek along the estimated gradient)")
     zigzag_deg: float = _spec(30.0, lambda v: 0 <= v < 90, "in [0, 90) (0: no cross-track excitation)")
     zigzag_period_s: float = _spec(120.0, _pos, "> 0")

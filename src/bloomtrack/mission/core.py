@@ -493,6 +493,7 @@ class TrackerCore:
         self._prior_from_start = cfg.plan.seek == "prior_gradient"
         self._seek_course: float | None = None
         self._ever_engaged = False
+        self._seen_band = False  # a filtered measurement within limits.front_band of delta_ref, ever
         self._seek_late = False  # following the prior's gradient since plan.seek_prior_gradient_after_s
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
@@ -756,7 +757,8 @@ class TrackerCore:
         such course.  Within zigzag_within_m of the prior point, while the estimate is blind across the track
         (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg, so that the
         first estimate is not blind.  With plan.seek = "prior_gradient": along the prior field's gradient from
-        the start; with plan.seek_prior_gradient_after_s, from then on if the front was not engaged before."""
+        the start; with plan.seek_prior_gradient_after_s, from then on if no measurement came within
+        limits.front_band of delta_ref before (the prior front is not where today's is)."""
         route, plan = self.route, self.cfg.plan
         if self._prior_field is not None and (self._prior_from_start or route.at_prior or self._seek_late):
             # up the previous days' large-scale gradient below delta_ref, down above
@@ -847,13 +849,15 @@ class TrackerCore:
                     detail = f"front engaged: following it with follow side {side:+d}, away from the nearest vehicle"
         if eng == REASON.front_engaged:
             self._ever_engaged = True
+        if not self._seen_band and abs(filtered - self.delta_ref) <= self.cfg.limits.front_band:
+            self._seen_band = True  # a measurement near the front: the seek is where the front is
         late_s = self.cfg.plan.seek_prior_gradient_after_s
-        if late_s is not None and t >= late_s and not (self._seek_late or self._ever_engaged):
+        if late_s is not None and t >= late_s and not (self._seek_late or self._ever_engaged or self._seen_band):
             if self._prior_field is not None and not (self._prior_from_start or self.route.at_prior):
                 self._seek_late = True
                 if not code:
                     code = REASON.seek_prior_gradient
-                    detail = f"no front {late_s:g} s after the start: following the previous days' smoothed gradient"
+                    detail = f"nothing near delta_ref by {late_s:g} s: the previous days' smoothed gradient"
         # safety and limits
         safety = self.safety
         lon = lat = NAN

@@ -319,7 +319,10 @@ def fleet_starts(cfg: MissionConfig, frame) -> list[tuple[float, float]]:
 
 def vehicle_config(cfg: MissionConfig, k: int, start: tuple[float, float]) -> MissionConfig:
     """Vehicle k's config: its start, its delta_ref (a formation's offset), its own random streams
-    (vehicle 0 keeps the mission's seed)."""
+    (vehicle 0 keeps the mission's seed).  A vehicle on an offset level seeks the fleet's front with the
+    others, so not meeting its own level by plan.seek_prior_gradient_after_s says nothing about the prior
+    front: it keeps the seek without that switch (with it, the wide formation's +0.5 vehicle ran along the
+    low side of the front for the 2 hours instead of reaching its level at 2792 s)."""
     c = with_route(cfg, start=start)
     offsets = cfg.fleet.delta_ref_offsets
     if offsets:
@@ -331,6 +334,8 @@ def vehicle_config(cfg: MissionConfig, k: int, start: tuple[float, float]) -> Mi
         if level <= 0:
             raise MissionConfigError(f"fleet.delta_ref_offsets[{k}] = {offsets[k]}: delta_ref would be {level:g}")
         c = replace(c, control=replace(c.control, delta_ref=level))
+        if offsets[k] != 0:  # it seeks the fleet's front, not its own level's: no sign the prior is off (below)
+            c = replace(c, plan=replace(c.plan, seek_prior_gradient_after_s=None))
     return replace(c, run=replace(c.run, seed=cfg.run.seed + 1000 * k))
 
 
