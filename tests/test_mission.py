@@ -399,6 +399,14 @@ def test_a_seek_that_has_not_found_the_front_turns_to_the_prior_gradient(real_fi
         assert switched.tolist() == ([1800.0] if name == "switched" else [])
     assert on_front == {"no switch": False, "switched": True}
     assert replay(logdirs["switched"], tmp_path / "replay", data_dir=REAL_DATA_DIR)["decisions_reproduced"]
+    # a log written before the setting existed (its config without the key) was flown without the switch, and
+    # replays so (config.from_log_dict), not with today's default; read from its stream and meta.json
+    (logdirs["no switch"] / "trajectory.nc").unlink()
+    meta_path = logdirs["no switch"] / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    del meta["config"]["plan"]["seek_prior_gradient_after_s"]
+    meta_path.write_text(json.dumps(meta))
+    assert replay(logdirs["no switch"], tmp_path / "replay_old", data_dir=REAL_DATA_DIR)["decisions_reproduced"]
     paper = {}
     for name, ov in (("paper", [no_switch]), ("paper_switched", [switch])):
         cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=2400", *ov])

@@ -410,7 +410,7 @@ def _rows_of(ds) -> np.ndarray:
 def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     """One of this project's logs: truth recomputed from the world, the tracker re-run on the logged inputs."""
     from ..gp.training import KernelFit
-    from ..mission.config import from_dict
+    from ..mission.config import from_log_dict
     from ..mission.fleet import LINK_JOURNAL
     from ..mission.pipeline import Prior, load_world, mission_kernel, prior_knowledge
     from ..mission.replay import messages_from_log
@@ -419,7 +419,7 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
 
     ds = read_log(logdir)
     meta = log_meta(ds)
-    cfg = from_dict(meta["config"], f"{logdir}/meta.json")
+    cfg = from_log_dict(meta["config"], f"{logdir}/meta.json")
     world = load_world(cfg, data_dir)
     logged = _rows_of(ds)
     rows = logged.copy()

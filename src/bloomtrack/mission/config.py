@@ -450,6 +450,21 @@ def from_dict(raw: dict, source: str = "config") -> MissionConfig:
     return merge(MissionConfig(), raw, source)
 
 
+# Settings added with a default that acts differently from the code before them: a log's config without
+# one was flown as this value (its replay must not take today's default).
+BEFORE_THE_SETTING = {("plan", "seek_prior_gradient_after_s"): None}  # 14 Dec 2026: 1800 s since
+
+
+def from_log_dict(raw: dict, source: str = "the log's config") -> MissionConfig:
+    """from_dict for the config in a log's metadata: a setting of BEFORE_THE_SETTING the log does not
+    hold takes the value the code that wrote it acted on."""
+    raw = {sec: dict(keys) if isinstance(keys, dict) else keys for sec, keys in raw.items()}
+    for (sec, key), value in BEFORE_THE_SETTING.items():
+        if isinstance(raw.get(sec, {}), dict) and key not in raw.setdefault(sec, {}):
+            raw[sec][key] = value
+    return from_dict(raw, source)
+
+
 def parse_override(text: str) -> tuple[str, str, Any]:
     """'section.key=value' (value in TOML syntax, bare words as strings) -> (section, key, value)."""
     if "=" not in text or "." not in text.split("=", 1)[0]:
