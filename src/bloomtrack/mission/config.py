@@ -460,8 +460,9 @@ def from_log_dict(raw: dict, source: str = "the log's config") -> MissionConfig:
     hold takes the value the code that wrote it acted on."""
     raw = {sec: dict(keys) if isinstance(keys, dict) else keys for sec, keys in raw.items()}
     for (sec, key), value in BEFORE_THE_SETTING.items():
-        if isinstance(raw.get(sec, {}), dict) and key not in raw.setdefault(sec, {}):
-            raw[sec][key] = value
+        section = raw.setdefault(sec, {})
+        if isinstance(section, dict):  # else from_dict names the malformed section
+            section.setdefault(key, value)
     return from_dict(raw, source)
 
 
