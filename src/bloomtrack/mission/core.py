@@ -492,9 +492,12 @@ class TrackerCore:
         self._prior_field = getattr(prior, "field", None) if not wps and seeks_prior else None
         self._prior_from_start = cfg.plan.seek == "prior_gradient"
         self._seek_course: float | None = None
-        self._ever_engaged = False
-        self._seen_band = False  # a filtered measurement within limits.front_band of delta_ref, ever
-        self._seek_late = False  # following the prior's gradient since plan.seek_prior_gradient_after_s
+        # plan.seek_prior_gradient_after_s while the switch is pending (a prior_front seek that has not met the
+        # front, its band or the prior point yet), else None; _seek_late: switched
+        self._late_s = cfg.plan.seek_prior_gradient_after_s if self._prior_field is not None else None
+        if self._prior_from_start:
+            self._late_s = None
+        self._seek_late = False
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
             if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
@@ -847,14 +850,12 @@ class TrackerCore:
                 self.law = replace(self.law, follow_side=side)
                 if code == REASON.front_engaged:
                     detail = f"front engaged: following it with follow side {side:+d}, away from the nearest vehicle"
-        if eng == REASON.front_engaged:
-            self._ever_engaged = True
-        if not self._seen_band and abs(filtered - self.delta_ref) <= self.cfg.limits.front_band:
-            self._seen_band = True  # a measurement near the front: the seek is where the front is
-        late_s = self.cfg.plan.seek_prior_gradient_after_s
-        if late_s is not None and t >= late_s and not (self._seek_late or self._ever_engaged or self._seen_band):
-            if self._prior_field is not None and not (self._prior_from_start or self.route.at_prior):
-                self._seek_late = True
+        if self._late_s is not None:
+            near = abs(filtered - self.delta_ref) <= self.cfg.limits.front_band  # the seek is where the front is
+            if near or eng == REASON.front_engaged or self.route.at_prior:
+                self._late_s = None
+            elif t >= self._late_s:
+                late_s, self._late_s, self._seek_late = self._late_s, None, True
                 if not code:
                     code = REASON.seek_prior_gradient
                     detail = f"nothing near delta_ref by {late_s:g} s: the previous days' smoothed gradient"
