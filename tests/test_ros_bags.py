@@ -20,7 +20,7 @@ from bloomtrack.ros.msgs import TOPICS, topic_name
 from conftest import LOW_RES_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
-METRICS = ("tracking_rms", "gradient_median_rad", "front_distance_mean_m", "front_distance_max_m", "path_length_m")
+METRICS = ("tracking_rms", "gradient_median_rad", "front_distance_mean_m", "front_distance_max_m")
 
 
 @pytest.fixture(scope="module")
@@ -48,11 +48,13 @@ def test_simulate_export_bag_replay_gives_the_simulations_metrics(trial, tmp_pat
     assert m["end_reason"] == "replayed from a ROS bag"
     for key in METRICS:
         assert m[key] == pytest.approx(original[key], rel=0.01), key
+    ds = read_log(logdir)  # the dr topic is the vehicle's navigation track (test_trial_replay.py)
+    assert m["path_length_m"] == pytest.approx(np.hypot(np.diff(ds["nav_x"]), np.diff(ds["nav_y"])).sum(), rel=0.01)
     # and exactly what the CSV route gives
     ros = tmp_path / "ros"
     export_rostopics(logdir, ros)
     via_csv = replay(ros, tmp_path / "csv", kernel_path=kernel, data_dir=data_dir)
-    for key in METRICS + ("gp_gradient_error_median_rad", "samples_with_onboard_gradient"):
+    for key in METRICS + ("path_length_m", "gp_gradient_error_median_rad", "samples_with_onboard_gradient"):
         assert m[key] == via_csv[key], key
 
 

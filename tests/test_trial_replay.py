@@ -12,10 +12,10 @@ from bloomtrack.cli import app
 from bloomtrack.data import open_chlorophyll
 from bloomtrack.field import Field
 from bloomtrack.metrics import compute_metrics
-from bloomtrack.mission import load_config, run_pipeline
+from bloomtrack.mission import load_config, load_world, run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.trial import ScaledMapWorld
-from conftest import LOW_RES_KERNEL
+from conftest import LOW_RES_KERNEL, OLCI_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
 ORIGIN = (20.789894104, 61.418712616)
@@ -91,6 +91,56 @@ def test_field_trial_under_the_papers_conditions(trial_log):
     assert np.sqrt(np.nanmean(nav_err[120:] ** 2)) < 0.6 * np.sqrt(np.nanmean(gps_err**2))  # the navigation filter
 
 
+def test_the_navigation_filter_peeks_without_moving(map_field):
+    from bloomtrack.mission.core import Navigator
+
+    nav = Navigator((0.0, 0.0), gps_jump_m=50.0, gps_std_m=1.0)
+    nav.update(0.0, (0.0, 0.0), 0.0, 0.1)
+    for t, fix in ((1.0, (0.3, -0.2)), (2.0, None), (3.0, (0.1, 0.4))):
+        before = (nav.x, nav.y, nav.cx, nav.cy, list(nav._P), nav.fix_age, nav.last_t)
+        peeked = nav.peek(t, fix, 0.5, 0.1)
+        assert (nav.x, nav.y, nav.cx, nav.cy, list(nav._P), nav.fix_age, nav.last_t) == before
+        nav.update(t, fix, 0.5, 0.1)
+        assert peeked == (nav.x, nav.y)
+
+
+def test_the_virtual_sensor_reads_the_map_where_the_navigation_puts_the_vehicle(trial_log, real_files, tmp_path):
+    """As on SAM at sea, whose look-up-table sensor knew only its navigation position: the truth columns
+    are the map there; with trial.sensor_position = "actual" they are the map at the simulated vehicle."""
+    _, _, data_dir = trial_log
+    cfg = load_config(ROOT / "configs" / "field_trial.toml")
+    assert cfg.trial.sensor_position == "navigation"
+    world = load_world(cfg, data_dir)
+    logs = {}
+    for where in ("navigation", "actual"):  # with the kernel the mission trains (the 300 m days')
+        run = run_pipeline(
+            cfg.set({"trial.sensor_position": where}, "test"),
+            tmp_path / where,
+            data_dir=data_dir,
+            kernel=OLCI_KERNEL,
+            report=False,
+        )
+        logs[where] = read_log(run.mission.logdir)
+    for ds, cols in ((logs["navigation"], ("nav_x", "nav_y")), (logs["actual"], ("x", "y"))):
+        xy = np.column_stack([ds[c].values for c in cols])
+        wet = np.isfinite(ds["chl_true"].values)
+        assert wet.sum() > 600
+        np.testing.assert_allclose(ds["chl_true"].values[wet], world.value(xy[wet]), rtol=1e-12)
+        g = world.gradient(xy[wet])
+        np.testing.assert_allclose(ds["grad_true_x"].values[wet], g[:, 0], rtol=1e-9, atol=1e-12)
+    # the same GPS noise: read where the estimator thinks it is, the map agrees with the positions it is
+    # given, and the gradient the GP estimates is several times closer to the truth (0.19 against 0.77 rad)
+    nav_median = compute_metrics(logs["navigation"])["gradient_median_rad"]
+    actual_median = compute_metrics(logs["actual"])["gradient_median_rad"]
+    assert nav_median < 0.5 * actual_median
+    # a log from before the setting was flown with the sensor at the vehicle, and replays so
+    from bloomtrack.mission.config import from_log_dict
+
+    old = cfg.to_dict()
+    del old["trial"]["sensor_position"]
+    assert from_log_dict(old).trial.sensor_position == "actual"
+
+
 def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
     _, logdir, data_dir = trial_log
     original = compute_metrics(read_log(logdir))
@@ -111,10 +161,15 @@ def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
         "gradient_median_rad",
         "front_distance_mean_m",
         "front_distance_max_m",
-        "path_length_m",
         "tracking_p95",
     ):
         assert m[key] == pytest.approx(original[key], rel=0.01), key
+    # the dead-reckoning topic is the vehicle's navigation (where its virtual sensor read the map, as on
+    # SAM): its length, not the simulated true track's, which is smoother than the filtered GPS
+    ds = read_log(logdir)
+    nav_length = np.hypot(np.diff(ds["nav_x"].values), np.diff(ds["nav_y"].values)).sum()
+    assert m["path_length_m"] == pytest.approx(nav_length, rel=0.01)
+    assert nav_length > 1.1 * original["path_length_m"]
     # the GP recomputed here is the one on board, but for its noise level, which follows the navigation
     # filter's position std (noisy-input GP): the topics do not carry it
     assert m["onboard_vs_gp"]["median_rad"] < 0.02

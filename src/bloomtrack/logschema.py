@@ -77,8 +77,9 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "lat": ("degrees_north", "latitude"),
     "heading": ("rad", "heading, counter-clockwise from east"),
     "speed": ("m s-1", "speed through the water"),
-    # truth (simulation only)
-    "chl_true": ("mg m-3", "true chlorophyll-a at the position"),
+    # truth (simulation only), where the sensor read: the vehicle's position, or in a field trial with
+    # trial.sensor_position = "navigation" (its default) the navigation position nav_x, nav_y
+    "chl_true": ("mg m-3", "true chlorophyll-a where the sensor read"),
     "grad_true_x": ("mg m-4", "true gradient, east"),
     "grad_true_y": ("mg m-4", "true gradient, north"),
     "front_dist": ("m", "distance to the delta_ref front (true field)"),

@@ -112,6 +112,7 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
             f"{logdir}: not a field-trial log (trial.enabled is false): there is no virtual position to export"
         )
     from ..geo import LocalFrame
+    from ..mission.config import BEFORE_THE_SETTING
 
     frame = LocalFrame(*meta["frame_origin"])
     t_unix = _unix_start(meta) + ds["time"].values
@@ -147,7 +148,10 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
         "position.altitude": np.zeros(len(t_unix)),
     }
     table("lat_lon_offset", "map", offsets)
-    tlon, tlat = frame.to_lonlat(ds["x"].values, ds["y"].values)
+    # the track where the virtual sensor read the map, the truth's track in replay: the vehicle's navigation
+    # (as at sea, trial.sensor_position = "navigation") or its simulated true position ("actual")
+    sensed = tr.get("sensor_position", BEFORE_THE_SETTING[("trial", "sensor_position")])
+    tlon, tlat = (glon, glat) if sensed == "navigation" else frame.to_lonlat(ds["x"].values, ds["y"].values)
     table("dr", "", {"latitude": tlat, "longitude": tlon, "altitude": np.zeros(len(t_unix))})
     if extra:
         fx, fy = ds["fix_x"].values, ds["fix_y"].values
@@ -414,7 +418,7 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     from ..mission.fleet import LINK_JOURNAL
     from ..mission.pipeline import Prior, load_world, mission_kernel, prior_knowledge
     from ..mission.replay import messages_from_log
-    from ..mission.simulate import truth_block
+    from ..mission.simulate import senses_at_navigation, truth_block
     from ..moving import value_at
 
     ds = read_log(logdir)
@@ -423,8 +427,10 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     world = load_world(cfg, data_dir)
     logged = _rows_of(ds)
     rows = logged.copy()
-    rows[:, COL.chl_true] = value_at(world, rows[:, [COL.x, COL.y]], rows[:, COL.time])  # each row at its time
-    truth_block(world, rows)
+    at_nav = senses_at_navigation(cfg)  # where the sensor read: the vehicle, or a trial's navigation position
+    sensed = rows[:, [COL.nav_x, COL.nav_y]] if at_nav else rows[:, [COL.x, COL.y]]
+    rows[:, COL.chl_true] = value_at(world, sensed, rows[:, COL.time])  # each row at its time
+    truth_block(world, rows, at_nav)
     kernel = None  # at the mission's scale: the log's own, or --kernel (map scale) shrunk for a trial
     if kernel_path:
         kernel = mission_kernel(cfg, KernelFit.load(kernel_path), world)

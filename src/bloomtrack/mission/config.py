@@ -262,6 +262,13 @@ class TrialConfig:
     origin_lon: float | None = _spec(None, lambda v: -180 <= v <= 360, "a longitude")
     anchor_lat: float | None = _spec(None, lambda v: -90 < v < 90, "a latitude")
     anchor_lon: float | None = _spec(None, lambda v: -180 <= v <= 360, "a longitude")
+    # where the virtual sensor reads the map: at the vehicle's navigation position, as on SAM at sea (its
+    # look-up-table sampler knows no other position), or at the simulated true position (a real bloom)
+    sensor_position: str = _spec(
+        "navigation",
+        lambda v: v in ("navigation", "actual"),
+        "'navigation' or 'actual' (the vehicle's simulated true position)",
+    )
 
 
 @dataclass(frozen=True)
@@ -452,7 +459,10 @@ def from_dict(raw: dict, source: str = "config") -> MissionConfig:
 
 # Settings added with a default that acts differently from the code before them: a log's config without
 # one was flown as this value (its replay must not take today's default).
-BEFORE_THE_SETTING = {("plan", "seek_prior_gradient_after_s"): None}  # 14 Dec 2026: 1800 s since
+BEFORE_THE_SETTING = {
+    ("plan", "seek_prior_gradient_after_s"): None,  # 14 Dec 2026: 1800 s since
+    ("trial", "sensor_position"): "actual",  # 14 Dec 2026: "navigation" since
+}
 
 
 def from_log_dict(raw: dict, source: str = "the log's config") -> MissionConfig:

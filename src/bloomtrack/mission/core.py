@@ -25,6 +25,7 @@ function of them, so the branch is the same as ticking every step, at a fraction
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from collections import deque
@@ -185,6 +186,12 @@ class Navigator:
         self.x, self.y = dr_x, dr_y
         self.fix_age += dt
         return REASON.gps_fix_rejected_dead_reckoning if fix is not None else REASON.no_gps_fix_dead_reckoning
+
+    def peek(self, t: float, fix: tuple[float, float] | None, heading: float, speed: float) -> tuple[float, float]:
+        """The position update(t, fix, heading, speed) would give, leaving this filter as it is."""
+        probe = copy.copy(self)  # update rebinds every field (_P to a new list), so a shallow copy is enough
+        probe.update(t, fix, heading, speed)
+        return probe.x, probe.y
 
 
 class SampleSanity:
@@ -646,6 +653,13 @@ class TrackerCore:
         if factor:
             speed *= min(max(1.0 + fl.spacing_gain * factor, 0.5), 1.5)
         return course, speed, False
+
+    def navigation_position(
+        self, t: float, fix: tuple[float, float] | None, heading: float, speed: float
+    ) -> tuple[float, float]:
+        """Where step(t, ..., fix, heading, speed) will place the vehicle (its navigation), before that step.
+        A field trial's virtual sensor reads its map there, as on SAM: its sampler knows no other position."""
+        return self.nav.peek(t, fix, heading, speed)
 
     def progress(self, t: float) -> float:
         """How far the mission is towards its nearest planned end (0..1): time, or a latitude/longitude bound."""

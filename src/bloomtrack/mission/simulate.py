@@ -1,13 +1,14 @@
 """The simulation driver: world + sensors + faults + vehicle model around the tracker core, logged as it goes.
 
-Each step at the sample rate: the world gives the true chlorophyll at the vehicle, the sensor adds
-noise and the configured faults (NaN, spikes, a stuck reading), the GPS gives a noisy fix or none
-(dropouts, jumps); the core decides (core.py); the vehicle model flies the decision with the
-current.  The simulation ends when the core ends the mission, or (run.stop_on_leaving_data) when
-the vehicle is on land or off the grid: there is no truth to simulate.  Under a cloud of the image
-the world has no value either; there the sensor reads NaN (the tracker skips it) and the vehicle
-goes on.  Truth columns the step does not need (lon/lat, true gradient, distance to the front)
-are computed in vectorised blocks at each flush, off the per-step path.
+Each step at the sample rate: the GPS gives a noisy fix or none (dropouts, jumps), the world gives the
+true chlorophyll at the vehicle (in a field trial, trial.sensor_position = "navigation": where the
+vehicle's navigation puts it, as SAM's look-up-table sensor read its map at sea), the sensor adds noise
+and the configured faults (NaN, spikes, a stuck reading); the core decides (core.py); the vehicle model
+flies the decision with the current. The simulation ends when the core ends the mission, or
+(run.stop_on_leaving_data) when the vehicle is on land or off the grid: there is no truth to simulate.
+Under a cloud of the image the world has no value either; there the sensor reads NaN (the tracker skips
+it) and the vehicle goes on. Truth columns the step does not need (lon/lat, true gradient, distance to
+the front) are computed in vectorised blocks at each flush, off the per-step path.
 """
 
 from __future__ import annotations
@@ -91,14 +92,24 @@ def mission_meta(cfg: MissionConfig, world, kernel, core: TrackerCore, extra: di
     }
 
 
-def truth_block(world, rows: np.ndarray) -> None:
-    """Fill the truth columns of a block of rows in place (vectorised): lon/lat, true gradient, front distance."""
+def senses_at_navigation(cfg: MissionConfig) -> bool:
+    """A field trial whose virtual sensor reads the map at the vehicle's navigation position (trial.sensor_position)."""
+    return cfg.trial.enabled and cfg.trial.sensor_position == "navigation"
+
+
+def truth_block(world, rows: np.ndarray, at_navigation: bool = False) -> None:
+    """Fill the truth columns of a block of rows in place (vectorised): lon/lat of the vehicle, true gradient
+    and front distance where the sensor read (the vehicle; at_navigation: its navigation position)."""
     xy = rows[:, [COL.x, COL.y]]
     lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
     rows[:, COL.lon] = lon
     rows[:, COL.lat] = lat
     t = rows[:, COL.time]  # a world that changes in time (moving.py): each row's truth at its own time
-    g = gradient_at(world, xy, t, lonlat=(lon, lat))
+    if at_navigation:
+        xy = rows[:, [COL.nav_x, COL.nav_y]]
+        g = gradient_at(world, xy, t)
+    else:
+        g = gradient_at(world, xy, t, lonlat=(lon, lat))
     rows[:, COL.grad_true_x] = g[:, 0]
     rows[:, COL.grad_true_y] = g[:, 1]
     levels = rows[:, COL.delta_ref]
@@ -161,7 +172,8 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
     steady = current_vector(env, 0.0) if env.tidal_period_s is None else None
     n_max = int(cfg.limits.max_time_s / dt) + 2
     writer = MissionLogWriter(logdir, mission_meta(cfg, world, kernel, core, meta_extra), fsync=cfg.run.fsync)
-    log = StepLog(writer, int(cfg.run.flush_every_s / dt), fill=lambda rows: truth_block(world, rows))
+    at_nav = senses_at_navigation(cfg)  # where the sensor reads: core.navigation_position, or the vehicle
+    log = StepLog(writer, int(cfg.run.flush_every_s / dt), fill=lambda rows: truth_block(world, rows, at_nav))
     inputs: list | None = [] if record_inputs else None
     decisions: list | None = [] if record_inputs else None
     value_at, read, gps_fix = world.value_at, sensor.read, gps.fix
@@ -177,15 +189,16 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
             x, y = vehicle.position
             if set_time is not None:
                 set_time(t)
-            true = value_at(x, y)
+            fix = gps_fix(t, x, y)
+            heading, speed = vehicle.heading, vehicle.speed
+            sx, sy = core.navigation_position(t, fix, heading, speed) if at_nav else (x, y)
+            true = value_at(sx, sy)
             if true != true:  # NaN: no truth here; under a cloud the sensor reads nothing, on land the mission ends
-                if cfg.run.stop_on_leaving_data and not world.is_water(np.array([x, y])):
+                if cfg.run.stop_on_leaving_data and not world.is_water(np.array([sx, sy])):
                     end_reason = "left the data (land or off the grid)"
                     writer.event(t, REASON.left_the_data, end_reason)
                     break
             measured = read(t, true)
-            fix = gps_fix(t, x, y)
-            heading, speed = vehicle.heading, vehicle.speed
             if hooks is not None:
                 hooks.before_step(t, core)
             tic = time.perf_counter()

@@ -1,0 +1,72 @@
+"""The simulated field trial (configs/field_trial.toml) over seeds: gradient error, share below 90 deg, overshoot.
+
+Each seed is one 11-minute trial off Djuro (SAM-like AUV at 0.1 m/s, 1 m GPS noise, the 17 April 2021 300 m
+map shrunk 100 times), with the kernel of the three 300 m days before (configs/kernels).  Per seed: the
+median gradient angle error while tracking, the share of tracking steps below 90 deg, and the largest
+distance from the front while tracking (the overshoot); then the summary over seeds, against the issue's
+targets (median <= 0.35 rad, >= 99 % below 90 deg, overshoot <= 10 m).
+
+Run:  python benchmarks/field_trial.py [--seeds 10] [--data-dir ../shared/data/cmems_pori_2021-04]
+      [--set trial.sensor_position=actual] [--set vehicle.kind=kinematic]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
+
+
+def one_trial(cfg, data_dir: Path, world, out: Path) -> tuple[float, float, float]:
+    """(gradient median rad, share below 90 deg, front distance max m) of one trial, while tracking."""
+    from bloomtrack.metrics import angle_between, compute_metrics
+    from bloomtrack.mission import run_pipeline
+    from bloomtrack.missionlog import read_log
+
+    res = run_pipeline(cfg, out, data_dir=data_dir, world=world, kernel=OLCI_KERNEL, report=False)
+    ds = read_log(res.mission.logdir)
+    m = compute_metrics(ds)
+    tracking = (ds["time"].values >= m["time_to_front_s"]) & np.isfinite(ds["grad_est_x"].values)
+    est = np.column_stack([ds["grad_est_x"].values, ds["grad_est_y"].values])[tracking]
+    true = np.column_stack([ds["grad_true_x"].values, ds["grad_true_y"].values])[tracking]
+    angle = angle_between(est, true)
+    below = float(np.mean(angle[np.isfinite(angle)] < np.pi / 2))
+    return m["gradient_median_rad"], below, m["front_distance_max_m"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    args = ap.parse_args()
+    from bloomtrack.mission import load_config, load_world
+
+    base = load_config(ROOT / "configs" / "field_trial.toml", args.set)
+    world = load_world(base, args.data_dir)
+    print(f"field trial, {args.seeds} seeds; {' '.join(args.set) or 'configs/field_trial.toml as it is'}")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in range(args.seeds):
+            cfg = base.set({"run.seed": seed}, "benchmark")
+            rows.append(one_trial(cfg, args.data_dir, world, Path(tmp) / f"seed{seed}"))
+            med, below, over = rows[-1]
+            print(f"  seed {seed}: gradient median {med:.3f} rad, below 90 deg {below:.1%}, overshoot {over:.1f} m")
+    a = np.array(rows)
+    print(
+        f"gradient median {np.median(a[:, 0]):.3f} rad over seeds (range {a[:, 0].min():.3f}-{a[:, 0].max():.3f};"
+        f" <= 0.35 in {int(np.sum(a[:, 0] <= 0.35))} of {len(a)})"
+    )
+    print(f"below 90 deg {np.median(a[:, 1]):.1%} (range {a[:, 1].min():.1%}-{a[:, 1].max():.1%})")
+    print(
+        f"overshoot {np.median(a[:, 2]):.1f} m (range {a[:, 2].min():.1f}-{a[:, 2].max():.1f};"
+        f" <= 10 m in {int(np.sum(a[:, 2] <= 10.0))} of {len(a)})"
+    )
+
+
+if __name__ == "__main__":
+    main()
