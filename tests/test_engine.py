@@ -13,7 +13,7 @@ from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import TrackerCore, build_estimator, load_config, load_world, run_pipeline, simulate
 from bloomtrack.mission.config import from_dict
 from bloomtrack.mission.live import MessageListLink, run_live
-from bloomtrack.mission.messages import Command, Fix, Sample, WaypointAck
+from bloomtrack.mission.messages import Attitude, Command, Fix, Sample, Tick, WaypointAck
 from bloomtrack.mission.plan import apply_plan
 from bloomtrack.mission.replay import decisions_table, messages_from_log, replay_messages
 from bloomtrack.mission.scenario import synthetic_config
@@ -159,6 +159,24 @@ def test_every_setting_in_force_is_in_the_log(scenario, tmp_path):
     assert meta["kernel"]["lengthscales_m"] == [16_633.0, 10_697.0] and meta["estimator"] == "GPGradientEstimator"
     assert meta["frame_origin"] == [world.frame.lat0, world.frame.lon0] and meta["dt_s"] == 1.0
     assert "front tracking" in meta["tree"] and meta["reasons"]["stuck_sensor"] == REASONS.index("stuck_sensor")
+
+
+def test_a_sample_that_comes_after_its_silence_tick_does_not_run_the_clock_back(scenario):
+    """At x20 a 0.1 s hiccup of the link is 2 s of mission: the driver ticks, then the sample stamped before
+    the tick comes.  It is stepped at the tick's time: dead reckoning never runs backwards."""
+    cfg, world = scenario
+    core = synthetic_core(cfg, world)
+    x0, y0 = core.start_xy
+    messages = []
+    for t in (0.0, 1.0, 2.0):
+        messages += [Fix(t, x0 + t, y0), Attitude(t, 0.0, 1.0), Sample(t, 1.0)]
+    messages += [Attitude(5.0, 0.0, 1.0), Tick(5.0), Sample(3.0, 1.0), Attitude(6.0, 0.0, 1.0), Sample(6.0, 1.0)]
+    link = MessageListLink(messages)
+    live = run_live(core, link, keep_decisions=True)
+    assert [d.t for d in live.decisions] == [0.0, 1.0, 2.0, 5.0, 5.0, 6.0]
+    east = [d.nav_x for d in live.decisions]
+    assert all(b >= a for a, b in zip(east, east[1:]))  # heading east at 1 m/s: never back west
+    assert east[4] == east[3] and east[5] == pytest.approx(east[3] + 1.0)
 
 
 def test_operator_commands_pause_resume_retune_and_abort(scenario):

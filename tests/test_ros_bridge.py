@@ -58,7 +58,9 @@ def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, tmp_path
     # how many steps the waypoint came later than the step's 50 ms of wall time (vehicle.waited_steps) and the
     # latency are wall-clock figures of a shared machine: benchmarks/bench_bridge.py measures them, not this test
     # (rosbridge under load: 56 late steps of 301 in one CI run, with the track still the simulation's)
-    assert log.sizes["obs"] == live.steps and np.all(np.diff(log["time"].values) > 0)
+    # time never runs back: a sample that came after its silence tick is stepped at the tick's time (run_live)
+    steps_dt = np.diff(log["time"].values)
+    assert log.sizes["obs"] == live.steps and np.all(steps_dt >= 0) and np.sum(steps_dt == 0) <= ticks
     assert np.isfinite(log["fix_x"].values).mean() > 0.99  # every step had its fix
     assert link.stats.sent == live.steps - 1 and len(link.stats.latency_s) > 0.9 * live.steps
     assert link.stats.received["wp_ack"] >= link.stats.sent - 2  # the vehicle took every waypoint, and said so
@@ -263,9 +265,11 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
         con.stop_all()
     log = read_log(tmp_path / "bridge" / "log")
     assert len(recs) == log.sizes["obs"]  # every step in the page and in the log
-    # one per sample of the 120 s, and any silence tick of a loaded machine (a CI run had one: 122 steps)
+    # one per sample of the 120 s, and any silence tick of a loaded machine (a CI run had one: 122 steps); a tick
+    # at the time limit ends the mission before the last sample comes (another run: 120 samples, then that tick)
     sampled = np.isfinite(log["chl_measured"].values)
-    assert sampled.sum() == 121 and (~sampled).sum() <= 3
+    assert (~sampled).sum() <= 3
+    assert sampled.sum() == 121 or (sampled.sum() == 120 and not sampled[-1] and log["time"].values[-1] >= 120)
     f = {name: RECORD_FIELDS.index(name) for name in ("lon", "delta_ref", "chl_true", "grad_true_x")}
     np.testing.assert_allclose([r[f["lon"]] for r in recs], log["lon"].values, rtol=0, atol=1e-9)
     assert all(r[f["chl_true"]] is None and r[f["grad_true_x"]] is None for r in recs)  # a live vehicle: no truth

@@ -168,7 +168,11 @@ def run_live(
                     fix = m
                 elif isinstance(m, Attitude):
                     heading, speed = m.heading_rad, m.speed_m_s
-                elif hooks is not None and isinstance(m, (Sample, Tick)):
+                if isinstance(m, (Sample, Tick)) and m.t < last_step_t:
+                    # stamped before the step already made (a sample that came after its silence tick): the
+                    # core's clock does not run back, where its navigation would dead-reckon backwards
+                    m = m._replace(t=last_step_t)
+                if hooks is not None and isinstance(m, (Sample, Tick)):
                     hooks.before_step(m.t, core)  # the console's operator commands go in here
                 tic = time.perf_counter()
                 d = core.feed(m)
