@@ -475,6 +475,17 @@ def _fly_threads(fly, n: int) -> list:
     return runs
 
 
+def _load_before_fork() -> None:
+    """Import here, once, what every vehicle's process would otherwise import on its own: py_trees (the core's
+    tree) and dask.distributed, which xarray's NetCDF writer looks up for its scheduler.  In a fresh process
+    that was 0.5 s of a 2-hour three-vehicle mission of 4.6 s (1.12x; benchmarks/bench_fleet_start.py)."""
+    from xarray.backends.locks import get_dask_scheduler
+
+    from . import tree  # noqa: F401
+
+    get_dask_scheduler()
+
+
 def _fly_processes(fly, n: int) -> list:
     """Every vehicle's fly(k, channel) in a forked process of its own (the world, kernel and prior are
     inherited, not copied), linked to each other by pipes (_PeerChannel); this process waits for their
@@ -482,6 +493,7 @@ def _fly_processes(fly, n: int) -> list:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
+    _load_before_fork()
     ctx = mp.get_context("fork")
     pipes = {(j, k): ctx.Pipe(duplex=False) for j in range(n) for k in range(n) if j != k}  # j -> k: (read, write)
     results = [ctx.Pipe(duplex=False) for _ in range(n)]
