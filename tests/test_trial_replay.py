@@ -141,6 +141,46 @@ def test_the_virtual_sensor_reads_the_map_where_the_navigation_puts_the_vehicle(
     assert from_log_dict(old).trial.sensor_position == "actual"
 
 
+def test_off_the_front_the_vehicle_heads_back_to_where_it_was_last_on_it(trial_log, tmp_path):
+    """SAM-like at 0.1 m/s turns in 7.6 m: past the front, the law's local gradient of 3 m map cells swings
+    faster than it turns, and a run crossed into the bloom 30 m (seed 2).  control.return_band (0.25 in the
+    trial config): beyond it, the course is the bearing back to where the measurement was last within it."""
+    from bloomtrack.logschema import PHASE, REASON
+    from bloomtrack.missionlog import log_events
+
+    _, _, data_dir = trial_log
+    cfg = load_config(ROOT / "configs" / "field_trial.toml", ["run.seed=2"])
+    assert cfg.control.return_band == 0.25
+    logs = {}
+    for band in (0.25, None):
+        run = run_pipeline(
+            cfg.set({"control.return_band": band}, "test"),
+            tmp_path / str(band),
+            data_dir=data_dir,
+            kernel=OLCI_KERNEL,
+            report=False,
+        )
+        logs[band] = read_log(run.mission.logdir)
+    assert compute_metrics(logs[None])["front_distance_max_m"] > 20.0
+    assert compute_metrics(logs[0.25])["front_distance_max_m"] < 10.0
+    ds = logs[0.25]
+    returns = [e for e in log_events(ds) if e["code"] == REASON.return_to_front]
+    assert returns and not any(e["code"] == REASON.return_to_front for e in log_events(logs[None]))
+    # every tracking step off the band steers to the last position within it (from the log alone)
+    off = np.abs(ds["chl_filtered"].values - 7.45) > 0.25
+    tracking = ds["phase"].values == PHASE.track
+    x, y, course = ds["nav_x"].values, ds["nav_y"].values, ds["course"].values
+    last, checked = None, 0
+    for k in range(len(x)):
+        if tracking[k] and not off[k]:
+            last = (x[k], y[k])
+        elif tracking[k] and off[k] and last is not None and np.isfinite(course[k]):
+            want = np.arctan2(last[1] - y[k], last[0] - x[k])
+            assert abs(np.angle(np.exp(1j * (course[k] - want)))) < 1e-9, k
+            checked += 1
+    assert checked >= len(returns) and checked > 10
+
+
 def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
     _, logdir, data_dir = trial_log
     original = compute_metrics(read_log(logdir))

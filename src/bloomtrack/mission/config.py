@@ -80,6 +80,10 @@ class ControlConfig:
     gradient_alpha: float = _spec(0.97, lambda v: 0 <= v < 1, "in [0, 1)")  # the lowpass (paper eq. 14)
     kalman_inflation: float = _spec(1.0, _pos, "> 0")  # the kalman filter's estimate covariance multiplier
     engage_fraction: float = _spec(0.95, lambda v: 0 < v <= 1, "in (0, 1]")
+    # tracking, the filtered measurement further than this from delta_ref: head back to where it was last within
+    # it (off the front the law follows the local gradient, which can point anywhere; a vehicle that turns slowly
+    # may never come back); none: the law alone.  A position in the earth frame: not for a drifting front.
+    return_band: float | None = _spec(None, _pos, "> 0 mg m-3 (none: off)")
 
 
 @dataclass(frozen=True)

@@ -505,6 +505,8 @@ class TrackerCore:
         if self._prior_from_start:
             self._late_s = None
         self._seek_late = False
+        self._on_band_xy: tuple[float, float] | None = None  # tracking: where it was last within control.return_band
+        self._returning = False
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
             if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
@@ -722,6 +724,7 @@ class TrackerCore:
                 self.delta_ref = d
                 self.law = replace(self.law, delta_ref=d)
                 self.engagement.set_reference(d)
+                self._on_band_xy = None  # that was the old level's front
                 return True, f"operator: delta_ref = {d:g}"
             if kind == "set_gains":
                 if not isinstance(v, dict) or not v or set(v) - {"alpha_seek", "alpha_follow"}:
@@ -922,6 +925,10 @@ class TrackerCore:
             ux, uy = self._filter(x, y, gx, gy)
             ex, ey = at_norm(ux, uy, math.hypot(gx, gy))
         if branch == "track":
+            band = self.cfg.control.return_band
+            back = band is not None and abs(filtered - self.delta_ref) > band
+            if band is not None and not back:
+                self._on_band_xy = (x, y)
             if have_grad:
                 dx, dy, sx_, sy_, fx, fy = self.law.command_xy(filtered, ux, uy)
                 self.course = (
@@ -929,6 +936,16 @@ class TrackerCore:
                     if self._drift is None
                     else crab_course(dx, dy, self.speed, self._drift.at(t)[2:])
                 )
+            if back and self._on_band_xy is not None:  # off the front: back to where it was last on it
+                bx, by = self._on_band_xy
+                if math.hypot(bx - x, by - y) > 1e-6:
+                    self.course = math.atan2(by - y, bx - x)
+                if not self._returning and not code:
+                    code = REASON.return_to_front
+                    detail = (
+                        f"{filtered - self.delta_ref:+.2f} mg m-3 off delta_ref: back to where it was within {band:g}"
+                    )
+            self._returning = back and self._on_band_xy is not None
             c = self.course
             if self.neighbours:
                 c, speed_cmd, close = self._fleet_adjust(x, y, c, speed_cmd, fx, fy, True)
