@@ -3,8 +3,9 @@
 Each seed is one 11-minute trial off Djuro (SAM-like AUV at 0.1 m/s, 1 m GPS noise, the 17 April 2021 300 m
 map shrunk 100 times), with the kernel of the three 300 m days before (configs/kernels).  Per seed: the
 median gradient angle error while tracking, the share of tracking steps below 90 deg, and the largest
-distance from the front while tracking (the overshoot); then the summary over seeds, against the issue's
-targets (median <= 0.35 rad, >= 99 % below 90 deg, overshoot <= 10 m).
+distance from the front while tracking (the overshoot), and how far the vehicle got from where it met the
+front (the net displacement: along the front when it tracks, small when it circles one place); then the
+summary over seeds, against the issue's targets (median <= 0.35 rad, >= 99 % below 90 deg, overshoot <= 10 m).
 
 Run:  python benchmarks/field_trial.py [--seeds 10] [--data-dir ../shared/data/cmems_pori_2021-04]
       [--set trial.sensor_position=actual] [--set vehicle.kind=kinematic]
@@ -21,8 +22,8 @@ import numpy as np
 from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
 
-def one_trial(cfg, data_dir: Path, world, out: Path) -> tuple[float, float, float]:
-    """(gradient median rad, share below 90 deg, front distance max m) of one trial, while tracking."""
+def one_trial(cfg, data_dir: Path, world, out: Path) -> tuple[float, float, float, float]:
+    """(gradient median rad, share below 90 deg, front distance max m, net displacement m) while tracking."""
     from bloomtrack.metrics import angle_between, compute_metrics
     from bloomtrack.mission import run_pipeline
     from bloomtrack.missionlog import read_log
@@ -35,7 +36,8 @@ def one_trial(cfg, data_dir: Path, world, out: Path) -> tuple[float, float, floa
     true = np.column_stack([ds["grad_true_x"].values, ds["grad_true_y"].values])[tracking]
     angle = angle_between(est, true)
     below = float(np.mean(angle[np.isfinite(angle)] < np.pi / 2))
-    return m["gradient_median_rad"], below, m["front_distance_max_m"]
+    x, y = ds["x"].values[tracking], ds["y"].values[tracking]
+    return m["gradient_median_rad"], below, m["front_distance_max_m"], float(np.hypot(x[-1] - x[0], y[-1] - y[0]))
 
 
 def main() -> None:
@@ -54,8 +56,11 @@ def main() -> None:
         for seed in range(args.seeds):
             cfg = base.set({"run.seed": seed}, "benchmark")
             rows.append(one_trial(cfg, args.data_dir, world, Path(tmp) / f"seed{seed}"))
-            med, below, over = rows[-1]
-            print(f"  seed {seed}: gradient median {med:.3f} rad, below 90 deg {below:.1%}, overshoot {over:.1f} m")
+            med, below, over, net = rows[-1]
+            print(
+                f"  seed {seed}: gradient median {med:.3f} rad, below 90 deg {below:.1%}, overshoot {over:.1f} m, "
+                f"net displacement {net:.1f} m"
+            )
     a = np.array(rows)
     print(
         f"gradient median {np.median(a[:, 0]):.3f} rad over seeds (range {a[:, 0].min():.3f}-{a[:, 0].max():.3f};"
@@ -66,6 +71,7 @@ def main() -> None:
         f"overshoot {np.median(a[:, 2]):.1f} m (range {a[:, 2].min():.1f}-{a[:, 2].max():.1f};"
         f" <= 10 m in {int(np.sum(a[:, 2] <= 10.0))} of {len(a)})"
     )
+    print(f"net displacement while tracking {np.median(a[:, 3]):.1f} m (range {a[:, 3].min():.1f}-{a[:, 3].max():.1f})")
 
 
 if __name__ == "__main__":

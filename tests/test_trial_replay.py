@@ -144,7 +144,8 @@ def test_the_virtual_sensor_reads_the_map_where_the_navigation_puts_the_vehicle(
 def test_off_the_front_the_vehicle_heads_back_to_where_it_was_last_on_it(trial_log, tmp_path):
     """SAM-like at 0.1 m/s turns in 7.6 m: past the front, the law's local gradient of 3 m map cells swings
     faster than it turns, and a run crossed into the bloom 30 m (seed 2).  control.return_band (0.25 in the
-    trial config): beyond it, the course is the bearing back to where the measurement was last within it."""
+    trial config): beyond it, the course is the bearing to 10 m along the front from where the measurement
+    was last within it (control.return_ahead_m), so the vehicle comes back and goes on along the front."""
     from bloomtrack.logschema import PHASE, REASON
     from bloomtrack.missionlog import log_events
 
@@ -163,17 +164,21 @@ def test_off_the_front_the_vehicle_heads_back_to_where_it_was_last_on_it(trial_l
         logs[band] = read_log(run.mission.logdir)
     assert compute_metrics(logs[None])["front_distance_max_m"] > 20.0
     assert compute_metrics(logs[0.25])["front_distance_max_m"] < 10.0
+    on = logs[0.25]["phase"].values == PHASE.track  # and it gets on along the front: 20 m and more
+    assert np.hypot(*(logs[0.25][c].values[on][-1] - logs[0.25][c].values[on][0] for c in ("x", "y"))) > 20.0
     ds = logs[0.25]
     returns = [e for e in log_events(ds) if e["code"] == REASON.return_to_front]
     assert returns and not any(e["code"] == REASON.return_to_front for e in log_events(logs[None]))
-    # every tracking step off the band steers to the last position within it (from the log alone)
+    # every tracking step off the band steers to the point return_ahead_m (10 m) along the front, in the law's
+    # follow direction, from the last step within the band (from the log alone)
     off = np.abs(ds["chl_filtered"].values - 7.45) > 0.25
     tracking = ds["phase"].values == PHASE.track
     x, y, course = ds["nav_x"].values, ds["nav_y"].values, ds["course"].values
+    fx, fy = ds["follow_x"].values, ds["follow_y"].values
     last, checked = None, 0
     for k in range(len(x)):
-        if tracking[k] and not off[k]:
-            last = (x[k], y[k])
+        if tracking[k] and not off[k] and np.hypot(fx[k], fy[k]) > 0:
+            last = (x[k] + 10.0 * fx[k] / np.hypot(fx[k], fy[k]), y[k] + 10.0 * fy[k] / np.hypot(fx[k], fy[k]))
         elif tracking[k] and off[k] and last is not None and np.isfinite(course[k]):
             want = np.arctan2(last[1] - y[k], last[0] - x[k])
             assert abs(np.angle(np.exp(1j * (course[k] - want)))) < 1e-9, k

@@ -80,10 +80,12 @@ class ControlConfig:
     gradient_alpha: float = _spec(0.97, lambda v: 0 <= v < 1, "in [0, 1)")  # the lowpass (paper eq. 14)
     kalman_inflation: float = _spec(1.0, _pos, "> 0")  # the kalman filter's estimate covariance multiplier
     engage_fraction: float = _spec(0.95, lambda v: 0 < v <= 1, "in (0, 1]")
-    # tracking, the filtered measurement further than this from delta_ref: head back to where it was last within
-    # it (off the front the law follows the local gradient, which can point anywhere; a vehicle that turns slowly
-    # may never come back); none: the law alone.  A position in the earth frame: not for a drifting front.
+    # tracking, the filtered measurement further than return_band from delta_ref: head for the point return_ahead_m
+    # along the front (the law's follow direction) from where it was last within the band (off the front the law
+    # follows the local gradient, which can point anywhere; a vehicle that turns slowly may never come back);
+    # none: the law alone.  The point is in the earth frame: not for a drifting front.
     return_band: float | None = _spec(None, _pos, "> 0 mg m-3 (none: off)")
+    return_ahead_m: float = _spec(10.0, _nonneg, ">= 0 m")
 
 
 @dataclass(frozen=True)

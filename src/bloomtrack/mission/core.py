@@ -505,7 +505,7 @@ class TrackerCore:
         if self._prior_from_start:
             self._late_s = None
         self._seek_late = False
-        self._on_band_xy: tuple[float, float] | None = None  # tracking: where it was last within control.return_band
+        self._on_band_xy: tuple[float, float] | None = None  # tracking: the point to return to (control.return_band)
         self._returning = False
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
@@ -927,8 +927,6 @@ class TrackerCore:
         if branch == "track":
             band = self.cfg.control.return_band
             back = band is not None and abs(filtered - self.delta_ref) > band
-            if band is not None and not back:
-                self._on_band_xy = (x, y)
             if have_grad:
                 dx, dy, sx_, sy_, fx, fy = self.law.command_xy(filtered, ux, uy)
                 self.course = (
@@ -936,15 +934,19 @@ class TrackerCore:
                     if self._drift is None
                     else crab_course(dx, dy, self.speed, self._drift.at(t)[2:])
                 )
-            if back and self._on_band_xy is not None:  # off the front: back to where it was last on it
+            if band is not None and not back:  # on the front: the point to come back to, ahead along it
+                ahead, n_follow = self.cfg.control.return_ahead_m, math.hypot(fx, fy)
+                if n_follow > 0:  # (NaN when there is no gradient: the point stays)
+                    self._on_band_xy = (x + ahead * fx / n_follow, y + ahead * fy / n_follow)
+                elif self._on_band_xy is None:
+                    self._on_band_xy = (x, y)
+            if back and self._on_band_xy is not None:  # off the front: back to it, ahead of where it was last on it
                 bx, by = self._on_band_xy
                 if math.hypot(bx - x, by - y) > 1e-6:
                     self.course = math.atan2(by - y, bx - x)
                 if not self._returning and not code:
                     code = REASON.return_to_front
-                    detail = (
-                        f"{filtered - self.delta_ref:+.2f} mg m-3 off delta_ref: back to where it was within {band:g}"
-                    )
+                    detail = f"{filtered - self.delta_ref:+.2f} mg m-3 off delta_ref: back to the front"
             self._returning = back and self._on_band_xy is not None
             c = self.course
             if self.neighbours:
