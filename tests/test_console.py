@@ -31,7 +31,7 @@ def console(real_files, tmp_path_factory):
     OLCI_KERNEL.save(out / "olci_kernel.json")
     cfg = load_config(
         ROOT / "configs" / "paper_mission.toml",
-        [f'data.kernel="{out / "olci_kernel.json"}"', "limits.max_time_s=1800.0"],
+        [f'data.kernel="{out / "olci_kernel.json"}"', "limits.max_time_s=3600.0"],  # every test aborts it
     )
     con = build_console(cfg, out, data_dir=REAL_DATA_DIR, token=TOKEN)
     yield con

@@ -138,7 +138,7 @@ FUZZ = settings(
 PLAUSIBLE = [k for k in KEYS if not plausible(k).is_empty]
 ANY_KEY = st.sampled_from(KEYS + [("limits", "no_such_key"), ("nosection", "x")])
 IN_RANGE = st.sampled_from(PLAUSIBLE).flatmap(lambda k: st.tuples(st.just(k), plausible(k)))
-CHANGE = st.one_of(IN_RANGE, IN_RANGE, IN_RANGE, st.tuples(ANY_KEY, VALUES))  # 3 in type and range : 1 anything
+CHANGE = st.one_of(IN_RANGE, IN_RANGE, st.tuples(ANY_KEY, VALUES))  # 2 in type and range : 1 anything
 
 
 @settings(FUZZ, max_examples=30)  # the slowest test of the suite (fleets of up to 16 vehicles): 30 draws

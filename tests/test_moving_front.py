@@ -18,7 +18,7 @@ from bloomtrack.mission.core import crab_course
 from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.moving import MovingWorld, drift_vector
-from conftest import OLCI_KERNEL, REAL_DATA_DIR, central_difference_gradient
+from conftest import OLCI_KERNEL, REAL_DATA_DIR, central_difference_gradient, return_courses_checked
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -87,6 +87,22 @@ def test_a_drifting_front_is_tracked_by_the_gp_that_knows_the_drift(real_files, 
     # assuming a frozen field, the field's motion reads as gradient: the error is several times larger
     assert out["frozen"]["gradient_median_rad"] > 3 * out["aware"]["gradient_median_rad"]
     assert out["aware"]["gradient_median_rad"] < 0.03
+
+
+def test_the_return_point_drifts_with_a_front_the_tracker_knows_moves(tmp_path):
+    """control.return_band on the drifting front: the point to come back to is carried by the drift."""
+    from bloomtrack.logschema import REASON
+    from bloomtrack.missionlog import log_events
+
+    moved = ["limits.max_time_s=3600.0", "environment.field_drift_m_s=0.2", "environment.field_drift_bearing_deg=270.0"]
+    knows = ["estimator.field_drift_m_s=0.2", "estimator.field_drift_bearing_deg=270.0"]
+    ret = ["control.return_band=0.005", "control.return_ahead_m=50.0"]  # tracking errors of 0.01 mg m-3 leave it
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", moved + knows + ret)
+    r = run_pipeline(cfg, tmp_path, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+    ds = read_log(r.mission.logdir)
+    assert compute_metrics(ds)["reached_front"]
+    assert sum(e["code"] == REASON.return_to_front for e in log_events(ds)) >= 1
+    assert return_courses_checked(ds, 7.45, 0.005, 50.0, drift_m_s=(-0.2, 0.0)) > 20
 
 
 def unaware_then_aware(tmp_path: Path, moved: list[str], knows: list[str]) -> Path:

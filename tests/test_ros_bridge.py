@@ -236,8 +236,9 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
             session = con.attach_live("bridge", fly, tmp_path / "bridge" / "log")
             page, errors = open_page(browser, f"{srv.url}/?token={token}")  # it follows the running mission
             wait_for(lambda: records(page) > 20, what="the bridged mission's steps in the page")
-            state = page.locator("#state").inner_text()
-            assert "live (bridge)" in state and "the vehicle's pace" in state
+            # the state panel follows the session's status, which may come after the first records
+            wait_for(lambda: "live (bridge)" in page.locator("#state").inner_text(), what="the live state in the page")
+            assert "the vehicle's pace" in page.locator("#state").inner_text()
             assert page.locator("#set-speedup").is_disabled()
             api = httpx.Client(base_url=srv.url, headers={"X-Bloomtrack-Token": token}, timeout=10.0)
             status = next(s for s in api.get("/api/sessions").json()["sessions"] if s["name"] == "bridge")

@@ -15,7 +15,7 @@ from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import load_config, load_world, run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.trial import ScaledMapWorld
-from conftest import LOW_RES_KERNEL, OLCI_KERNEL
+from conftest import LOW_RES_KERNEL, OLCI_KERNEL, return_courses_checked
 
 ROOT = Path(__file__).resolve().parents[1]
 ORIGIN = (20.789894104, 61.418712616)
@@ -171,18 +171,7 @@ def test_off_the_front_the_vehicle_heads_back_to_where_it_was_last_on_it(trial_l
     assert returns and not any(e["code"] == REASON.return_to_front for e in log_events(logs[None]))
     # every tracking step off the band steers to the point return_ahead_m (10 m) along the front, in the law's
     # follow direction, from the last step within the band (from the log alone)
-    off = np.abs(ds["chl_filtered"].values - 7.45) > 0.25
-    tracking = ds["phase"].values == PHASE.track
-    x, y, course = ds["nav_x"].values, ds["nav_y"].values, ds["course"].values
-    fx, fy = ds["follow_x"].values, ds["follow_y"].values
-    last, checked = None, 0
-    for k in range(len(x)):
-        if tracking[k] and not off[k] and np.hypot(fx[k], fy[k]) > 0:
-            last = (x[k] + 10.0 * fx[k] / np.hypot(fx[k], fy[k]), y[k] + 10.0 * fy[k] / np.hypot(fx[k], fy[k]))
-        elif tracking[k] and off[k] and last is not None and np.isfinite(course[k]):
-            want = np.arctan2(last[1] - y[k], last[0] - x[k])
-            assert abs(np.angle(np.exp(1j * (course[k] - want)))) < 1e-9, k
-            checked += 1
+    checked = return_courses_checked(ds, 7.45, 0.25, 10.0)
     assert checked >= len(returns) and checked > 10
 
 

@@ -61,7 +61,7 @@ REASONS = (
     "waypoint_ack_timeout",
     # the seek (plan.seek_prior_gradient_after_s): no front yet, the prior's gradient from here on
     "seek_prior_gradient",
-    # tracking (control.return_band): off the front by more than the band, back to where it was last within it
+    # tracking (control.return_band): off the front by more than the band, back to it (return_ahead_m along it)
     "return_to_front",
 )
 PHASE = SimpleNamespace(**{n: i for i, n in enumerate(PHASES)})

@@ -83,7 +83,7 @@ class ControlConfig:
     # tracking, the filtered measurement further than return_band from delta_ref: head for the point return_ahead_m
     # along the front (the law's follow direction) from where it was last within the band (off the front the law
     # follows the local gradient, which can point anywhere; a vehicle that turns slowly may never come back);
-    # none: the law alone.  The point is in the earth frame: not for a drifting front.
+    # none: the law alone.  A field drift the estimator knows of ([estimator] field motion) carries the point.
     return_band: float | None = _spec(None, _pos, "> 0 mg m-3 (none: off)")
     return_ahead_m: float = _spec(10.0, _nonneg, ">= 0 m")
 

@@ -505,7 +505,7 @@ class TrackerCore:
         if self._prior_from_start:
             self._late_s = None
         self._seek_late = False
-        self._on_band_xy: tuple[float, float] | None = None  # tracking: the point to return to (control.return_band)
+        self._return_xy: tuple[float, float] | None = None  # tracking: the point to return to (control.return_band)
         self._returning = False
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
@@ -724,7 +724,7 @@ class TrackerCore:
                 self.delta_ref = d
                 self.law = replace(self.law, delta_ref=d)
                 self.engagement.set_reference(d)
-                self._on_band_xy = None  # that was the old level's front
+                self._return_xy = None  # that was the old level's front
                 return True, f"operator: delta_ref = {d:g}"
             if kind == "set_gains":
                 if not isinstance(v, dict) or not v or set(v) - {"alpha_seek", "alpha_follow"}:
@@ -934,20 +934,23 @@ class TrackerCore:
                     if self._drift is None
                     else crab_course(dx, dy, self.speed, self._drift.at(t)[2:])
                 )
+            ddx = ddy = 0.0  # the point is kept in the field's own frame: a drifting field carries it along
+            if band is not None and self._drift is not None:
+                ddx, ddy, _, _ = self._drift.at(t)
             if band is not None and not back:  # on the front: the point to come back to, ahead along it
                 ahead, n_follow = self.cfg.control.return_ahead_m, math.hypot(fx, fy)
                 if n_follow > 0:  # (NaN when there is no gradient: the point stays)
-                    self._on_band_xy = (x + ahead * fx / n_follow, y + ahead * fy / n_follow)
-                elif self._on_band_xy is None:
-                    self._on_band_xy = (x, y)
-            if back and self._on_band_xy is not None:  # off the front: back to it, ahead of where it was last on it
-                bx, by = self._on_band_xy
+                    self._return_xy = (x + ahead * fx / n_follow - ddx, y + ahead * fy / n_follow - ddy)
+                elif self._return_xy is None:
+                    self._return_xy = (x - ddx, y - ddy)
+            if back and self._return_xy is not None:  # off the front: back to it, ahead of where it was last on it
+                bx, by = self._return_xy[0] + ddx, self._return_xy[1] + ddy
                 if math.hypot(bx - x, by - y) > 1e-6:
                     self.course = math.atan2(by - y, bx - x)
                 if not self._returning and not code:
                     code = REASON.return_to_front
                     detail = f"{filtered - self.delta_ref:+.2f} mg m-3 off delta_ref: back to the front"
-            self._returning = back and self._on_band_xy is not None
+            self._returning = back and self._return_xy is not None
             c = self.course
             if self.neighbours:
                 c, speed_cmd, close = self._fleet_adjust(x, y, c, speed_cmd, fx, fy, True)
