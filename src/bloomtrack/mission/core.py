@@ -16,7 +16,9 @@ One step (`step`), at the sample rate:
   safety         operating area, chart (off it, on land, too near land), energy, fix age, distance from
                  start; limits that end the mission as planned: time, latitude/longitude bounds
   tree           the behaviour tree (tree.py) picks the branch from these verdicts
-  command        the active branch's course: seek + follow law (paper eq. 12), the plan's leg, hold, stop
+  command        the active branch's course: seek + follow law (paper eq. 12), the plan's leg, hold, stop;
+                 tracking further than control.return_band off delta_ref: back to the front, return_ahead_m
+                 along it from where the measurement was last within the band
 The tree is ticked when one of the verdicts it reads changes (and at the first step): it is a
 function of them, so the branch is the same as ticking every step, at a fraction of the cost
 (a py_trees tick of this tree is about 100-150 us, a whole step of the core about 40 us plus the estimator's 20-30;
