@@ -266,11 +266,14 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
         con.stop_all()
     log = read_log(tmp_path / "bridge" / "log")
     assert len(recs) == log.sizes["obs"]  # every step in the page and in the log
-    # one per sample of the 120 s, and any silence tick of a loaded machine (a CI run had one: 122 steps); a tick
-    # at the time limit ends the mission before the last sample comes (another run: 120 samples, then that tick)
+    # one per sample of the 120 s, and any silence tick of a loaded machine (a CI run had one: 122 steps); ticks
+    # at the end can reach the time limit before the last samples come (runs here: 120 and 117 samples, then
+    # ticks): samples are missing only there, no more than the time the ticks ran ahead of the last one
     sampled = np.isfinite(log["chl_measured"].values)
-    assert (~sampled).sum() <= 3
-    assert sampled.sum() == 121 or (sampled.sum() == 120 and not sampled[-1] and log["time"].values[-1] >= 120)
+    t = log["time"].values
+    missing = 121 - int(sampled.sum())
+    assert (~sampled).sum() <= 3 and missing >= 0
+    assert missing == 0 or (not sampled[-1] and t[-1] >= 120 and missing <= t[-1] - t[sampled][-1] + 1)
     f = {name: RECORD_FIELDS.index(name) for name in ("lon", "delta_ref", "chl_true", "grad_true_x")}
     np.testing.assert_allclose([r[f["lon"]] for r in recs], log["lon"].values, rtol=0, atol=1e-9)
     assert all(r[f["chl_true"]] is None and r[f["grad_true_x"]] is None for r in recs)  # a live vehicle: no truth
