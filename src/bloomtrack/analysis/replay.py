@@ -112,7 +112,8 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
             f"{logdir}: not a field-trial log (trial.enabled is false): there is no virtual position to export"
         )
     from ..geo import LocalFrame
-    from ..mission.config import BEFORE_THE_SETTING
+    from ..mission.config import from_log_dict
+    from ..mission.simulate import senses_at_navigation
 
     frame = LocalFrame(*meta["frame_origin"])
     t_unix = _unix_start(meta) + ds["time"].values
@@ -150,8 +151,8 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
     table("lat_lon_offset", "map", offsets)
     # the track where the virtual sensor read the map, the truth's track in replay: the vehicle's navigation
     # (as at sea, trial.sensor_position = "navigation") or its simulated true position ("actual")
-    sensed = tr.get("sensor_position", BEFORE_THE_SETTING[("trial", "sensor_position")])
-    tlon, tlat = (glon, glat) if sensed == "navigation" else frame.to_lonlat(ds["x"].values, ds["y"].values)
+    at_nav = senses_at_navigation(from_log_dict(cfg, f"{logdir}/meta.json"))
+    tlon, tlat = (glon, glat) if at_nav else frame.to_lonlat(ds["x"].values, ds["y"].values)
     table("dr", "", {"latitude": tlat, "longitude": tlon, "altitude": np.zeros(len(t_unix))})
     if extra:
         fx, fy = ds["fix_x"].values, ds["fix_y"].values
