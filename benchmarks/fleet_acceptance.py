@@ -5,8 +5,8 @@ paper's start; the others deployed 500 m on the low side of the day's front, --s
 that further along it, the way the single vehicle follows it), against one vehicle for three times as long
 (equal vehicle-hours), over --seeds seeds.  Fleet variants: sharing samples and positions (the
 default), three independent vehicles (nothing shared, no spacing control), and sharing over a bad
-link (50 % of the batches lost, 30 s delay); the sharing fleet again with its vehicles as threads of
-one process instead of forked processes (fleet.parallel: the same tracks, on one core); a level-set
+link (50 % of the batches lost, 30 s delay); the sharing fleet again with its vehicles in forked
+processes, one per core, instead of in turns in one process (fleet.parallel: the same tracks); a level-set
 formation (one start, the vehicles on delta_ref and 0.5 below and above it), and a tighter one (0.15 below
 and above) whose GPs re-fit their kernel online on the pooled samples, each against the same formation
 sharing nothing; three vehicles deployed together (200 m apart at the paper's start), with one follow side
@@ -81,8 +81,8 @@ def main() -> None:
     lossy = ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"]
     variants = {
         "fleet of 3, sharing": fleet,
-        # the same missions with the vehicles as threads of one process (one core), for the cost
-        "fleet of 3, sharing, as threads": fleet + ["fleet.parallel=threads"],
+        # the same missions with the vehicles in forked processes, one per core (the default: in turns), for the cost
+        "fleet of 3, sharing, in processes": fleet + ["fleet.parallel=processes"],
         "3 independent vehicles": fleet + ["fleet.share_samples=false", "fleet.spacing_gain=0.0"],
         "fleet of 3, 50 % loss, 30 s delay": fleet + lossy,
         # a level-set formation: one start, 200 m apart, tracking delta_ref - 0.5, delta_ref, delta_ref + 0.5
@@ -159,9 +159,9 @@ def main() -> None:
     parallel = fleet_parallelism(load_config(paper, variants["fleet of 3, sharing"]))
     print(f"cost: fleet {fl_wall:.1f} s against one vehicle for as long {one_wall:.1f} s = {fl_wall / one_wall:.2f}x "
           f"(the vehicles as {parallel}, {os.cpu_count()} cores)")  # fmt: skip
-    th_g, _, _, th_wall = summary["fleet of 3, sharing, as threads"]
-    print(f"cost with the vehicles as threads of one process: {th_wall:.1f} s = {th_wall / one_wall:.2f}x; "
-          f"same gradient errors as the processes' fleet: {bool(np.array_equal(th_g, fl_g))}")  # fmt: skip
+    th_g, _, _, th_wall = summary["fleet of 3, sharing, in processes"]
+    print(f"cost with the vehicles in processes, one per core: {th_wall:.1f} s = {th_wall / one_wall:.2f}x; "
+          f"same gradient errors as in turns: {bool(np.array_equal(th_g, fl_g))}")  # fmt: skip
     fm_g = summary["formation across the front"][0]
     p3 = stats.ttest_ind(fm_g, one_g, equal_var=False, alternative="less").pvalue if len(fm_g) > 1 else np.nan
     print(f"formation gradient error below one vehicle's: p = {p3:.3g}")

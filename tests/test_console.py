@@ -369,7 +369,7 @@ def test_a_fleet_mission_in_the_console(browser, tmp_path):
     finally:
         con.stop_all()
     recs = session.telemetry.records
-    assert [r[0] for r in recs] == list(range(len(recs)))  # one index over the three vehicles' threads
+    assert [r[0] for r in recs] == list(range(len(recs)))  # one index over the three vehicles' steps
     v = RECORD_FIELDS.index("vehicle")
     logs = [read_log(tmp_path / "console" / "missions" / name / f"vehicle_{k}" / "log") for k in range(3)]
     assert per_vehicle == [ds.sizes["obs"] for ds in logs] == [901, 901, 901]
@@ -413,9 +413,9 @@ def test_a_moving_front_in_the_console(browser, tmp_path):
             page.fill("#speedup", "100")
             page.click("#start")
             wait_for(lambda: (page.evaluate("bloomtrack.frontT") or 0) >= 300, what="the front of t >= 300 s drawn")
-            t_drawn = page.evaluate("bloomtrack.frontT")
-            drawn = page.evaluate(
-                "(() => { const f = bloomtrack.frontLayer.toGeoJSON().features[0]; return f.geometry.coordinates; })()"
+            # the time and the line in one read: the page may redraw between two (a run here read them apart)
+            t_drawn, drawn = page.evaluate(
+                "[bloomtrack.frontT, bloomtrack.frontLayer.toGeoJSON().features[0].geometry.coordinates]"
             )
             want = api.get(f"/api/front.geojson?t={t_drawn}").json()
             np.testing.assert_allclose(np.array(drawn), want["features"][0]["geometry"]["coordinates"], atol=1e-6)

@@ -77,33 +77,40 @@ def test_fleet_outputs_link_and_separation(world, tmp_path):
     assert d == pytest.approx(200.0, rel=1e-6)
 
 
-def test_a_lossy_link_and_the_range(world, tmp_path):
-    """Half the batches lost; config + seed give the same fleet mission again, with the vehicles as
-    processes or as threads (the losses and the order of delivery do not hang on how the vehicles run);
-    out of range nothing arrives."""
+def test_a_lossy_link_and_the_range(world, tmp_path, monkeypatch):
+    """Half the batches lost; config + seed give the same fleet mission again, the vehicles taking turns in this
+    process, in two processes (vehicles 0 and 2 in turns in one) or in one each (the losses and the order of
+    delivery do not hang on how the vehicles run); out of range nothing arrives."""
+    from bloomtrack.mission import fleet
+
     lossy = ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.link_loss=0.5", "fleet.link_delay_s=30.0",
              "limits.max_time_s=2400.0"]  # fmt: skip
-    _, fr = fly(world, tmp_path, [*lossy, "fleet.parallel=processes"], "lossy")
+    _, fr = fly(world, tmp_path, lossy, "lossy")
     link = fr.metrics["link"]
-    assert fr.metrics["parallel"] == "processes" and 0.35 < link["lost"] / link["sent"] < 0.65
-    _, again = fly(world, tmp_path, [*lossy, "fleet.parallel=threads"], "lossy_again")
-    assert again.metrics["parallel"] == "threads" and again.metrics["link"] == link
-    for a, b in zip(fr.logdirs, again.logdirs):
-        la, lb = read_log(a), read_log(b)
-        for name in ("x", "y", "grad_est_x", "course"):
-            np.testing.assert_array_equal(la[name].values, lb[name].values)
+    assert fr.metrics["parallel"] == "turns" and 0.35 < link["lost"] / link["sent"] < 0.65
+    for cores in (2, 3):
+        monkeypatch.setattr(fleet, "usable_cores", lambda n=cores: n)
+        _, again = fly(world, tmp_path, [*lossy, "fleet.parallel=processes"], f"lossy_{cores}")
+        assert again.metrics["parallel"] == "processes" and again.metrics["link"] == link
+        for a, b in zip(fr.logdirs, again.logdirs):
+            la, lb = read_log(a), read_log(b)
+            for name in ("x", "y", "grad_est_x", "course"):
+                np.testing.assert_array_equal(la[name].values, lb[name].values)
     _, far = fly(
         world, tmp_path, ["fleet.vehicles=2", "fleet.link_range_m=100.0", "fleet.start_spacing_m=1000.0"], "far"
     )
     assert far.metrics["link"]["delivered"] == 0 and far.metrics["link"]["out_of_range"] > 0
 
 
-@pytest.mark.parametrize("failure", ["raises", "dies"])
+@pytest.mark.parametrize("failure", ["raises", "dies", "raises in turns"])
 def test_a_vehicle_that_fails_does_not_stop_the_others(world, tmp_path, monkeypatch, failure):
-    """Vehicle 1's process raises (or dies without a word) before its first step: the others fly their
-    missions to the end (they stop waiting for it), then the fleet mission raises what happened."""
+    """Vehicle 1 raises (or its process dies without a word) before its first step: the others fly their
+    missions to the end (they stop waiting for it), then the fleet mission raises what happened.  In two
+    processes (vehicle 1 alone in one, vehicles 0 and 2 in turns in the other), or all in turns here."""
     import importlib
     import os
+
+    from bloomtrack.mission import fleet
 
     sim = importlib.import_module("bloomtrack.mission.simulate")
     real = sim.simulate
@@ -116,19 +123,19 @@ def test_a_vehicle_that_fails_does_not_stop_the_others(world, tmp_path, monkeypa
         return real(cfg, w, estimator, logdir, **kw)
 
     monkeypatch.setattr(sim, "simulate", flaky)
-    expected = "unplugged" if failure == "raises" else "vehicle 1: its process ended without a result"
+    monkeypatch.setattr(fleet, "usable_cores", lambda: 2)
+    expected = "vehicle 1: its process ended without a result" if failure == "dies" else "unplugged"
+    how = "fleet.parallel=turns" if failure == "raises in turns" else "fleet.parallel=processes"
     with pytest.raises((ValueError, RuntimeError), match=expected):
-        fly(world, tmp_path, ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", "fleet.parallel=processes"])
+        fly(world, tmp_path, ["fleet.vehicles=3", "fleet.start_spacing_m=200.0", how])
     for k in (0, 2):
         assert read_log(tmp_path / "fleet" / f"vehicle_{k}" / "log").sizes["obs"] == 901
 
 
 def test_how_the_fleet_runs():
-    """Processes where forking is safe; threads where the caller watches each vehicle in this process."""
-    cfg = load_config(PAPER, ["fleet.vehicles=3"])
-    assert fleet_parallelism(cfg) in ("processes", "threads")  # threads if another thread runs here
-    assert fleet_parallelism(cfg, vehicle_hooks=lambda k: None) == "threads"
-    assert fleet_parallelism(load_config(PAPER, ["fleet.vehicles=3", "fleet.parallel=threads"])) == "threads"
+    """In turns by default (and for the names of earlier versions); processes where asked and forking is safe."""
+    for how in ([], ["fleet.parallel=turns"], ["fleet.parallel=auto"], ["fleet.parallel=threads"]):
+        assert fleet_parallelism(load_config(PAPER, ["fleet.vehicles=3", *how])) == "turns"
     forced = load_config(PAPER, ["fleet.vehicles=3", "fleet.parallel=processes"])
     assert fleet_parallelism(forced) == "processes"
     with pytest.raises(MissionConfigError, match="fleet.parallel = 'processes' is not possible here: the caller"):

@@ -313,7 +313,8 @@ def mission(
 
         _say(
             f"a fleet of {cfg.fleet.vehicles} vehicles, one simulation loop each, in lock step, "
-            f"as {fleet_parallelism(cfg)} (fleet.parallel)"
+            + ("in forked processes" if fleet_parallelism(cfg) == "processes" else "taking turns in this process")
+            + " (fleet.parallel)"
         )
         fr = run_fleet(cfg, out, data_dir=data_dir)
         for line in fleet_summary(fr.metrics, fr.end_reasons):

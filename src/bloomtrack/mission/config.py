@@ -320,9 +320,10 @@ class FleetConfig:
     # at its first engagement a vehicle takes the follow side that leads away from its nearest neighbour (else
     # control.follow_side for all): vehicles that meet the front together spread both ways along it
     follow_away: bool = _spec(False)
-    # how the vehicles run: "processes" (one forked process each, on every core), "threads" (of one process,
-    # one core), "auto" (processes where forking is safe: mission.fleet.fleet_parallelism); same tracks
-    parallel: str = _spec("auto", lambda v: v in ("auto", "processes", "threads"), "'auto', 'processes' or 'threads'")
+    # how the vehicles run: "turns" (all in this process, one core: the fastest measured), "processes" (forked,
+    # one per core, each taking its vehicles in turns): mission.fleet.fleet_parallelism; the same tracks.
+    # "auto" and "threads" (the names of earlier versions) are "turns"
+    parallel: str = _spec("turns", lambda v: v in ("turns", "processes", "auto", "threads"), "'turns' or 'processes'")
 
 
 @dataclass(frozen=True)

@@ -7,9 +7,9 @@ boundary plus `fleet.link_delay_s`, unless it is lost (`fleet.link_loss`, per ba
 for each other only at the period boundaries.  A receiver's GP takes the samples (`fleet.share_samples`),
 and its core keeps the sender's last position (before its first message: its start, from the deployment
 plan) for spacing along the front and minimum separation (core._fleet_adjust), which keeps the farther
-clear the older that position is (`fleet.separation_growth_m_s`).  The vehicles run as forked processes
-linked by pipes (on every core) or as threads of this process (`fleet.parallel`, fleet_parallelism); the
-tracks are the same bit for bit.
+clear the older that position is (`fleet.separation_growth_m_s`).  The vehicles take turns in this process, or
+run in forked processes, one per core, linked by pipes, each process taking its vehicles in turns
+(`fleet.parallel`, fleet_parallelism); the tracks are the same bit for bit.
 
 Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle, with `link.jsonl`: the samples and the others'
 positions its link gave its core, line by line, for replay) and `metrics.json`, `out/fleet.json` (per-vehicle
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-import threading
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -36,24 +36,26 @@ LINK_JOURNAL = "link.jsonl"  # in a vehicle's log directory: the samples and pos
 
 
 class FleetHub:
-    """The link's exchange and the lock step when the vehicles are threads of one process (under a lock:
-    _ThreadChannel): each boundary's batch of every vehicle goes to the others' queues; a vehicle goes
-    past boundary b once every other active vehicle has sent its batch of b."""
+    """The link's exchange and the lock step among the vehicles of one process (they take turns: _fly_turns):
+    each boundary's batch of a member goes to the other members' queues; a member goes past boundary b once
+    every other active member has sent its batch of b."""
 
-    def __init__(self, n: int) -> None:
-        self.n = n
-        self.done_steps = [0] * n
-        self.active = [True] * n
-        self.queues: list[list] = [[] for _ in range(n)]
+    def __init__(self, members: list[int]) -> None:
+        self.done_steps = dict.fromkeys(members, 0)
+        self.active = dict.fromkeys(members, True)
+        self.queues: dict[int, list] = {k: [] for k in members}
+        self.changes = 0  # counts every submit and finish: a round of turns that changes nothing is a deadlock
 
-    def submit(self, k: int, step: int, message: tuple) -> None:
-        for j in range(self.n):
-            if j != k and self.active[j]:
-                self.queues[j].append(message)
-        self.done_steps[k] = step
+    def submit(self, k: int, step: int, message: tuple | None) -> None:
+        if message is not None:
+            for j, active in self.active.items():
+                if j != k and active:
+                    self.queues[j].append(message)
+        self.done_steps[k] = max(self.done_steps[k], step)
+        self.changes += 1
 
     def ready(self, k: int, step: int) -> bool:
-        return all(not self.active[j] or self.done_steps[j] >= step for j in range(self.n) if j != k)
+        return all(not self.active[j] or self.done_steps[j] >= step for j in self.active if j != k)
 
     def take(self, k: int) -> list:
         out, self.queues[k] = self.queues[k], []
@@ -61,38 +63,20 @@ class FleetHub:
 
     def finish(self, k: int) -> None:
         self.active[k] = False
+        self.changes += 1
 
 
-class _ThreadChannel:
-    """A vehicle's way to the hub when the vehicles are threads of one process."""
+class _Channel:
+    """Vehicle k's link to the others, for its _VehicleLink: the members of its own process through the
+    hub (waiting for them is a turn given up: scheduler.switch()), the vehicles of other processes through
+    a one-way pipe to and from each.  At each boundary it sends every other active vehicle one item (this
+    boundary's batch, or None) and, once the members have sent theirs, reads one from each pipe (every
+    member's items of this boundary are out by then, so no process waits on one that waits on it); a
+    vehicle that ends sends "end" (its last batch first)."""
 
-    def __init__(self, hub: FleetHub, cond: threading.Condition, k: int) -> None:
-        self.hub, self.cond, self.k = hub, cond, k
-
-    def submit(self, step: int, message: tuple) -> None:
-        with self.cond:
-            self.hub.submit(self.k, step, message)
-            self.cond.notify_all()
-
-    def exchange(self, step: int, message: tuple | None) -> list:
-        """At boundary step: this vehicle's batch of it (if any) out, then, once every other active vehicle
-        has sent its own, what they sent."""
-        with self.cond:
-            if message is not None:
-                self.hub.submit(self.k, step, message)
-                self.cond.notify_all()
-            self.cond.wait_for(lambda: self.hub.ready(self.k, step))
-            return self.hub.take(self.k)
-
-
-class _PeerChannel:
-    """A vehicle's link to the others when each vehicle is a process of its own: a one-way pipe to and
-    from every other vehicle.  At each boundary it sends every other active vehicle one item (this
-    boundary's batch, or None) and reads one from each; a vehicle that ends sends "end" (its last batch
-    first).  No hub in between: the lock step is the reads."""
-
-    def __init__(self, k: int, outgoing: dict, incoming: dict) -> None:
-        self.k, self.outgoing, self.incoming = k, outgoing, incoming
+    def __init__(self, k: int, hub: FleetHub, scheduler, outgoing: dict, incoming: dict) -> None:
+        self.k, self.hub, self.scheduler = k, hub, scheduler
+        self.outgoing, self.incoming = outgoing, incoming
 
     def _send(self, item) -> None:
         for j, conn in list(self.outgoing.items()):
@@ -102,11 +86,16 @@ class _PeerChannel:
                 del self.outgoing[j]
 
     def submit(self, step: int, message: tuple) -> None:
+        self.hub.submit(self.k, step, message)
         self._send(message)
 
     def exchange(self, step: int, message: tuple | None) -> list:
-        self._send(message)
-        got = []
+        """At boundary step: this vehicle's batch of it (if any) out, then, once every other active vehicle
+        has sent its own, what they sent."""
+        self.submit(step, message)
+        while not self.hub.ready(self.k, step):
+            self.scheduler.switch()  # the other members' turns, up to this boundary
+        got = self.hub.take(self.k)
         for j, conn in list(self.incoming.items()):
             if not conn.poll(FLEET_STALL_S):
                 raise RuntimeError(f"fleet vehicle {self.k}: no word from vehicle {j} for {FLEET_STALL_S:g} s")
@@ -122,6 +111,7 @@ class _PeerChannel:
         return got
 
     def close(self) -> None:
+        self.hub.finish(self.k)
         self._send("end")
         for conn in [*self.outgoing.values(), *self.incoming.values()]:
             conn.close()
@@ -400,7 +390,11 @@ def run_fleet(
         return result, link.counts
 
     parallel = fleet_parallelism(cfg, vehicle_hooks)
-    runs = _fly_processes(fly, n) if parallel == "processes" else _fly_threads(fly, n)
+    if parallel == "processes":
+        runs = _fly_processes(fly, n, min(n, usable_cores()))
+    else:
+        by_vehicle = _fly_turns(fly, list(range(n)))
+        runs = [by_vehicle[k] for k in range(n)]
     results = [r if isinstance(r, Exception) else r[0] for r in runs]
     errors = [r for r in results if isinstance(r, Exception)]
     if errors:
@@ -427,16 +421,25 @@ def run_fleet(
 FLEET_STALL_S = 600.0  # no word from any vehicle's process for this long: the fleet mission is stopped
 
 
+def usable_cores() -> int:
+    """How many cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
 def fleet_parallelism(cfg: MissionConfig, vehicle_hooks=None) -> str:
-    """How the fleet's vehicles run (fleet.parallel): "processes", one forked process each, on as many
-    cores as the machine has; or "threads" of this process, one core for all.  "auto" takes processes
-    where forking is safe: no per-vehicle hooks from the caller (the console's live in this process),
-    not inside a daemon process (a Dask worker's), no other thread running."""
+    """How the fleet's vehicles run (fleet.parallel): "turns", all in this process, taking turns (the default:
+    on this project's 2-core machines three vehicles cost 2.7x one vehicle's wall time in turns, 3.1x in a
+    process per core, 3.6x in a process each; benchmarks/bench_fleet_turns.py); or "processes", forked, one
+    per core (no more than there are vehicles), each taking its share of the vehicles in turns, where forking
+    is safe: no per-vehicle hooks from the caller (the console's live in this process), not inside a daemon
+    process (a Dask worker's).  "auto" and "threads", the names of earlier versions, are "turns"."""
     import multiprocessing as mp
 
-    mode = cfg.fleet.parallel
-    if mode == "threads" or cfg.fleet.vehicles == 1:
-        return "threads"
+    if cfg.fleet.parallel != "processes" or cfg.fleet.vehicles == 1:
+        return "turns"
     why_not = ""
     if "fork" not in mp.get_all_start_methods():
         why_not = "this system cannot fork"
@@ -444,34 +447,43 @@ def fleet_parallelism(cfg: MissionConfig, vehicle_hooks=None) -> str:
         why_not = "the caller watches each vehicle's steps in this process"
     elif mp.current_process().daemon:
         why_not = "this is a daemon process (e.g. a Dask worker), which may not have children"
-    if mode == "processes":
-        if why_not:
-            raise MissionConfigError(f"fleet.parallel = 'processes' is not possible here: {why_not}")
-        return "processes"
-    return "processes" if not why_not and threading.active_count() == 1 else "threads"
+    if why_not:
+        raise MissionConfigError(f"fleet.parallel = 'processes' is not possible here: {why_not}")
+    return "processes"
 
 
-def _fly_threads(fly, n: int) -> list:
-    """Every vehicle's fly(k, channel) in a thread of its own; an exception is its vehicle's result (the
-    others go on; its log says why it stopped)."""
-    hub, cond = FleetHub(n), threading.Condition()
-    runs: list = [None] * n
+def _fly_turns(fly, members: list[int], outgoing: dict | None = None, incoming: dict | None = None) -> dict:
+    """The members' fly(k, channel) in this thread, taking turns (a greenlet each): a vehicle runs until, at a
+    link boundary, it waits for a member behind it, which runs next.  No thread or process switch between
+    them (as threads, what the vehicles were before, the interpreter's lock switching them every 5 ms took
+    1.5x the CPU time; processes in lock step pay the system's switches at every boundary).  outgoing[k],
+    incoming[k]: member k's pipes to and from the vehicles of other processes.  An exception is its
+    vehicle's result (the others go on; its log says why it stopped)."""
+    from greenlet import getcurrent, greenlet
+
+    from .core import one_blas_thread
+
+    hub, scheduler, runs = FleetHub(members), getcurrent(), {}
 
     def one(k: int) -> None:
+        channel = _Channel(k, hub, scheduler, (outgoing or {}).get(k, {}), (incoming or {}).get(k, {}))
         try:
-            runs[k] = fly(k, _ThreadChannel(hub, cond, k))
+            runs[k] = fly(k, channel)
         except Exception as exc:
             runs[k] = exc
         finally:
-            with cond:
-                hub.finish(k)
-                cond.notify_all()
+            channel.close()
 
-    threads = [threading.Thread(target=one, args=(k,), name=f"vehicle-{k}") for k in range(n)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
+    turns = {k: greenlet(one, parent=scheduler) for k in members}
+    with one_blas_thread():  # for all members at once: one vehicle ending must not lift the others' limit
+        while turns:
+            changes = hub.changes
+            for k, g in list(turns.items()):
+                g.switch(k)  # starts one(k), or resumes it where it gave up its turn
+                if g.dead:
+                    del turns[k]
+            if turns and hub.changes == changes:  # pragma: no cover - the member furthest behind always goes on
+                raise RuntimeError(f"fleet: vehicles {sorted(turns)} wait on each other")
     return runs
 
 
@@ -486,62 +498,69 @@ def _load_before_fork() -> None:
     get_dask_scheduler()
 
 
-def _fly_processes(fly, n: int) -> list:
-    """Every vehicle's fly(k, channel) in a forked process of its own (the world, kernel and prior are
-    inherited, not copied), linked to each other by pipes (_PeerChannel); this process waits for their
-    results.  An exception, or a process that dies, is its vehicle's result."""
+def _fly_processes(fly, n: int, processes: int) -> list:
+    """The vehicles' fly(k, channel) in `processes` forked processes (the world, kernel and prior are
+    inherited, not copied), vehicle k in process k % processes, taking turns there (_fly_turns); a one-way
+    pipe from each vehicle to each vehicle of another process.  This process waits for their results.  An
+    exception, or a process that dies, is its vehicles' result."""
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
     _load_before_fork()
     ctx = mp.get_context("fork")
-    pipes = {(j, k): ctx.Pipe(duplex=False) for j in range(n) for k in range(n) if j != k}  # j -> k: (read, write)
-    results = [ctx.Pipe(duplex=False) for _ in range(n)]
+    groups = [list(range(g, n, processes)) for g in range(processes)]
+    group_of = {k: g for g, members in enumerate(groups) for k in members}
+    pipes = {(j, k): ctx.Pipe(duplex=False) for j in range(n) for k in range(n) if group_of[j] != group_of[k]}
+    results = [ctx.Pipe(duplex=False) for _ in groups]  # (read, write): j -> k above
     runs: list = [None] * n
 
-    def child(k: int) -> None:
-        for (j, i), (r, w) in pipes.items():  # keep this vehicle's ends only (a peer that dies is then seen)
-            if i != k:
+    def child(g: int) -> None:
+        members = groups[g]
+        for (j, i), (r, w) in pipes.items():  # keep this process's ends only (a peer that dies is then seen)
+            if i not in members:
                 r.close()
-            if j != k:
+            if j not in members:
                 w.close()
         for i, (r, w) in enumerate(results):
             r.close()
-            if i != k:
+            if i != g:
                 w.close()
-        channel = _PeerChannel(k, {i: w for (j, i), (_, w) in pipes.items() if j == k},
-                               {j: r for (j, i), (r, _) in pipes.items() if i == k})  # fmt: skip
-        out = results[k][1]
+        outgoing = {k: {i: w for (j, i), (_, w) in pipes.items() if j == k} for k in members}
+        incoming = {k: {j: r for (j, i), (r, _) in pipes.items() if i == k} for k in members}
+        out = results[g][1]
         try:
-            out.send(("done", fly(k, channel)))
-        except Exception as exc:
-            try:
-                out.send(("error", exc))
-            except Exception:  # an exception that cannot be pickled: its text
-                out.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+            for k, run in _fly_turns(fly, members, outgoing, incoming).items():
+                try:
+                    out.send((k, run))
+                except Exception:  # an exception that cannot be pickled: its text
+                    out.send((k, RuntimeError(f"{type(run).__name__}: {run}")))
         finally:
-            channel.close()
             out.close()
 
-    procs = [ctx.Process(target=child, args=(k,), name=f"bloomtrack-vehicle-{k}", daemon=True) for k in range(n)]
+    procs = [
+        ctx.Process(target=child, args=(g,), name=f"bloomtrack-vehicles-{g}", daemon=True) for g in range(len(groups))
+    ]
     for p in procs:
         p.start()
     for r, w in pipes.values():
         r.close()
         w.close()
     waiting = {}
-    for k, (r, w) in enumerate(results):
+    for g, (r, w) in enumerate(results):
         w.close()
-        waiting[r] = k
+        waiting[r] = g
     try:
         while waiting:
             for conn in wait(list(waiting)):
-                k = waiting.pop(conn)
                 try:
-                    runs[k] = conn.recv()[1]
-                except EOFError:
-                    runs[k] = RuntimeError(f"fleet vehicle {k}: its process ended without a result")
-                conn.close()
+                    k, run = conn.recv()
+                    runs[k] = run
+                except EOFError:  # the process has said all it will
+                    g = waiting.pop(conn)
+                    for k in groups[g]:
+                        if runs[k] is None:
+                            runs[k] = RuntimeError(f"fleet vehicle {k}: its process ended without a result")
+                    conn.close()
     finally:
         for p in procs:
             p.join(timeout=10.0)
