@@ -6,6 +6,9 @@ median gradient angle error while tracking, the share of tracking steps below 90
 distance from the front while tracking (the overshoot), and how far the vehicle got from where it met the
 front (the net displacement: along the front when it tracks, small when it circles one place); then the
 summary over seeds, against the issue's targets (median <= 0.35 rad, >= 99 % below 90 deg, overshoot <= 10 m).
+The gradient figures are against the world's truth (the exact derivative of its C1 surface); the share below
+90 deg is also given against the paper's reference code's truth: the grid's central differences at the
+nodes, bilinearly interpolated (the two agree at the nodes; on this map they part within a cell).
 
 Run:  python benchmarks/field_trial.py [--seeds 10] [--data-dir ../shared/data/cmems_pori_2021-04]
       [--set trial.sensor_position=actual] [--set vehicle.kind=kinematic]
@@ -22,10 +25,35 @@ import numpy as np
 from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
 
-def one_trial(cfg, data_dir: Path, world, out: Path) -> tuple[float, float, float, float]:
-    """(gradient median rad, share below 90 deg, front distance max m, net displacement m) while tracking."""
+def reference_gradient(world, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The reference code's true gradient at points of a trial world (mg m-3 per m, east and north): the
+    map's central differences at the four nodes around each point (the exact derivative there), weighted
+    bilinearly, scaled and chained to metres as ScaledMapWorld.gradient does."""
+    from bloomtrack.geo import lonlat_jacobian
+
+    grid = world.map
+    mlon, mlat = world.real_to_map(*world.frame.to_lonlat(x, y))
+    fi = np.interp(mlon, grid.lon, np.arange(grid.lon.size))
+    fj = np.interp(mlat, grid.lat, np.arange(grid.lat.size))
+    i0 = np.minimum(np.floor(fi).astype(int), grid.lon.size - 2)
+    j0 = np.minimum(np.floor(fj).astype(int), grid.lat.size - 2)
+    a, b = fi - i0, fj - j0
+    d_lon, d_lat = np.zeros(len(x)), np.zeros(len(x))
+    for di, dj, w in ((0, 0, (1 - a) * (1 - b)), (1, 0, a * (1 - b)), (0, 1, (1 - a) * b), (1, 1, a * b)):
+        nlon, nlat = grid.lon[i0 + di], grid.lat[j0 + dj]
+        g_lon, g_lat, _ = grid.gradient_lonlat(np.column_stack(grid.frame.to_xy(nlon, nlat)), (nlon, nlat))
+        d_lon, d_lat = d_lon + w * g_lon, d_lat + w * g_lat
+    d_lon, d_lat = d_lon * world.scale, d_lat * world.scale
+    dlon_dx, dlon_dy, dlat_dx, dlat_dy = lonlat_jacobian(world.frame, x, y)
+    return np.column_stack([d_lon * dlon_dx + d_lat * dlat_dx, d_lon * dlon_dy + d_lat * dlat_dy])
+
+
+def one_trial(cfg, data_dir: Path, world, out: Path) -> tuple[float, float, float, float, float]:
+    """(gradient median rad, share below 90 deg, front distance max m, net displacement m, share below 90 deg
+    against the reference code's truth) while tracking."""
     from bloomtrack.metrics import angle_between, compute_metrics
     from bloomtrack.mission import run_pipeline
+    from bloomtrack.mission.simulate import senses_at_navigation
     from bloomtrack.missionlog import read_log
 
     res = run_pipeline(cfg, out, data_dir=data_dir, world=world, kernel=OLCI_KERNEL, report=False)
@@ -37,7 +65,13 @@ def one_trial(cfg, data_dir: Path, world, out: Path) -> tuple[float, float, floa
     angle = angle_between(est, true)
     below = float(np.mean(angle[np.isfinite(angle)] < np.pi / 2))
     x, y = ds["x"].values[tracking], ds["y"].values[tracking]
-    return m["gradient_median_rad"], below, m["front_distance_max_m"], float(np.hypot(x[-1] - x[0], y[-1] - y[0]))
+    # where the sensor read (trial.sensor_position): the navigation position, or the vehicle's
+    at = ("nav_x", "nav_y") if senses_at_navigation(cfg) else ("x", "y")
+    ref = reference_gradient(world, ds[at[0]].values[tracking], ds[at[1]].values[tracking])
+    angle_ref = angle_between(est, ref)
+    below_ref = float(np.mean(angle_ref[np.isfinite(angle_ref)] < np.pi / 2))
+    net = float(np.hypot(x[-1] - x[0], y[-1] - y[0]))
+    return m["gradient_median_rad"], below, m["front_distance_max_m"], net, below_ref
 
 
 def main() -> None:
@@ -56,10 +90,10 @@ def main() -> None:
         for seed in range(args.seeds):
             cfg = base.set({"run.seed": seed}, "benchmark")
             rows.append(one_trial(cfg, args.data_dir, world, Path(tmp) / f"seed{seed}"))
-            med, below, over, net = rows[-1]
+            med, below, over, net, below_ref = rows[-1]
             print(
-                f"  seed {seed}: gradient median {med:.3f} rad, below 90 deg {below:.1%}, overshoot {over:.1f} m, "
-                f"net displacement {net:.1f} m"
+                f"  seed {seed}: gradient median {med:.3f} rad, below 90 deg {below:.1%} (reference truth "
+                f"{below_ref:.1%}), overshoot {over:.1f} m, net displacement {net:.1f} m"
             )
     a = np.array(rows)
     print(
@@ -67,6 +101,10 @@ def main() -> None:
         f" <= 0.35 in {int(np.sum(a[:, 0] <= 0.35))} of {len(a)})"
     )
     print(f"below 90 deg {np.median(a[:, 1]):.1%} (range {a[:, 1].min():.1%}-{a[:, 1].max():.1%})")
+    print(
+        f"below 90 deg against the reference code's truth (central differences, bilinearly interpolated) "
+        f"{np.median(a[:, 4]):.1%} (range {a[:, 4].min():.1%}-{a[:, 4].max():.1%})"
+    )
     print(
         f"overshoot {np.median(a[:, 2]):.1f} m (range {a[:, 2].min():.1f}-{a[:, 2].max():.1f};"
         f" <= 10 m in {int(np.sum(a[:, 2] <= 10.0))} of {len(a)})"
