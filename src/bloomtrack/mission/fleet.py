@@ -511,7 +511,7 @@ def _fly_processes(fly, n: int, processes: int) -> list:
     groups = [list(range(g, n, processes)) for g in range(processes)]
     group_of = {k: g for g, members in enumerate(groups) for k in members}
     pipes = {(j, k): ctx.Pipe(duplex=False) for j in range(n) for k in range(n) if group_of[j] != group_of[k]}
-    results = [ctx.Pipe(duplex=False) for _ in groups]  # (read, write): j -> k above
+    results = [ctx.Pipe(duplex=False) for _ in groups]  # (read, write) per process: its vehicles' results
     runs: list = [None] * n
 
     def child(g: int) -> None:
