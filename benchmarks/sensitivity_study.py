@@ -10,6 +10,7 @@ Every GP variant is compared with the LSQ run under the same filter, per noise l
 Welch t-test on the per-run median gradient error (H1: GP lower), 95 %.
 
     python benchmarks/sensitivity_study.py --data-dir ../shared/data/cmems_pori_2021-04 -o out/study
+        [--variants default/lsq,default/gp] [--noise 0.01,0.02] [--set estimator.window=400]
 
 prints the table and writes OUT/study.csv and OUT/gradient_error_by_variant.png.  --quick runs
 3 seeds x 3 noise levels x 1 h (for a look, not for figures).
@@ -66,12 +67,19 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=0)
     ap.add_argument("--variants", default="", help="comma-separated names (default: all)")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="a setting for every variant, as on the command line (give a new -o: the folders resume)",
+    )
     a = ap.parse_args()
     seeds, noise, duration = a.seeds, [float(v) for v in a.noise.split(",")], a.duration_s
     if a.quick:
         seeds, noise, duration = 3, [0.001, 0.01, 0.1], 3600.0
     names = [v.strip() for v in a.variants.split(",") if v.strip()] or list(VARIANTS)
-    base = load_config(ROOT / "configs" / "paper_mission.toml")
+    base = load_config(ROOT / "configs" / "paper_mission.toml", a.set)
     world = load_world(base, a.data_dir)
     a.out.mkdir(parents=True, exist_ok=True)
     tables = {}
