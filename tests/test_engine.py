@@ -308,3 +308,56 @@ def test_a_vehicle_that_never_acknowledges_is_not_held_to_it(scenario):
     assert not {REASONS[d.reason_code] for d in decisions} & {"waypoints_unacknowledged", "waypoint_ack_timeout"}
     assert not decisions[-1].done
     core.close()
+
+
+def _progress_by_the_loop(window_s: float, returns: int, radius_m: float, track) -> list[str]:
+    """The no-progress check as first written, a Python loop over the kept positions (the check's definition)."""
+    kept, out, next_t = [], [], -math.inf
+    for t, x, y in track:
+        if t < next_t:
+            out.append("")
+            continue
+        next_t = t + 10.0
+        kept = [k for k in kept if k[0] >= t - window_s]
+        passes, last = 0, -math.inf
+        for t0, x0, y0 in kept:
+            if t0 > t - 120.0:
+                break
+            if (x - x0) ** 2 + (y - y0) ** 2 <= radius_m**2:
+                if t0 - last > 60.0:
+                    passes += 1
+                last = t0
+        kept.append((t, x, y))
+        out.append("circling" if passes + 1 >= returns else "")
+    return out
+
+
+@pytest.mark.parametrize("path", ["circle", "out_and_back", "straight", "wander"])
+def test_the_no_progress_check_circling_and_not(path):
+    """core.Progress (limits.no_progress_s): a vehicle circling a 600 m loop at 1 m/s is caught once it is back
+    at a spot for the 3rd time in the window (a loop within the check's 25 m is one long pass, not circling);
+    an out-and-back leg (each spot passed twice) and a straight leg are not; on every track, step for step,
+    it says what the check's loop definition says (numpy arrays instead of the loop, with room made as the
+    window slides)."""
+    from bloomtrack.mission.core import Progress
+
+    t = np.arange(0.0, 5400.0, 1.0)
+    if path == "circle":
+        r = 600.0 / (2 * math.pi)  # 1 m/s round a loop of 600 m: back at each spot every 10 minutes
+        xy = np.column_stack([r * np.cos(t / r), r * np.sin(t / r)])
+    elif path == "out_and_back":
+        xy = np.column_stack([np.where(t < 2700, t, 5400 - t), np.zeros_like(t)])
+    elif path == "straight":
+        xy = np.column_stack([t, 0.3 * t])
+    else:
+        xy = np.cumsum(np.random.default_rng(3).normal(0.0, 1.5, (t.size, 2)), axis=0)
+    check = Progress(1800.0, 3, 1.0)
+    said = ["circling" if check.update(ti, x, y) else "" for ti, (x, y) in zip(t, xy)]
+    assert said == _progress_by_the_loop(1800.0, 3, 25.0, zip(t, xy[:, 0], xy[:, 1]))
+    caught = [ti for ti, s in zip(t, said) if s]
+    if path == "circle":
+        assert caught and 1170.0 <= caught[0] <= 1200.0  # within 25 m of its start for the 3rd time: two loops
+    elif path in ("out_and_back", "straight"):
+        assert caught == []
+    else:
+        assert caught  # a random walk stays near where it was: caught (the check's radius is 25 m)

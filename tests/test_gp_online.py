@@ -256,3 +256,29 @@ def test_a_refit_takes_at_most_refit_points_of_the_pool_as_the_config_says(monke
         est.step(float(k), 0.0, rng.normal())
         est.receive(float(k), 40.0, rng.normal())
     assert sizes == [40, 40, 40]  # at 60, 120 and 180 s, 40 of the 120, 240 and 360 pooled
+
+
+def test_the_learned_noise_level_is_the_mad_of_its_window():
+    """estimators.NoiseLevel keeps |second differences| sorted as its window slides: its std is, at every
+    sample, the median absolute second difference of the last `window` / 0.6745 / sqrt(6), as numpy's median
+    gives it (odd and even counts; a NaN in the window makes it NaN until it slides out), and it learns the
+    noise of white noise to a few percent."""
+    from collections import deque
+
+    from bloomtrack.estimators import NoiseLevel
+
+    rng = np.random.default_rng(5)
+    values = 3.0 + 0.01 * rng.standard_normal(700)
+    values[300] = np.nan
+    level, d = NoiseLevel(window=51), deque(maxlen=51)
+    for k, v in enumerate(values):
+        level.add(float(v))
+        if k >= 2:
+            d.append(values[k] - 2.0 * values[k - 1] + values[k - 2])
+        want = None if len(d) < 20 else float(np.median(np.abs(np.asarray(d)))) / 0.6745 / np.sqrt(6.0)
+        got = level.std
+        assert (got is None and want is None) or got == want or (np.isnan(got) and np.isnan(want)), k
+    default = NoiseLevel()  # its 200 samples, after the NaN
+    for v in values[303:]:
+        default.add(float(v))
+    assert default.std == pytest.approx(0.01, rel=0.15)

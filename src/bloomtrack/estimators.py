@@ -9,6 +9,8 @@ Positions in metres of the local frame, values in mg m-3, gradients in mg m-3 pe
 
 from __future__ import annotations
 
+import bisect
+import math
 from collections import deque
 from typing import Protocol
 
@@ -36,11 +38,24 @@ class NoiseLevel:
     def __init__(self, window: int = 200) -> None:
         self.d: deque[float] = deque(maxlen=int(window))
         self.prev: deque[float] = deque(maxlen=2)
+        self._abs_sorted: list[float] = []  # |d| in order, kept as d slides: the median without sorting
+        self._not_finite = 0  # such d in the window: then the median is numpy's (NaN propagates)
 
     def add(self, value: float) -> None:
         p = self.prev
         if len(p) == 2:
-            self.d.append(value - 2.0 * p[1] + p[0])
+            if len(self.d) == self.d.maxlen:
+                old = abs(self.d[0])
+                if math.isfinite(old):
+                    del self._abs_sorted[bisect.bisect_left(self._abs_sorted, old)]
+                else:
+                    self._not_finite -= 1
+            d = value - 2.0 * p[1] + p[0]
+            self.d.append(d)
+            if math.isfinite(d):
+                bisect.insort(self._abs_sorted, abs(d))
+            else:
+                self._not_finite += 1
         p.append(value)
 
     @property
@@ -48,7 +63,11 @@ class NoiseLevel:
         """The noise std, or None before 20 second differences."""
         if len(self.d) < 20:
             return None
-        mad = float(np.median(np.abs(np.asarray(self.d))))
+        s, n = self._abs_sorted, len(self._abs_sorted)
+        if self._not_finite:
+            mad = float(np.median(np.abs(np.asarray(self.d))))
+        else:  # what np.median gives: the middle one, or the mean of the middle two
+            mad = s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2.0
         return mad / 0.6745 / np.sqrt(6.0)
 
 

@@ -34,6 +34,8 @@ from collections import deque
 from dataclasses import replace
 from typing import NamedTuple
 
+import numpy as np
+
 from ..control import FrontTrackingLaw, GradientKalman, LowPassGradient, WeightedMovingAverage, at_norm
 from ..geo import LocalFrame
 from ..logschema import BRANCH, PHASE, REASON
@@ -348,7 +350,11 @@ class Progress:
         self.window_s = window_s
         self.returns = int(returns)
         self.radius = max(25.0, 10.0 * speed_m_s)
-        self.track: deque[tuple[float, float, float]] = deque()
+        # the kept positions, oldest first, in [lo, hi) of three arrays (numpy: a check is a few array
+        # operations over the window, not a Python loop over it)
+        cap = int(window_s / 10.0) + 4 if window_s is not None else 1
+        self._t, self._x, self._y = np.empty(cap), np.empty(cap), np.empty(cap)
+        self._lo = self._hi = 0
         self._next = -math.inf
 
     def update(self, t: float, x: float, y: float) -> str:
@@ -356,19 +362,22 @@ class Progress:
         if self.window_s is None or t < self._next:
             return ""
         self._next = t + 10.0
-        tr = self.track
-        while tr and tr[0][0] < t - self.window_s:
-            tr.popleft()
-        r2 = self.radius * self.radius
-        passes, last = 0, -math.inf
-        for t0, x0, y0 in tr:
-            if t0 > t - 120.0:
-                break
-            if (x - x0) ** 2 + (y - y0) ** 2 <= r2:
-                if t0 - last > 60.0:
-                    passes += 1
-                last = t0
-        tr.append((t, x, y))
+        lo, hi = self._lo, self._hi
+        lo += int(np.searchsorted(self._t[lo:hi], t - self.window_s, side="left"))  # older than the window: gone
+        cut = lo + int(np.searchsorted(self._t[lo:hi], t - 120.0, side="right"))  # the last 120 s not counted
+        dx, dy = self._x[lo:cut] - x, self._y[lo:cut] - y
+        near = self._t[lo:cut][dx * dx + dy * dy <= self.radius * self.radius]
+        passes = int(np.count_nonzero(np.diff(near, prepend=-math.inf) > 60.0))  # visits apart by more than 60 s
+        if hi == len(self._t):  # full: the kept ones to the front (or more room)
+            n = hi - lo
+            if n == hi:
+                self._t, self._x, self._y = (np.concatenate([a, np.empty(len(a))]) for a in (self._t, self._x, self._y))
+            else:
+                for a in (self._t, self._x, self._y):
+                    a[:n] = a[lo:hi]
+                lo, hi = 0, n
+        self._t[hi], self._x[hi], self._y[hi] = t, x, y
+        self._lo, self._hi = lo, hi + 1
         if passes + 1 >= self.returns:
             return f"no progress: back at the same spot for the {passes + 1}th time in {self.window_s:.0f} s (circling)"
         return ""
