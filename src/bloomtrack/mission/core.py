@@ -351,7 +351,7 @@ class Progress:
         self.returns = int(returns)
         self.radius = max(25.0, 10.0 * speed_m_s)
         # the kept positions, oldest first, in [lo, hi) of three arrays (numpy: a check is a few array
-        # operations over the window, not a Python loop over it)
+        # operations over the window, not a Python loop over it); checks are 10 s apart, so this is room enough
         cap = int(window_s / 10.0) + 4 if window_s is not None else 1
         self._t, self._x, self._y = np.empty(cap), np.empty(cap), np.empty(cap)
         self._lo = self._hi = 0
@@ -368,14 +368,11 @@ class Progress:
         dx, dy = self._x[lo:cut] - x, self._y[lo:cut] - y
         near = self._t[lo:cut][dx * dx + dy * dy <= self.radius * self.radius]
         passes = int(np.count_nonzero(np.diff(near, prepend=-math.inf) > 60.0))  # visits apart by more than 60 s
-        if hi == len(self._t):  # full: the kept ones to the front (or more room)
+        if hi == len(self._t):  # at the arrays' end: the kept ones (at most window_s / 10 + 1) to the front
             n = hi - lo
-            if n == hi:
-                self._t, self._x, self._y = (np.concatenate([a, np.empty(len(a))]) for a in (self._t, self._x, self._y))
-            else:
-                for a in (self._t, self._x, self._y):
-                    a[:n] = a[lo:hi]
-                lo, hi = 0, n
+            for a in (self._t, self._x, self._y):
+                a[:n] = a[lo:hi]
+            lo, hi = 0, n
         self._t[hi], self._x[hi], self._y[hi] = t, x, y
         self._lo, self._hi = lo, hi + 1
         if passes + 1 >= self.returns:
