@@ -208,7 +208,7 @@ def test_before_any_message_a_vehicle_knows_where_the_others_start():
     link.before_step(5.0, core)  # not a link boundary: nothing exchanged
     assert core.seen == ([(0.0, 0.0), (120.0, 0.0)], [(0.0, 0.0), (120.0, 0.0)], [5.0, 5.0])
     batch = [(float(t), 1.0 * t, 2.0, 7.0) for t in range(6)]  # east at 1 m/s, last fix (5, 2) at 5 s
-    link.inbox = [(6.0, 0, 10, (5.0, 2.0), batch)]  # vehicle 0's first batch, due at 6 s, in range
+    link.receive([(6.0, 0, 10, (5.0, 2.0), batch)])  # vehicle 0's first batch, due at 6 s, in range
     link.before_step(7.0, core)
     assert core.seen[0][0] == pytest.approx((7.0, 2.0)) and core.seen[1][0] == (5.0, 2.0)
     assert core.seen[2] == [2.0, 7.0] and core.seen[0][1] == (120.0, 0.0)

@@ -31,6 +31,7 @@ import copy
 import itertools
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -464,9 +465,9 @@ class TrackerCore:
         self.cfg = cfg
         self.frame = frame
         self.estimator = estimator
-        self.neighbours: list[tuple[float, float]] = []  # the others' positions now (the fleet driver's estimate)
-        self._neighbour_fixes: list[tuple[float, float]] = []  # their last fixes: separation keeps clear of both
-        self._neighbour_ages: list[float] = []  # seconds since each last fix
+        self.neighbours: tuple[tuple[float, float], ...] = ()  # the others' positions now (the driver's estimate)
+        self._neighbour_fixes: tuple[tuple[float, float], ...] = ()  # their last fixes: separation keeps clear of both
+        self._neighbour_ages: tuple[float, ...] = ()  # seconds since each last fix
         from ..moving import drift_of
 
         # the field's drift as the tracker knows it (None: a frozen field), with its current forecast
@@ -588,7 +589,7 @@ class TrackerCore:
         elif isinstance(msg, Shared):
             self.receive_sample(msg.sample_t, msg.x, msg.y, msg.value)
         elif isinstance(msg, Neighbours):
-            self.set_neighbours(list(msg.positions), list(msg.fixes), list(msg.ages_s))
+            self.set_neighbours(msg.positions, msg.fixes, msg.ages_s)
         else:
             raise TypeError(f"TrackerCore.feed: not a message: {msg!r}")
         return None
@@ -622,17 +623,17 @@ class TrackerCore:
 
     def set_neighbours(
         self,
-        positions: list[tuple[float, float]],
-        last_fixes: list[tuple[float, float]] | None = None,
-        ages_s: list[float] | None = None,
+        positions: Sequence[tuple[float, float]],
+        last_fixes: Sequence[tuple[float, float]] | None = None,
+        ages_s: Sequence[float] | None = None,
     ) -> None:
         """The other vehicles' positions now (m, this frame; the driver's estimate from what the link brought),
         for spacing and separation, their last fixes as received, which separation also keeps clear of (an
         estimate carried over a delayed link can be wrong where a vehicle turned), and the seconds since each
         fix, for which separation keeps fleet.separation_growth_m_s farther out per second (None: all fresh)."""
-        self.neighbours = list(positions)
-        self._neighbour_fixes = list(last_fixes) if last_fixes is not None else []
-        self._neighbour_ages = list(ages_s) if ages_s is not None else [0.0] * len(self.neighbours)
+        self.neighbours = tuple(positions)  # tuples: a Neighbours message's own, not copied
+        self._neighbour_fixes = tuple(last_fixes) if last_fixes is not None else ()
+        self._neighbour_ages = tuple(ages_s) if ages_s is not None else (0.0,) * len(self.neighbours)
 
     def _fleet_adjust(self, x: float, y: float, course: float, speed: float, fx: float, fy: float, tracking: bool):
         """Minimum separation (steer straight away from a vehicle, its estimated position now or its last fix,
@@ -640,26 +641,25 @@ class TrackerCore:
         while tracking, spacing along the front (fx, fy: the follow direction): a neighbour ahead nearer than
         fleet.spacing_m slows this vehicle, one behind speeds it up.  Returns (course, speed, too_close)."""
         fl = self.cfg.fleet
-        near = None
-        factor = 0.0
-        fn = math.hypot(fx, fy) if tracking and math.isfinite(fx) else 0.0
+        near, near_d = None, math.inf  # the nearest point inside its keep-out: (dx, dy), distance
         if fl.min_separation_m > 0:
-            keep_m = fl.min_separation_m + fl.separation_margin_m
-            keeps = [keep_m + fl.separation_growth_m_s * age for age in self._neighbour_ages]
+            keep_m, growth = fl.min_separation_m + fl.separation_margin_m, fl.separation_growth_m_s
             for points in (self.neighbours, self._neighbour_fixes):  # vehicle j's keep-out for both of its points
-                for (nx, ny), keep in zip(points, keeps):
+                for (nx, ny), age in zip(points, self._neighbour_ages):
                     dx, dy = nx - x, ny - y
                     d = math.hypot(dx, dy)
-                    if d < keep and (near is None or d < near[0]):
-                        near = (d, dx, dy)
-        for nx, ny in self.neighbours:
+                    if d < keep_m + growth * age and d < near_d:
+                        near, near_d = (dx, dy), d
+        if near is not None:
+            return math.atan2(-near[1], -near[0]), speed, True
+        fn = math.hypot(fx, fy) if tracking and math.isfinite(fx) else 0.0
+        factor = 0.0
+        for nx, ny in self.neighbours if fn > 0 else ():
             dx, dy = nx - x, ny - y
             d = math.hypot(dx, dy)
-            if fn > 0 and d < fl.spacing_m:
+            if d < fl.spacing_m:
                 ahead = (dx * fx + dy * fy) / fn
                 factor += (-1.0 if ahead > 0 else 1.0) * (1.0 - d / fl.spacing_m)
-        if near is not None:
-            return math.atan2(-near[2], -near[1]), speed, True
         if factor:
             speed *= min(max(1.0 + fl.spacing_gain * factor, 0.5), 1.5)
         return course, speed, False

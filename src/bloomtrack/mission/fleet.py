@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -33,6 +34,9 @@ from .plan import with_route
 
 COVER_M = 500.0  # a front point within this of some vehicle's track is covered
 LINK_JOURNAL = "link.jsonl"  # in a vehicle's log directory: the samples and positions its link gave its core
+# the journal goes to the operating system at least this often in wall time, as the log's blocks do
+# (StepLog.min_wall_s): every line in real time (lines come link_period_s apart), in blocks in a fast simulation
+JOURNAL_FLUSH_WALL_S = 0.25
 
 
 class FleetHub:
@@ -135,12 +139,14 @@ class _VehicleLink:
     ) -> None:
         self.cfg, self.fl, self.k, self.channel = cfg, cfg.fleet, k, channel
         self.journal_path, self._journal = journal, None  # what the link gave the core (LINK_JOURNAL), for replay
+        self._flushed = 0.0  # perf_counter of the journal's last flush
         start_xy = starts_xy[k]
         self.dt = cfg.dt_s
         self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
         self.outbox: list = []  # the samples of the batch being filled
         self.unsent: tuple | None = None  # the batch of the boundary ahead
         self.inbox: list = []  # (deliver at, sender, boundary step, sender's true xy, batch)
+        self.next_due = math.inf  # the earliest "deliver at" in the inbox
         # sender -> (t, x, y, vx, vy) of its last batch; before any, its start at t = 0 (the deployment plan)
         self.known: dict = {j: (0.0, *xy, 0.0, 0.0) for j, xy in enumerate(starts_xy) if j != k}
         self.boundary_xy: dict[int, tuple[float, float]] = {0: start_xy}  # this vehicle's true position
@@ -150,15 +156,22 @@ class _VehicleLink:
         step = int(round(t / self.dt))
         if step % self.period == 0:  # lock step: this boundary's batch out, every other one's in
             message, self.unsent = self.unsent, None
-            self.inbox += self.channel.exchange(step, message)
+            self.receive(self.channel.exchange(step, message))
         if self.journal_path is not None and self._journal is None:  # the log's directory exists by now
-            # a line at a time (readable after a crash); a new mission in the same directory starts it anew
-            self._journal = open(self.journal_path, "w", buffering=1)
+            # readable after a crash up to its last flush; a new mission in the same directory starts it anew
+            self._journal = open(self.journal_path, "w")
+            self._flushed = time.perf_counter()
             self._write(0.0, known=self.known)
-        if self.inbox:
+        if self.next_due <= t + 1e-9:
             self._deliver(t, core)
         if self.known:
             core.feed(neighbours_at(self.known, t))
+
+    def receive(self, messages: list) -> None:
+        """Messages from the others (inbox items), each to be delivered when due."""
+        if messages:
+            self.inbox += messages
+            self.next_due = min(self.next_due, *(m[0] for m in messages))
 
     def after_step(self, t: float, row: tuple, decision) -> None:
         self.outbox.append((t, row[COL.nav_x], row[COL.nav_y], row[COL.chl_measured]))
@@ -187,30 +200,32 @@ class _VehicleLink:
     def _write(self, t: float, **record) -> None:
         if self._journal is not None:
             self._journal.write(json.dumps({"t": t, **record}) + "\n")
+            now = time.perf_counter()
+            if now - self._flushed >= JOURNAL_FLUSH_WALL_S:
+                self._journal.flush()
+                self._flushed = now
 
     def _deliver(self, t: float, core) -> None:
         due = sorted((m for m in self.inbox if m[0] <= t + 1e-9), key=lambda m: (m[0], m[1]))
-        if not due:
-            return
         self.inbox = [m for m in self.inbox if m[0] > t + 1e-9]
-        here = (core.nav.x, core.nav.y)
+        self.next_due = min((m[0] for m in self.inbox), default=math.inf)
+        hx, hy = core.nav.x, core.nav.y
         r = self.fl.share_radius_m
+        shared: list = []  # what this step's deliveries gave the core: one journal line
+        known: dict = {}
         for _, sender, step, sender_xy, batch in due:
             if not self._routed(sender, step, sender_xy):
                 continue
             self.counts["delivered"] += 1
-            shared = [
-                (ts, x, y, value)
-                for ts, x, y, value in (batch if self.fl.share_samples else ())
-                if math.isfinite(value) and math.hypot(x - here[0], y - here[1]) <= r
-            ]
-            for ts, x, y, value in shared:
-                core.feed(Shared(t, ts, x, y, value))
-            if shared:
-                self._write(t, shared=shared)
+            for ts, x, y, value in batch if self.fl.share_samples else ():
+                if math.isfinite(value) and math.hypot(x - hx, y - hy) <= r:
+                    core.feed(Shared(t, ts, x, y, value))
+                    shared.append((ts, x, y, value))
             if batch:
-                self.known[sender] = last_fix_and_velocity(batch)
-                self._write(t, known={sender: self.known[sender]})
+                self.known[sender] = known[sender] = last_fix_and_velocity(batch)
+        record = {name: v for name, v in (("shared", shared), ("known", known)) if v}
+        if record:
+            self._write(t, **record)
 
     def _routed(self, sender: int, step: int, a: tuple[float, float]) -> bool:
         b = self.boundary_xy.get(step, self.boundary_xy[0])
@@ -232,9 +247,14 @@ PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this 
 def neighbours_at(known: dict, t: float) -> Neighbours:
     """What a link that knows `known` (vehicle -> (t, x, y, vx, vy) of its last batch) tells the core at t:
     each vehicle's position carried forward (predicted_xy), its last fix and the fix's age (s)."""
-    kns = [known[j] for j in sorted(known)]
-    ages = tuple(min(max(t - kn[0], 0.0), PREDICT_MAX_S) for kn in kns)
-    return Neighbours(t, tuple(predicted_xy(kn, t) for kn in kns), tuple(kn[1:3] for kn in kns), ages)
+    positions, fixes, ages = [], [], []
+    for j in sorted(known):  # predicted_xy, inline: this runs at every step of every fleet vehicle
+        t1, x, y, vx, vy = known[j]
+        age = min(max(t - t1, 0.0), PREDICT_MAX_S)
+        positions.append((x + vx * age, y + vy * age))
+        fixes.append((x, y))
+        ages.append(age)
+    return Neighbours(t, tuple(positions), tuple(fixes), tuple(ages))
 
 
 def read_link_journal(path: Path) -> tuple[dict[float, list], dict[float, dict]]:
@@ -344,8 +364,6 @@ def run_fleet(
     """The fleet mission end to end: world, kernel (trained once), one simulation loop per vehicle in lock
     step, then (report) the fleet's metrics and figure.  vehicle_hooks(k): more StepHooks for vehicle k
     (the console's), run after the fleet's own."""
-    import time
-
     from ..outputs import check_output_dir
     from .pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_knowledge
     from .plan import PlanError, validate_route
