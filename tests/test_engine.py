@@ -179,6 +179,38 @@ def test_a_sample_that_comes_after_its_silence_tick_does_not_run_the_clock_back(
     assert east[4] == east[3] and east[5] == pytest.approx(east[3] + 1.0)
 
 
+def test_every_event_of_a_step_is_logged_not_only_its_reason(scenario, tmp_path):
+    """A step has one reason code; the operator's commands that came with it, and more than one command at a
+    time, are its other events (Decision.also), which the log keeps: all of them, in the order they came."""
+    from bloomtrack.missionlog import log_events
+
+    cfg, world = scenario
+    core = synthetic_core(cfg, world)
+    x, y = core.start_xy
+    core.step(0.0, 2.0, (x, y), 0.0, 1.0)
+    core.command(Command(0.5, "set_delta_ref", 6.5))
+    d = core.step(1.0, None, (x, y), 0.0, 1.0)  # no sample: that is the step's reason
+    assert d.reason_code == REASONS.index("no_sample")
+    assert [REASONS[c] for c, _ in d.also] == ["operator_set"] and "6.5" in d.also[0][1]
+    core.close()
+
+    class Operator:  # three commands before the step at 100 s, one of them refused
+        def before_step(self, t, core):
+            if t == 100.0:
+                core.command(Command(t, "set_delta_ref", 6.5))
+                core.command(Command(t, "set_delta_ref", -1.0))
+                core.command(Command(t, "set_gains", {"alpha_seek": 20.0}))
+
+        def after_step(self, t, row, decision):
+            pass
+
+    c = cfg.set({"limits.max_time_s": 200.0})
+    fly(c, world, tmp_path / "ops", hooks=Operator())
+    at_100 = [(REASONS[e["code"]], e["text"]) for e in log_events(read_log(tmp_path / "ops")) if e["t"] == 100.0]
+    assert [code for code, _ in at_100] == ["operator_set", "operator_refused", "operator_set"], at_100
+    assert "6.5" in at_100[0][1] and "alpha_seek" in at_100[2][1]
+
+
 def test_operator_commands_pause_resume_retune_and_abort(scenario):
     cfg, world = scenario
     core = synthetic_core(cfg, world, autostart=False)

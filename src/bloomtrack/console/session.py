@@ -64,16 +64,15 @@ class Telemetry:
     changed: threading.Condition = field(default_factory=threading.Condition)
     listeners: list[Callable[[list], None]] = field(default_factory=list)  # called with each record appended
 
-    def append(self, record: list, alarm: dict | None = None) -> None:
-        """Append a record; its first field (the record index) is set here, under the lock (a fleet's
-        vehicles append from their own threads)."""
+    def append(self, record: list, alarms: list[dict] = ()) -> None:
+        """Append a record and its step's alarms; its first field (the record index) is set here, under the
+        lock (a fleet's vehicles append from their own threads)."""
         with self.changed:
             record[0] = len(self.records)
-            if alarm is not None:
+            for alarm in alarms:
                 alarm["step"] = record[0]
             self.records.append(record)
-            if alarm is not None:
-                self.alarms.append(alarm)
+            self.alarms += alarms
             self.changed.notify_all()
         for listener in self.listeners:
             listener(record)
@@ -220,14 +219,15 @@ class MissionSession:
             time.time(),  # when the step was made (wall clock, for latency)
             vehicle,
         ]
-        alarm = None
-        if d.reason_code:  # anything that happened: skipped samples, dead reckoning, aborts, the end
-            alarm = {"t": t, "step": None, "code": REASONS[d.reason_code], "text": d.detail, "final": bool(d.done)}
+        alarms = []
+        # anything that happened: skipped samples, dead reckoning, commands, aborts, the end (every event of the step)
+        for code, text in ((d.reason_code, d.detail), *d.also) if d.reason_code else ():
+            alarms.append({"t": t, "step": None, "code": REASONS[code], "text": text, "final": bool(d.done)})
             if self._fleet_commands:
-                alarm["vehicle"] = vehicle
+                alarms[-1]["vehicle"] = vehicle
         if d.done and vehicle == 0:
             self.end_reason = d.detail
-        self.telemetry.append(rec, alarm)
+        self.telemetry.append(rec, alarms)
         if self._stop.is_set() and not d.done:
             (self._fleet_commands[vehicle] if self._fleet_commands else self._commands).put(
                 ("abort", None, queue.Queue())

@@ -111,6 +111,9 @@ class Decision(NamedTuple):
     delta_ref: float
     done: bool  # the mission is over (abort or end): the vehicle stops and surfaces
     detail: str  # the text of the step's reason ("" for none)
+    # the step's other events, (code, text) each, that came with reason_code: operator commands, a return to
+    # the front, the waypoint acks' warning; a driver logs each (the log keeps every event, not one a step)
+    also: tuple = ()
 
     @property
     def numeric(self) -> tuple:
@@ -824,6 +827,7 @@ class TrackerCore:
         if self.done:
             raise RuntimeError("TrackerCore.step after the mission ended")
         code, detail = 0, ""
+        also: list[tuple[int, str]] = []  # the step's events beyond (code, detail): Decision.also
         if self._last_t is not None:  # energy of the interval just flown, at the speed commanded for it
             hotel, drag = self.power_w
             self.energy_wh += (hotel + drag * self._speed_cmd**3) * (t - self._last_t) / 3600.0
@@ -955,9 +959,12 @@ class TrackerCore:
                 bx, by = self._return_xy[0] + ddx, self._return_xy[1] + ddy
                 if math.hypot(bx - x, by - y) > 1e-6:
                     self.course = math.atan2(by - y, bx - x)
-                if not self._returning and not code:
-                    code = REASON.return_to_front
-                    detail = f"{filtered - self.delta_ref:+.2f} mg m-3 off delta_ref: back to the front"
+                if not self._returning:
+                    back_text = f"{filtered - self.delta_ref:+.2f} mg m-3 off delta_ref: back to the front"
+                    if code:
+                        also.append((REASON.return_to_front, back_text))
+                    else:
+                        code, detail = REASON.return_to_front, back_text
             self._returning = back and self._return_xy is not None
             c = self.course
             if self.neighbours:
@@ -997,12 +1004,12 @@ class TrackerCore:
             self.course = NAN
         if not done and math.isfinite(wx):
             self._sent_wp_t = t
-        if not code and (ack := self._ack_change(t)):
-            code, detail = ack
-        if self._events:
-            if not code:
-                _, code, detail = self._events[-1]
-            self._events.clear()
+        if ack := self._ack_change(t):
+            also.append(ack)
+        also += [(c, text) for _, c, text in self._events]  # the operator's commands, in the order they came
+        self._events.clear()
+        if also and not code:
+            (code, detail), also = also[0], also[1:]
         self._speed_cmd = speed_cmd
         return Decision(
             t,
@@ -1031,4 +1038,5 @@ class TrackerCore:
             self.delta_ref,
             done,
             detail,
+            tuple(also),
         )

@@ -194,6 +194,8 @@ def run_live(
                     log.add(row)
                     if d.reason_code:
                         writer.event(d.t, d.reason_code, d.detail)
+                        for code, text in d.also:
+                            writer.event(d.t, code, text)
                 fix = None
                 link.send(d)
                 if hooks is not None:

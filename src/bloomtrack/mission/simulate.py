@@ -217,6 +217,8 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
             log.add(row)
             if d.reason_code:
                 writer.event(t, d.reason_code, d.detail)
+                for code, text in d.also:
+                    writer.event(t, code, text)
             if hooks is not None:
                 hooks.after_step(t, row, d)
             log_s += time.perf_counter() - tl
