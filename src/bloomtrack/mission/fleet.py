@@ -12,7 +12,7 @@ run in forked processes, one per core, linked by pipes, each process taking its 
 (`fleet.parallel`, fleet_parallelism); the tracks are the same bit for bit.
 
 Outputs: `out/vehicle_<k>/log` (the one log schema, per vehicle, with `link.jsonl`: the samples and the others'
-positions its link gave its core, line by line, for replay) and `metrics.json`, `out/fleet.json` (per-vehicle
+positions its link gave its core, a line per delivery, for replay) and `metrics.json`, `out/fleet.json` (per-vehicle
 metrics and the fleet's: front length covered, its share, minimum separation), `out/fleet.png`.
 """
 
