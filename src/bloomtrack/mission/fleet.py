@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -34,9 +33,6 @@ from .plan import with_route
 
 COVER_M = 500.0  # a front point within this of some vehicle's track is covered
 LINK_JOURNAL = "link.jsonl"  # in a vehicle's log directory: the samples and positions its link gave its core
-# the journal goes to the operating system at least this often in wall time, as the log's blocks do
-# (StepLog.min_wall_s): every line in real time (lines come link_period_s apart), in blocks in a fast simulation
-JOURNAL_FLUSH_WALL_S = 0.25
 
 
 class FleetHub:
@@ -139,7 +135,6 @@ class _VehicleLink:
     ) -> None:
         self.cfg, self.fl, self.k, self.channel = cfg, cfg.fleet, k, channel
         self.journal_path, self._journal = journal, None  # what the link gave the core (LINK_JOURNAL), for replay
-        self._flushed = 0.0  # perf_counter of the journal's last flush
         start_xy = starts_xy[k]
         self.dt = cfg.dt_s
         self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
@@ -158,9 +153,9 @@ class _VehicleLink:
             message, self.unsent = self.unsent, None
             self.receive(self.channel.exchange(step, message))
         if self.journal_path is not None and self._journal is None:  # the log's directory exists by now
-            # readable after a crash up to its last flush; a new mission in the same directory starts it anew
-            self._journal = open(self.journal_path, "w")
-            self._flushed = time.perf_counter()
+            # a line at a time, each line one delivery: after a crash the journal holds every step's messages
+            # up to the log's last row (replay needs them); a new mission in the same directory starts it anew
+            self._journal = open(self.journal_path, "w", buffering=1)
             self._write(0.0, known=self.known)
         if self.next_due <= t + 1e-9:
             self._deliver(t, core)
@@ -200,10 +195,6 @@ class _VehicleLink:
     def _write(self, t: float, **record) -> None:
         if self._journal is not None:
             self._journal.write(json.dumps({"t": t, **record}) + "\n")
-            now = time.perf_counter()
-            if now - self._flushed >= JOURNAL_FLUSH_WALL_S:
-                self._journal.flush()
-                self._flushed = now
 
     def _deliver(self, t: float, core) -> None:
         due = sorted((m for m in self.inbox if m[0] <= t + 1e-9), key=lambda m: (m[0], m[1]))
@@ -364,6 +355,8 @@ def run_fleet(
     """The fleet mission end to end: world, kernel (trained once), one simulation loop per vehicle in lock
     step, then (report) the fleet's metrics and figure.  vehicle_hooks(k): more StepHooks for vehicle k
     (the console's), run after the fleet's own."""
+    import time
+
     from ..outputs import check_output_dir
     from .pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_knowledge
     from .plan import PlanError, validate_route
