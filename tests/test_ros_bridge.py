@@ -328,3 +328,42 @@ def test_bridge_command_with_console_flies_and_reports(pure, tmp_path):
     assert "time limit reached (limits.max_time_s = 60); the log is in" in result.output
     log = read_log(tmp_path / "br" / "log")
     assert log.sizes["obs"] > 30 and log["time"].values[-1] == pytest.approx(60.0, abs=1.0)
+
+
+@pytest.mark.parametrize("sensor_position", ["navigation", "actual"])
+def test_the_vehicle_sim_reads_a_trial_map_where_the_simulation_driver_does(real_files, sensor_position):
+    """A field trial's virtual sensor on the simulated vehicle reads the map at the vehicle's navigation (its GPS
+    fix, which it also sends with the sample), as SAM's did and as the simulation driver does; with
+    trial.sensor_position = "actual", at the vehicle's true position."""
+    from bloomtrack.mission.pipeline import load_world
+    from bloomtrack.ros.vehicle_sim import VehicleSim
+
+    class Recorder:  # a transport that keeps what is published and answers nothing
+        def __init__(self) -> None:
+            self.sent: list[tuple[str, dict]] = []
+
+        def subscribe(self, kind, callback) -> None:
+            pass
+
+        def advertise(self, kind) -> None:
+            pass
+
+        def publish(self, kind, msg) -> None:
+            self.sent.append((kind, msg))
+
+    cfg = load_config(ROOT / "configs" / "field_trial.toml", [f"trial.sensor_position={sensor_position}"])
+    world = load_world(cfg, REAL_DATA_DIR)
+    transport = Recorder()
+    run = VehicleSim(cfg, world, transport, speedup=1e6).run(max_steps=40)
+    samples = [m for kind, m in transport.sent if kind == "chlorophyll_sampling"]
+    assert len(samples) == len(run.track) == 40
+    at_sample = np.array([world.value_at(*world.frame.to_xy_scalar(m["lon"], m["lat"])) for m in samples])
+    at_true = np.array([world.value_at(x, y) for x, y in zip(run.track["x"], run.track["y"])])
+    read = run.track["chl_true"].to_numpy()
+    assert np.all(np.isfinite(read))
+    if sensor_position == "navigation":
+        np.testing.assert_allclose(read, at_sample, rtol=0, atol=1e-9)
+        assert np.abs(read - at_true).max() > 1e-6  # 1 m of GPS noise on a map scaled to metres: it shows
+    else:
+        np.testing.assert_array_equal(read, at_true)
+        assert np.abs(read - at_sample).max() > 1e-6

@@ -195,7 +195,12 @@ class VehicleSim:
         return {"stamp": stamp(self.t0_unix + t, self.ros1), "frame_id": frame_id}
 
     def run(self, max_steps: int | None = None) -> VehicleRun:
+        from ..mission.simulate import senses_at_navigation
+
         cfg, world, veh = self.cfg, self.world, self.vehicle
+        # a field trial's virtual sensor reads its map where the vehicle's navigation puts it, as SAM's did at sea
+        # (its fix; without one, where the vehicle is): the simulation driver's convention (trial.sensor_position)
+        at_nav = senses_at_navigation(cfg)
         dt = cfg.dt_s
         n_max = max_steps if max_steps is not None else int(cfg.limits.max_time_s / dt) + 2
         wall0 = time.monotonic()
@@ -212,12 +217,13 @@ class VehicleSim:
                 end = "the tracker ended the mission (enable = false)"
                 break
             x, y = veh.position
-            true = world.value_at(x, y)
-            if true != true and not world.is_water(np.array([x, y])):
+            fix = self.gps.fix(t, x, y)  # the GPS and the sensor draw from streams of their own: order is free
+            sx, sy = fix if at_nav and fix is not None else (x, y)
+            true = world.value_at(sx, sy)
+            if true != true and not world.is_water(np.array([sx, sy])):
                 end = "left the data (land or off the grid)"
                 break
             measured = self.sensor.read(t, true)
-            fix = self.gps.fix(t, x, y)
             silent = self._silent(t)
             self._wp_event.clear()
             if not silent:
