@@ -8,7 +8,8 @@
    sends every batch, predicts the neighbours and checks separation at every step).
 
 No stop latitude: every vehicle flies the full --hours, so all three fly the same steps.  Prints each run's
-wall time, then the means as ratios to "alone".
+wall time, then the means as ratios to "alone", and the core's step time in each (the logs' compute_s over
+all vehicles and runs: median, 90th percentile, mean).
 
 Run:  python benchmarks/fleet_overhead.py [--runs 2] [--hours 6] [--data-dir ../shared/data/cmems_pori_2021-04]
 """
@@ -20,12 +21,14 @@ import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
 
+import numpy as np
 from greenlet import getcurrent, greenlet
 
 from bloomtrack.mission import fleet, load_config, load_world
 from bloomtrack.mission.core import one_blas_thread
 from bloomtrack.mission.pipeline import build_estimator, mission_kernel, prior_knowledge
 from bloomtrack.mission.simulate import simulate
+from bloomtrack.missionlog import read_log
 from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 from fleet_acceptance import starts_along_front
 
@@ -72,7 +75,10 @@ def main() -> None:
 
     def in_turns(out: Path) -> None:
         scheduler = getcurrent()
-        turns = [greenlet(lambda k=k: fly(k, out / str(k), _GiveUpTurn(scheduler)), parent=scheduler) for k in range(3)]
+        turns = [
+            greenlet(lambda k=k: fly(k, out / str(k) / "log", _GiveUpTurn(scheduler)), parent=scheduler)
+            for k in range(3)
+        ]
         while turns:
             for g in list(turns):
                 g.switch()
@@ -80,24 +86,31 @@ def main() -> None:
                     turns.remove(g)
 
     kinds = {
-        "alone, one after another": lambda out: [fly(k, out / str(k)) for k in range(3)],
+        "alone, one after another": lambda out: [fly(k, out / str(k) / "log") for k in range(3)],
         "in turns, no link": in_turns,
         "fleet, no sharing": lambda out: fleet.run_fleet(
             cfg, out, data_dir=args.data_dir, kernel=OLCI_KERNEL, world=world, report=False
         ),
     }
     wall: dict[str, list[float]] = {name: [] for name in kinds}
+    compute_us: dict[str, list[np.ndarray]] = {name: [] for name in kinds}
     with TemporaryDirectory() as tmp, one_blas_thread():
         for run in range(args.runs):
             for j, (name, go) in enumerate(kinds.items()):
                 t0 = time.perf_counter()
-                go(Path(tmp) / f"{run}_{j}")
+                out = Path(tmp) / f"{run}_{j}"
+                go(out)
                 wall[name].append(time.perf_counter() - t0)
+                compute_us[name] += [1e6 * read_log(d)["compute_s"].values for d in sorted(out.glob("*/log"))]
                 print(f"run {run}: {name}: {wall[name][-1]:.2f} s", flush=True)
     base = sum(wall["alone, one after another"]) / args.runs
     print(f"\nthree {args.hours:g}-hour missions, mean of {args.runs} runs:")
     for name, v in wall.items():
-        print(f"  {name}: {sum(v) / args.runs:.2f} s = {sum(v) / args.runs / base:.2f}x alone")
+        c = np.concatenate(compute_us[name])
+        print(
+            f"  {name}: {sum(v) / args.runs:.2f} s = {sum(v) / args.runs / base:.2f}x alone; the core's step "
+            f"median {np.median(c):.0f} us, 90th percentile {np.percentile(c, 90):.0f} us, mean {c.mean():.0f} us"
+        )
 
 
 if __name__ == "__main__":
