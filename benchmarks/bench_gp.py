@@ -4,7 +4,8 @@
    reference code does at every step (refit scikit-learn's GaussianProcessRegressor on the window and
    take the mean gradient), on the same track and samples, in one run; with the ratio.  Then the
    mission's estimator with a fixed noise against the default noise model (learned noise, position
-   noise, posterior covariance every step).
+   noise, posterior covariance every step); a received sample (a fleet's) pushed with and without the
+   gradient at n = 200 and 600; with --rebuild-sweep, push + gradient by rebuild period.
 2. Training: 3 days x 1000 points, 10 starts, analytic-gradient L-BFGS-B (1 and 2 workers) against
    L-BFGS-B with finite-difference gradients from the same starts; wall time and best NLL.
 
@@ -118,10 +119,35 @@ def bench_noise_model(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) ->
     )
 
 
+def bench_received(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
+    """Another vehicle's sample into the window: add (the kernel column alone) against push (the fused solve
+    with the gradient), each over the same samples, alternating, best of 5 passes each."""
+    best = {"push": np.inf, "add": np.inf}
+    for _ in range(5):
+        for how in best:
+            gp = SlidingWindowGP(kernel, 1e-3, window=n)
+            for i in range(n):
+                gp.push(P[i], v[i])
+            t0 = time.perf_counter()
+            if how == "push":
+                for i in range(n, len(P)):
+                    gp.push(P[i], v[i])
+            else:
+                for i in range(n, len(P)):
+                    gp.add(P[i, 0], P[i, 1], v[i])
+            best[how] = min(best[how], (time.perf_counter() - t0) / (len(P) - n))
+    print(
+        f"  n = {n}: push {best['push'] * 1e6:6.1f} us   add {best['add'] * 1e6:6.1f} us   "
+        f"ratio {best['push'] / best['add']:.2f}x"
+    )
+
+
 def bench_rebuild_period(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
     """Time per push + gradient for several rebuild periods (best of 3 passes each)."""
     cells = []
-    for period in (16, 32, 50, 75, 100, n - 1):
+    for period in sorted({16, 32, 50, 75, 100, 150, 200, SlidingWindowGP(kernel, 1e-3, window=n).rebuild_every}):
+        if period >= n:
+            continue
         gp = SlidingWindowGP(kernel, 1e-3, window=n, rebuild_every=period)
         for i in range(n):
             gp.push(P[i], v[i])
@@ -176,8 +202,12 @@ def main() -> None:
     print("the mission's estimator (GPGradientEstimator.step), with and without the noise model:")
     for n in (150, 200):
         bench_noise_model(kernel, P, v, n)
+    print("a received sample (another vehicle's) into the window, with and without the gradient there:")
+    for n in (200, 600):
+        bench_received(kernel, P, v, n)
     if args.rebuild_sweep:
-        for n in (150, 200):
+        print("push + gradient by rebuild period (the default: n / 4, at least 50):")
+        for n in (150, 200, 600):
             bench_rebuild_period(kernel, P, v, n)
     if args.online_only:
         return

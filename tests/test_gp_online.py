@@ -189,6 +189,66 @@ def test_a_deferred_noise_level_takes_effect_at_the_next_scheduled_rebuild():
     np.testing.assert_allclose(g, KERNEL_GRAD(kernel, P[i], prev).T @ np.linalg.solve(K, y[i - 59 : i]), rtol=1e-6)
 
 
+def test_a_deferred_noise_level_is_taken_within_50_pushes_where_the_window_rebuilds_less_often():
+    """A 600-sample window (a formation's, own and received samples) rebuilds every 150 pushes by default;
+    a learned noise level still takes effect at most 50 pushes after it came, and the period is then back."""
+    rng = np.random.default_rng(4)
+    kernel = Matern32(4.0, (300.0, 500.0))
+    assert SlidingWindowGP(kernel, NOISE, window=200).rebuild_every == 50  # the single vehicle's: as before
+    gp = SlidingWindowGP(kernel, NOISE, window=600)
+    assert gp.rebuild_every == 150
+    P = track(1400, rng)
+    y = field(P) + rng.normal(0, NOISE, len(P))
+    for i in range(700):
+        gp.push(P[i], y[i])
+    gp.set_noise(0.05, defer=True)
+    before, i = gp.rebuilds, 700
+    while gp.rebuilds == before:
+        gp.push(P[i], y[i])
+        i += 1
+    assert gp.noise_std == 0.05 and i - 700 <= 50
+    before, start = gp.rebuilds, i
+    while gp.rebuilds == before:
+        gp.push(P[i], y[i])
+        i += 1
+    assert i - start == 150  # no noise pending: the window's own period
+    g = gp.push_gradient(float(P[i, 0]), float(P[i, 1]), float(y[i]))
+    prev = P[i - 599 : i]
+    K = kernel(prev) + 0.05**2 * np.eye(len(prev))
+    np.testing.assert_allclose(g, KERNEL_GRAD(kernel, P[i], prev).T @ np.linalg.solve(K, y[i - 599 : i]), rtol=1e-6)
+
+
+def test_a_sample_added_without_its_gradient_gives_the_window_a_push_gives():
+    """add (another vehicle's sample: the kernel column alone) against push: the same window and factor up to
+    round-off, the same gradients of the own samples pushed between, and no stale gradient left cached."""
+    rng = np.random.default_rng(5)
+    kernel = Matern32(4.0, (300.0, 500.0))
+    pushed, added = SlidingWindowGP(kernel, NOISE, window=90), SlidingWindowGP(kernel, NOISE, window=90)
+    P = track(600, rng)
+    y = field(P) + rng.normal(0, NOISE, len(P))
+    for i in range(600):
+        if i % 3:  # two received samples for each own one, as in a fleet of three
+            pushed.push(P[i], y[i])
+            added.add(float(P[i, 0]), float(P[i, 1]), float(y[i]))
+            g_pushed = pushed.gradient(P[i])  # (mg m-3 per m, about 1e-3 here: round-off in the cancellations)
+            np.testing.assert_allclose(added.gradient(P[i]), g_pushed, rtol=0, atol=1e-8 * np.hypot(*g_pushed))
+        else:
+            g_pushed = pushed.push_gradient(float(P[i, 0]), float(P[i, 1]), float(y[i]))
+            np.testing.assert_allclose(
+                added.push_gradient(float(P[i, 0]), float(P[i, 1]), float(y[i])),
+                g_pushed,
+                rtol=0,
+                atol=1e-8 * np.hypot(*g_pushed),
+            )
+            prior = kernel.variance * 3.0 / min(kernel.lengthscales) ** 2  # the covariance's scale
+            np.testing.assert_allclose(
+                added.gradient_covariance(), pushed.gradient_covariance(), rtol=1e-9, atol=1e-12 * prior
+            )
+    np.testing.assert_array_equal(added.positions, pushed.positions)
+    np.testing.assert_allclose(added._L, pushed._L, rtol=0, atol=1e-12)
+    assert added.rebuilds == pushed.rebuilds > 0
+
+
 def test_a_new_kernel_and_mean_give_the_fresh_fit_of_the_shifted_window_and_later_pushes_agree():
     """set_kernel (the online re-fit): the window's gradient is then the fresh GP with the new kernel on
     the held values minus the new mean, and stays so as samples are pushed and dropped afterwards."""

@@ -174,7 +174,7 @@ class GPGradientEstimator:
 
     def receive(self, x: float, y: float, value: float) -> None:
         """Another vehicle's sample: into the window, no gradient (the next own sample's uses it)."""
-        self.gp.push(np.array([x, y]), value - self.mean_value)
+        self.gp.add(x, y, value - self.mean_value)
         if self.refit_every:
             self._pool.append((x, y, value, False))
 

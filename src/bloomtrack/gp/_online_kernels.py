@@ -115,6 +115,40 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
 
 
 @njit(cache=True, fastmath=_FAST)
+def solve_kernel_column(L, Py, m, x0, x1, fp, work):
+    """solve_columns for the kernel column alone: work[0] = k(P, x), work[1] = c = L^-1 k; returns c . c.
+    A push that needs no gradient (another vehicle's sample) does a quarter of the fused solve's arithmetic.  The
+    operations on k are those of solve_columns, but compiled on their own they vectorise differently: c can
+    differ from solve_columns' in its last bits (round-off, 1e-15 of L's entries)."""
+    inv_l0, inv_l1, variance, m0, m1 = fp[INV_L0], fp[INV_L1], fp[VARIANCE], fp[M0], fp[M1]
+    kraw = work[0]
+    c = work[1]
+    i = 0
+    while i < m:
+        pair = i + 1 < m
+        ka = _rhs(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
+        kraw[i] = ka
+        if pair:
+            kb = _rhs(Py, i + 1, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
+            kraw[i + 1] = kb
+            for j in range(i):
+                cj = c[j]
+                ka -= L[i, j] * cj
+                kb -= L[i + 1, j] * cj
+        else:
+            for j in range(i):
+                ka -= L[i, j] * c[j]
+        c[i] = ka / L[i, i]
+        if pair:
+            c[i + 1] = (kb - L[i + 1, i] * c[i]) / L[i + 1, i + 1]
+        i += 2
+    cc = 0.0
+    for i in range(m):
+        cc += c[i] * c[i]
+    return cc
+
+
+@njit(cache=True, fastmath=_FAST)
 def delete_row(L, Py, slot, m, k):
     """Remove sample k of m: a rank-one update of the t = m - k - 1 rows after it, then shift them up.
 
@@ -156,9 +190,10 @@ def delete_row(L, Py, slot, m, k):
 
 
 @njit(cache=True, fastmath=_FAST)
-def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value):
+def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value, gradient=True):
     """One push: drop the oldest if full, append (x, value) as the last row of L; returns True when a
-    rebuild is due.  fp[GRAD0:GRAD1+1] gets the mean gradient at x from the samples before it."""
+    rebuild is due.  With gradient, fp[GRAD0:GRAD1+1] gets the mean gradient at x from the samples before
+    it (and fp[WW00:WW11+1] its W^T W); without, they are left as they were."""
     cap = L.shape[0]
     m = st[M]
     r = st[R]
@@ -169,13 +204,18 @@ def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value):
         if k < r:
             r -= 1
     d2 = fp[DIAG]
+    g0 = fp[GRAD0]
+    g1 = fp[GRAD1]
     if m > 0:
-        cc, g0, g1 = solve_columns(L, Py, m, x0, x1, fp, work)
+        if gradient:
+            cc, g0, g1 = solve_columns(L, Py, m, x0, x1, fp, work)
+        else:
+            cc = solve_kernel_column(L, Py, m, x0, x1, fp, work)
         d2 -= cc
         c = work[1]
         for j in range(m):
             L[m, j] = c[j]
-    else:
+    elif gradient:
         g0 = 0.0
         g1 = 0.0
     if d2 < fp[MIN_PIVOT2]:

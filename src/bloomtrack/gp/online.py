@@ -45,6 +45,9 @@ def nearest_psd_2x2(c00: float, c01: float, c11: float) -> tuple[float, float, f
     return avg + diff * cos2, diff * sin2, avg - diff * cos2
 
 
+NOISE_WITHIN_PUSHES = 50  # a deferred noise level is taken at a rebuild at most this many pushes after the last
+
+
 class SlidingWindowGP:
     """GP posterior over the most recent `window` samples (positions in metres, values in mg m-3)."""
 
@@ -62,9 +65,9 @@ class SlidingWindowGP:
             raise ValueError(f"noise_std must be >= 0; got {noise_std}")
         self.noise_std = float(noise_std)
         self.window = cap = int(window)
-        # rebuild period: a rebuild costs ~n^3/3 flops once, a drop ~|N|^2 each push; 50 is the fastest at
-        # n = 150 and 200 on this machine (benchmarks/bench_gp.py --rebuild-sweep)
-        self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(50, cap // 2))
+        # rebuild period: a rebuild costs ~n^3/3 flops once, a drop ~|N|^2 each push; on this machine 50 is the
+        # fastest at n = 150 and 200, 100-200 at n = 600 (benchmarks/bench_gp.py --rebuild-sweep): n / 4, at least 50
+        self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(max(50, cap // 4), cap // 2))
         self.min_pivot_rel = float(min_pivot_rel)
         self._fp = np.zeros(13)  # the compiled kernels' parameters and outputs (see _online_kernels)
         self._load_kernel(kernel)
@@ -133,6 +136,16 @@ class SlidingWindowGP:
             self.rebuild()
         self._grad_at = (x0, x1)
 
+    def add(self, x0: float, x1: float, y: float) -> None:
+        """push((x0, x1), y) without the gradient there (another vehicle's sample, which no step steers by):
+        the kernel column alone is solved: 1.3x faster than push at n = 200 and 600 (benchmarks/bench_gp.py;
+        a quarter of the arithmetic, but both passes are bound by reading L)."""
+        if _k.push_sample(
+            self._L, self._Py, self._slot, self._K_slots, self._work, self._fp, self._st, x0, x1, y, False
+        ):
+            self.rebuild()
+        self._grad_at = None
+
     def push_gradient(self, x0: float, x1: float, y: float) -> tuple[float, float]:
         """push((x0, x1), y) and the mean gradient there from the samples before it (eqs. 9-10), in plain
         floats: one compiled call (the mission's per-step path)."""
@@ -155,11 +168,13 @@ class SlidingWindowGP:
 
     def set_noise(self, noise_std: float, defer: bool = False) -> None:
         """A new noise std for every sample in the window: the factor is rebuilt now, or (defer) at the
-        next scheduled rebuild, which then costs nothing extra (until then the old noise holds)."""
+        next scheduled rebuild, which then costs nothing extra (until then the old noise holds); a window
+        that rebuilds less often than every NOISE_WITHIN_PUSHES pushes (n > 200) rebuilds that early."""
         if noise_std < 0 or not np.isfinite(noise_std):
             raise ValueError(f"noise_std must be finite and >= 0; got {noise_std}")
         if defer:
             self._pending_noise = float(noise_std)
+            self._st[_k.REBUILD_EVERY] = min(self.rebuild_every, NOISE_WITHIN_PUSHES)
             return
         self._apply_noise(float(noise_std))
         self.rebuild()
@@ -202,6 +217,7 @@ class SlidingWindowGP:
         """
         if self._pending_noise is not None:
             self._apply_noise(self._pending_noise)
+        self._st[_k.REBUILD_EVERY] = self.rebuild_every
         m = self.m
         if m == 0:
             return
