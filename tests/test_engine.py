@@ -211,6 +211,36 @@ def test_every_event_of_a_step_is_logged_not_only_its_reason(scenario, tmp_path)
     assert "6.5" in at_100[0][1] and "alpha_seek" in at_100[2][1]
 
 
+def test_a_return_to_the_front_that_goes_on_after_a_pause_is_logged_again(scenario, tmp_path):
+    """control.return_band: the return starts while tracking; the operator pauses, then resumes with the
+    vehicle still off the band: the return that follows is logged again (the operator sees why it turns)."""
+    from bloomtrack.missionlog import log_events
+
+    cfg, world = scenario
+    c = cfg.set({"control.return_band": 0.005})
+    first = log_events(read_log(fly(c, world, tmp_path / "free").logdir))
+    t_back = min(e["t"] for e in first if REASONS[e["code"]] == "return_to_front")
+
+    class Operator:  # pause a second into the return, resume 30 s later
+        def before_step(self, t, core):
+            if t in (t_back + 1.0, t_back + 31.0):
+                core.command(Command(t, "pause" if t == t_back + 1.0 else "resume"))
+
+        def after_step(self, t, row, decision):
+            pass
+
+    ds = read_log(fly(c.set({"limits.max_time_s": t_back + 40.0}), world, tmp_path / "paused", hooks=Operator()).logdir)
+    resumed = int(t_back + 31.0)
+    assert abs(ds["chl_filtered"].values[resumed] - ds["delta_ref"].values[resumed]) > 0.005  # still off the band
+    events = [(e["t"], REASONS[e["code"]]) for e in log_events(ds) if e["t"] >= t_back]
+    assert events[:4] == [
+        (t_back, "return_to_front"),
+        (t_back + 1.0, "operator_pause"),
+        (t_back + 31.0, "return_to_front"),
+        (t_back + 31.0, "operator_resume"),
+    ], events
+
+
 def test_operator_commands_pause_resume_retune_and_abort(scenario):
     cfg, world = scenario
     core = synthetic_core(cfg, world, autostart=False)

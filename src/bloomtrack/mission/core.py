@@ -1002,6 +1002,8 @@ class TrackerCore:
                 code, detail = self._tree_code, self._tree_reason
             self.done = True
             self.course = NAN
+        if branch != "track":  # a return goes on only while tracking: after a pause or a lost front, it is a new one
+            self._returning = False
         if not done and math.isfinite(wx):
             self._sent_wp_t = t
         if ack := self._ack_change(t):
