@@ -221,7 +221,7 @@ class MissionSession:
         ]
         alarms = []
         # anything that happened: skipped samples, dead reckoning, commands, aborts, the end (every event of the step)
-        for code, text in ((d.reason_code, d.detail), *d.also) if d.reason_code else ():
+        for code, text in d.events:
             alarms.append({"t": t, "step": None, "code": REASONS[code], "text": text, "final": bool(d.done)})
             if self._fleet_commands:
                 alarms[-1]["vehicle"] = vehicle

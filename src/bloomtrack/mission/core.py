@@ -120,6 +120,12 @@ class Decision(NamedTuple):
         """The log-column fields, in logschema.DECISION_COLUMNS order."""
         return self[1:24]
 
+    @property
+    def events(self) -> tuple[tuple[int, str], ...]:
+        """Every event of the step, (code, text) each: its reason, then the others that came with it (none
+        without a reason code)."""
+        return ((self.reason_code, self.detail), *self.also) if self.reason_code else ()
+
 
 def crab_course(dx: float, dy: float, speed_m_s: float, drift: tuple[float, float]) -> float:
     """The course that moves the vehicle along (dx, dy) relative to a field drifting at `drift` (m/s):

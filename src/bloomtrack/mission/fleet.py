@@ -238,14 +238,9 @@ PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this 
 def neighbours_at(known: dict, t: float) -> Neighbours:
     """What a link that knows `known` (vehicle -> (t, x, y, vx, vy) of its last batch) tells the core at t:
     each vehicle's position carried forward (predicted_xy), its last fix and the fix's age (s)."""
-    positions, fixes, ages = [], [], []
-    for j in sorted(known):  # predicted_xy, inline: this runs at every step of every fleet vehicle
-        t1, x, y, vx, vy = known[j]
-        age = min(max(t - t1, 0.0), PREDICT_MAX_S)
-        positions.append((x + vx * age, y + vy * age))
-        fixes.append((x, y))
-        ages.append(age)
-    return Neighbours(t, tuple(positions), tuple(fixes), tuple(ages))
+    kns = [known[j] for j in sorted(known)]
+    ages = tuple(min(max(t - kn[0], 0.0), PREDICT_MAX_S) for kn in kns)
+    return Neighbours(t, tuple(predicted_xy(kn, t) for kn in kns), tuple(kn[1:3] for kn in kns), ages)
 
 
 def read_link_journal(path: Path) -> tuple[dict[float, list], dict[float, dict]]:

@@ -192,10 +192,8 @@ def run_live(
                 row = row + d[1:24] + (compute,)
                 if log is not None:
                     log.add(row)
-                    if d.reason_code:
-                        writer.event(d.t, d.reason_code, d.detail)
-                        for code, text in d.also:
-                            writer.event(d.t, code, text)
+                    for code, text in d.events:
+                        writer.event(d.t, code, text)
                 fix = None
                 link.send(d)
                 if hooks is not None:

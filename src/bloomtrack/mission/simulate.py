@@ -215,10 +215,8 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
             # front_dist chl_measured fix_x fix_y (lon, lat and the true gradient and front distance: truth_block)
             row = (t, x, y, NAN, NAN, heading, speed, true, NAN, NAN, NAN, measured, fx, fy) + d[1:24] + (compute,)
             log.add(row)
-            if d.reason_code:
-                writer.event(t, d.reason_code, d.detail)
-                for code, text in d.also:
-                    writer.event(t, code, text)
+            for code, text in d.events:
+                writer.event(t, code, text)
             if hooks is not None:
                 hooks.after_step(t, row, d)
             log_s += time.perf_counter() - tl
