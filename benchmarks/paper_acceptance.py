@@ -11,7 +11,7 @@ whether the oracle is a floor (RMS and settled RMS at most each row's).  `--bear
 GP and oracle against the start bearing (seed 0).
 
 Run:  python benchmarks/paper_acceptance.py [--data-dir ../shared/data/cmems_pori_2021-04]
-          [--bearings 90 110 135 157]
+          [--bearings 90 110 135 157] [--set SECTION.KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ class TrueGradient:
 
     def step(self, x, y, value):
         self.n += 1
+        self._xy = (x, y)
         if self.n < self.window:
             return None
         g = self.world.gradient(np.array([x, y]))
@@ -65,6 +66,10 @@ class TrueGradient:
 
     def covariance(self) -> tuple[float, float, float]:
         return (0.0, 0.0, 0.0)
+
+    def value(self) -> float:
+        """The true chlorophyll at the last step's position (with control.measurement = "estimate")."""
+        return float(self.world.value(np.array([self._xy]))[0])
 
 
 KEYS = (
@@ -91,6 +96,7 @@ def main() -> None:
         default=[],
         help="start bearings (deg) for the GP-vs-oracle approach table; none skips it",
     )
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="a setting for every row")
     args = ap.parse_args()
     base = load_config(ROOT / "configs" / "paper_mission.toml", ["data.training_starts=10"])
     world = load_world(base, args.data_dir)
@@ -113,7 +119,7 @@ def main() -> None:
     for case_no, (name, overrides) in enumerate(CASES.items() if args.seeds > 0 else ()):
         rows = []
         for seed in range(args.seeds):
-            cfg = load_config(ROOT / "configs" / "paper_mission.toml", overrides + [f"run.seed={seed}"])
+            cfg = load_config(ROOT / "configs" / "paper_mission.toml", overrides + [f"run.seed={seed}", *args.set])
             k = kernels[cfg.data.training]
             est = TrueGradient(world, cfg.estimator.window) if name == ORACLE else build_estimator(cfg, k, world)
             res = simulate(

@@ -3,6 +3,8 @@
 Each variant is one sweep folder (resumable: a rerun skips what is done):
 - default: the library's defaults for both estimators (Kalman gradient filter; GP: learned noise,
   kernel trained on the previous days of the 300 m product);
+- estimate: the same, the law reading each estimator's chlorophyll at the vehicle (control.measurement =
+  "estimate": the GP's posterior mean, the LSQ plane's value) instead of the average of the last 3 samples;
 - gradient filter off (the raw estimates steer): LSQ, and the GP with its noise parameter learned /
   equal to the true sensor noise / fixed at 1e-3 (the reference code's convention), each with the
   high-res (300 m) and the low-res (model, 2 km) kernel.
@@ -37,6 +39,9 @@ LOW_RES = {"data.training": "finland_forecast_14_04_17_04.nc"}
 VARIANTS = {
     "default/lsq": ("lsq", {}, "config"),
     "default/gp": ("gp", {}, "config"),
+    # the defaults, the law reading the estimator's own chlorophyll at the vehicle (GP posterior mean, LSQ plane)
+    "estimate/lsq": ("lsq", {"control.measurement": "estimate"}, "config"),
+    "estimate/gp": ("gp", {"control.measurement": "estimate"}, "config"),
     "off/lsq": ("lsq", OFF, "config"),
     "off/gp high-res learned": ("gp", OFF, "config"),
     "off/gp high-res true": ("gp", OFF, "true"),
@@ -152,14 +157,17 @@ def plot(tables: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True, constrained_layout=True)
-    for ax, group in zip(axes, ("default", "off")):
+    panels = (("default", "estimate"), ("off",))
+    for ax, groups in zip(axes, panels):
         for name, df in tables.items():
-            if not name.startswith(group + "/"):
+            group, rest = name.split("/", 1)
+            if group not in groups:
                 continue
             s = summarise(df)
             s = s[np.isfinite(s["gradient_median_rad_mean"])]
-            style = "k--" if name.endswith("/lsq") else "o-"
-            line = ax.plot(s["noise_std"], s["gradient_median_rad_mean"], style, label=name.split("/", 1)[1])[0]
+            style = ("k--" if group != "estimate" else "k:") if rest == "lsq" else "o-"
+            label = rest if group != "estimate" else f"{rest}, the estimator's chlorophyll"
+            line = ax.plot(s["noise_std"], s["gradient_median_rad_mean"], style, label=label)[0]
             ax.fill_between(
                 s["noise_std"],
                 s["gradient_median_rad_lo"],
@@ -170,7 +178,7 @@ def plot(tables: dict, path: Path) -> None:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("sensor noise std (mg m$^{-3}$)")
-        ax.set_title("library defaults (Kalman gradient filter)" if group == "default" else "gradient filter off")
+        ax.set_title("library defaults (Kalman gradient filter)" if "default" in groups else "gradient filter off")
         ax.grid(True, which="both", alpha=0.3)
         if ax.lines:
             ax.legend(fontsize=8)

@@ -241,6 +241,52 @@ def test_a_return_to_the_front_that_goes_on_after_a_pause_is_logged_again(scenar
     ], events
 
 
+def test_the_law_reads_the_estimators_value_once_it_gives_a_gradient_with_measurement_estimate(scenario, tmp_path):
+    """control.measurement = "estimate": from the step the estimator first gives a gradient, the filtered
+    measurement (what the law, engagement and return band read, logged as chl_filtered) is the estimator's own
+    value at the vehicle; before it, and with the default "average", the weighted average of the samples."""
+    cfg, world = scenario
+    seen = {}
+
+    class Watch:
+        def before_step(self, t, core):
+            self.core = core
+
+        def after_step(self, t, row, decision):
+            est = self.core.estimator
+            seen[t] = est.value() if est.gp.is_full else None
+
+    c = cfg.set({"control.measurement": "estimate", "limits.max_time_s": 400.0})
+    ds = read_log(fly(c, world, tmp_path / "estimate", hooks=Watch()).logdir)
+    avg = read_log(fly(c.set({"control.measurement": "average"}), world, tmp_path / "average").logdir)
+    t, filtered = ds["time"].values, ds["chl_filtered"].values
+    full = np.array([seen[float(v)] is not None for v in t])
+    assert 100 < full.sum() < len(t)
+    np.testing.assert_array_equal(filtered[full], [seen[float(v)] for v in t[full]])
+    w = np.array(cfg.control.measurement_weights) / np.sum(cfg.control.measurement_weights)
+    first = int(np.argmax(full))
+    wma = np.convolve(ds["chl_measured"].values, w[::-1], mode="valid")  # the average of the last three
+    np.testing.assert_allclose(filtered[2:first], wma[: first - 2], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(avg["chl_filtered"].values[:first], filtered[:first])
+    assert np.max(np.abs(avg["chl_filtered"].values[full] - filtered[full])) > 1e-4
+
+
+def test_measurement_estimate_with_an_estimator_that_has_no_value_is_refused(scenario):
+    from bloomtrack.mission.config import MissionConfigError
+
+    cfg, world = scenario
+
+    class GradientOnly:
+        window = 10
+
+        def step(self, x, y, value):
+            return (1.0, 0.0)
+
+    with pytest.raises(MissionConfigError, match="control.measurement = 'estimate'.*GradientOnly has none"):
+        TrackerCore(cfg.set({"control.measurement": "estimate"}), GradientOnly(), world.chart(), world.frame,
+                    kernel=SYNTHETIC_KERNEL.kernel)  # fmt: skip
+
+
 def test_operator_commands_pause_resume_retune_and_abort(scenario):
     cfg, world = scenario
     core = synthetic_core(cfg, world, autostart=False)

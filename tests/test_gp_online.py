@@ -127,6 +127,40 @@ def test_lsq_recovers_a_plane():
     np.testing.assert_allclose(g, a, rtol=1e-6)
 
 
+def test_the_value_at_the_last_push_is_the_posterior_mean_and_variance_there_with_that_sample():
+    """value_at_last against sklearn's fit of the whole window (the newest sample included), after every push of
+    a sliding window that rebuilds (its newest sample then moves to the front of the factor); the estimators'
+    value() is that mean (the GP) and the plane's value at the last position (LSQ)."""
+    rng = np.random.default_rng(4)
+    kernel = Matern32(4.0, (300.0, 500.0))
+    window = 30
+    gp = SlidingWindowGP(kernel, NOISE, window=window, rebuild_every=7)
+    P = track(220, rng)
+    y = field(P) + rng.normal(0, NOISE, len(P))
+    worst_mean = worst_var = 0.0
+    for i in range(len(P)):
+        gp.push_gradient(P[i, 0], P[i, 1], y[i])
+        lo = max(0, i + 1 - window)
+        sk = sk_fit(kernel, P[lo : i + 1], y[lo : i + 1])
+        mean, std = sk.predict(P[i : i + 1], return_std=True)
+        got_mean, got_var = gp.value_at_last()
+        worst_mean = max(worst_mean, abs(got_mean - mean[0]))
+        worst_var = max(worst_var, abs(got_var - std[0] ** 2) / NOISE**2)
+    assert gp.rebuilds > 10
+    assert worst_mean < 1e-9 and worst_var < 1e-6
+    # the estimator adds its constant mean back; LSQ gives its plane at the last position
+    est = GPGradientEstimator(kernel, NOISE, window=window)
+    for p, v in zip(P[:40], y[:40]):
+        est.step(p[0], p[1], v)
+    np.testing.assert_allclose(est.value(), est.gp.value_at_last()[0], rtol=0, atol=0)
+    lsq = LSQGradientEstimator(window=20)
+    for p, v in zip(P[:40], y[:40]):
+        lsq.step(p[0], p[1], v)
+    A = np.column_stack([P[20:40], np.ones(20)])
+    coef = np.linalg.lstsq(A, y[20:40], rcond=None)[0]
+    np.testing.assert_allclose(lsq.value(), coef @ [P[39, 0], P[39, 1], 1.0], rtol=0, atol=1e-9)
+
+
 def test_batch_regressor_matches_sklearn_in_chunks():
     rng = np.random.default_rng(4)
     kernel = Matern32(4.0, (400.0, 600.0))

@@ -28,6 +28,10 @@ class GradientEstimator(Protocol):
 
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None: ...
 
+    def value(self) -> float:
+        """The estimator's chlorophyll at the last step's position (mg m-3), once step gave a gradient."""
+        ...
+
 
 class NoiseLevel:
     """The sensor's noise std, learned from its own samples: the second differences of consecutive
@@ -110,6 +114,7 @@ class GPGradientEstimator:
         self.refit_every, self.refit_points, self.refit_radius_m = int(refit_every), int(refit_points), refit_radius_m
         self._pool: deque[tuple[float, float, float, bool]] = deque(maxlen=int(refit_samples))  # x, y, value, own
         self.mean_value = 0.0  # the GP's constant mean (0: the paper's zero-mean GP; set by a refit)
+        self._mean_at_push = 0.0
         self.refits = 0
 
     def update(self, xy, value: float) -> np.ndarray | None:
@@ -136,6 +141,7 @@ class GPGradientEstimator:
 
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
         g = self.gp.push_gradient(x, y, value - self.mean_value)
+        self._mean_at_push = self.mean_value
         if self.refit_every:
             self._pool.append((x, y, value, True))
         if self.learned is not None:
@@ -150,6 +156,10 @@ class GPGradientEstimator:
         if self.refit_every and self._k % self.refit_every == 0:
             self._refit(x, y)
         return g if self.gp.is_full else None
+
+    def value(self) -> float:
+        """The GP's posterior mean of the chlorophyll at the last step's position, that sample included (eq. 4)."""
+        return self.gp.value_at_last()[0] + self._mean_at_push
 
     def _refit(self, x: float, y: float) -> None:
         """Re-fit at own position (x, y): only the samples near it describe the field here."""
@@ -190,6 +200,7 @@ class LSQGradientEstimator:
         self._v = np.zeros(self.window)
         self._count = 0
         self._cov = (np.inf, 0.0, np.inf)
+        self._value = math.nan
 
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None:
         g = self.update((x, y), value)
@@ -219,11 +230,17 @@ class LSQGradientEstimator:
             r = v - a * X[:, 0] - b * X[:, 1]
             s2 = float(r @ r) / max(self.window - 3, 1)  # residual variance: the fit's own noise estimate
             self._cov = (s2 * syy / det, -s2 * sxy / det, s2 * sxx / det)
+            self._value = float(self._v.mean() + a * X[k, 0] + b * X[k, 1])
             return np.array([a, b])
         # samples (nearly) on a line: the across-track slope is undetermined; minimum-norm solution
         coef, *_ = np.linalg.lstsq(X, v, rcond=None)
         self._cov = (np.inf, 0.0, np.inf)
+        self._value = float(self._v.mean() + X[k] @ coef)
         return coef
+
+    def value(self) -> float:
+        """The plane's chlorophyll at the last sample's position."""
+        return self._value
 
     def covariance(self) -> tuple[float, float, float]:
         """(c00, c01, c11): the last gradient's covariance, residual variance times (X^T X)^-1 (inf on a line)."""

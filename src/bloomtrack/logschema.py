@@ -93,7 +93,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "nav_y": ("m", "position the tracker used, north"),
     "fix_age": ("s", "age of the last accepted position fix"),
     # the tracker core's decision
-    "chl_filtered": ("mg m-3", "filtered chlorophyll-a (weighted moving average)"),
+    "chl_filtered": ("mg m-3", "the chlorophyll-a the law reads (control.measurement: weighted average or estimate)"),
     "grad_raw_x": ("mg m-4", "the estimator's gradient this step, east"),
     "grad_raw_y": ("mg m-4", "the estimator's gradient this step, north"),
     "grad_est_x": ("mg m-4", "estimated gradient used by the law, east (filtered direction at the raw norm)"),

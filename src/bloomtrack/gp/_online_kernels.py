@@ -10,8 +10,9 @@ passes few arguments (numba's dispatch cost grows with each one):
 - K_slots (window, window): the kernel matrix over the held samples, by slot (rebuilds reuse it);
 - work (4, window): kernel column, c = L^-1 k, and two scratch rows;
 - fp: inv_l0, inv_l1, variance, m0, m1 (diagonal of M, eq. 2), variance + noise^2, min pivot^2,
-  noise^2; then out: the gradient at the last pushed position from the samples before it (2) and
-  the entries (00, 01, 11) of W^T W, W = L^-1 G (its posterior covariance is variance M - W^T W);
+  noise^2; then out: the gradient at the last pushed position from the samples before it (2), the
+  entries (00, 01, 11) of W^T W, W = L^-1 G (its posterior covariance is variance M - W^T W), and the
+  posterior mean and variance of the field there from the samples before it (c . z and variance - c . c);
 - st: m (samples held), r (length of the reversed segment R), pushes, jitter events, rebuild_every.
 """
 
@@ -22,6 +23,7 @@ from numba import njit
 
 # indices into fp and st
 INV_L0, INV_L1, VARIANCE, M0, M1, DIAG, MIN_PIVOT2, NOISE_VAR, GRAD0, GRAD1, WW00, WW01, WW11 = range(13)
+PRED_MEAN, PRED_VAR = 13, 14
 M, R, PUSHES, JITTER, REBUILD_EVERY = range(5)
 
 _FAST = {"reassoc", "contract"}  # reassociation lets the dot products vectorise; NaN semantics kept
@@ -45,7 +47,8 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
 
     Writes work[0] = k(P, x), work[1] = c = L^-1 k; returns (c . c, grad), grad = (L^-1 G)^T (L^-1 y),
     the GP mean gradient at x from the first m samples (eq. 10); fp[WW00:WW11+1] = the entries of W^T W,
-    W = L^-1 G, for the gradient's posterior covariance.  Rows go in pairs: the pair shares
+    W = L^-1 G, for the gradient's posterior covariance; fp[PRED_MEAN], fp[PRED_VAR] = the field's posterior
+    mean and variance at x (eqs. 4-5).  Rows go in pairs: the pair shares
     the loads of the solved prefix, about 20 % faster than one row at a time.
     """
     inv_l0, inv_l1, variance, m0, m1 = fp[INV_L0], fp[INV_L1], fp[VARIANCE], fp[M0], fp[M1]
@@ -111,6 +114,11 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
     fp[WW00] = q00
     fp[WW01] = q01
     fp[WW11] = q11
+    mean = 0.0
+    for i in range(m):  # the posterior mean at x (eq. 4: k^T (K + s^2 I)^-1 y = c . z), again a loop of its own
+        mean += c[i] * z[i]
+    fp[PRED_MEAN] = mean
+    fp[PRED_VAR] = variance - cc
     return cc, a0, a1
 
 
@@ -218,6 +226,8 @@ def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value, gradient=True
     elif gradient:
         g0 = 0.0
         g1 = 0.0
+        fp[PRED_MEAN] = 0.0
+        fp[PRED_VAR] = fp[VARIANCE]
     if d2 < fp[MIN_PIVOT2]:
         d2 = fp[MIN_PIVOT2]
         st[JITTER] += 1

@@ -69,7 +69,7 @@ class SlidingWindowGP:
         # fastest at n = 150 and 200, 100-200 at n = 600 (benchmarks/bench_gp.py --rebuild-sweep): n / 4, at least 50
         self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(max(50, cap // 4), cap // 2))
         self.min_pivot_rel = float(min_pivot_rel)
-        self._fp = np.zeros(13)  # the compiled kernels' parameters and outputs (see _online_kernels)
+        self._fp = np.zeros(15)  # the compiled kernels' parameters and outputs (see _online_kernels)
         self._load_kernel(kernel)
         self._apply_noise(self.noise_std)
         self._st = np.array([0, 0, 0, 0, self.rebuild_every], dtype=np.int64)
@@ -82,6 +82,7 @@ class SlidingWindowGP:
         self._rebuild_jitter = 0
         self._pending_noise: float | None = None
         self._grad_at: tuple[float, float] | None = None
+        self._last_y = 0.0  # the value push_gradient pushed last (value_at_last)
 
     # ----------------------------------------------------------------------------- state
     @property
@@ -152,6 +153,7 @@ class SlidingWindowGP:
         if _k.push_sample(self._L, self._Py, self._slot, self._K_slots, self._work, self._fp, self._st, x0, x1, y):
             self.rebuild()
         self._grad_at = (x0, x1)
+        self._last_y = y
         fp = self._fp
         return float(fp[_k.GRAD0]), float(fp[_k.GRAD1])
 
@@ -165,6 +167,16 @@ class SlidingWindowGP:
         # M - W^T W cancels where the samples pin the gradient down far below the prior (long length scales,
         # dense samples): rounding can leave it indefinite, which no covariance is
         return nearest_psd_2x2(c00, c01, c11)
+
+    def value_at_last(self) -> tuple[float, float]:
+        """(mean, variance) of the field at the last pushed position (push_gradient's), the pushed sample
+        included: the prediction from the samples before it (eqs. 4-5, from the same pass as the gradient),
+        updated by that sample as a scalar Kalman step."""
+        fp = self._fp
+        mean, var, s2 = float(fp[_k.PRED_MEAN]), max(float(fp[_k.PRED_VAR]), 0.0), float(fp[_k.NOISE_VAR])
+        y = self._last_y
+        gain = var / (var + s2) if var + s2 > 0.0 else 0.0
+        return mean + gain * (y - mean), (1.0 - gain) * var
 
     def set_noise(self, noise_std: float, defer: bool = False) -> None:
         """A new noise std for every sample in the window: the factor is rebuilt now, or (defer) at the

@@ -76,6 +76,10 @@ class ControlConfig:
         lambda v: all(w >= 0 for w in v) and (not v or sum(v) > 0),
         "non-negative numbers with a positive sum ([] turns the filter off)",
     )
+    # the chlorophyll the law, engagement and return band read: "average", the weighted average of the last
+    # samples (measurement_weights, the paper's); "estimate", the gradient estimator's value at the vehicle once it
+    # gives a gradient (the GP's posterior mean, the LSQ plane's value), the average before
+    measurement: str = _spec("average", lambda v: v in ("average", "estimate"), "'average' or 'estimate'")
     gradient_filter: str = _spec("kalman", lambda v: v in ("lowpass", "kalman"), "'lowpass' or 'kalman'")
     gradient_alpha: float = _spec(0.97, lambda v: 0 <= v < 1, "in [0, 1)")  # the lowpass (paper eq. 14)
     kalman_inflation: float = _spec(1.0, _pos, "> 0")  # the kalman filter's estimate covariance multiplier

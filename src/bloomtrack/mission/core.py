@@ -10,7 +10,8 @@ simulated, recorded or real.  Drivers (simulate.py, replay, live.py) feed it and
 One step (`step`), at the sample rate:
   navigation     the fix if it is consistent with dead reckoning, else dead reckoning on heading and speed
   sanity         NaN, out-of-range and spike samples are skipped; a reading stuck for stuck_s aborts
-  estimate       weighted moving average of the sample; the gradient estimator (GP or LSQ)
+  estimate       weighted moving average of the sample; the gradient estimator (GP or LSQ); with
+                 control.measurement = "estimate" the filtered measurement is then the estimator's value
   engagement     engaged once the filtered measurement reaches engage_fraction * delta_ref with a
                  gradient; off the front (|filtered - delta_ref| > front_band) for front_lost_s -> back to the plan
   safety         operating area, chart (off it, on land, too near land), energy, fix age, distance from
@@ -488,6 +489,12 @@ class TrackerCore:
         self.law = FrontTrackingLaw(ctl.alpha_seek, ctl.alpha_follow, ctl.delta_ref, ctl.follow_side)
         self._follow_away = cfg.fleet.follow_away  # until the first engagement (fleet.follow_away)
         self.wma = WeightedMovingAverage(ctl.measurement_weights) if ctl.measurement_weights else None
+        self._measure_estimate = ctl.measurement == "estimate"
+        if self._measure_estimate and not callable(getattr(estimator, "value", None)):
+            raise MissionConfigError(
+                f"control.measurement = 'estimate' needs an estimator with a value at the vehicle (GP, LSQ); "
+                f"{type(estimator).__name__} has none"
+            )
         self.lowpass = LowPassGradient(ctl.gradient_alpha)
         self.kalman = None
         if ctl.gradient_filter == "kalman":
@@ -865,6 +872,8 @@ class TrackerCore:
                 if est is not None:
                     gx, gy = est
                     have_grad = True
+                    if self._measure_estimate:
+                        self.filtered = self.estimator.value()
         if nav_code:
             code, detail = (
                 nav_code,
