@@ -333,8 +333,9 @@ def test_bridge_command_with_console_flies_and_reports(pure, tmp_path):
 @pytest.mark.parametrize("sensor_position", ["navigation", "actual"])
 def test_the_vehicle_sim_reads_a_trial_map_where_the_simulation_driver_does(real_files, sensor_position):
     """A field trial's virtual sensor on the simulated vehicle reads the map at the vehicle's navigation (its GPS
-    fix, which it also sends with the sample), as SAM's did and as the simulation driver does; with
-    trial.sensor_position = "actual", at the vehicle's true position."""
+    fixes fused with dead reckoning, a jump rejected, the position it also sends with the sample), as SAM's did and
+    as the simulation driver does; with trial.sensor_position = "actual", at the vehicle's true position.  Either
+    way the sample carries the navigation position, which a 100-m GPS jump at 20 s does not move."""
     from bloomtrack.mission.pipeline import load_world
     from bloomtrack.ros.vehicle_sim import VehicleSim
 
@@ -351,12 +352,21 @@ def test_the_vehicle_sim_reads_a_trial_map_where_the_simulation_driver_does(real
         def publish(self, kind, msg) -> None:
             self.sent.append((kind, msg))
 
-    cfg = load_config(ROOT / "configs" / "field_trial.toml", [f"trial.sensor_position={sensor_position}"])
+    cfg = load_config(
+        ROOT / "configs" / "field_trial.toml",
+        [f"trial.sensor_position={sensor_position}", "faults.gps_jump=[[20.0, 100.0, 0.0]]"],
+    )
     world = load_world(cfg, REAL_DATA_DIR)
     transport = Recorder()
     run = VehicleSim(cfg, world, transport, speedup=1e6).run(max_steps=40)
     samples = [m for kind, m in transport.sent if kind == "chlorophyll_sampling"]
     assert len(samples) == len(run.track) == 40
+    fixes = np.array([world.frame.to_xy_scalar(m["longitude"], m["latitude"]) for k, m in transport.sent if k == "gps"])
+    tagged = np.array([world.frame.to_xy_scalar(m["lon"], m["lat"]) for m in samples])
+    assert np.hypot(*(fixes[20] - fixes[19])) > 90.0  # the fix jumps ...
+    assert np.hypot(*np.diff(tagged, axis=0).T).max() < 3.0  # ... the navigation does not
+    truth = run.track[["x", "y"]].to_numpy()
+    assert np.hypot(*(tagged - truth).T).max() < 3.0 and np.abs(tagged - fixes).max() > 1e-3  # filtered, not the fix
     at_sample = np.array([world.value_at(*world.frame.to_xy_scalar(m["lon"], m["lat"])) for m in samples])
     at_true = np.array([world.value_at(x, y) for x, y in zip(run.track["x"], run.track["y"])])
     read = run.track["chl_true"].to_numpy()

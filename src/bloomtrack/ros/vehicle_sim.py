@@ -134,6 +134,7 @@ class VehicleSim:
         deaf=(),
         gps_per_step: int = 1,
     ) -> None:
+        from ..mission.core import Navigator
         from ..mission.simulate import build_vehicle, current_vector
         from ..sensors import GPS, ChlorophyllSensor
 
@@ -153,6 +154,9 @@ class VehicleSim:
         x0, y0 = world.frame.to_xy_scalar(cfg.start.lon, cfg.start.lat)
         heading0 = math.radians(90.0 - cfg.start.bearing_deg)
         self.vehicle = build_vehicle(cfg, (x0, y0), heading0)
+        # the vehicle's own navigation filter (GPS fused with dead reckoning, jumps rejected), as SAM's: the tracker
+        # core's Navigator with the core's settings, fed the same fixes, heading and speed
+        self.nav = Navigator((x0, y0), cfg.sanity.gps_jump_m, cfg.sensor.gps_noise_m)
         self.current = current_vector
         self.t0_unix = unix_day_start(cfg.data.day)
         self._wp: tuple | None = None  # (t answered, x, y, speed)
@@ -199,7 +203,8 @@ class VehicleSim:
 
         cfg, world, veh = self.cfg, self.world, self.vehicle
         # a field trial's virtual sensor reads its map where the vehicle's navigation puts it, as SAM's did at sea
-        # (its fix; without one, where the vehicle is): the simulation driver's convention (trial.sensor_position)
+        # (its navigation filter: fixes fused with dead reckoning, a jump rejected), and sends that position with the
+        # sample: the simulation driver's convention (trial.sensor_position)
         at_nav = senses_at_navigation(cfg)
         dt = cfg.dt_s
         n_max = max_steps if max_steps is not None else int(cfg.limits.max_time_s / dt) + 2
@@ -218,7 +223,8 @@ class VehicleSim:
                 break
             x, y = veh.position
             fix = self.gps.fix(t, x, y)  # the GPS and the sensor draw from streams of their own: order is free
-            sx, sy = fix if at_nav and fix is not None else (x, y)
+            self.nav.update(t, fix, veh.heading, veh.speed)
+            sx, sy = (self.nav.x, self.nav.y) if at_nav else (x, y)
             true = world.value_at(sx, sy)
             if true != true and not world.is_water(np.array([sx, sy])):
                 end = "left the data (land or off the grid)"
@@ -241,9 +247,8 @@ class VehicleSim:
                         self.transport.publish(
                             "gps", dict(gps, latitude=lat + self.offset[1], longitude=lon + self.offset[0])
                         )
-                else:
-                    lon, lat = world.frame.to_lonlat_scalar(x, y)  # the vehicle's own estimate, for the sample
             if not silent and not self._muted("chlorophyll_sampling", t):
+                lon, lat = world.frame.to_lonlat_scalar(self.nav.x, self.nav.y)  # where the vehicle believes it is
                 self.transport.publish(
                     "chlorophyll_sampling",
                     {
