@@ -23,7 +23,6 @@ from tempfile import TemporaryDirectory
 
 import numpy as np
 
-from bloomtrack.gp import _online_kernels
 from bloomtrack.metrics import TRACK
 from bloomtrack.mission import load_config, load_world
 from bloomtrack.mission.pipeline import build_estimator, run_pipeline
@@ -71,12 +70,14 @@ def gp_prediction(ds, estimator) -> tuple[float, float]:
     of the weight var / (var + noise^2) the posterior mean gives the sample."""
     tracking = ds["phase"].values == TRACK
     x, y, v = ds["nav_x"].values, ds["nav_y"].values, ds["chl_measured"].values
-    fp, std, gain = estimator.gp._fp, [], []
+    std, gain = [], []
     for i in range(v.size):
         if np.isfinite(v[i]) and estimator.step(float(x[i]), float(y[i]), float(v[i])) is not None and tracking[i]:
-            var, noise2 = max(fp[_online_kernels.PRED_VAR], 0.0), fp[_online_kernels.NOISE_VAR]
-            std.append(np.sqrt(var))
-            gain.append(var / (var + noise2))
+            # the posterior variance with the sample is (1 - w) var = w s^2, w = var / (var + s^2) its weight
+            post, noise2 = estimator.gp.value_at_last()[1], estimator.gp.noise_std**2
+            w = post / noise2
+            std.append(np.sqrt(post / (1.0 - w)) if w < 1.0 else np.inf)
+            gain.append(w)
     return float(np.median(std)), float(np.median(gain))
 
 

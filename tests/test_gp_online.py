@@ -129,8 +129,9 @@ def test_lsq_recovers_a_plane():
 
 def test_the_value_at_the_last_push_is_the_posterior_mean_and_variance_there_with_that_sample():
     """value_at_last against sklearn's fit of the whole window (the newest sample included), after every push of
-    a sliding window that rebuilds (its newest sample then moves to the front of the factor); the estimators'
-    value() is that mean (the GP) and the plane's value at the last position (LSQ)."""
+    a sliding window that rebuilds (its newest sample then moves to the front of the factor) and takes a deferred
+    noise level at a rebuild (the push before it holds the old one); the estimators' value() is that mean (the
+    GP) and the plane's value at the last position (LSQ)."""
     rng = np.random.default_rng(4)
     kernel = Matern32(4.0, (300.0, 500.0))
     window = 30
@@ -139,14 +140,19 @@ def test_the_value_at_the_last_push_is_the_posterior_mean_and_variance_there_wit
     y = field(P) + rng.normal(0, NOISE, len(P))
     worst_mean = worst_var = 0.0
     for i in range(len(P)):
+        if i == 100:
+            gp.set_noise(2 * NOISE, defer=True)  # taken at the next rebuild: the pushes before it use the old one
+        noise = gp.noise_std  # the factor's noise when the push comes (a deferred one only after the rebuild)
         gp.push_gradient(P[i, 0], P[i, 1], y[i])
         lo = max(0, i + 1 - window)
-        sk = sk_fit(kernel, P[lo : i + 1], y[lo : i + 1])
+        k = ConstantKernel(kernel.variance, "fixed") * Matern(list(kernel.lengthscales), nu=1.5,
+                                                                length_scale_bounds="fixed")  # fmt: skip
+        sk = GaussianProcessRegressor(k, alpha=noise**2, optimizer=None).fit(P[lo : i + 1], y[lo : i + 1])
         mean, std = sk.predict(P[i : i + 1], return_std=True)
         got_mean, got_var = gp.value_at_last()
         worst_mean = max(worst_mean, abs(got_mean - mean[0]))
-        worst_var = max(worst_var, abs(got_var - std[0] ** 2) / NOISE**2)
-    assert gp.rebuilds > 10
+        worst_var = max(worst_var, abs(got_var - std[0] ** 2) / noise**2)
+    assert gp.rebuilds > 10 and gp.noise_std == 2 * NOISE
     assert worst_mean < 1e-9 and worst_var < 1e-6
     # the estimator adds its constant mean back; LSQ gives its plane at the last position
     est = GPGradientEstimator(kernel, NOISE, window=window)

@@ -12,7 +12,8 @@ passes few arguments (numba's dispatch cost grows with each one):
 - fp: inv_l0, inv_l1, variance, m0, m1 (diagonal of M, eq. 2), variance + noise^2, min pivot^2,
   noise^2; then out: the gradient at the last pushed position from the samples before it (2), the
   entries (00, 01, 11) of W^T W, W = L^-1 G (its posterior covariance is variance M - W^T W), and the
-  posterior mean and variance of the field there from the samples before it (c . z and variance - c . c);
+  posterior mean and variance of the field there (solve_columns: from the samples before it, c . z and
+  variance - c . c; push_sample: with the pushed sample too);
 - st: m (samples held), r (length of the reversed segment R), pushes, jitter events, rebuild_every.
 """
 
@@ -201,7 +202,8 @@ def delete_row(L, Py, slot, m, k):
 def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value, gradient=True):
     """One push: drop the oldest if full, append (x, value) as the last row of L; returns True when a
     rebuild is due.  With gradient, fp[GRAD0:GRAD1+1] gets the mean gradient at x from the samples before
-    it (and fp[WW00:WW11+1] its W^T W); without, they are left as they were."""
+    it (and fp[WW00:WW11+1] its W^T W) and fp[PRED_MEAN], fp[PRED_VAR] the field's posterior mean and
+    variance at x with this sample; without, they are left as they were."""
     cap = L.shape[0]
     m = st[M]
     r = st[R]
@@ -228,6 +230,12 @@ def push_sample(L, Py, slot, K_slots, work, fp, st, x0, x1, value, gradient=True
         g1 = 0.0
         fp[PRED_MEAN] = 0.0
         fp[PRED_VAR] = fp[VARIANCE]
+    if gradient:  # the field at x with this sample too: the prediction updated by it (a scalar Kalman step)
+        var = max(fp[PRED_VAR], 0.0)
+        s2 = fp[NOISE_VAR]
+        gain = var / (var + s2) if var + s2 > 0.0 else 0.0
+        fp[PRED_MEAN] += gain * (value - fp[PRED_MEAN])
+        fp[PRED_VAR] = (1.0 - gain) * var
     if d2 < fp[MIN_PIVOT2]:
         d2 = fp[MIN_PIVOT2]
         st[JITTER] += 1

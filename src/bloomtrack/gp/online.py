@@ -82,7 +82,6 @@ class SlidingWindowGP:
         self._rebuild_jitter = 0
         self._pending_noise: float | None = None
         self._grad_at: tuple[float, float] | None = None
-        self._last_y = 0.0  # the value push_gradient pushed last (value_at_last)
 
     # ----------------------------------------------------------------------------- state
     @property
@@ -153,7 +152,6 @@ class SlidingWindowGP:
         if _k.push_sample(self._L, self._Py, self._slot, self._K_slots, self._work, self._fp, self._st, x0, x1, y):
             self.rebuild()
         self._grad_at = (x0, x1)
-        self._last_y = y
         fp = self._fp
         return float(fp[_k.GRAD0]), float(fp[_k.GRAD1])
 
@@ -169,14 +167,10 @@ class SlidingWindowGP:
         return nearest_psd_2x2(c00, c01, c11)
 
     def value_at_last(self) -> tuple[float, float]:
-        """(mean, variance) of the field at the last pushed position (push_gradient's), the pushed sample
+        """(mean, variance) of the field at the last pushed position (push or push_gradient), the pushed sample
         included: the prediction from the samples before it (eqs. 4-5, from the same pass as the gradient),
-        updated by that sample as a scalar Kalman step."""
-        fp = self._fp
-        mean, var, s2 = float(fp[_k.PRED_MEAN]), max(float(fp[_k.PRED_VAR]), 0.0), float(fp[_k.NOISE_VAR])
-        y = self._last_y
-        gain = var / (var + s2) if var + s2 > 0.0 else 0.0
-        return mean + gain * (y - mean), (1.0 - gain) * var
+        updated by that sample as a scalar Kalman step at the noise level the push used."""
+        return float(self._fp[_k.PRED_MEAN]), float(self._fp[_k.PRED_VAR])
 
     def set_noise(self, noise_std: float, defer: bool = False) -> None:
         """A new noise std for every sample in the window: the factor is rebuilt now, or (defer) at the
