@@ -29,7 +29,8 @@ class GradientEstimator(Protocol):
     def step(self, x: float, y: float, value: float) -> tuple[float, float] | None: ...
 
     def value(self) -> float:
-        """The estimator's chlorophyll at the last step's position (mg m-3), once step gave a gradient."""
+        """The estimator's chlorophyll at the last step's position (mg m-3), once step gave a gradient (what the
+        law reads with control.measurement = "estimate"; an estimator without it cannot be run so)."""
         ...
 
 

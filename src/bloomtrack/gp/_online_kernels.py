@@ -49,7 +49,7 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
     Writes work[0] = k(P, x), work[1] = c = L^-1 k; returns (c . c, grad), grad = (L^-1 G)^T (L^-1 y),
     the GP mean gradient at x from the first m samples (eq. 10); fp[WW00:WW11+1] = the entries of W^T W,
     W = L^-1 G, for the gradient's posterior covariance; fp[PRED_MEAN], fp[PRED_VAR] = the field's posterior
-    mean and variance at x (eqs. 4-5).  Rows go in pairs: the pair shares
+    mean and variance at x from the first m samples (eqs. 4-5).  Rows go in pairs: the pair shares
     the loads of the solved prefix, about 20 % faster than one row at a time.
     """
     inv_l0, inv_l1, variance, m0, m1 = fp[INV_L0], fp[INV_L1], fp[VARIANCE], fp[M0], fp[M1]
