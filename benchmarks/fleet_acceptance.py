@@ -16,7 +16,7 @@ its share of the front in the region, minimum separation, wall time; then the We
 the issue asks for.
 
 Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 3000] [--noise 0.001]
-      [--data-dir DIR] [--cases NAME]
+      [--data-dir DIR] [--cases NAME] [--set SECTION.KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -63,9 +63,10 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=1e-3, help="sensor noise std (mg m-3; the paper's 1e-3)")
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--cases", default="", help="only the fleet cases whose name contains this (and one vehicle)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="a setting for every run")
     args = ap.parse_args()
     T = args.hours * 3600.0
-    noise = [f"sensor.noise_std={args.noise}"]
+    noise = [f"sensor.noise_std={args.noise}", *args.set]  # with the --set settings: for every run
     paper = ROOT / "configs" / "paper_mission.toml"
     world = load_world(load_config(paper), args.data_dir)
     starts = starts_along_front(world, load_config(paper), 3, args.spacing)

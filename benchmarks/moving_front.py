@@ -15,7 +15,7 @@ the images interpolated in time (environment.field_images = interpolated), GP an
 interpolated images drifting too.
 
 Run:  python benchmarks/moving_front.py [--drift 0.2] [--bearings 270,0,90] [--seeds 3] [--tide 0.3] [--data-dir DIR]
-      python benchmarks/moving_front.py --images [--duration-s 21600] [--seeds 3]
+      python benchmarks/moving_front.py --images [--duration-s 21600] [--seeds 3]   (--set SECTION.KEY=VALUE: every run)
 """
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ def main() -> None:
     ap.add_argument("--images", action="store_true", help="the field interpolated between the daily images")
     ap.add_argument("--duration-s", type=float, default=None, help="s (default 10800; 21600 with --images)")
     ap.add_argument("--data-dir", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="a setting for every run")
     args = ap.parse_args()
     duration = args.duration_s or (21600.0 if args.images else 10800.0)
     base = [f"limits.max_time_s={duration}"]
@@ -88,7 +89,7 @@ def run_cases(cases: dict, label: str, args, tmp: str) -> None:
     for name, ov in cases.items():
         vals, ends, wall = [], set(), 0.0
         for seed in range(args.seeds):
-            cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov + [f"run.seed={seed}"])
+            cfg = load_config(ROOT / "configs" / "paper_mission.toml", ov + [f"run.seed={seed}", *args.set])
             out = Path(tmp) / f"{label}_{name.replace(' ', '_')}_{seed}"
             r = run_pipeline(cfg, out, data_dir=args.data_dir, kernel=OLCI_KERNEL, report=False)
             m = compute_metrics(read_log(r.mission.logdir))
