@@ -271,6 +271,24 @@ def test_the_law_reads_the_estimators_value_once_it_gives_a_gradient_with_measur
     assert np.max(np.abs(avg["chl_filtered"].values[full] - filtered[full])) > 1e-4
 
 
+def test_estimator_kernel_nu_builds_a_matern_52_gp_with_the_trained_hyperparameters(scenario, tmp_path):
+    from bloomtrack.gp import Matern52
+
+    cfg, world = scenario
+    est = build_estimator(cfg.set({"estimator.kernel_nu": 2.5}), SYNTHETIC_KERNEL, world)
+    plain = build_estimator(cfg, SYNTHETIC_KERNEL, world)
+    assert type(est.gp.kernel) is Matern52 and type(plain.gp.kernel) is not Matern52
+    assert (est.gp.kernel.variance, est.gp.kernel.lengthscales) == (
+        plain.gp.kernel.variance,
+        plain.gp.kernel.lengthscales,
+    )
+    c = cfg.set({"estimator.kernel_nu": 2.5, "limits.max_time_s": 400.0})
+    a = read_log(fly(c, world, tmp_path / "nu25").logdir)
+    b = read_log(fly(c.set({"estimator.kernel_nu": 1.5}), world, tmp_path / "nu15").logdir)
+    full = np.isfinite(a["grad_raw_x"].values)
+    assert full.sum() > 100 and not np.array_equal(a["grad_raw_x"].values[full], b["grad_raw_x"].values[full])
+
+
 def test_measurement_estimate_with_an_estimator_that_has_no_value_is_refused(scenario):
     from bloomtrack.mission.config import MissionConfigError
 

@@ -4,14 +4,14 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
 from bloomtrack.estimators import GPGradientEstimator, LSQGradientEstimator
-from bloomtrack.gp import GPRegressor, Matern32, SlidingWindowGP
+from bloomtrack.gp import GPRegressor, Matern32, Matern52, SlidingWindowGP
 
 NOISE = 1e-3
 
 
 def sk_fit(kernel, X, y):
     k = ConstantKernel(kernel.variance, "fixed") * Matern(
-        list(kernel.lengthscales), nu=1.5, length_scale_bounds="fixed"
+        list(kernel.lengthscales), nu=kernel.nu, length_scale_bounds="fixed"
     )
     return GaussianProcessRegressor(k, alpha=NOISE**2, optimizer=None).fit(X, y)
 
@@ -34,16 +34,17 @@ def field(p):
 
 
 @pytest.mark.parametrize(
-    "window, rebuild_every, angle_tol",
-    [(50, None, 1e-6), (40, 39, 1e-6), (40, 10**9, 1e-5)],
-    ids=["default-rebuilds", "longest-period", "never-rebuilt"],
+    "window, rebuild_every, angle_tol, kernel_class",
+    [(50, None, 1e-6, Matern32), (40, 39, 1e-6, Matern32), (40, 10**9, 1e-5, Matern32), (50, None, 1e-6, Matern52)],
+    ids=["default-rebuilds", "longest-period", "never-rebuilt", "matern-5/2"],
 )
-def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuild_every, angle_tol):
+def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuild_every, angle_tol, kernel_class):
     """Default: drops from a short N segment between rebuilds; longest period: N grows to the whole
     window.  Never rebuilt: every drop is a rank-one update of all the rows after the oldest, so the
-    round-off drift that rebuilds exist to bound shows (about 1e-6 rad after 2000 pushes)."""
+    round-off drift that rebuilds exist to bound shows (about 1e-6 rad after 2000 pushes).  Matern 5/2: the
+    same window with the smoother kernel (estimator.kernel_nu = 2.5) against sklearn's Matern(nu=2.5)."""
     rng = np.random.default_rng(1)
-    kernel = Matern32(4.0, (300.0, 500.0))
+    kernel = kernel_class(4.0, (300.0, 500.0))
     gp = SlidingWindowGP(kernel, NOISE, window=window, rebuild_every=rebuild_every)
     P = track(2000, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))

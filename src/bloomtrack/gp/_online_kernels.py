@@ -24,22 +24,38 @@ from numba import njit
 
 # indices into fp and st
 INV_L0, INV_L1, VARIANCE, M0, M1, DIAG, MIN_PIVOT2, NOISE_VAR, GRAD0, GRAD1, WW00, WW01, WW11 = range(13)
-PRED_MEAN, PRED_VAR = 13, 14
+PRED_MEAN, PRED_VAR, SMOOTH = 13, 14, 15  # SMOOTH: 0 for Matern 3/2, 1 for Matern 5/2 (inv_l, m scaled to it)
 M, R, PUSHES, JITTER, REBUILD_EVERY = range(5)
 
 _FAST = {"reassoc", "contract"}  # reassociation lets the dot products vectorise; NaN semantics kept
 
 
 @njit(cache=True, fastmath=_FAST)
-def _rhs(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1):
-    """Row i of the four right-hand sides: k(p_i, x), y_i and dk(x, p_i)/dx (eqs. 1-2, 9)."""
+def _offset(Py, i, x0, x1, inv_l0, inv_l1):
+    """(x - p_i) and the scaled distance r = |(x - p_i) inv_l| of row i."""
     d0 = x0 - Py[i, 0]
     d1 = x1 - Py[i, 1]
     s0 = d0 * inv_l0
     s1 = d1 * inv_l1
-    r = np.sqrt(s0 * s0 + s1 * s1)
+    return d0, d1, np.sqrt(s0 * s0 + s1 * s1)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _rhs(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1):
+    """Row i of the four right-hand sides: k(p_i, x), y_i and dk(x, p_i)/dx (eqs. 1-2, 9), Matern 3/2."""
+    d0, d1, r = _offset(Py, i, x0, x1, inv_l0, inv_l1)
     e = variance * np.exp(-r)
     return e * (1.0 + r), Py[i, 2], -e * m0 * d0, -e * m1 * d1
+
+
+@njit(cache=True, fastmath=_FAST)
+def _rhs52(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1):
+    """_rhs for the Matern 5/2 kernel (inv_l = sqrt(5) / l, m = 5 / (3 l^2)): k = variance (1 + r + r^2 / 3) e^-r,
+    dk/dx = -variance (1 + r) e^-r m (x - p)."""
+    d0, d1, r = _offset(Py, i, x0, x1, inv_l0, inv_l1)
+    e = variance * np.exp(-r)
+    g = e * (1.0 + r)
+    return e * (1.0 + r + r * r / 3.0), Py[i, 2], -g * m0 * d0, -g * m1 * d1
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -53,6 +69,7 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
     the loads of the solved prefix, about 20 % faster than one row at a time.
     """
     inv_l0, inv_l1, variance, m0, m1 = fp[INV_L0], fp[INV_L1], fp[VARIANCE], fp[M0], fp[M1]
+    smooth = fp[SMOOTH] != 0.0
     kraw = work[0]
     c = work[1]
     z = np.empty(m)
@@ -61,10 +78,16 @@ def solve_columns(L, Py, m, x0, x1, fp, work):
     i = 0
     while i < m:
         pair = i + 1 < m
-        ka, ya, ga0, ga1 = _rhs(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1)
+        if smooth:
+            ka, ya, ga0, ga1 = _rhs52(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1)
+        else:
+            ka, ya, ga0, ga1 = _rhs(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1)
         kraw[i] = ka
         if pair:
-            kb, yb, gb0, gb1 = _rhs(Py, i + 1, x0, x1, inv_l0, inv_l1, variance, m0, m1)
+            if smooth:
+                kb, yb, gb0, gb1 = _rhs52(Py, i + 1, x0, x1, inv_l0, inv_l1, variance, m0, m1)
+            else:
+                kb, yb, gb0, gb1 = _rhs(Py, i + 1, x0, x1, inv_l0, inv_l1, variance, m0, m1)
             kraw[i + 1] = kb
             for j in range(i):
                 la = L[i, j]
@@ -130,15 +153,22 @@ def solve_kernel_column(L, Py, m, x0, x1, fp, work):
     operations on k are those of solve_columns, but compiled on their own they vectorise differently: c can
     differ from solve_columns' in its last bits (round-off, 1e-15 of L's entries)."""
     inv_l0, inv_l1, variance, m0, m1 = fp[INV_L0], fp[INV_L1], fp[VARIANCE], fp[M0], fp[M1]
+    smooth = fp[SMOOTH] != 0.0
     kraw = work[0]
     c = work[1]
     i = 0
     while i < m:
         pair = i + 1 < m
-        ka = _rhs(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
+        if smooth:
+            ka = _rhs52(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
+        else:
+            ka = _rhs(Py, i, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
         kraw[i] = ka
         if pair:
-            kb = _rhs(Py, i + 1, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
+            if smooth:
+                kb = _rhs52(Py, i + 1, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
+            else:
+                kb = _rhs(Py, i + 1, x0, x1, inv_l0, inv_l1, variance, m0, m1)[0]
             kraw[i + 1] = kb
             for j in range(i):
                 cj = c[j]

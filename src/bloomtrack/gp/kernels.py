@@ -31,6 +31,7 @@ def _exp_neg(r: np.ndarray) -> np.ndarray:
 class Matern32:
     variance: float
     lengthscales: tuple[float, float]
+    nu = 1.5  # the smoothness (a class constant, not a field)
 
     def __post_init__(self) -> None:
         ls = tuple(float(v) for v in np.broadcast_to(np.asarray(self.lengthscales, dtype=float), (2,)))
@@ -105,3 +106,36 @@ class Matern32:
         d0 *= e
         d1 *= e
         return r, (r, d0, d1)
+
+
+SQRT5 = np.sqrt(5.0)
+
+
+@dataclass(frozen=True)
+class Matern52(Matern32):
+    """The Matern 5/2 kernel, the same parameters: k(a, b) = variance (1 + r + r^2 / 3) exp(-r), r = sqrt(5) |(a -
+    b) / l|; twice differentiable, so its mean gradient is smoother than 3/2's (benchmarks/kernel_smoothness.py).
+    For the online GP (estimator.kernel_nu = 2.5) with the hyperparameters trained as 3/2: training fits 3/2 only."""
+
+    nu = 2.5
+
+    def _scaled(self, A: np.ndarray) -> np.ndarray:
+        return np.asarray(A, dtype=float) * (SQRT5 / np.asarray(self.lengthscales))
+
+    def __call__(self, A, B=None) -> np.ndarray:
+        A = np.atleast_2d(A)
+        B = A if B is None else np.atleast_2d(B)
+        r = self._r(A, B)
+        return self.variance * (1.0 + r + r * r / 3.0) * _exp_neg(r)
+
+    def grad_first(self, A, B) -> np.ndarray:
+        """d k(a, b) / d a, shape (len(A), len(B), 2):  -variance (1 + r) exp(-r) M (a - b), M = diag(5 / (3 l^2))."""
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        B = np.atleast_2d(np.asarray(B, dtype=float))
+        r = self._r(A, B)
+        m = 5.0 / 3.0 / np.square(np.asarray(self.lengthscales))
+        diff = A[:, None, :] - B[None, :, :]
+        return -self.variance * ((1.0 + r) * _exp_neg(r))[..., None] * diff * m
+
+    def grad_theta_from_squares(self, sq0: np.ndarray, sq1: np.ndarray, overwrite: bool = False):
+        raise NotImplementedError("kernel training fits a Matern 3/2; a Matern 5/2 takes its hyperparameters")

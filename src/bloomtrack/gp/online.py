@@ -29,7 +29,7 @@ import numpy as np
 from scipy.linalg import blas, lapack
 
 from . import _online_kernels as _k
-from .kernels import SQRT3, Matern32
+from .kernels import SQRT3, SQRT5, Matern32
 
 
 def nearest_psd_2x2(c00: float, c01: float, c11: float) -> tuple[float, float, float]:
@@ -69,7 +69,7 @@ class SlidingWindowGP:
         # fastest at n = 150 and 200, 100-200 at n = 600 (benchmarks/bench_gp.py --rebuild-sweep): n / 4, at least 50
         self.rebuild_every = int(rebuild_every) if rebuild_every else max(1, min(max(50, cap // 4), cap // 2))
         self.min_pivot_rel = float(min_pivot_rel)
-        self._fp = np.zeros(15)  # the compiled kernels' parameters and outputs (see _online_kernels)
+        self._fp = np.zeros(16)  # the compiled kernels' parameters and outputs (see _online_kernels)
         self._load_kernel(kernel)
         self._apply_noise(self.noise_std)
         self._st = np.array([0, 0, 0, 0, self.rebuild_every], dtype=np.int64)
@@ -189,10 +189,14 @@ class SlidingWindowGP:
         """The kernel's parameters into fp: sqrt(3) / l, the variance and M's diagonal 3 / l^2 (eq. 2)."""
         self.kernel = kernel
         ls = np.asarray(kernel.lengthscales, dtype=float)
-        inv, m_diag = SQRT3 / ls, 3.0 / np.square(ls)
+        smooth = kernel.nu == 2.5  # Matern 5/2: sqrt(5) / l and 5 / (3 l^2)
+        if kernel.nu not in (1.5, 2.5):
+            raise ValueError(f"the online GP takes a Matern 3/2 or 5/2 kernel; got nu = {kernel.nu}")
+        inv, m_diag = (SQRT5 / ls, 5.0 / 3.0 / np.square(ls)) if smooth else (SQRT3 / ls, 3.0 / np.square(ls))
         fp = self._fp
         fp[_k.INV_L0], fp[_k.INV_L1], fp[_k.VARIANCE] = inv[0], inv[1], kernel.variance
         fp[_k.M0], fp[_k.M1] = m_diag[0], m_diag[1]
+        fp[_k.SMOOTH] = 1.0 if smooth else 0.0
         self._m_diag = (float(m_diag[0]), float(m_diag[1]))
 
     def set_kernel(self, kernel: Matern32, value_shift: float = 0.0) -> None:

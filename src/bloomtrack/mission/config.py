@@ -119,6 +119,9 @@ class EstimatorConfig(FieldMotion):
     # the GP's cost per sample grows as window^2, its memory as window^2 x 8 bytes: 5000 is 200 MB
     window: int = _spec(200, lambda v: 3 <= v <= 5000, "in [3, 5000]")
     lsq_window: int = _spec(20, lambda v: 3 <= v <= 100_000, "in [3, 100000]")
+    # the online GP's Matern smoothness: 1.5 (the paper's, the trained kernel's) or 2.5 (the trained variance and
+    # length scales in a Matern 5/2: smoother at the vehicle's scale, benchmarks/kernel_smoothness.py)
+    kernel_nu: float = _spec(1.5, lambda v: v in (1.5, 2.5), "1.5 or 2.5")
     noise_std: float | None = _spec(None, _pos, "> 0 (the GP's noise std; none: learned from the samples)")
     position_noise_m: float | None = _spec(None, _nonneg, ">= 0 (the GP's position noise; none: sensor.gps_noise_m)")
     # a fleet's GP re-fits its kernel on the pooled samples (GPGradientEstimator.refit_every)

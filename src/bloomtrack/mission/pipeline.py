@@ -14,6 +14,7 @@ from pathlib import Path
 from ..data.loader import open_chlorophyll
 from ..estimators import GPGradientEstimator, LSQGradientEstimator
 from ..field import Field
+from ..gp.kernels import Matern52
 from ..gp.training import KernelFit, train_kernel, training_days
 from .config import MissionConfig, MissionConfigError, changing_field
 from .simulate import MissionResult, simulate
@@ -244,7 +245,8 @@ def estimator_for(cfg: MissionConfig, kernel: KernelFit | None):
         est = cfg.estimator
         pos = est.position_noise_m if est.position_noise_m is not None else cfg.sensor.gps_noise_m
         refit_every = max(1, round(est.refit_kernel_s * cfg.sensor.rate_hz)) if est.refit_kernel_s else 0
-        return GPGradientEstimator(kernel.kernel, est.noise_std, window=est.window, position_noise_m=pos,
+        k = kernel.kernel if est.kernel_nu == 1.5 else Matern52(kernel.kernel.variance, kernel.kernel.lengthscales)
+        return GPGradientEstimator(k, est.noise_std, window=est.window, position_noise_m=pos,
                                    refit_every=refit_every, refit_samples=est.refit_samples,
                                    refit_points=est.refit_points)  # fmt: skip
     return LSQGradientEstimator(window=cfg.estimator.lsq_window)
