@@ -24,6 +24,7 @@ import numpy as np
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
+from bloomtrack.estimators import LSQGradientEstimator
 from bloomtrack.metrics import TRACK
 from bloomtrack.mission import load_config, load_world
 from bloomtrack.mission.pipeline import run_pipeline
@@ -42,9 +43,11 @@ def gp_at(kernel, P: np.ndarray, v: np.ndarray, x: np.ndarray, noise_std: float)
 
 
 def plane_at(P: np.ndarray, v: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, float]:
-    A = np.column_stack([P - P.mean(axis=0), np.ones(len(P))])
-    a, b, c = np.linalg.lstsq(A, v, rcond=None)[0]
-    return np.array([a, b]), float(c + np.array([a, b]) @ (x - P.mean(axis=0)))
+    """(gradient, value) of the library's LSQ plane through the window, at its last sample (x)."""
+    lsq = LSQGradientEstimator(window=len(P))
+    for (px, py), value in zip(P, v):
+        g = lsq.step(float(px), float(py), float(value))
+    return np.array(g), lsq.value()
 
 
 def main() -> None:

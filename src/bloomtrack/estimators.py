@@ -223,7 +223,8 @@ class LSQGradientEstimator:
         if self._count < self.window:
             return None
         X = self._xy - self._xy.mean(axis=0)  # centring removes c and keeps the system well scaled
-        v = self._v - self._v.mean()
+        mean_v = self._v.mean()
+        v = self._v - mean_v
         sxx, sxy, syy = float(X[:, 0] @ X[:, 0]), float(X[:, 0] @ X[:, 1]), float(X[:, 1] @ X[:, 1])
         sxv, syv = float(X[:, 0] @ v), float(X[:, 1] @ v)
         det = sxx * syy - sxy * sxy
@@ -232,12 +233,12 @@ class LSQGradientEstimator:
             r = v - a * X[:, 0] - b * X[:, 1]
             s2 = float(r @ r) / max(self.window - 3, 1)  # residual variance: the fit's own noise estimate
             self._cov = (s2 * syy / det, -s2 * sxy / det, s2 * sxx / det)
-            self._value = float(self._v.mean() + a * X[k, 0] + b * X[k, 1])
+            self._value = float(mean_v + a * X[k, 0] + b * X[k, 1])
             return np.array([a, b])
         # samples (nearly) on a line: the across-track slope is undetermined; minimum-norm solution
         coef, *_ = np.linalg.lstsq(X, v, rcond=None)
         self._cov = (np.inf, 0.0, np.inf)
-        self._value = float(self._v.mean() + X[k] @ coef)
+        self._value = float(mean_v + X[k] @ coef)
         return coef
 
     def value(self) -> float:
