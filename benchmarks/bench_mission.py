@@ -29,16 +29,21 @@ from common import DEFAULT_DATA, LOW_RES_KERNEL, ROOT
 
 
 class SklearnRefitEstimator:
-    """The reference's way: a fresh GaussianProcessRegressor on the window at every step."""
+    """The reference's way: a fresh GaussianProcessRegressor on the window at every step (the Matern of the
+    config's kernel_nu); its value at the vehicle (control.measurement = "estimate") is the fit's predictive mean
+    there updated with the new sample, as the library's GP gives it."""
 
-    def __init__(self, kernel, noise_std: float, window: int) -> None:
+    def __init__(self, kernel, noise_std: float, window: int, nu: float = 1.5) -> None:
         from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
-        self.kernel, self.noise_var, self.window = kernel, noise_std**2, window
+        from bloomtrack.gp.kernels import Matern52
+
+        self.kernel = kernel if nu == 1.5 else Matern52(kernel.variance, kernel.lengthscales)
+        self.noise_var, self.window = noise_std**2, window
         self.sk = ConstantKernel(kernel.variance, "fixed") * Matern(
-            list(kernel.lengthscales), nu=1.5, length_scale_bounds="fixed"
+            list(kernel.lengthscales), nu=nu, length_scale_bounds="fixed"
         )
-        self.P, self.y = [], []
+        self.P, self.y, self._value = [], [], float("nan")
 
     def step(self, x, y, value):
         from sklearn.gaussian_process import GaussianProcessRegressor
@@ -52,8 +57,14 @@ class SklearnRefitEstimator:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             gpr = GaussianProcessRegressor(self.sk, alpha=self.noise_var, optimizer=None).fit(P, yv)
+            mean, std = gpr.predict(self.P[-1][None], return_std=True)
+        gain = std[0] ** 2 / (std[0] ** 2 + self.noise_var)
+        self._value = float(mean[0] + gain * (self.y[-1] - mean[0]))
         g = (self.kernel.grad_first(self.P[-1][None], P)[0] * gpr.alpha_[:, None]).sum(axis=0)
         return float(g[0]), float(g[1])
+
+    def value(self) -> float:
+        return self._value
 
 
 def median_tracking_compute(logdir: Path) -> float:
@@ -100,9 +111,8 @@ def main() -> None:
         short, world, build_estimator(short, LOW_RES_KERNEL, world), tmp / "gp_short", kernel=LOW_RES_KERNEL
     )
     t0 = time.perf_counter()
-    naive = simulate(
-        short, world, SklearnRefitEstimator(LOW_RES_KERNEL.kernel, 1e-3, 200), tmp / "naive", kernel=LOW_RES_KERNEL
-    )
+    naive_estimator = SklearnRefitEstimator(LOW_RES_KERNEL.kernel, 1e-3, 200, short.estimator.kernel_nu)
+    naive = simulate(short, world, naive_estimator, tmp / "naive", kernel=LOW_RES_KERNEL)
     t_naive = time.perf_counter() - t0
     per_step_naive = t_naive / naive.steps
     whole_naive = per_step_naive * res.steps if n else t_naive

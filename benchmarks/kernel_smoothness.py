@@ -1,9 +1,11 @@
 """Would a smoother kernel serve the vehicle better?  Offline, on the windows of one closed-loop mission.
 
-The paper mission (library defaults, 2 hours from the paper's start, seed 0) is flown at each noise level; then,
+The paper mission (2 hours from the paper's start, seed 0; the online GP a Matern 3/2 and the law reading the
+three-sample average, the library's defaults until the study that this benchmark led to made them Matern 5/2 and
+the posterior mean) is flown at each noise level; then,
 at every 20th tracking step after the first 600 s, the window of the last 200 samples (navigation positions,
 measured values, the newest included) is fitted by scikit-learn's GaussianProcessRegressor with the mission's
-kernel hyperparameters (configs/kernels, the 300 m days before) as Matern nu = 1.5 (the paper's, the library's)
+kernel hyperparameters (configs/kernels, the 300 m days before) as Matern nu = 1.5 (the paper's)
 and as nu = 2.5 (the same variance and length scales), the noise std the true one.  Printed per noise level and
 estimator: the median and mean angle (rad) between the posterior mean's gradient at the vehicle (central
 differences, 5 cm) and the true gradient, the std of the posterior mean off the true chlorophyll there, and a
@@ -31,6 +33,8 @@ from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
+# the closed loop whose windows the table was measured on (15 Dec 2026, README)
+NU15_AVERAGE = ["estimator.kernel_nu=1.5", "control.measurement=average"]
 STEP_H_M = 0.05  # central-difference step for the posterior mean's gradient
 
 
@@ -68,7 +72,8 @@ def main() -> None:
     with TemporaryDirectory(prefix="bloomtrack-kernel-") as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # sklearn's convergence chatter: nothing is optimised here
         for noise in [float(s) for s in args.noise.split(",")]:
-            cfg = load_config(paper, [f"sensor.noise_std={noise}", "limits.max_time_s=7200", "run.seed=0"])
+            overrides = [f"sensor.noise_std={noise}", "limits.max_time_s=7200", "run.seed=0", *NU15_AVERAGE]
+            cfg = load_config(paper, overrides)
             r = run_pipeline(cfg, Path(tmp) / f"n{noise}", data_dir=args.data_dir, world=world, kernel=k, report=False)
             ds = read_log(r.mission.logdir)
             X = np.column_stack([ds["nav_x"].values, ds["nav_y"].values])

@@ -34,6 +34,8 @@ PAPER = [
     "estimator.noise_std=0.001",
     "control.gradient_filter=lowpass",
     "plan.seek=bearing",
+    "estimator.kernel_nu=1.5",
+    "control.measurement=average",
 ]
 CASES = {
     "GP, library defaults": [],

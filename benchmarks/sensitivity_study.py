@@ -1,10 +1,12 @@
 """The paper's sensitivity study both ways: GP vs LSQ gradient error over sensor noise, on Dask.
 
 Each variant is one sweep folder (resumable: a rerun skips what is done):
-- default: the library's defaults for both estimators (Kalman gradient filter; GP: learned noise,
+- default: the library's defaults for both estimators (Kalman gradient filter, the law reading each estimator's
+  chlorophyll at the vehicle: the GP's posterior mean, the LSQ plane's value; GP: Matern 5/2, learned noise,
   kernel trained on the previous days of the 300 m product);
-- estimate: the same, the law reading each estimator's chlorophyll at the vehicle (control.measurement =
-  "estimate": the GP's posterior mean, the LSQ plane's value) instead of the average of the last 3 samples;
+- average: the same, the law reading the paper's average of the last 3 samples (control.measurement =
+  "average");
+- matern32: the default GP as a Matern 3/2 (the paper's, estimator.kernel_nu = 1.5), and with the average too;
 - gradient filter off (the raw estimates steer): LSQ, and the GP with its noise parameter learned /
   equal to the true sensor noise / fixed at 1e-3 (the reference code's convention), each with the
   high-res (300 m) and the low-res (model, 2 km) kernel.
@@ -39,9 +41,12 @@ LOW_RES = {"data.training": "finland_forecast_14_04_17_04.nc"}
 VARIANTS = {
     "default/lsq": ("lsq", {}, "config"),
     "default/gp": ("gp", {}, "config"),
-    # the defaults, the law reading the estimator's own chlorophyll at the vehicle (GP posterior mean, LSQ plane)
-    "estimate/lsq": ("lsq", {"control.measurement": "estimate"}, "config"),
-    "estimate/gp": ("gp", {"control.measurement": "estimate"}, "config"),
+    # the defaults, the law reading the paper's average of the last samples instead of the estimator's value
+    "average/lsq": ("lsq", {"control.measurement": "average"}, "config"),
+    "average/gp": ("gp", {"control.measurement": "average"}, "config"),
+    # the GP as the paper's Matern 3/2 (compared with default/lsq), and with the average (with average/lsq)
+    "matern32/gp": ("gp", {"estimator.kernel_nu": 1.5}, "config"),
+    "matern32 average/gp": ("gp", {"estimator.kernel_nu": 1.5, "control.measurement": "average"}, "config"),
     "off/lsq": ("lsq", OFF, "config"),
     "off/gp high-res learned": ("gp", OFF, "config"),
     "off/gp high-res true": ("gp", OFF, "true"),
@@ -50,6 +55,9 @@ VARIANTS = {
     "off/gp low-res true": ("gp", {**OFF, **LOW_RES}, "true"),
     "off/gp low-res 1e-3": ("gp", {**OFF, **LOW_RES, "estimator.noise_std": 1e-3}, "config"),
 }
+
+# the LSQ variant a GP variant is compared with, where it is not the same group's
+LSQ_OF = {"matern32": "default/lsq", "matern32 average": "average/lsq"}
 
 
 def folder(out: Path, name: str) -> Path:
@@ -122,7 +130,8 @@ def main() -> None:
     for name in names:
         if "/lsq" in name:
             continue
-        lsq_name = name.split("/")[0] + "/lsq"
+        group = name.split("/")[0]
+        lsq_name = LSQ_OF.get(group, group + "/lsq")
         gp, lsq = tables[name], tables.get(lsq_name)
         for n in noise:
             g = gp[(gp["noise_std"] == n) & (gp["status"] == "ok")]["gradient_median_rad"].dropna().to_numpy()
@@ -157,7 +166,7 @@ def plot(tables: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True, constrained_layout=True)
-    panels = (("default", "estimate"), ("off",))
+    panels = (("default", "average", "matern32", "matern32 average"), ("off",))
     for ax, groups in zip(axes, panels):
         for name, df in tables.items():
             group, rest = name.split("/", 1)
@@ -165,8 +174,8 @@ def plot(tables: dict, path: Path) -> None:
                 continue
             s = summarise(df)
             s = s[np.isfinite(s["gradient_median_rad_mean"])]
-            style = ("k--" if group != "estimate" else "k:") if rest == "lsq" else "o-"
-            label = rest if group != "estimate" else f"{rest}, the estimator's chlorophyll"
+            style = ("k:" if group == "average" else "k--") if rest == "lsq" else ("o:" if "average" in group else "o-")
+            label = rest if group in ("default", "off") else f"{rest}, {group}"
             line = ax.plot(s["noise_std"], s["gradient_median_rad_mean"], style, label=label)[0]
             ax.fill_between(
                 s["noise_std"],

@@ -213,11 +213,12 @@ def test_every_event_of_a_step_is_logged_not_only_its_reason(scenario, tmp_path)
 
 def test_a_return_to_the_front_that_goes_on_after_a_pause_is_logged_again(scenario, tmp_path):
     """control.return_band: the return starts while tracking; the operator pauses, then resumes with the
-    vehicle still off the band: the return that follows is logged again (the operator sees why it turns)."""
+    vehicle still off the band: the return that follows is logged again (the operator sees why it turns).  The law
+    reads the three-sample average, whose noise takes it off so narrow a band (the GP's posterior mean does not)."""
     from bloomtrack.missionlog import log_events
 
     cfg, world = scenario
-    c = cfg.set({"control.return_band": 0.005})
+    c = cfg.set({"control.return_band": 0.005, "control.measurement": "average"})
     first = log_events(read_log(fly(c, world, tmp_path / "free").logdir))
     t_back = min(e["t"] for e in first if REASONS[e["code"]] == "return_to_front")
 
@@ -244,7 +245,7 @@ def test_a_return_to_the_front_that_goes_on_after_a_pause_is_logged_again(scenar
 def test_the_law_reads_the_estimators_value_once_it_gives_a_gradient_with_measurement_estimate(scenario, tmp_path):
     """control.measurement = "estimate": from the step the estimator first gives a gradient, the filtered
     measurement (what the law, engagement and return band read, logged as chl_filtered) is the estimator's own
-    value at the vehicle; before it, and with the default "average", the weighted average of the samples."""
+    value at the vehicle; before it, and with "average", the weighted average of the samples."""
     cfg, world = scenario
     seen = {}
 
@@ -272,12 +273,12 @@ def test_the_law_reads_the_estimators_value_once_it_gives_a_gradient_with_measur
 
 
 def test_estimator_kernel_nu_builds_a_matern_52_gp_with_the_trained_hyperparameters(scenario, tmp_path):
-    from bloomtrack.gp import Matern52
+    from bloomtrack.gp import Matern32, Matern52
 
     cfg, world = scenario
-    est = build_estimator(cfg.set({"estimator.kernel_nu": 2.5}), SYNTHETIC_KERNEL, world)
-    plain = build_estimator(cfg, SYNTHETIC_KERNEL, world)
-    assert type(est.gp.kernel) is Matern52 and type(plain.gp.kernel) is not Matern52
+    est = build_estimator(cfg, SYNTHETIC_KERNEL, world)  # the default, 2.5
+    plain = build_estimator(cfg.set({"estimator.kernel_nu": 1.5}), SYNTHETIC_KERNEL, world)
+    assert type(est.gp.kernel) is Matern52 and type(plain.gp.kernel) is Matern32 is type(SYNTHETIC_KERNEL.kernel)
     assert (est.gp.kernel.variance, est.gp.kernel.lengthscales) == (
         plain.gp.kernel.variance,
         plain.gp.kernel.lengthscales,
@@ -386,7 +387,9 @@ def test_a_core_refits_its_kernel_on_the_samples_other_vehicles_send(scenario):
                 for side in (30.0, 60.0):
                     core.receive_sample(float(k), x, y + side, float(world.value((x, y + side))))
             core.step(float(k), float(world.value((x, y))), (x, y), 0.0, 1.0)
-        refits[share] = (core.estimator.refits, core.estimator.gp.kernel != SYNTHETIC_KERNEL.kernel)
+        k, trained = core.estimator.gp.kernel, SYNTHETIC_KERNEL.kernel
+        refitted = (k.variance, k.lengthscales) != (trained.variance, trained.lengthscales)
+        refits[share] = (core.estimator.refits, refitted)
         core.close()
     assert refits == {True: (4, True), False: (0, False)}
 

@@ -3,7 +3,7 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
-from bloomtrack.gp import KernelFit, Matern32, _fpenv, train_kernel, training_days
+from bloomtrack.gp import KernelFit, Matern32, Matern52, _fpenv, train_kernel, training_days
 from bloomtrack.gp.training import day_nll_and_grad, summed_nll, summed_nll_and_grad
 
 RNG = np.random.default_rng(42)
@@ -35,16 +35,33 @@ def test_gradient_wrt_first_argument_matches_finite_differences():
         np.testing.assert_allclose(G[..., d], fd, rtol=1e-6, atol=1e-12)
 
 
-def test_gradient_wrt_log_hyperparameters_matches_finite_differences():
+@pytest.mark.parametrize("family", [Matern32, Matern52], ids=["matern-3/2", "matern-5/2"])
+def test_gradient_wrt_log_hyperparameters_matches_finite_differences(family):
+    kernel = family(KERNEL.variance, KERNEL.lengthscales)
     A = RNG.uniform(0, 3000, (12, 2))
-    K, dK = KERNEL.grad_theta(A)
-    np.testing.assert_allclose(K, KERNEL(A), rtol=1e-12)
+    K, dK = kernel.grad_theta(A)
+    np.testing.assert_allclose(K, kernel(A), rtol=1e-12)
     h = 1e-6
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        fd = (Matern32.from_theta(KERNEL.theta + e)(A) - Matern32.from_theta(KERNEL.theta - e)(A)) / (2 * h)
+        fd = (family.from_theta(kernel.theta + e)(A) - family.from_theta(kernel.theta - e)(A)) / (2 * h)
         np.testing.assert_allclose(dK[j], fd, rtol=1e-6, atol=1e-8)  # FD round-off ~1e-10 x variance / h
+
+
+def test_the_matern_52_likelihood_and_its_gradient_equal_sklearn():
+    """day_nll_and_grad with family=Matern52: sklearn's log marginal likelihood of Matern(nu=2.5) and its
+    gradient in log-hyperparameters (the online re-fit of a 5/2 GP maximises it)."""
+    noise = 0.05
+    kernel = Matern52(KERNEL.variance, KERNEL.lengthscales)
+    X = RNG.uniform(0, 6000, (80, 2))
+    y = np.linalg.cholesky(kernel(X) + 1e-8 * np.eye(80)) @ RNG.standard_normal(80) + RNG.normal(0, noise, 80)
+    nll, grad = day_nll_and_grad(kernel.theta, X, y, noise**2, family=Matern52)
+    sk = ConstantKernel(kernel.variance, (1e-5, 1e5)) * Matern(list(kernel.lengthscales), (1e-5, 1e7), nu=2.5)
+    gpr = GaussianProcessRegressor(sk, alpha=noise**2, optimizer=None, normalize_y=False).fit(X, y)
+    lml, lml_grad = gpr.log_marginal_likelihood(gpr.kernel_.theta, eval_gradient=True)
+    assert nll == pytest.approx(-lml, rel=1e-10)
+    np.testing.assert_allclose(grad, -lml_grad, rtol=1e-7, atol=1e-9)
 
 
 def _days(n_days=3, n=150, kernel=KERNEL, noise=0.05):

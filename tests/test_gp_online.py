@@ -309,20 +309,22 @@ def test_a_new_kernel_and_mean_give_the_fresh_fit_of_the_shifted_window_and_late
     assert gp.kernel == new
 
 
-def test_the_local_kernel_fit_recovers_length_scales_and_refuses_a_line():
+@pytest.mark.parametrize("family", [Matern32, Matern52], ids=["matern-3/2", "matern-5/2"])
+def test_the_local_kernel_fit_recovers_length_scales_and_refuses_a_line(family):
+    """The fit is of the start's family: a 5/2 GP's re-fit gives a 5/2 (the field drawn from one)."""
     from bloomtrack.gp.training import fit_local_kernel
 
     rng = np.random.default_rng(0)
-    truth = Matern32(2.0, (150.0, 60.0))
+    truth = family(2.0, (150.0, 60.0))
     X = rng.uniform(0, 400, (300, 2))
     f = np.linalg.cholesky(truth(X) + 1e-9 * np.eye(300)) @ rng.standard_normal(300)
     y = 7.0 + f + rng.normal(0, 0.01, 300)
-    kernel, mean = fit_local_kernel(X, y, 0.01, Matern32(10.0, (1000.0, 1000.0)))
-    assert abs(mean - y.mean()) < 1e-12
+    kernel, mean = fit_local_kernel(X, y, 0.01, family(10.0, (1000.0, 1000.0)))
+    assert type(kernel) is family and abs(mean - y.mean()) < 1e-12
     ratio = np.asarray(kernel.lengthscales) / truth.lengthscales
     assert np.all((ratio > 0.6) & (ratio < 1.6)), kernel
     line = np.column_stack([np.arange(300.0), 0.5 * np.arange(300.0) + rng.normal(0, 2.0, 300)])
-    assert fit_local_kernel(line, y, 0.01, Matern32(10.0, (1000.0, 1000.0))) is None
+    assert fit_local_kernel(line, y, 0.01, family(10.0, (1000.0, 1000.0))) is None
 
 
 def test_the_gp_estimator_refits_only_on_pooled_samples_that_spread_across():

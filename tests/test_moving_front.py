@@ -96,13 +96,13 @@ def test_the_return_point_drifts_with_a_front_the_tracker_knows_moves(tmp_path):
 
     moved = ["limits.max_time_s=3600.0", "environment.field_drift_m_s=0.2", "environment.field_drift_bearing_deg=270.0"]
     knows = ["estimator.field_drift_m_s=0.2", "estimator.field_drift_bearing_deg=270.0"]
-    ret = ["control.return_band=0.005", "control.return_ahead_m=50.0"]  # tracking errors of 0.01 mg m-3 leave it
+    ret = ["control.return_band=0.002", "control.return_ahead_m=50.0"]  # tracking errors of 0.003 mg m-3 leave it
     cfg = load_config(ROOT / "configs" / "paper_mission.toml", moved + knows + ret)
     r = run_pipeline(cfg, tmp_path, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
     ds = read_log(r.mission.logdir)
     assert compute_metrics(ds)["reached_front"]
     assert sum(e["code"] == REASON.return_to_front for e in log_events(ds)) >= 1
-    assert return_courses_checked(ds, 7.45, 0.005, 50.0, drift_m_s=(-0.2, 0.0)) > 20
+    assert return_courses_checked(ds, 7.45, 0.002, 50.0, drift_m_s=(-0.2, 0.0)) > 20
 
 
 def unaware_then_aware(tmp_path: Path, moved: list[str], knows: list[str]) -> Path:

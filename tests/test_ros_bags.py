@@ -44,16 +44,18 @@ def test_simulate_export_bag_replay_gives_the_simulations_metrics(trial, tmp_pat
     assert set(tables) == {"chlorophyll_sampling", "gradient", "lat_lon_offset", "dr", "gps", "vp", "wp", "wp_enable"}
     assert "scale = 100" in sidecar
     assert len(tables["wp_enable"]) == len(tables["wp"])  # enable before each waypoint, as SMaRC's live_wp wants
-    m = replay(bag, tmp_path / "out", kernel_path=kernel, data_dir=data_dir)
+    # gradients matched by time stamp only (max_gap_s under the 1 s between samples): with the default 10 s the
+    # last sample, which the simulation's final step logs without a gradient, takes the one before it
+    m = replay(bag, tmp_path / "out", kernel_path=kernel, data_dir=data_dir, max_gap_s=0.5)
     assert m["end_reason"] == "replayed from a ROS bag"
     for key in METRICS:
-        assert m[key] == pytest.approx(original[key], rel=0.01), key
+        assert m[key] == pytest.approx(original[key], rel=1e-5), key
     ds = read_log(logdir)  # the dr topic is the vehicle's navigation track (test_trial_replay.py)
     assert m["path_length_m"] == pytest.approx(np.hypot(np.diff(ds["nav_x"]), np.diff(ds["nav_y"])).sum(), rel=0.01)
     # and exactly what the CSV route gives
     ros = tmp_path / "ros"
     export_rostopics(logdir, ros)
-    via_csv = replay(ros, tmp_path / "csv", kernel_path=kernel, data_dir=data_dir)
+    via_csv = replay(ros, tmp_path / "csv", kernel_path=kernel, data_dir=data_dir, max_gap_s=0.5)
     for key in METRICS + ("path_length_m", "gp_gradient_error_median_rad", "samples_with_onboard_gradient"):
         assert m[key] == via_csv[key], key
 

@@ -143,14 +143,14 @@ def test_the_virtual_sensor_reads_the_map_where_the_navigation_puts_the_vehicle(
 
 def test_off_the_front_the_vehicle_heads_back_to_where_it_was_last_on_it(trial_log, tmp_path):
     """SAM-like at 0.1 m/s turns in 7.6 m: past the front, the law's local gradient of 3 m map cells swings
-    faster than it turns, and a run crossed into the bloom 30 m (seed 2).  control.return_band (0.25 in the
+    faster than it turns, and a run crossed into the bloom 27 m (seed 7).  control.return_band (0.25 in the
     trial config): beyond it, the course is the bearing to 10 m along the front from where the measurement
     was last within it (control.return_ahead_m), so the vehicle comes back and goes on along the front."""
     from bloomtrack.logschema import PHASE, REASON
     from bloomtrack.missionlog import log_events
 
     _, _, data_dir = trial_log
-    cfg = load_config(ROOT / "configs" / "field_trial.toml", ["run.seed=2"])
+    cfg = load_config(ROOT / "configs" / "field_trial.toml", ["run.seed=7"])
     assert cfg.control.return_band == 0.25
     logs = {}
     for band in (0.25, None):
@@ -306,7 +306,10 @@ def test_a_gradient_topic_cut_short_is_reported_and_not_carried_over(ros_dir, tr
     # only the samples the 26 messages cover are compared, and the report says so
     assert len(df) <= full["samples_with_onboard_gradient"] <= len(df) + 1  # + the ending step, 1 s after
     assert cut["samples_with_onboard_gradient"] <= 26 + 10
-    assert cut["onboard_vs_lsq"]["samples"] == cut["samples_with_onboard_gradient"]  # (no kernel: no GP)
+    # (no kernel: no GP) compared where the recomputed LSQ core tracks too: it engages on its own reading of the
+    # chlorophyll (its plane's value), a few samples after the vehicle did or before it
+    assert 0 < cut["onboard_vs_lsq"]["samples"] <= cut["samples_with_onboard_gradient"]
+    assert cut["onboard_vs_lsq"]["samples"] < full["onboard_vs_lsq"]["samples"] / 2
     assert cut["topics"]["gradient"]["messages"] == 26 and full["topics"]["gradient"]["messages"] == len(df)
     with pytest.raises(ReplayError, match=r"gradient topic ends .* \(--strict\)"):
         replay(ros_dir, tmp_path / "strict", data_dir=data_dir, strict=True)

@@ -174,8 +174,7 @@ class GPGradientEstimator:
             pool = pool[np.sort(pick)]
         fit = fit_local_kernel(pool[:, :2], pool[:, 2], self.noise_std(), self.gp.kernel)
         if fit is not None:
-            kernel, mean = fit
-            kernel = type(self.gp.kernel)(kernel.variance, kernel.lengthscales)  # the fitted 3/2's parameters, same nu
+            kernel, mean = fit  # of the GP's own nu
             self.gp.set_kernel(kernel, value_shift=self.mean_value - mean)
             self.mean_value = mean
             self.refits += 1

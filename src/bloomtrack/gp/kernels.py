@@ -115,7 +115,8 @@ SQRT5 = np.sqrt(5.0)
 class Matern52(Matern32):
     """The Matern 5/2 kernel, the same parameters: k(a, b) = variance (1 + r + r^2 / 3) exp(-r), r = sqrt(5) |(a -
     b) / l|; twice differentiable, so its mean gradient is smoother than 3/2's (benchmarks/kernel_smoothness.py).
-    For the online GP (estimator.kernel_nu = 2.5) with the hyperparameters trained as 3/2: training fits 3/2 only."""
+    The online GP's by default (estimator.kernel_nu = 2.5), with the hyperparameters the images' training fitted as
+    3/2; a fleet's online re-fit fits it as itself (gp.training.fit_local_kernel)."""
 
     nu = 2.5
 
@@ -138,4 +139,24 @@ class Matern52(Matern32):
         return -self.variance * ((1.0 + r) * _exp_neg(r))[..., None] * diff * m
 
     def grad_theta_from_squares(self, sq0: np.ndarray, sq1: np.ndarray, overwrite: bool = False):
-        raise NotImplementedError("kernel training fits a Matern 3/2; a Matern 5/2 takes its hyperparameters")
+        """grad_theta from the squared coordinate differences (Matern32's interface).
+
+        dk/dlog(variance) = k;  dk/dlog(l_d) = dk/dr dr/dlog(l_d) = variance e^-r (1 + r) / 3 5 (a_d - b_d)^2 / l_d^2.
+        """
+        m0, m1 = 5.0 / np.square(np.asarray(self.lengthscales))
+        d0 = np.multiply(sq0, m0, out=sq0 if overwrite else None)  # 5 (a0 - b0)^2 / l0^2
+        d1 = np.multiply(sq1, m1, out=sq1 if overwrite else None)
+        r = d0 + d1
+        np.sqrt(r, out=r)
+        e = _exp_neg(r)
+        e *= self.variance
+        t = r + 1.0
+        t *= e
+        t /= 3.0  # variance (1 + r) e^-r / 3
+        d0 *= t
+        d1 *= t
+        r *= r
+        r /= 3.0
+        r *= e
+        r += 3.0 * t  # K = variance (1 + r + r^2 / 3) e^-r
+        return r, (r, d0, d1)

@@ -45,15 +45,16 @@ class _Day:
 
 
 def day_nll_and_grad(
-    theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var: float, _day: _Day | None = None
+    theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var: float, _day: _Day | None = None, family=Matern32
 ) -> tuple[float, np.ndarray]:
     """-log p(y | X, theta) of one day and its gradient w.r.t. theta = log(variance, l_0, l_1) (eq. 3).
 
     nll = 1/2 y^T (K + s^2 I)^-1 y + 1/2 log|K + s^2 I| + n/2 log 2 pi
     d nll / d theta_j = 1/2 tr((K + s^2 I)^-1 dK_j) - 1/2 alpha^T dK_j alpha,  alpha = (K + s^2 I)^-1 y
-    with dK_0 = K, dK_d = variance e^-r 3 (a_d - b_d)^2 / l_d^2 (the kernel's grad_theta).
+    with dK_0 = K, dK_d = variance e^-r 3 (a_d - b_d)^2 / l_d^2 (the kernel's grad_theta; family: Matern32 or
+    Matern52).
     """
-    kernel = Matern32.from_theta(theta)
+    kernel = family.from_theta(theta)
     if _day is not None:
         K, (_, dK1, dK2) = kernel.grad_theta_from_squares(_day.sq0, _day.sq1)
     else:
@@ -277,10 +278,10 @@ LOCAL_LENGTHSCALE_BOUNDS_M = (20.0, 50_000.0)
 
 def fit_local_kernel(
     X: np.ndarray, y: np.ndarray, noise_std: float, start: Matern32, min_spread_m: float = 20.0
-) -> tuple[Matern32, float] | None:
-    """(kernel, mean): the Matern 3/2 kernel of maximum likelihood (eq. 3) for samples y - mean at X, the
-    mean their average, from `start` (warm: the last fit), at a fixed noise std; the online re-fit of a
-    fleet's pooled samples.  None when the samples cannot tell the two length scales apart: positions
+) -> tuple[Matern32, float] | None:  # start: a Matern32 or its subclass Matern52
+    """(kernel, mean): the kernel of maximum likelihood (eq. 3) for samples y - mean at X, of start's Matern
+    family (3/2 or 5/2), the mean their average, from `start` (warm: the last fit), at a fixed noise std; the
+    online re-fit of a fleet's pooled samples.  None when the samples cannot tell the two length scales apart: positions
     spread less than `min_spread_m` (std) across their main axis (one vehicle's track is a line), or a
     length scale at its lower bound (20 m: the fit explains noise).  At the upper bound (50 km) the field is
     a plane over the samples, which the GP then is too."""
@@ -296,13 +297,14 @@ def fit_local_kernel(
     v = max(float(np.var(y)), 1e-12)
     bounds = [(np.log(1e-4 * v), np.log(1e4 * v)), (lo, hi), (lo, hi)]
     x0 = np.clip(start.theta, [b[0] for b in bounds], [b[1] for b in bounds])
-    res = minimize(day_nll_and_grad, x0, args=(Xc, y - mean, float(noise_std) ** 2), jac=True, method="L-BFGS-B",
-                   bounds=bounds, options={"maxiter": 60})  # fmt: skip
+    family = type(start)
+    res = minimize(day_nll_and_grad, x0, args=(Xc, y - mean, float(noise_std) ** 2, None, family), jac=True,
+                   method="L-BFGS-B", bounds=bounds, options={"maxiter": 60})  # fmt: skip
     if not np.all(np.isfinite(res.x)) or res.fun >= _FAILED_NLL:
         return None
     if np.any(res.x[1:] <= lo + 1e-3):  # the shortest length scale allowed: fitting the noise
         return None
-    return Matern32.from_theta(res.x), mean
+    return family.from_theta(res.x), mean
 
 
 def training_days(

@@ -76,10 +76,10 @@ class ControlConfig:
         lambda v: all(w >= 0 for w in v) and (not v or sum(v) > 0),
         "non-negative numbers with a positive sum ([] turns the filter off)",
     )
-    # the chlorophyll the law, engagement and return band read: "average", the weighted average of the last
-    # samples (measurement_weights, the paper's); "estimate", the gradient estimator's value at the vehicle once it
-    # gives a gradient (the GP's posterior mean, the LSQ plane's value), the average before
-    measurement: str = _spec("average", lambda v: v in ("average", "estimate"), "'average' or 'estimate'")
+    # the chlorophyll the law, engagement and return band read: "estimate" (the default), the gradient estimator's
+    # value at the vehicle once it gives a gradient (the GP's posterior mean, the LSQ plane's value), the average
+    # before; "average", the weighted average of the last samples (measurement_weights, the paper's)
+    measurement: str = _spec("estimate", lambda v: v in ("average", "estimate"), "'average' or 'estimate'")
     gradient_filter: str = _spec("kalman", lambda v: v in ("lowpass", "kalman"), "'lowpass' or 'kalman'")
     gradient_alpha: float = _spec(0.97, lambda v: 0 <= v < 1, "in [0, 1)")  # the lowpass (paper eq. 14)
     kalman_inflation: float = _spec(1.0, _pos, "> 0")  # the kalman filter's estimate covariance multiplier
@@ -119,9 +119,9 @@ class EstimatorConfig(FieldMotion):
     # the GP's cost per sample grows as window^2, its memory as window^2 x 8 bytes: 5000 is 200 MB
     window: int = _spec(200, lambda v: 3 <= v <= 5000, "in [3, 5000]")
     lsq_window: int = _spec(20, lambda v: 3 <= v <= 100_000, "in [3, 100000]")
-    # the online GP's Matern smoothness: 1.5 (the paper's, the trained kernel's) or 2.5 (the trained variance and
-    # length scales in a Matern 5/2: smoother at the vehicle's scale, benchmarks/kernel_smoothness.py)
-    kernel_nu: float = _spec(1.5, lambda v: v in (1.5, 2.5), "1.5 or 2.5")
+    # the online GP's Matern smoothness: 2.5 (the default: the trained variance and length scales in a Matern 5/2,
+    # smoother at the vehicle's scale, benchmarks/kernel_smoothness.py) or 1.5 (the paper's, the trained kernel's)
+    kernel_nu: float = _spec(2.5, lambda v: v in (1.5, 2.5), "1.5 or 2.5")
     noise_std: float | None = _spec(None, _pos, "> 0 (the GP's noise std; none: learned from the samples)")
     position_noise_m: float | None = _spec(None, _nonneg, ">= 0 (the GP's position noise; none: sensor.gps_noise_m)")
     # a fleet's GP re-fits its kernel on the pooled samples (GPGradientEstimator.refit_every)
