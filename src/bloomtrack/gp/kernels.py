@@ -115,8 +115,8 @@ SQRT5 = np.sqrt(5.0)
 class Matern52(Matern32):
     """The Matern 5/2 kernel, the same parameters: k(a, b) = variance (1 + r + r^2 / 3) exp(-r), r = sqrt(5) |(a -
     b) / l|; twice differentiable, so its mean gradient is smoother than 3/2's (benchmarks/kernel_smoothness.py).
-    The online GP's by default (estimator.kernel_nu = 2.5), with the hyperparameters the images' training fitted as
-    3/2; a fleet's online re-fit fits it as itself (gp.training.fit_local_kernel)."""
+    The default online GP (estimator.kernel_nu = 2.5), with the hyperparameters the images' training fitted as a
+    3/2; a fleet's online re-fit fits it as a 5/2 (gp.training.fit_local_kernel)."""
 
     nu = 2.5
 
