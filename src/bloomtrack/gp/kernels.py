@@ -32,6 +32,7 @@ class Matern32:
     variance: float
     lengthscales: tuple[float, float]
     nu = 1.5  # the smoothness (a class constant, not a field)
+    _R2 = 3.0  # r^2 = _R2 |(a - b) / l|^2 (3 for nu = 3/2, 5 for 5/2)
 
     def __post_init__(self) -> None:
         ls = tuple(float(v) for v in np.broadcast_to(np.asarray(self.lengthscales, dtype=float), (2,)))
@@ -94,18 +95,23 @@ class Matern32:
         dk/dlog(variance) = k;  dk/dlog(l_d) = dk/dr dr/dlog(l_d) = variance e^-r 3 (a_d - b_d)^2 / l_d^2.
         Written in place: large temporaries cost page faults, which dominate on 1000-point days.
         """
-        m0, m1 = 3.0 / np.square(np.asarray(self.lengthscales))
-        d0 = np.multiply(sq0, m0, out=sq0 if overwrite else None)  # 3 (a0 - b0)^2 / l0^2
-        d1 = np.multiply(sq1, m1, out=sq1 if overwrite else None)
-        r = d0 + d1
-        np.sqrt(r, out=r)
-        e = _exp_neg(r)
-        e *= self.variance
+        d0, d1, r, e = self._scaled_squares(sq0, sq1, overwrite)
         r += 1.0
         r *= e  # K = variance (1 + r) e^-r
         d0 *= e
         d1 *= e
         return r, (r, d0, d1)
+
+    def _scaled_squares(self, sq0: np.ndarray, sq1: np.ndarray, overwrite: bool):
+        """_R2 (a_d - b_d)^2 / l_d^2 per axis (in sq0, sq1 when overwrite), r, and variance e^-r."""
+        m0, m1 = self._R2 / np.square(np.asarray(self.lengthscales))
+        d0 = np.multiply(sq0, m0, out=sq0 if overwrite else None)
+        d1 = np.multiply(sq1, m1, out=sq1 if overwrite else None)
+        r = d0 + d1
+        np.sqrt(r, out=r)
+        e = _exp_neg(r)
+        e *= self.variance
+        return d0, d1, r, e
 
 
 SQRT5 = np.sqrt(5.0)
@@ -119,6 +125,7 @@ class Matern52(Matern32):
     3/2; a fleet's online re-fit fits it as a 5/2 (gp.training.fit_local_kernel)."""
 
     nu = 2.5
+    _R2 = 5.0
 
     def _scaled(self, A: np.ndarray) -> np.ndarray:
         return np.asarray(A, dtype=float) * (SQRT5 / np.asarray(self.lengthscales))
@@ -143,13 +150,7 @@ class Matern52(Matern32):
 
         dk/dlog(variance) = k;  dk/dlog(l_d) = dk/dr dr/dlog(l_d) = variance e^-r (1 + r) / 3 5 (a_d - b_d)^2 / l_d^2.
         """
-        m0, m1 = 5.0 / np.square(np.asarray(self.lengthscales))
-        d0 = np.multiply(sq0, m0, out=sq0 if overwrite else None)  # 5 (a0 - b0)^2 / l0^2
-        d1 = np.multiply(sq1, m1, out=sq1 if overwrite else None)
-        r = d0 + d1
-        np.sqrt(r, out=r)
-        e = _exp_neg(r)
-        e *= self.variance
+        d0, d1, r, e = self._scaled_squares(sq0, sq1, overwrite)
         t = r + 1.0
         t *= e
         t /= 3.0  # variance (1 + r) e^-r / 3
