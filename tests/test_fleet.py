@@ -176,16 +176,21 @@ def test_front_coverage_is_taken_in_the_water_frame_of_a_drifting_world(world):
 def test_a_neighbour_is_carried_forward_over_the_link_delay():
     """Spacing and separation act on where a neighbour is now: its last fix carried forward at the velocity
     of its last batch (30 s of delay at 1 m/s is 30 m), for at most PREDICT_MAX_S; one sample: no velocity."""
-    from bloomtrack.mission.fleet import PREDICT_MAX_S, last_fix_and_velocity, predicted_xy
+    from bloomtrack.mission.fleet import PREDICT_MAX_S, last_fix_and_velocity, neighbours_at
 
     batch = [(float(t), 10.0 + 0.6 * t, 20.0 - 0.8 * t, 7.0) for t in range(100, 110)]
     known = last_fix_and_velocity(batch)
     assert known == pytest.approx((109.0, 75.4, -67.2, 0.6, -0.8))
-    assert predicted_xy(known, 139.0) == pytest.approx((75.4 + 18.0, -67.2 - 24.0))
-    assert predicted_xy(known, 109.0 + 10 * PREDICT_MAX_S) == pytest.approx(
-        (75.4 + 0.6 * PREDICT_MAX_S, -67.2 - 0.8 * PREDICT_MAX_S)
-    )
-    assert predicted_xy(last_fix_and_velocity(batch[:1]), 500.0) == pytest.approx((70.0, -60.0))
+    now = neighbours_at({2: known}, 139.0)
+    assert now.positions[0] == pytest.approx((75.4 + 18.0, -67.2 - 24.0))
+    assert now.fixes[0] == pytest.approx((75.4, -67.2)) and now.ages_s == pytest.approx((30.0,))
+    late = neighbours_at({2: known}, 109.0 + 10 * PREDICT_MAX_S)
+    assert late.positions[0] == pytest.approx((75.4 + 0.6 * PREDICT_MAX_S, -67.2 - 0.8 * PREDICT_MAX_S))
+    assert late.ages_s == (PREDICT_MAX_S,)
+    assert neighbours_at({2: last_fix_and_velocity(batch[:1])}, 500.0).positions[0] == pytest.approx((70.0, -60.0))
+    # in vehicle order, whatever order the link learnt of them in
+    two = neighbours_at({5: (0.0, 1.0, 1.0, 0.0, 0.0), 1: known}, 109.0)
+    assert two.positions[0] == known[1:3] and two.positions[1] == (1.0, 1.0)
 
 
 def test_before_any_message_a_vehicle_knows_where_the_others_start():
@@ -250,6 +255,39 @@ def test_a_link_journal_cut_short_by_a_crash_reads_up_to_its_last_whole_line(tmp
     path.write_text(lines[0] + "\nnot json\n" + lines[1] + "\n")
     with pytest.raises(ValueError, match=r"link.jsonl: line 2 is not JSON"):
         read_link_journal(path)
+
+
+def test_a_vehicles_link_journal_is_on_disk_whenever_its_log_writes_rows(world, tmp_path, monkeypatch):
+    """A crash leaves the journal and the log at the same step: the journal is buffered, and its lines go to
+    disk (before_log_write) just before the log writes each block of rows."""
+    import importlib
+    from functools import partial
+
+    from bloomtrack.mission import fleet
+    from bloomtrack.missionlog import MissionLogWriter, StepLog
+
+    sim = importlib.import_module("bloomtrack.mission.simulate")  # the module; the package has a function of that name
+
+    written: dict = {}  # journal path -> lines its link has written so far
+    write_line, write_rows = fleet._VehicleLink._write, MissionLogWriter.write
+
+    def counting(self, t, **record):
+        write_line(self, t, **record)
+        written[self.journal_path] = written.get(self.journal_path, 0) + 1
+
+    checks = []  # (journal lines on disk, lines written) at each block of log rows
+
+    def checking(self, rows):
+        path = self.dir / fleet.LINK_JOURNAL
+        checks.append((len(path.read_text().splitlines()) if path.exists() else 0, written.get(path, 0)))
+        write_rows(self, rows)
+
+    monkeypatch.setattr(fleet._VehicleLink, "_write", counting)
+    monkeypatch.setattr(MissionLogWriter, "write", checking)
+    monkeypatch.setattr(sim, "StepLog", partial(StepLog, min_wall_s=0.0))  # a block every flush_every_s
+    fly(world, tmp_path, ["fleet.vehicles=2", "fleet.start_spacing_m=200.0", "run.flush_every_s=30"])
+    assert len(checks) >= 2 * 900 / 30 and max(n for _, n in checks) > 20
+    assert checks == [(n, n) for _, n in checks]
 
 
 def test_the_follow_side_away_from_the_nearest_neighbour():

@@ -144,6 +144,7 @@ class _VehicleLink:
         self.next_due = math.inf  # the earliest "deliver at" in the inbox
         # sender -> (t, x, y, vx, vy) of its last batch; before any, its start at t = 0 (the deployment plan)
         self.known: dict = {j: (0.0, *xy, 0.0, 0.0) for j, xy in enumerate(starts_xy) if j != k}
+        self._known_sorted = KnownNeighbours(self.known)  # what the core is told at every step, by vehicle number
         self.boundary_xy: dict[int, tuple[float, float]] = {0: start_xy}  # this vehicle's true position
         self.counts = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0}
 
@@ -153,14 +154,15 @@ class _VehicleLink:
             message, self.unsent = self.unsent, None
             self.receive(self.channel.exchange(step, message))
         if self.journal_path is not None and self._journal is None:  # the log's directory exists by now
-            # a line at a time, each line one delivery: after a crash the journal holds every step's messages
-            # up to the log's last row (replay needs them); a new mission in the same directory starts it anew
-            self._journal = open(self.journal_path, "w", buffering=1)
+            # a line per delivery, to disk whenever the log writes its rows (before_log_write): after a crash
+            # the journal holds every step's messages up to the log's last row (replay needs them); a new
+            # mission in the same directory starts it anew
+            self._journal = open(self.journal_path, "w")
             self._write(0.0, known=self.known)
         if self.next_due <= t + 1e-9:
             self._deliver(t, core)
         if self.known:
-            core.feed(neighbours_at(self.known, t))
+            core.feed(self._known_sorted.at(t))
 
     def receive(self, messages: list) -> None:
         """Messages from the others (inbox items), each to be delivered when due."""
@@ -173,6 +175,11 @@ class _VehicleLink:
         step = int(round(t / self.dt)) + 1
         if step % self.period == 0:
             self._send(t, (row[COL.x], row[COL.y]), step)
+
+    def before_log_write(self) -> None:
+        """The log is about to write its rows: the journal's lines of the same steps go to disk first."""
+        if self._journal is not None:
+            self._journal.flush()
 
     def _send(self, t: float, xy: tuple[float, float], step: int) -> None:
         batch, self.outbox = self.outbox, []
@@ -214,6 +221,8 @@ class _VehicleLink:
                     shared.append((ts, x, y, value))
             if batch:
                 self.known[sender] = known[sender] = last_fix_and_velocity(batch)
+        if known:
+            self._known_sorted = KnownNeighbours(self.known)
         record = {name: v for name, v in (("shared", shared), ("known", known)) if v}
         if record:
             self._write(t, **record)
@@ -235,12 +244,31 @@ class _VehicleLink:
 PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this long after its last fix
 
 
+class KnownNeighbours:
+    """What a link knows of the others, `known` (vehicle -> (t, x, y, vx, vy) of its last batch), in vehicle
+    order, for the message it gives the core at every step (at).  Built when that knowledge changes (at a
+    delivery), so a step only carries the positions forward.  A neighbour's position at t is carried forward
+    from its last fix at its velocity then (dead reckoning over the link's delay, up to PREDICT_MAX_S): what
+    spacing and minimum separation act on."""
+
+    def __init__(self, known: dict) -> None:
+        self.kns = [known[j] for j in sorted(known)]
+        self.fixes = tuple(kn[1:3] for kn in self.kns)
+
+    def at(self, t: float) -> Neighbours:
+        """Each vehicle's position carried forward to t, its last fix and the fix's age (s)."""
+        ages, positions = [], []
+        for t1, x, y, vx, vy in self.kns:
+            age = min(max(t - t1, 0.0), PREDICT_MAX_S)
+            ages.append(age)
+            positions.append((x + vx * age, y + vy * age))
+        return Neighbours(t, tuple(positions), self.fixes, tuple(ages))
+
+
 def neighbours_at(known: dict, t: float) -> Neighbours:
     """What a link that knows `known` (vehicle -> (t, x, y, vx, vy) of its last batch) tells the core at t:
-    each vehicle's position carried forward (predicted_xy), its last fix and the fix's age (s)."""
-    kns = [known[j] for j in sorted(known)]
-    ages = tuple(min(max(t - kn[0], 0.0), PREDICT_MAX_S) for kn in kns)
-    return Neighbours(t, tuple(predicted_xy(kn, t) for kn in kns), tuple(kn[1:3] for kn in kns), ages)
+    each vehicle's position carried forward (KnownNeighbours), its last fix and the fix's age (s)."""
+    return KnownNeighbours(known).at(t)
 
 
 def read_link_journal(path: Path) -> tuple[dict[float, list], dict[float, dict]]:
@@ -273,14 +301,6 @@ def last_fix_and_velocity(batch: list) -> tuple[float, float, float, float, floa
     return (t1, x1, y1, (x1 - x0) / dt, (y1 - y0) / dt) if dt > 0 else (t1, x1, y1, 0.0, 0.0)
 
 
-def predicted_xy(known: tuple[float, float, float, float, float], t: float) -> tuple[float, float]:
-    """A neighbour's position at t, carried forward from its last fix at its velocity then (dead reckoning
-    over the link's delay, up to PREDICT_MAX_S): what spacing and minimum separation act on."""
-    t1, x, y, vx, vy = known
-    age = min(max(t - t1, 0.0), PREDICT_MAX_S)
-    return x + vx * age, y + vy * age
-
-
 @dataclass
 class _Chain:
     """Several StepHooks in order."""
@@ -294,6 +314,11 @@ class _Chain:
     def after_step(self, t: float, row: tuple, decision) -> None:
         for h in self.hooks:
             h.after_step(t, row, decision)
+
+    def before_log_write(self) -> None:
+        for h in self.hooks:
+            if hasattr(h, "before_log_write"):
+                h.before_log_write()
 
 
 def fleet_starts(cfg: MissionConfig, frame) -> list[tuple[float, float]]:
@@ -436,12 +461,13 @@ def usable_cores() -> int:
 
 
 def fleet_parallelism(cfg: MissionConfig, vehicle_hooks=None) -> str:
-    """How the fleet's vehicles run (fleet.parallel): "turns", all in this process, taking turns (the default:
-    on this project's 2-core machines three vehicles cost 2.7x one vehicle's wall time in turns, 3.1x in a
-    process per core, 3.6x in a process each; benchmarks/bench_fleet_turns.py); or "processes", forked, one
-    per core (no more than there are vehicles), each taking its share of the vehicles in turns, where forking
-    is safe: no per-vehicle hooks from the caller (the console's live in this process), not inside a daemon
-    process (a Dask worker's).  "auto" and "threads", the names of earlier versions, are "turns"."""
+    """How the fleet's vehicles run (fleet.parallel): "turns", all in this process, taking turns (the default,
+    which works anywhere); or "processes", forked, one per core (no more than there are vehicles), each taking
+    its share of the vehicles in turns, where forking is safe: no per-vehicle hooks from the caller (the
+    console's live in this process), not inside a daemon process (a Dask worker's).  Which is faster depends
+    on whether the machine's cores are free: on this project's shared 2-core machines 2 processes were 1.4x
+    faster than turns one day and 1.2x slower another (benchmarks/bench_fleet_turns.py, README).  "auto" and
+    "threads", the names of earlier versions, are "turns"."""
     import multiprocessing as mp
 
     if cfg.fleet.parallel != "processes" or cfg.fleet.vehicles == 1:

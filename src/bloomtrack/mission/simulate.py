@@ -152,6 +152,10 @@ class StepHooks(Protocol):
     def after_step(self, t: float, row: tuple, decision: Decision) -> None:
         """After: the step's log row (driver columns + decision + compute; truth columns not yet filled)."""
 
+    # optional: before_log_write() -> None, called just before the log writes its buffered rows to disk; a
+    # driver's own record of the same steps (a fleet link's journal) goes to disk there, so a crash leaves
+    # both at the same row
+
 
 def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core, prior, hooks):
     rng = np.random.default_rng(cfg.run.seed)
@@ -173,7 +177,14 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
     n_max = int(cfg.limits.max_time_s / dt) + 2
     writer = MissionLogWriter(logdir, mission_meta(cfg, world, kernel, core, meta_extra), fsync=cfg.run.fsync)
     at_nav = senses_at_navigation(cfg)  # where the sensor reads: core.navigation_position, or the vehicle
-    log = StepLog(writer, int(cfg.run.flush_every_s / dt), fill=lambda rows: truth_block(world, rows, at_nav))
+    before_write = getattr(hooks, "before_log_write", None)
+
+    def fill(rows: np.ndarray) -> None:
+        truth_block(world, rows, at_nav)
+        if before_write is not None:
+            before_write()
+
+    log = StepLog(writer, int(cfg.run.flush_every_s / dt), fill=fill)
     inputs: list | None = [] if record_inputs else None
     decisions: list | None = [] if record_inputs else None
     value_at, read, gps_fix = world.value_at, sensor.read, gps.fix
