@@ -138,6 +138,26 @@ def test_a_failing_run_is_recorded_and_the_others_complete(base, tmp_path, monke
     assert (df[df["status"] != "error"]["status"] == "ok").all() and len(df) == 4
 
 
+def test_a_folder_whose_runs_other_code_flew_is_refused(base, tmp_path, monkeypatch):
+    """A rerun skips the runs a folder holds, so a folder whose runs another version of the code flew is refused
+    (a table would mix them); the same code resumes it, and a folder with no runs yet takes any code."""
+    import json
+
+    out, specs = tmp_path / "out", grid([0.001], ["lsq"], 2)
+    run_sweep(base, specs[:1], out, kernel=KERNEL, data_dir=None, duration_s=300)
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["code"] == sweep_mod.code_identity() and len(record["code"]["source_sha256"]) == 12
+    assert len(run_sweep(base, specs, out, kernel=KERNEL, data_dir=None, duration_s=300)) == 2  # the same code
+    edited = {**sweep_mod.code_identity(), "source_sha256": "0123456789ab"}
+    monkeypatch.setattr(sweep_mod, "code_identity", lambda: edited)  # as after an edit of the package
+    with pytest.raises(sweep_mod.SweepError, match=r"its 2 run\(s\) were flown by other code \(bloomtrack .*, source"):
+        run_sweep(base, grid([0.001], ["lsq"], 3), out, kernel=KERNEL, data_dir=None, duration_s=300)
+    assert len(list((out / "runs").glob("*.parquet"))) == 2  # nothing touched
+    for p in (out / "runs").glob("*.parquet"):
+        p.unlink()
+    assert len(run_sweep(base, specs[:1], out, kernel=KERNEL, data_dir=None, duration_s=300)) == 1
+
+
 def test_leaving_the_data_early_is_its_own_status(base, tmp_path):
     cfg = base.set({"start.bearing_deg": 270.0, "start.lon": 20.45, "plan.seek": "bearing"})  # west, off the grid soon
     df = run_sweep(cfg, grid([0.001], ["lsq"], 1), tmp_path / "out", kernel=KERNEL, data_dir=None, duration_s=8000)

@@ -14,7 +14,9 @@
   reads them back as one table.
 - A run's identity is its full config and kernel (a hash in its id and file name): a folder holds
   one study.  Starting a study with other settings in a folder that holds one is refused, with the
-  settings that differ; `sweep.json` always describes the runs in the folder.
+  settings that differ; `sweep.json` always describes the runs in the folder, and the code that flew
+  them (code_identity): a folder whose runs other code flew is refused too, so a table never mixes
+  runs of two versions of the code.
 """
 
 from __future__ import annotations
@@ -241,8 +243,28 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
     return out
 
 
+@lru_cache(maxsize=1)
+def code_identity() -> dict:
+    """The code that flies a run: bloomtrack's version and a hash of its package's Python source (any edit to
+    it, an upgrade or a checkout of another commit changes the hash)."""
+    from .. import __version__
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return {"version": __version__, "source_sha256": h.hexdigest()[:12]}
+
+
+def _code_text(code: dict | None) -> str:
+    return (
+        f"bloomtrack {code['version']}, source {code['source_sha256']}" if code else "code that did not record itself"
+    )
+
+
 def check_folder(out: Path, record: dict) -> None:
-    """Refuse a study in a folder that holds another (different config or kernel), saying what differs."""
+    """Refuse a study in a folder that holds another (different config or kernel), or runs that other code flew,
+    saying what differs."""
     spec = out / SPEC_FILE
     if not spec.exists():
         stray = done_run_ids(out)
@@ -250,6 +272,12 @@ def check_folder(out: Path, record: dict) -> None:
             raise SweepError(f"{out}: holds {len(stray)} run(s) but no {SPEC_FILE}; use another -o")
         return
     old = json.loads(spec.read_text())
+    held = done_run_ids(out)
+    if held and old.get("code") != code_identity():
+        raise SweepError(
+            f"{out}: its {len(held)} run(s) were flown by other code ({_code_text(old.get('code'))}) than this "
+            f"({_code_text(code_identity())}): use another -o, or delete the folder to start again"
+        )
     if old.get("study_id") == record["study_id"]:
         return
     asked = {"config": record["config"], "kernel": record["kernel"], "gp_noise": record.get("gp_noise", "config")}
@@ -291,6 +319,7 @@ def run_sweep(
         "gp_noise": gp_noise,
         "duration_s": duration_s,
         "runs": sorted(ids.values()),
+        "code": code_identity(),
     }
     check_folder(out, record)
     old = json.loads((out / SPEC_FILE).read_text()) if (out / SPEC_FILE).exists() else {}
