@@ -147,7 +147,8 @@ class GradientKalman:
     measurement with the estimator's own covariance (the GP's posterior, LSQ's fit) times `inflation`
     (consecutive estimates share most of their window, so they are not independent).  Low noise ->
     small covariance -> the estimate is taken nearly as it is; high noise -> the filter averages.
-    `update_xy` returns the filtered gradient, whose direction the law uses.
+    `update_xy` returns the filtered gradient, whose direction the law uses.  The 3/2's increments serve the
+    Matern 5/2 GP too: the 5/2's own (growing as ds^2) made the filter too stiff and steered worse (README).
     """
 
     def __init__(self, variance: float, lengthscales_m: tuple[float, float], inflation: float = 1.0) -> None:
