@@ -286,7 +286,9 @@ def test_a_sample_added_without_its_gradient_gives_the_window_a_push_gives():
                 added.gradient_covariance(), pushed.gradient_covariance(), rtol=1e-9, atol=1e-12 * prior
             )
     np.testing.assert_array_equal(added.positions, pushed.positions)
-    np.testing.assert_allclose(added._L, pushed._L, rtol=0, atol=1e-12)
+    # up to round-off: the compiled passes may reassociate sums (fastmath), differently per CPU, and the kernel
+    # matrix's conditioning (variance / noise^2 = 4e6) takes eps to ~1e-10 of L's scale (7e-13 seen on an AMD EPYC)
+    np.testing.assert_allclose(added._L, pushed._L, rtol=0, atol=1e-10 * np.abs(pushed._L).max())
     assert added.rebuilds == pushed.rebuilds > 0
 
 
