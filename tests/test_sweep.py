@@ -147,6 +147,7 @@ def test_a_folder_whose_runs_other_code_flew_is_refused(base, tmp_path, monkeypa
     run_sweep(base, specs[:1], out, kernel=KERNEL, data_dir=None, duration_s=300)
     record = json.loads((out / "sweep.json").read_text())
     assert record["code"] == sweep_mod.code_identity() and len(record["code"]["source_sha256"]) == 12
+    assert (collect(out)["code_source"] == record["code"]["source_sha256"]).all()
     assert len(run_sweep(base, specs, out, kernel=KERNEL, data_dir=None, duration_s=300)) == 2  # the same code
     edited = {**sweep_mod.code_identity(), "source_sha256": "0123456789ab"}
     monkeypatch.setattr(sweep_mod, "code_identity", lambda: edited)  # as after an edit of the package
@@ -156,6 +157,24 @@ def test_a_folder_whose_runs_other_code_flew_is_refused(base, tmp_path, monkeypa
     for p in (out / "runs").glob("*.parquet"):
         p.unlink()
     assert len(run_sweep(base, specs[:1], out, kernel=KERNEL, data_dir=None, duration_s=300)) == 1
+
+
+def test_a_cluster_whose_workers_run_other_code_is_refused_before_any_run(base, tmp_path):
+    """Workers with another bloomtrack (a remote machine's) would fly other code: refused up front, naming them."""
+
+    class Cluster:  # what run_sweep asks of a Dask client before it submits anything
+        def run(self, fn):
+            return {"tcp://127.0.0.1:1": fn(), "tcp://127.0.0.1:2": {"version": "0.0.9", "source_sha256": "abc"}}
+
+        def submit(self, *args, **kwargs):  # pragma: no cover - must not be reached
+            raise AssertionError("a run was submitted to a cluster with other code")
+
+    with pytest.raises(
+        sweep_mod.SweepError, match=r"1 Dask worker\(s\) run other code .*127.0.0.1:2: bloomtrack 0.0.9"
+    ):
+        run_sweep(base, grid([0.001], ["lsq"], 1), tmp_path / "out", kernel=KERNEL, data_dir=None, duration_s=300,
+                  client=Cluster())  # fmt: skip
+    assert not (tmp_path / "out").exists()  # the folder untouched
 
 
 def test_leaving_the_data_early_is_its_own_status(base, tmp_path):

@@ -15,8 +15,9 @@
 - A run's identity is its full config and kernel (a hash in its id and file name): a folder holds
   one study.  Starting a study with other settings in a folder that holds one is refused, with the
   settings that differ; `sweep.json` always describes the runs in the folder, and the code that flew
-  them (code_identity): a folder whose runs other code flew is refused too, so a table never mixes
-  runs of two versions of the code.
+  them (code_identity): a folder whose runs other code flew is refused too, and so is a cluster whose
+  workers run other code (check_workers_code), so a table never mixes runs of two versions of the code;
+  each row says which code flew it (`code_source`).
 """
 
 from __future__ import annotations
@@ -164,6 +165,7 @@ def run_one(
         "seed": spec.seed,
         "duration_s": cfg.limits.max_time_s,
         "worker_pid": os.getpid(),
+        "code_source": code_identity()["source_sha256"],  # the code that flew it (run_sweep checks the workers')
     }
     t0 = time.perf_counter()
     logdir = Path(keep_log) / rid if keep_log else Path(tempfile.mkdtemp(prefix="bloomtrack-run-"))
@@ -262,6 +264,19 @@ def _code_text(code: dict | None) -> str:
     )
 
 
+def check_workers_code(client) -> None:
+    """Refuse a cluster whose workers run other code than this process (another version or checkout of bloomtrack
+    on a remote machine): their rows would not be this study's."""
+    ours = code_identity()
+    other = {w: c for w, c in client.run(code_identity).items() if c != ours}
+    if other:
+        raise SweepError(
+            f"{len(other)} Dask worker(s) run other code than this process ({_code_text(ours)}): "
+            + "; ".join(f"{w}: {_code_text(c)}" for w, c in sorted(other.items())[:4])
+            + ". Install the same bloomtrack on the workers."
+        )
+
+
 def check_folder(out: Path, record: dict) -> None:
     """Refuse a study in a folder that holds another (different config or kernel), or runs that other code flew,
     saying what differs."""
@@ -308,6 +323,8 @@ def run_sweep(
 
     gp_noise: "config" (the GP's noise parameter as configured; by default learned from the samples)
     or "true" (each run's GP told its sensor's noise std)."""
+    if client is not None:
+        check_workers_code(client)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     study = study_config(base, duration_s)
