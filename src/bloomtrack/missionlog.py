@@ -8,8 +8,8 @@ A log is a directory:
   reads it; appending raw rows costs microseconds (an Arrow record batch of 60 rows cost 250 us,
   measured);
 - ``events.jsonl``: one line per logged event (time, reason code, its text), flushed with the batches;
-- ``link.jsonl`` (a fleet vehicle's): what its link gave its core, a line per delivery, written at once
-  (mission.fleet);
+- ``link.jsonl`` (a fleet vehicle's): what its link gave its core, a line per delivery, flushed just
+  before each batch of rows (mission.fleet);
 - ``meta.json``: every setting in force, the kernel, the frame, the code tables, written before
   the first step and completed at the end;
 - ``trajectory.nc``: on completion, a CF-1.8 "trajectory" NetCDF of the whole log (coded columns
