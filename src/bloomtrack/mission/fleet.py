@@ -144,7 +144,7 @@ class _VehicleLink:
         self.next_due = math.inf  # the earliest "deliver at" in the inbox
         # sender -> (t, x, y, vx, vy) of its last batch; before any, its start at t = 0 (the deployment plan)
         self.known: dict = {j: (0.0, *xy, 0.0, 0.0) for j, xy in enumerate(starts_xy) if j != k}
-        self._known_sorted = KnownNeighbours(self.known)  # what the core is told at every step, by vehicle number
+        self._neighbours = KnownNeighbours(self.known)  # what the core is told at every step, by vehicle number
         self.boundary_xy: dict[int, tuple[float, float]] = {0: start_xy}  # this vehicle's true position
         self.counts = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0}
 
@@ -162,7 +162,7 @@ class _VehicleLink:
         if self.next_due <= t + 1e-9:
             self._deliver(t, core)
         if self.known:
-            core.feed(self._known_sorted.at(t))
+            core.feed(self._neighbours.at(t))
 
     def receive(self, messages: list) -> None:
         """Messages from the others (inbox items), each to be delivered when due."""
@@ -222,7 +222,7 @@ class _VehicleLink:
             if batch:
                 self.known[sender] = known[sender] = last_fix_and_velocity(batch)
         if known:
-            self._known_sorted = KnownNeighbours(self.known)
+            self._neighbours = KnownNeighbours(self.known)
         record = {name: v for name, v in (("shared", shared), ("known", known)) if v}
         if record:
             self._write(t, **record)
@@ -252,13 +252,13 @@ class KnownNeighbours:
     spacing and minimum separation act on."""
 
     def __init__(self, known: dict) -> None:
-        self.kns = [known[j] for j in sorted(known)]
-        self.fixes = tuple(kn[1:3] for kn in self.kns)
+        self.last = [known[j] for j in sorted(known)]  # (t, x, y, vx, vy) of each, in vehicle order
+        self.fixes = tuple(kn[1:3] for kn in self.last)
 
     def at(self, t: float) -> Neighbours:
         """Each vehicle's position carried forward to t, its last fix and the fix's age (s)."""
         ages, positions = [], []
-        for t1, x, y, vx, vy in self.kns:
+        for t1, x, y, vx, vy in self.last:
             age = min(max(t - t1, 0.0), PREDICT_MAX_S)
             ages.append(age)
             positions.append((x + vx * age, y + vy * age))
