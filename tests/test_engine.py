@@ -343,7 +343,7 @@ def test_a_neighbour_inside_the_separation_margin_is_steered_away_from(scenario)
     for margin in (10.0, 0.0):
         core = synthetic_core(cfg.set({"fleet.min_separation_m": 50.0, "fleet.separation_margin_m": margin}), world)
         x, y = core.start_xy
-        core.set_neighbours([(x, y + 55.0)], [(x, y + 55.0)])
+        core.set_neighbours([(0.0, x, y + 55.0, 0.0, 0.0)])  # (t_fix, x, y, vx, vy), fresh
         d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
         courses[margin] = (d.course, d.reason_code == REASONS.index("vehicle_too_close"))
         core.close()
@@ -361,13 +361,44 @@ def test_separation_keeps_farther_clear_of_an_older_fix(scenario):
         c = cfg.set({"fleet.min_separation_m": 50.0, "fleet.separation_margin_m": 10.0})
         core = synthetic_core(c.set({"fleet.separation_growth_m_s": growth}), world)
         x, y = core.start_xy
-        core.set_neighbours([(x, y + 70.0)], [(x, y + 70.0)], [age_s])
+        core.set_neighbours([(-age_s, x, y + 70.0, 0.0, 0.0)])  # a fix age_s old at t = 0
         d = core.step(0.0, 2.0, (x, y), 0.0, 1.0)
         steered[growth, age_s] = d.reason_code == REASONS.index("vehicle_too_close")
         if steered[growth, age_s]:
             assert d.course == pytest.approx(-math.pi / 2)
         core.close()
     assert steered == {(0.3, 0.0): False, (0.3, 60.0): True, (0.0, 60.0): False}
+
+
+def test_neighbours_too_far_to_matter_are_skipped_with_the_same_answer(scenario):
+    """A core skips spacing and separation when every neighbour's fix is beyond the reach where neither it nor
+    its position carried forward (up to PREDICT_MAX_S at its velocity) can act; the answer must be the one the
+    full checks give.  Random neighbours around the reach, some steered away from, some slowing or speeding
+    the vehicle, some skipped: every answer equals the full checks'."""
+    cfg, world = scenario
+    c = cfg.set({"fleet.min_separation_m": 50.0, "fleet.spacing_m": 500.0, "fleet.spacing_gain": 0.5})
+    core = synthetic_core(c, world)
+    x, y = core.start_xy
+    rng = np.random.default_rng(3)
+    kinds = {"skipped": 0, "steered away": 0, "speed changed": 0}
+    for _ in range(3000):
+        t = 1000.0
+        last = [
+            (t - rng.uniform(0.0, 400.0), x + rng.uniform(-1300, 1300), y + rng.uniform(-1300, 1300),
+             *rng.uniform(-1.5, 1.5, 2))
+            for _ in range(rng.integers(1, 4))
+        ]  # fmt: skip
+        course, fx, fy, tracking = rng.uniform(-math.pi, math.pi), *rng.normal(size=2), bool(rng.integers(2))
+        core.set_neighbours(last)
+        skipped = all(math.hypot(nx - x, ny - y) > r for nx, ny, r in core._neighbour_reach)
+        fast = core._fleet_adjust(t, x, y, course, 1.0, fx, fy, tracking)
+        core._neighbour_reach = tuple((nx, ny, math.inf) for nx, ny, _ in core._neighbour_reach)  # never skip
+        assert fast == core._fleet_adjust(t, x, y, course, 1.0, fx, fy, tracking)
+        kinds["skipped"] += skipped
+        kinds["steered away"] += fast[2]
+        kinds["speed changed"] += fast[1] != 1.0
+    core.close()
+    assert min(kinds.values()) > 50, kinds  # 1422, 77 and 279 of 3000
 
 
 def test_a_core_refits_its_kernel_on_the_samples_other_vehicles_send(scenario):

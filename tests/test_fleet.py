@@ -176,47 +176,52 @@ def test_front_coverage_is_taken_in_the_water_frame_of_a_drifting_world(world):
 def test_a_neighbour_is_carried_forward_over_the_link_delay():
     """Spacing and separation act on where a neighbour is now: its last fix carried forward at the velocity
     of its last batch (30 s of delay at 1 m/s is 30 m), for at most PREDICT_MAX_S; one sample: no velocity."""
-    from bloomtrack.mission.fleet import PREDICT_MAX_S, last_fix_and_velocity, neighbours_at
+    from bloomtrack.mission.core import PREDICT_MAX_S, carried_forward
+    from bloomtrack.mission.fleet import known_in_order, last_fix_and_velocity
 
     batch = [(float(t), 10.0 + 0.6 * t, 20.0 - 0.8 * t, 7.0) for t in range(100, 110)]
     known = last_fix_and_velocity(batch)
     assert known == pytest.approx((109.0, 75.4, -67.2, 0.6, -0.8))
-    now = neighbours_at({2: known}, 139.0)
-    assert now.positions[0] == pytest.approx((75.4 + 18.0, -67.2 - 24.0))
-    assert now.fixes[0] == pytest.approx((75.4, -67.2)) and now.ages_s == pytest.approx((30.0,))
-    late = neighbours_at({2: known}, 109.0 + 10 * PREDICT_MAX_S)
-    assert late.positions[0] == pytest.approx((75.4 + 0.6 * PREDICT_MAX_S, -67.2 - 0.8 * PREDICT_MAX_S))
-    assert late.ages_s == (PREDICT_MAX_S,)
-    assert neighbours_at({2: last_fix_and_velocity(batch[:1])}, 500.0).positions[0] == pytest.approx((70.0, -60.0))
+    positions, ages = carried_forward([known], 139.0)
+    assert positions[0] == pytest.approx((75.4 + 18.0, -67.2 - 24.0)) and ages == pytest.approx((30.0,))
+    positions, ages = carried_forward([known], 109.0 + 10 * PREDICT_MAX_S)
+    assert positions[0] == pytest.approx((75.4 + 0.6 * PREDICT_MAX_S, -67.2 - 0.8 * PREDICT_MAX_S))
+    assert ages == (PREDICT_MAX_S,)
+    assert carried_forward([last_fix_and_velocity(batch[:1])], 500.0)[0][0] == pytest.approx((70.0, -60.0))
     # in vehicle order, whatever order the link learnt of them in
-    two = neighbours_at({5: (0.0, 1.0, 1.0, 0.0, 0.0), 1: known}, 109.0)
-    assert two.positions[0] == known[1:3] and two.positions[1] == (1.0, 1.0)
+    assert known_in_order({5: (0.0, 1.0, 1.0, 0.0, 0.0), 1: known}) == (known, (0.0, 1.0, 1.0, 0.0, 0.0))
 
 
 def test_before_any_message_a_vehicle_knows_where_the_others_start():
     """The deployment plan: until a batch arrives, a vehicle's core has the others at their starts (for
     spacing and separation), their age counting from t = 0; a batch replaces that with the sender's track."""
+    from bloomtrack.mission.core import carried_forward
     from bloomtrack.mission.fleet import _VehicleLink
     from bloomtrack.mission.messages import Neighbours
 
     class Core:
         nav = type("Nav", (), {"x": 0.0, "y": 0.0})()
+        told: list = []
 
         def feed(self, msg):  # what the link gives a TrackerCore: Shared samples, then the Neighbours
             if isinstance(msg, Neighbours):
-                self.seen = (list(msg.positions), list(msg.fixes), list(msg.ages_s))
+                self.told.append(msg)
 
     cfg = load_config(PAPER, ["fleet.vehicles=3", "fleet.link_delay_s=0.0"])
     starts = [(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)]
     link = _VehicleLink(cfg, 1, starts, channel=None)
     core = Core()
     link.before_step(5.0, core)  # not a link boundary: nothing exchanged
-    assert core.seen == ([(0.0, 0.0), (120.0, 0.0)], [(0.0, 0.0), (120.0, 0.0)], [5.0, 5.0])
+    assert core.told == [(5.0, ((0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 120.0, 0.0, 0.0, 0.0)))]
+    assert carried_forward(core.told[0].last, 5.0) == (((0.0, 0.0), (120.0, 0.0)), (5.0, 5.0))
+    link.before_step(6.0, core)  # nothing new: the core carries them forward itself
+    assert len(core.told) == 1
     batch = [(float(t), 1.0 * t, 2.0, 7.0) for t in range(6)]  # east at 1 m/s, last fix (5, 2) at 5 s
     link.receive([(6.0, 0, 10, (5.0, 2.0), batch)])  # vehicle 0's first batch, due at 6 s, in range
     link.before_step(7.0, core)
-    assert core.seen[0][0] == pytest.approx((7.0, 2.0)) and core.seen[1][0] == (5.0, 2.0)
-    assert core.seen[2] == [2.0, 7.0] and core.seen[0][1] == (120.0, 0.0)
+    assert len(core.told) == 2 and core.told[1].last[0] == pytest.approx((5.0, 5.0, 2.0, 1.0, 0.0))
+    positions, ages = carried_forward(core.told[1].last, 7.0)
+    assert positions == (pytest.approx((7.0, 2.0)), (120.0, 0.0)) and ages == (2.0, 7.0)
 
 
 def test_a_fleet_vehicles_log_replays_with_what_its_link_gave_it(world, tmp_path):

@@ -58,6 +58,21 @@ def one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
+PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this long after its last fix
+
+
+def carried_forward(last: Sequence[tuple], t: float) -> tuple[tuple, tuple]:
+    """Each neighbour's position at t, carried forward from its last fix at its velocity then (dead reckoning
+    over the link's delay and losses, for at most PREDICT_MAX_S), and the fix's age (s).  last: (t_fix, x, y,
+    vx, vy) of each."""
+    ages, positions = [], []
+    for t1, x, y, vx, vy in last:
+        age = min(max(t - t1, 0.0), PREDICT_MAX_S)
+        ages.append(age)
+        positions.append((x + vx * age, y + vy * age))
+    return tuple(positions), tuple(ages)
+
+
 def follow_side_away(x: float, y: float, gx: float, gy: float, neighbours: list[tuple[float, float]]) -> int:
     """The law's follow side whose follow direction R(side x 90 deg) g leads away from the nearest of the
     neighbours (fleet.follow_away); 0 when that neighbour lies straight up or down the gradient."""
@@ -475,9 +490,8 @@ class TrackerCore:
         self.cfg = cfg
         self.frame = frame
         self.estimator = estimator
-        self.neighbours: tuple[tuple[float, float], ...] = ()  # the others' positions now (the driver's estimate)
-        self._neighbour_fixes: tuple[tuple[float, float], ...] = ()  # their last fixes: separation keeps clear of both
-        self._neighbour_ages: tuple[float, ...] = ()  # seconds since each last fix
+        self.neighbours: tuple[tuple, ...] = ()  # the others' last fixes as (t_fix, x, y, vx, vy) (set_neighbours)
+        self._neighbour_reach: tuple[tuple[float, float, float], ...] = ()  # (x, y, r): nothing to do beyond r of it
         from ..moving import drift_of
 
         # the field's drift as the tracker knows it (None: a frozen field), with its current forecast
@@ -605,7 +619,7 @@ class TrackerCore:
         elif isinstance(msg, Shared):
             self.receive_sample(msg.sample_t, msg.x, msg.y, msg.value)
         elif isinstance(msg, Neighbours):
-            self.set_neighbours(msg.positions, msg.fixes, msg.ages_s)
+            self.set_neighbours(msg.last)
         else:
             raise TypeError(f"TrackerCore.feed: not a message: {msg!r}")
         return None
@@ -637,31 +651,43 @@ class TrackerCore:
             x, y = x - dx, y - dy
         self.estimator.receive(x, y, value)
 
-    def set_neighbours(
-        self,
-        positions: Sequence[tuple[float, float]],
-        last_fixes: Sequence[tuple[float, float]] | None = None,
-        ages_s: Sequence[float] | None = None,
-    ) -> None:
-        """The other vehicles' positions now (m, this frame; the driver's estimate from what the link brought),
-        for spacing and separation, their last fixes as received, which separation also keeps clear of (an
-        estimate carried over a delayed link can be wrong where a vehicle turned), and the seconds since each
-        fix, for which separation keeps fleet.separation_growth_m_s farther out per second (None: all fresh)."""
-        self.neighbours = tuple(positions)  # tuples: a Neighbours message's own, not copied
-        self._neighbour_fixes = tuple(last_fixes) if last_fixes is not None else ()
-        self._neighbour_ages = tuple(ages_s) if ages_s is not None else (0.0,) * len(self.neighbours)
+    def set_neighbours(self, last: Sequence[tuple[float, float, float, float, float]]) -> None:
+        """The other vehicles' last fixes as the link delivered them: (t_fix, x, y, vx, vy) each (mission time, m in
+        this frame, their velocity over their last batch, m/s).  At each step the core carries them forward
+        (carried_forward) for spacing and separation, and keeps clear of the fixes themselves too (an estimate
+        carried over a delayed link can be wrong where a vehicle turned), fleet.separation_growth_m_s farther
+        out for every second since the fix."""
+        self.neighbours = tuple(tuple(kn) for kn in last)
+        fl = self.cfg.fleet
+        keep_m = fl.min_separation_m + fl.separation_margin_m + fl.separation_growth_m_s * PREDICT_MAX_S
+        base_m = max(fl.spacing_m, keep_m if fl.min_separation_m > 0 else 0.0)
+        # beyond base + its speed x PREDICT_MAX_S of its fix, neither a neighbour's fix nor its position carried
+        # forward is inside spacing_m or the largest keep-out (with a margin for rounding): _fleet_adjust's
+        # answer there is to change nothing
+        self._neighbour_reach = tuple(
+            (x, y, (base_m + math.hypot(vx, vy) * PREDICT_MAX_S) * (1.0 + 1e-9) + 1e-6) for _, x, y, vx, vy in last
+        )
 
-    def _fleet_adjust(self, x: float, y: float, course: float, speed: float, fx: float, fy: float, tracking: bool):
+    def _fleet_adjust(
+        self, t: float, x: float, y: float, course: float, speed: float, fx: float, fy: float, tracking: bool
+    ):
         """Minimum separation (steer straight away from a vehicle, its estimated position now or its last fix,
         nearer than fleet.min_separation_m + separation_margin_m + separation_growth_m_s x the fix's age) and,
         while tracking, spacing along the front (fx, fy: the follow direction): a neighbour ahead nearer than
         fleet.spacing_m slows this vehicle, one behind speeds it up.  Returns (course, speed, too_close)."""
+        for nx, ny, reach in self._neighbour_reach:
+            if math.hypot(nx - x, ny - y) <= reach:
+                break
+        else:
+            return course, speed, False  # every neighbour too far to matter (set_neighbours)
         fl = self.cfg.fleet
+        positions, ages = carried_forward(self.neighbours, t)
         near, near_d = None, math.inf  # the nearest point inside its keep-out: (dx, dy), distance
         if fl.min_separation_m > 0:
             keep_m, growth = fl.min_separation_m + fl.separation_margin_m, fl.separation_growth_m_s
-            for points in (self.neighbours, self._neighbour_fixes):  # vehicle j's keep-out for both of its points
-                for (nx, ny), age in zip(points, self._neighbour_ages):
+            fixes = [kn[1:3] for kn in self.neighbours]
+            for points in (positions, fixes):  # vehicle j's keep-out for both of its points
+                for (nx, ny), age in zip(points, ages):
                     dx, dy = nx - x, ny - y
                     d = math.hypot(dx, dy)
                     if d < keep_m + growth * age and d < near_d:
@@ -670,7 +696,7 @@ class TrackerCore:
             return math.atan2(-near[1], -near[0]), speed, True
         fn = math.hypot(fx, fy) if tracking and math.isfinite(fx) else 0.0
         factor = 0.0
-        for nx, ny in self.neighbours if fn > 0 else ():
+        for nx, ny in positions if fn > 0 else ():
             dx, dy = nx - x, ny - y
             d = math.hypot(dx, dy)
             if d < fl.spacing_m:
@@ -889,7 +915,7 @@ class TrackerCore:
             code, detail = eng, ("front engaged" if eng == REASON.front_engaged else "front lost: back to the plan")
         if eng == REASON.front_engaged and self._follow_away and self.neighbours and have_grad:
             self._follow_away = False
-            side = follow_side_away(x, y, gx, gy, self.neighbours)
+            side = follow_side_away(x, y, gx, gy, carried_forward(self.neighbours, t)[0])
             if side:
                 self.law = replace(self.law, follow_side=side)
                 if code == REASON.front_engaged:
@@ -983,7 +1009,7 @@ class TrackerCore:
             self._returning = back and self._return_xy is not None
             c = self.course
             if self.neighbours:
-                c, speed_cmd, close = self._fleet_adjust(x, y, c, speed_cmd, fx, fy, True)
+                c, speed_cmd, close = self._fleet_adjust(t, x, y, c, speed_cmd, fx, fy, True)
                 if close:
                     self.course = c
                     if not code:
@@ -996,7 +1022,7 @@ class TrackerCore:
                 wx = NAN
             self.course = course
             if self.neighbours:
-                c, speed_cmd, close = self._fleet_adjust(x, y, self.course, speed_cmd, NAN, NAN, False)
+                c, speed_cmd, close = self._fleet_adjust(t, x, y, self.course, speed_cmd, NAN, NAN, False)
                 if close:
                     self.course, wx = c, NAN
                     if not code:

@@ -22,6 +22,7 @@ import json
 import math
 import os
 from dataclasses import dataclass, replace
+from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from .plan import with_route
 
 COVER_M = 500.0  # a front point within this of some vehicle's track is covered
 LINK_JOURNAL = "link.jsonl"  # in a vehicle's log directory: the samples and positions its link gave its core
+_SAMPLE_OF_ROW = itemgetter(COL.nav_x, COL.nav_y, COL.chl_measured)  # what a vehicle shares of a step's log row
 
 
 class FleetHub:
@@ -144,7 +146,7 @@ class _VehicleLink:
         self.next_due = math.inf  # the earliest "deliver at" in the inbox
         # sender -> (t, x, y, vx, vy) of its last batch; before any, its start at t = 0 (the deployment plan)
         self.known: dict = {j: (0.0, *xy, 0.0, 0.0) for j, xy in enumerate(starts_xy) if j != k}
-        self._neighbours = KnownNeighbours(self.known)  # what the core is told at every step, by vehicle number
+        self._told = False  # whether the core has been given what the link knows now (a Neighbours message)
         self.boundary_xy: dict[int, tuple[float, float]] = {0: start_xy}  # this vehicle's true position
         self.counts = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0}
 
@@ -161,8 +163,9 @@ class _VehicleLink:
             self._write(0.0, known=self.known)
         if self.next_due <= t + 1e-9:
             self._deliver(t, core)
-        if self.known:
-            core.feed(self._neighbours.at(t))
+        if not self._told and self.known:  # the core carries the others forward itself between deliveries
+            core.feed(Neighbours(t, known_in_order(self.known)))
+            self._told = True
 
     def receive(self, messages: list) -> None:
         """Messages from the others (inbox items), each to be delivered when due."""
@@ -171,7 +174,7 @@ class _VehicleLink:
             self.next_due = min(self.next_due, *(m[0] for m in messages))
 
     def after_step(self, t: float, row: tuple, decision) -> None:
-        self.outbox.append((t, row[COL.nav_x], row[COL.nav_y], row[COL.chl_measured]))
+        self.outbox.append((t, *_SAMPLE_OF_ROW(row)))
         step = int(round(t / self.dt)) + 1
         if step % self.period == 0:
             self._send(t, (row[COL.x], row[COL.y]), step)
@@ -222,7 +225,7 @@ class _VehicleLink:
             if batch:
                 self.known[sender] = known[sender] = last_fix_and_velocity(batch)
         if known:
-            self._neighbours = KnownNeighbours(self.known)
+            self._told = False
         record = {name: v for name, v in (("shared", shared), ("known", known)) if v}
         if record:
             self._write(t, **record)
@@ -241,40 +244,17 @@ class _VehicleLink:
         return True
 
 
-PREDICT_MAX_S = 300.0  # a neighbour's position is carried forward at most this long after its last fix
-
-
-class KnownNeighbours:
-    """What a link knows of the others, `known` (vehicle -> (t, x, y, vx, vy) of its last batch), in vehicle
-    order, for the message it gives the core at every step (at).  Built when that knowledge changes (at a
-    delivery), so a step only carries the positions forward.  A neighbour's position at t is carried forward
-    from its last fix at its velocity then (dead reckoning over the link's delay, up to PREDICT_MAX_S): what
-    spacing and minimum separation act on."""
-
-    def __init__(self, known: dict) -> None:
-        self.last = [known[j] for j in sorted(known)]  # (t, x, y, vx, vy) of each, in vehicle order
-        self.fixes = tuple(kn[1:3] for kn in self.last)
-
-    def at(self, t: float) -> Neighbours:
-        """Each vehicle's position carried forward to t, its last fix and the fix's age (s)."""
-        ages, positions = [], []
-        for t1, x, y, vx, vy in self.last:
-            age = min(max(t - t1, 0.0), PREDICT_MAX_S)
-            ages.append(age)
-            positions.append((x + vx * age, y + vy * age))
-        return Neighbours(t, tuple(positions), self.fixes, tuple(ages))
-
-
-def neighbours_at(known: dict, t: float) -> Neighbours:
-    """What a link that knows `known` (vehicle -> (t, x, y, vx, vy) of its last batch) tells the core at t:
-    each vehicle's position carried forward (KnownNeighbours), its last fix and the fix's age (s)."""
-    return KnownNeighbours(known).at(t)
+def known_in_order(known: dict) -> tuple:
+    """What a link knows of the others (vehicle -> (t, x, y, vx, vy) of its last batch), in vehicle order: a
+    Neighbours message's `last`."""
+    return tuple(known[j] for j in sorted(known))
 
 
 def read_link_journal(path: Path) -> tuple[dict[float, list], dict[float, dict]]:
     """A fleet vehicle's link journal (LINK_JOURNAL): the Shared messages delivered at each step's time, and
-    the link's knowledge of the others where it changed ({t: {vehicle: (t, x, y, vx, vy)}}, for
-    neighbours_at).  A last line cut short by a crash is dropped; any other line that is not JSON is an error."""
+    the link's knowledge of the others where it changed ({t: {vehicle: (t, x, y, vx, vy)}}: what the core was
+    told then, in a Neighbours message).  A last line cut short by a crash is dropped; any other line that is
+    not JSON is an error."""
     shared: dict[float, list] = {}
     known: dict[float, dict] = {}
     lines = Path(path).read_text().splitlines()

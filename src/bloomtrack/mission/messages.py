@@ -50,13 +50,12 @@ class Shared(NamedTuple):
 
 
 class Neighbours(NamedTuple):
-    """The other vehicles as the fleet's link knows them at t: their estimated positions now, their last
-    fixes, and the seconds since each fix (TrackerCore.set_neighbours)."""
+    """The other vehicles as the fleet's link knows them at t, given when that changes (a delivery): each one's
+    last fix and its velocity then, (t_fix, x, y, vx, vy), in vehicle order; the core carries them forward
+    (TrackerCore.set_neighbours)."""
 
     t: float
-    positions: tuple
-    fixes: tuple
-    ages_s: tuple
+    last: tuple
 
 
 class WaypointAck(NamedTuple):

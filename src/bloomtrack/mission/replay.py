@@ -18,14 +18,14 @@ import xarray as xr
 
 from ..logschema import REASON
 from .core import Decision, TrackerCore, one_blas_thread
-from .fleet import neighbours_at, read_link_journal
-from .messages import Attitude, Fix, Sample, Tick
+from .fleet import known_in_order, read_link_journal
+from .messages import Attitude, Fix, Neighbours, Sample, Tick
 
 
 def messages_from_log(ds: xr.Dataset, link_journal: Path | None = None) -> list:
     """The core's inputs of a logged mission, in order: [Fix], Attitude, Sample (or Tick) per step; for a
     fleet vehicle, with its link journal (fleet.LINK_JOURNAL in its log), first the samples the link
-    delivered at that step (Shared) and the others' positions (Neighbours)."""
+    delivered at that step (Shared) and, when it changed, what it knew of the others (Neighbours)."""
     t = ds["time"].values
     fx, fy = ds["fix_x"].values, ds["fix_y"].values
     h, v = ds["heading"].values, ds["speed"].values
@@ -38,9 +38,9 @@ def messages_from_log(ds: xr.Dataset, link_journal: Path | None = None) -> list:
         tk = float(t[k])
         if link_journal is not None:
             out += shared.get(tk, [])
-            known.update(updates.get(tk, {}))
-            if known:
-                out.append(neighbours_at(known, tk))
+            if tk in updates:  # the link told the core anew (the core carries them forward in between)
+                known.update(updates[tk])
+                out.append(Neighbours(tk, known_in_order(known)))
         if math.isfinite(fx[k]):
             out.append(Fix(tk, float(fx[k]), float(fy[k])))
         out.append(Attitude(tk, float(h[k]), float(v[k])))
