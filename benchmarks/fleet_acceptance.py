@@ -10,7 +10,9 @@ processes, one per core, instead of in turns in one process (fleet.parallel: the
 formation (one start, the vehicles on delta_ref and 0.5 below and above it), and a tighter one (0.15 below
 and above) whose GPs re-fit their kernel online on the pooled samples, each against the same formation
 sharing nothing; three vehicles deployed together (200 m apart at the paper's start), with one follow side
-or each following the front away from its nearest neighbour (fleet.follow_away).  Per variant:
+or each following the front away from its nearest neighbour (fleet.follow_away); and a pair deployed
+together following away from each other with the third vehicle twice --spacing along the front (sharing,
+sharing nothing, over the bad link).  Per variant:
 gradient error median (all vehicles' tracking steps), front length within 500 m of a track per hour,
 its share of the front in the region, minimum separation, wall time; then the Welch tests and ratios
 the issue asks for.
@@ -22,6 +24,7 @@ Run:  python benchmarks/fleet_acceptance.py [--seeds 10] [--hours 2] [--spacing 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from pathlib import Path
@@ -31,7 +34,7 @@ import numpy as np
 from scipy import stats
 
 from bloomtrack.mission.config import load_config
-from bloomtrack.mission.fleet import fleet_metrics, fleet_parallelism, run_fleet
+from bloomtrack.mission.fleet import fleet_metrics, fleet_parallelism, fleet_starts, run_fleet
 from bloomtrack.mission.pipeline import load_world, run_pipeline
 from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 
@@ -79,6 +82,11 @@ def main() -> None:
              "fleet.spacing_gain=0.0"]  # fmt: skip
     together = ["fleet.vehicles=3", "fleet.start_spacing_m=200.0"]
     refit = ["estimator.refit_kernel_s=60.0", "estimator.window=600"]
+    # a pair deployed together at the paper's start that follows the front both ways, and the third vehicle
+    # where the others' starts put their furthest: each stretch of front its own, the pair sharing at first
+    pair = fleet_starts(load_config(paper, ["fleet.vehicles=2", "fleet.start_spacing_m=200.0"]), world.frame)
+    pair_and_one = [f"fleet.starts={json.dumps([list(pair[0]), list(pair[1]), json.loads(starts)[2]])}",
+                    "fleet.vehicles=3", "fleet.follow_away=true"]  # fmt: skip
     lossy = ["fleet.link_loss=0.5", "fleet.link_delay_s=30.0"]
     variants = {
         "fleet of 3, sharing": fleet,
@@ -97,6 +105,9 @@ def main() -> None:
         # engagement the side that leads away from the nearest vehicle (fleet.follow_away)
         "deployed together": together,
         "deployed together, following away from each other": together + ["fleet.follow_away=true"],
+        "a pair following away, one further along": pair_and_one,
+        "a pair following away, one further along, nothing shared": pair_and_one + ["fleet.share_samples=false"],
+        "a pair following away, one further along, 50 % loss, 30 s delay": pair_and_one + lossy,
     }
     variants = {name: ov for name, ov in variants.items() if args.cases in name}
     rows = {name: [] for name in ["one vehicle, 3x as long", "one vehicle, as long", *variants]}
@@ -143,6 +154,18 @@ def main() -> None:
               f"away {aw_c.mean() / one_c.mean():.2f}x ({aw_c.mean() / tg_c.mean():.2f}x the one-side fleet); gradient "
               f"{aw_g.mean():.4f} against {tg_g.mean():.4f}, p = {pv:.3g}; "
               f"minimum separation {min(aw_sep):.0f} m")  # fmt: skip
+    pa = "a pair following away, one further along"
+    if all(name in summary for name in (pa, f"{pa}, nothing shared", f"{pa}, 50 % loss, 30 s delay")):
+        pa_g, pa_c, pa_sep, _ = summary[pa]
+        tests = (("below one vehicle's", pa_g, one_g),
+                 ("below the same vehicles sharing nothing", pa_g, summary[f"{pa}, nothing shared"][0]),
+                 ("over the bad link, below the same sharing nothing", summary[f"{pa}, 50 % loss, 30 s delay"][0],
+                  summary[f"{pa}, nothing shared"][0]))  # fmt: skip
+        print(f"\n{pa}: front per hour against one vehicle {pa_c.mean() / one_c.mean():.2f}x; minimum separation "
+              f"{min(pa_sep):.0f} m")  # fmt: skip
+        for text, a, b in tests:
+            pv = stats.ttest_ind(a, b, equal_var=False, alternative="less").pvalue if len(a) > 1 else np.nan
+            print(f"  gradient error {text}: {a.mean():.4f} against {b.mean():.4f}, p = {pv:.3g}")
     if args.cases:
         return
     fl_g, fl_c, fl_sep, fl_wall = summary["fleet of 3, sharing"]
