@@ -144,3 +144,27 @@ def test_vehicle_sim_fault_intervals_are_checked_before_any_work(option, value, 
                             "-o", str(out)])  # fmt: skip
     _one_line_error(r, f"{option} '{value}'", expected)
     assert not out.exists()  # nothing written, no scenario generated
+
+
+def test_every_input_error_of_bloomtrack_is_one_line_and_the_cli_starts_without_the_engine():
+    """The CLI ends bloomtrack's own input errors as one line (they are ValueErrors, INPUT_ERRORS), so it needs
+    none of the heavy packages to start: importing it (what `bloomtrack --help` does) loads neither xarray nor
+    the tracker core."""
+    from bloomtrack.cli import INPUT_ERRORS
+    from bloomtrack.data.loader import (
+        CoverageError,
+        DataError,
+        DataFileNotFoundError,
+        NoChlorophyllVariableError,
+        UnitsError,
+    )
+    from bloomtrack.mission.config import MissionConfigError
+    from bloomtrack.mission.plan import PlanError
+
+    for error in (DataError, DataFileNotFoundError, NoChlorophyllVariableError, CoverageError, UnitsError,
+                  MissionConfigError, PlanError):  # fmt: skip
+        assert issubclass(error, INPUT_ERRORS), error
+    heavy = ("xarray", "bloomtrack.mission.core")
+    code = f"import sys, bloomtrack.cli; print(sorted(m for m in {heavy!r} if m in sys.modules))"
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert loaded.stdout.strip() == "[]", loaded.stdout + loaded.stderr

@@ -14,9 +14,6 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from .data.loader import DataError
-from .mission.config import MissionConfigError
-
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -26,10 +23,10 @@ app = typer.Typer(
 data_app = typer.Typer(no_args_is_help=True, help="Inspect and plot chlorophyll NetCDF files.")
 app.add_typer(data_app, name="data")
 console = Console(highlight=False)
-# bad input, named: one line, exit code 2
+# bad input, named: one line, exit code 2.  bloomtrack's own (data.DataError, mission.config.MissionConfigError,
+# mission.plan.PlanError) are ValueErrors, so this module needs none of the heavy packages until a command runs:
+# `bloomtrack --help` starts in a fraction of the time
 INPUT_ERRORS = (
-    DataError,
-    MissionConfigError,
     ValueError,
     FileNotFoundError,
     NotADirectoryError,
