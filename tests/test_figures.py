@@ -12,7 +12,7 @@ from bloomtrack import plots
 from bloomtrack.mission import load_config
 from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.mission.report import write_report
-from conftest import LOW_RES_KERNEL
+from conftest import LOW_RES_KERNEL, SYNTHETIC_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -80,3 +80,36 @@ def test_a_mission_that_never_reaches_the_front_shows_where_it_was(real_files, t
     ]
     assert any(inside)
     plt.close("all")
+
+
+def test_a_mission_without_figures_writes_its_metrics_and_report_draws_them_later(synthetic_scenario, tmp_path):
+    """bloomtrack mission --no-figures: the log, metrics.json and report.md (which says how to draw them), no
+    figure; `bloomtrack report` on the log then draws them, with the same metrics."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from bloomtrack.cli import app
+
+    s = synthetic_scenario
+    SYNTHETIC_KERNEL.save(tmp_path / "kernel.json")
+    world = [f"data.world={json.dumps(str(s.l3_path))}", f"data.day={json.dumps(s.mission_day)}",
+             f"data.kernel={json.dumps(str(tmp_path / 'kernel.json'))}", f"start.lat={s.start_lat}",
+             f"start.lon={s.start_lon}", f"start.bearing_deg={(90.0 - s.start_heading_deg) % 360.0}"]  # fmt: skip
+    runner = CliRunner()
+    out = tmp_path / "m"
+    args = ["mission", "-o", str(out), "--no-figures", "--set", "limits.max_time_s=300"]
+    r = runner.invoke(app, args + [a for kv in world for a in ("--set", kv)])
+    assert r.exit_code == 0, r.output
+    assert (out / "log").is_dir() and not list(out.glob("*.png"))
+    assert "--no-figures" in (out / "report.md").read_text()
+    metrics = json.loads((out / "metrics.json").read_text())
+    r = runner.invoke(app, ["report", str(out / "log"), "-o", str(tmp_path / "r")])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in (tmp_path / "r").glob("*.png")) == [
+        "branches.png", "overview.png", "timeseries.png", "zooms.png"
+    ]  # fmt: skip
+    again = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert {k: v for k, v in again.items() if k != "steps_per_second"} == {
+        k: v for k, v in metrics.items() if k != "steps_per_second"
+    }

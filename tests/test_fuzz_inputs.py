@@ -125,8 +125,9 @@ def _run(tmp_path_factory, sections, extra_args=()):
     cfg = d / "mission.toml"
     cfg.write_text(toml(sections))
     out = d / "out"
-    # a short mission whatever the file says: the command line has the last word
-    args = ["mission", str(cfg), "-o", str(out), *extra_args, "--set", "limits.max_time_s=120"]
+    # a short mission whatever the file says: the command line has the last word; no figures (most of a short
+    # mission's time: the figures of real missions are tested in test_figures.py and test_bad_input.py)
+    args = ["mission", str(cfg), "-o", str(out), "--no-figures", *extra_args, "--set", "limits.max_time_s=120"]
     return runner.invoke(app, args), out
 
 

@@ -275,6 +275,9 @@ def mission(
     data_dir: Path | None = DATA_DIR,
     plan: Path | None = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) merged over the config"),
     show_tree: bool = typer.Option(False, "--show-tree", help="print the behaviour tree and exit"),
+    figures: bool = typer.Option(
+        True, "--figures/--no-figures", help="draw the figures (--no-figures: `bloomtrack report` draws them later)"
+    ),
 ) -> None:
     """Run a mission end to end: kernel, simulation by the tracker core and its tree, log, metrics, figures, report."""
     from .mission.pipeline import run_pipeline
@@ -313,13 +316,14 @@ def mission(
             + ("in forked processes" if fleet_parallelism(cfg) == "processes" else "taking turns in this process")
             + " (fleet.parallel)"
         )
-        fr = run_fleet(cfg, out, data_dir=data_dir)
+        fr = run_fleet(cfg, out, data_dir=data_dir, figures=figures)
         for line in fleet_summary(fr.metrics, fr.end_reasons):
             _say(line)
-        _say(f"wrote fleet.json, report.md, fleet.png and vehicle_<k>/log in {out} ({fr.wall_time_s:.1f} s)")
+        _say(f"wrote fleet.json, report.md{', fleet.png' if figures else ''} and vehicle_<k>/log in {out} "
+             f"({fr.wall_time_s:.1f} s)")  # fmt: skip
         return
     with mission_progress() as tick:
-        res = run_pipeline(cfg, out, data_dir=data_dir, on_kernel=on_kernel, progress=tick)
+        res = run_pipeline(cfg, out, data_dir=data_dir, on_kernel=on_kernel, progress=tick, figures=figures)
     _say(
         f"mission ended after {res.mission.steps} steps: {res.mission.end_reason} "
         f"({res.mission.wall_time_s:.1f} s wall time)"

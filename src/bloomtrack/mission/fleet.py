@@ -350,11 +350,19 @@ class FleetResult:
 
 
 def run_fleet(
-    cfg: MissionConfig, out, *, data_dir=None, kernel=None, world=None, report: bool = True, vehicle_hooks=None
+    cfg: MissionConfig,
+    out,
+    *,
+    data_dir=None,
+    kernel=None,
+    world=None,
+    report: bool = True,
+    figures: bool = True,
+    vehicle_hooks=None,
 ) -> FleetResult:
     """The fleet mission end to end: world, kernel (trained once), one simulation loop per vehicle in lock
-    step, then (report) the fleet's metrics and figure.  vehicle_hooks(k): more StepHooks for vehicle k
-    (the console's), run after the fleet's own."""
+    step, then (report) the fleet's metrics and (figures) its figure.  vehicle_hooks(k): more StepHooks for
+    vehicle k (the console's), run after the fleet's own."""
     import time
 
     from ..outputs import check_output_dir
@@ -422,10 +430,10 @@ def run_fleet(
     (out / "fleet.json").write_text(dumps(metrics, indent=2))
     for d, m in zip(logdirs, metrics["per_vehicle"]):  # each vehicle's, as a single mission writes them
         (d.parent / "metrics.json").write_text(dumps(m, indent=2))
-    figure = plot_fleet(logdirs, world, cfg, out / "fleet.png")
+    figure = Path(plot_fleet(logdirs, world, cfg, out / "fleet.png")) if figures else None
     from .report import write_fleet_report
 
-    write_fleet_report(out, metrics, [r.end_reason for r in results], Path(figure))
+    write_fleet_report(out, metrics, [r.end_reason for r in results], figure)
     return FleetResult(out, logdirs, [r.end_reason for r in results], metrics, time.perf_counter() - t0)
 
 

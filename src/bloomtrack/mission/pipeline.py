@@ -276,11 +276,13 @@ def run_pipeline(
     kernel: KernelFit | None = None,
     estimator=None,
     report: bool = True,
+    figures: bool = True,
     on_kernel: Callable[[str, object], None] | None = None,
     progress: Callable[[float, float], None] | None = None,
     hooks=None,
 ) -> PipelineResult:
-    """World, kernel (trained unless given), simulation into out/log, then metrics, figures and report.
+    """World, kernel (trained unless given), simulation into out/log, then (report) metrics, figures (figures) and
+    report.
 
     on_kernel(stage, payload) hears of the kernel: ("start", None) before training, ("fit", StartResult)
     per start, ("done", KernelFit) at the end.  hooks: a driver around each step (simulate's StepHooks)."""
@@ -318,6 +320,6 @@ def run_pipeline(
     if report:
         from .report import write_report
 
-        res.metrics, res.figures = write_report(out / "log", out, data_dir=data_dir)
+        res.metrics, res.figures = write_report(out / "log", out, data_dir=data_dir, figures=figures)
     res.wall_time_s = time.perf_counter() - t0
     return res

@@ -43,10 +43,15 @@ def _fmt(v) -> str:
     return str(v)
 
 
+# what report.md says of a mission run with --no-figures
+NO_FIGURES = "Figures not drawn (`--no-figures`): `bloomtrack report LOG` draws them from the log."
+
+
 def write_report(
-    logdir: str | Path, outdir: str | Path | None = None, data_dir: Path | None = None
+    logdir: str | Path, outdir: str | Path | None = None, data_dir: Path | None = None, figures: bool = True
 ) -> tuple[dict, dict]:
-    """Recompute metrics and figures from a log; returns (metrics, {figure name: path}) of what was written."""
+    """Recompute metrics and figures from a log; returns (metrics, {figure name: path}) of what was written.
+    figures=False: metrics.json and report.md only (the figures are most of a short mission's report time)."""
     logdir = Path(logdir)
     outdir = Path(outdir) if outdir is not None else logdir
     outdir.mkdir(parents=True, exist_ok=True)
@@ -58,7 +63,7 @@ def write_report(
     (outdir / "metrics.json").write_text(dumps(metrics, indent=2))
 
     image, land, front_lines = None, None, None
-    world = meta.get("world") or ""
+    world = (meta.get("world") or "") if figures else ""  # the world's map is read for the figures only
     candidates = [Path(world)]
     if data_dir is not None:
         candidates.insert(0, Path(data_dir) / Path(world).name)
@@ -77,7 +82,7 @@ def write_report(
                 image = None
             break
     end_front = front_at_end(cfg, data_dir, ds, level) if front_lines is not None else None
-    figures = {}
+    draw, figures = figures, {}
     tr = cfg.get("trial", {})
     if tr.get("enabled") and ds.sizes["obs"] > 0 and image is not None:
         ds = ds.copy()  # draw a field trial where it ran on the map: through the coordinate chain
@@ -87,7 +92,7 @@ def write_report(
         offset = np.array([cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"]])
         ds["lon"] = ("obs", origin[0] + (ds["lon"].values - offset[0] - origin[0]) * tr["scale"])
         ds["lat"] = ("obs", origin[1] + (ds["lat"].values - offset[1] - origin[1]) * tr["scale"])
-    if ds.sizes["obs"] > 0:
+    if draw and ds.sizes["obs"] > 0:
         lon, lat = ds["lon"].values, ds["lat"].values
         also = None
         if not metrics.get("reached_front") and front_lines:  # show where the front was
@@ -124,7 +129,8 @@ def write_report(
     ]
     lines += [f"| {label} | {_fmt(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
     lines += ["", "Tracking metrics are over the tracking phase; the true field is the world's interpolant.", ""]
-    lines += [f"![{name}]({p.name})" for name, p in figures.items()] or ["No step was logged: no figures."]
+    no_figures = "No step was logged: no figures." if draw else NO_FIGURES
+    lines += [f"![{name}]({p.name})" for name, p in figures.items()] or [no_figures]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
     return metrics, figures
 
@@ -169,8 +175,9 @@ def fleet_summary(metrics: dict, end_reasons: list[str]) -> list[str]:
     return lines
 
 
-def write_fleet_report(out: str | Path, metrics: dict, end_reasons: list[str], figure: Path) -> Path:
-    """out/report.md of a fleet mission: the summary, a table of every vehicle's metrics, the fleet figure."""
+def write_fleet_report(out: str | Path, metrics: dict, end_reasons: list[str], figure: Path | None) -> Path:
+    """out/report.md of a fleet mission: the summary, a table of every vehicle's metrics, the fleet figure (None:
+    not drawn)."""
     out = Path(out)
     keys = [row for row in METRIC_LABELS if row[0] not in ("steps_per_second",)]
     lines = ["# Fleet mission report", ""] + [f"- {line}" for line in fleet_summary(metrics, end_reasons)]
@@ -183,7 +190,8 @@ def write_fleet_report(out: str | Path, metrics: dict, end_reasons: list[str], f
     link = metrics.get("link", {})
     lines += ["", f"Link: {link.get('sent', 0)} batches sent, {link.get('delivered', 0)} delivered, "
               f"{link.get('lost', 0)} lost, {link.get('out_of_range', 0)} out of range.", ""]  # fmt: skip
-    lines += [f"![fleet]({figure.name})", "", "Each vehicle's log, metrics.json: `vehicle_<k>/`."]
+    lines += [f"![fleet]({figure.name})" if figure is not None else NO_FIGURES]
+    lines += ["", "Each vehicle's log, metrics.json: `vehicle_<k>/`."]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
