@@ -47,23 +47,11 @@ def _fmt(v) -> str:
 NO_FIGURES = "Figures not drawn (`--no-figures`): `bloomtrack report LOG` draws them from the log."
 
 
-def write_report(
-    logdir: str | Path, outdir: str | Path | None = None, data_dir: Path | None = None, figures: bool = True
-) -> tuple[dict, dict]:
-    """Recompute metrics and figures from a log; returns (metrics, {figure name: path}) of what was written.
-    figures=False: metrics.json and report.md only (the figures are most of a short mission's report time)."""
-    logdir = Path(logdir)
-    outdir = Path(outdir) if outdir is not None else logdir
-    outdir.mkdir(parents=True, exist_ok=True)
-    ds = read_log(logdir)
-    meta = log_meta(ds)
+def _mission_figures(ds, meta: dict, metrics: dict, level: float, outdir: Path, data_dir: Path | None) -> dict:
+    """A mission log's figures, on the world's map where its file is found: {figure name: path}."""
     cfg = meta.get("config", {})
-    level = float(ds.attrs.get("delta_ref", cfg.get("control", {}).get("delta_ref", 7.45)))
-    metrics = compute_metrics(ds)
-    (outdir / "metrics.json").write_text(dumps(metrics, indent=2))
-
     image, land, front_lines = None, None, None
-    world = (meta.get("world") or "") if figures else ""  # the world's map is read for the figures only
+    world = meta.get("world") or ""
     candidates = [Path(world)]
     if data_dir is not None:
         candidates.insert(0, Path(data_dir) / Path(world).name)
@@ -82,7 +70,7 @@ def write_report(
                 image = None
             break
     end_front = front_at_end(cfg, data_dir, ds, level) if front_lines is not None else None
-    draw, figures = figures, {}
+    figures = {}
     tr = cfg.get("trial", {})
     if tr.get("enabled") and ds.sizes["obs"] > 0 and image is not None:
         ds = ds.copy()  # draw a field trial where it ran on the map: through the coordinate chain
@@ -92,7 +80,7 @@ def write_report(
         offset = np.array([cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"]])
         ds["lon"] = ("obs", origin[0] + (ds["lon"].values - offset[0] - origin[0]) * tr["scale"])
         ds["lat"] = ("obs", origin[1] + (ds["lat"].values - offset[1] - origin[1]) * tr["scale"])
-    if draw and ds.sizes["obs"] > 0:
+    if ds.sizes["obs"] > 0:
         lon, lat = ds["lon"].values, ds["lat"].values
         also = None
         if not metrics.get("reached_front") and front_lines:  # show where the front was
@@ -115,6 +103,25 @@ def write_report(
         figures["branch timeline"] = plot_branch_timeline(
             ds, meta.get("branches", {}), log_events(ds), outdir / "branches.png"
         )
+    return figures
+
+
+def write_report(
+    logdir: str | Path, outdir: str | Path | None = None, data_dir: Path | None = None, figures: bool = True
+) -> tuple[dict, dict]:
+    """Recompute metrics and figures from a log; returns (metrics, {figure name: path}) of what was written.
+    figures=False: metrics.json and report.md only (the figures are most of a short mission's report time)."""
+    logdir = Path(logdir)
+    outdir = Path(outdir) if outdir is not None else logdir
+    outdir.mkdir(parents=True, exist_ok=True)
+    ds = read_log(logdir)
+    meta = log_meta(ds)
+    cfg = meta.get("config", {})
+    level = float(ds.attrs.get("delta_ref", cfg.get("control", {}).get("delta_ref", 7.45)))
+    metrics = compute_metrics(ds)
+    (outdir / "metrics.json").write_text(dumps(metrics, indent=2))
+
+    drawn = _mission_figures(ds, meta, metrics, level, outdir, data_dir) if figures else {}
     lines = [
         "# Mission report",
         "",
@@ -129,10 +136,10 @@ def write_report(
     ]
     lines += [f"| {label} | {_fmt(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
     lines += ["", "Tracking metrics are over the tracking phase; the true field is the world's interpolant.", ""]
-    no_figures = "No step was logged: no figures." if draw else NO_FIGURES
-    lines += [f"![{name}]({p.name})" for name, p in figures.items()] or [no_figures]
+    no_figures = "No step was logged: no figures." if figures else NO_FIGURES
+    lines += [f"![{name}]({p.name})" for name, p in drawn.items()] or [no_figures]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
-    return metrics, figures
+    return metrics, drawn
 
 
 def front_at_end(cfg: dict, data_dir: Path | None, ds, level: float) -> list[np.ndarray] | None:
