@@ -159,3 +159,47 @@ def test_the_bicubic_world_is_c1_and_its_gradient_at_nodes_is_the_central_differ
     angle = np.abs(np.angle((g[ok, 0] + 1j * g[ok, 1]) / (ref[ok, 0] + 1j * ref[ok, 1])))
     assert ok.sum() > 80 and np.max(angle) < 0.012  # the convergence: under 0.7 deg on this map
     np.testing.assert_allclose(np.hypot(*g[ok].T), np.hypot(*ref[ok].T), rtol=0.01)
+
+
+def test_the_papers_truth_is_the_reference_plotters_interpolated_node_directions(real_files):
+    """field.PaperTruth against the reference's own recipe, written here with numpy and scipy as the
+    plotter (gp4aes Plotter.gradient_comparison) writes it: np.gradient of the grid, normalised at the nodes,
+    each component read with RegularGridInterpolator((lon, lat), ...) linear; but per metre east and north
+    (the plotter's index units turned into metres with pyproj's metres per degree at each node)."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from bloomtrack.geo import metres_per_degree_at
+
+    _, olci = real_files
+    field = Field.from_dataarray(open_chlorophyll(olci), day="2021-04-17")
+    lon, lat, v = field.lon, field.lat, field.values
+    # the plotter's np.gradient(chl), in index units, per degree of the axes' spacing (np.gradient with the
+    # float32 axes as coordinates would add their round-off); NaN beside NaN nodes (one-sided in PaperTruth)
+    d_lat, d_lon = np.gradient(v)
+    d_lat, d_lon = d_lat / np.gradient(lat)[:, None], d_lon / np.gradient(lon)[None, :]
+    lon2, lat2 = np.meshgrid(lon, lat)
+    mx, my = metres_per_degree_at(lon2.ravel(), lat2.ravel())
+    gx, gy = d_lon / mx.reshape(v.shape), d_lat / my.reshape(v.shape)
+    n = np.hypot(gx, gy)
+    with np.errstate(invalid="ignore"):
+        ref = [RegularGridInterpolator((lon, lat), (c / n).T, bounds_error=False) for c in (gx, gy)]
+    rng = np.random.default_rng(3)  # near the frame's origin, where its axes are east and north (to 1e-3 rad)
+    plon = field.frame.lon0 + rng.uniform(-0.08, 0.08, 4000)
+    plat = field.frame.lat0 + rng.uniform(-0.08, 0.08, 4000)
+    want = np.column_stack([r((plon, plat)) for r in ref])
+    x, y = field.frame.to_xy(plon, plat)
+    got = field.paper_gradient(np.column_stack([x, y]))
+    both = np.all(np.isfinite(want), axis=1) & np.all(np.isfinite(got), axis=1)
+    assert both.sum() > 2000
+    # the blends of the nodes' unit vectors agree component by component (the frame's axes are within 2e-3 rad
+    # of east and north here); their directions too, but where the four nodes point apart and the blend is short
+    assert np.max(np.abs(got[both] - want[both])) < 3e-3
+    ang = np.abs(np.arctan2(got[both, 1], got[both, 0]) - np.arctan2(want[both, 1], want[both, 0]))
+    ang = np.minimum(ang, 2 * np.pi - ang)
+    assert np.median(ang) < 1e-3
+    # at a node it is the central difference's direction, unit length; where the world's derivative and the
+    # paper's truth part is inside the cells
+    i, j = int(np.searchsorted(lon, field.frame.lon0)), int(np.searchsorted(lat, field.frame.lat0))
+    p = field.paper_gradient(np.column_stack(field.frame.to_xy(lon[i], lat[j])))[0]
+    assert np.hypot(p[0], p[1]) == pytest.approx(1.0, abs=1e-6)
+    assert np.arctan2(p[1], p[0]) == pytest.approx(np.arctan2(gy[j, i], gx[j, i]), abs=2e-3)

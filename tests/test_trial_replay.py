@@ -111,28 +111,35 @@ def test_the_virtual_sensor_reads_the_map_where_the_navigation_puts_the_vehicle(
     cfg = load_config(ROOT / "configs" / "field_trial.toml")
     assert cfg.trial.sensor_position == "navigation"
     world = load_world(cfg, data_dir)
+    assert cfg.trial.sensor_interpolation == "linear"
     logs = {}
-    for where in ("navigation", "actual"):  # with the kernel the mission trains (the 300 m days')
-        run = run_pipeline(
-            cfg.set({"trial.sensor_position": where}, "test"),
-            tmp_path / where,
-            data_dir=data_dir,
-            kernel=OLCI_KERNEL,
-            report=False,
-        )
-        logs[where] = read_log(run.mission.logdir)
-    for ds, cols in ((logs["navigation"], ("nav_x", "nav_y")), (logs["actual"], ("x", "y"))):
+    for interp in ("linear", "smooth"):
+        for where in ("navigation", "actual"):  # with the kernel the mission trains (the 300 m days')
+            run = run_pipeline(
+                cfg.set({"trial.sensor_position": where, "trial.sensor_interpolation": interp}, "test"),
+                tmp_path / f"{where}_{interp}",
+                data_dir=data_dir,
+                kernel=OLCI_KERNEL,
+                report=False,
+            )
+            logs[where, interp] = read_log(run.mission.logdir)
+    for where, cols in (("navigation", ("nav_x", "nav_y")), ("actual", ("x", "y"))):
+        ds = logs[where, "linear"]
         xy = np.column_stack([ds[c].values for c in cols])
         wet = np.isfinite(ds["chl_true"].values)
         assert wet.sum() > 600
         np.testing.assert_allclose(ds["chl_true"].values[wet], world.value(xy[wet]), rtol=1e-12)
         g = world.gradient(xy[wet])
         np.testing.assert_allclose(ds["grad_true_x"].values[wet], g[:, 0], rtol=1e-9, atol=1e-12)
+        p = world.paper_gradient(xy[wet])
+        np.testing.assert_allclose(ds["grad_paper_y"].values[wet], p[:, 1], rtol=1e-9, atol=1e-12)
     # the same GPS noise: read where the estimator thinks it is, the map agrees with the positions it is
-    # given, and the gradient the GP estimates is several times closer to the truth (0.19 against 0.77 rad)
-    nav_median = compute_metrics(logs["navigation"])["gradient_median_rad"]
-    actual_median = compute_metrics(logs["actual"])["gradient_median_rad"]
-    assert nav_median < 0.5 * actual_median
+    # given, and the gradient the GP estimates is closer to the truth: on the smooth surface 0.27 against
+    # 0.61 rad, under the linear look-up (whose derivative jumps at the 3 m cells' edges) 0.36 against 0.61
+    for interp, ratio in (("smooth", 0.5), ("linear", 0.7)):
+        nav_median = compute_metrics(logs["navigation", interp])["gradient_median_rad"]
+        actual_median = compute_metrics(logs["actual", interp])["gradient_median_rad"]
+        assert nav_median < ratio * actual_median, (interp, nav_median, actual_median)
     # a log from before the setting was flown with the sensor at the vehicle, and replays so
     from bloomtrack.mission.config import from_log_dict
 
@@ -313,3 +320,42 @@ def test_a_gradient_topic_cut_short_is_reported_and_not_carried_over(ros_dir, tr
     assert cut["topics"]["gradient"]["messages"] == 26 and full["topics"]["gradient"]["messages"] == len(df)
     with pytest.raises(ReplayError, match=r"gradient topic ends .* \(--strict\)"):
         replay(ros_dir, tmp_path / "strict", data_dir=data_dir, strict=True)
+
+
+def test_replay_gives_back_the_samples_the_trial_recorded_and_names_both_truths(trial_log, tmp_path):
+    """The vehicle's virtual sensor read the map with the paper's linear look-up (trial.sensor_interpolation):
+    a replay of the exported topics reads it the same way at each sample's position and gives back every
+    recorded sample (no sensor noise here) to 1e-9; and every gradient figure comes under both truths."""
+    _, _, data_dir = trial_log
+    cfg = load_config(ROOT / "configs" / "field_trial.toml", ["sensor.noise_std=0"])
+    run = run_pipeline(cfg, tmp_path / "trial", data_dir=data_dir, kernel=LOW_RES_KERNEL, report=False)
+    recorded = read_log(run.mission.logdir)
+    export_rostopics(run.mission.logdir, tmp_path / "ros")
+    sidecar = (tmp_path / "ros" / "replay.toml").read_text()
+    assert 'sensor_interpolation = "linear"' in sidecar and 'sensor_track = "sample"' in sidecar
+    kernel = tmp_path / "k.json"
+    LOW_RES_KERNEL.save(kernel)
+    m = replay(tmp_path / "ros", tmp_path / "out", kernel_path=kernel, data_dir=data_dir)
+    replayed = read_log(tmp_path / "out" / "log")
+    measured = recorded["chl_measured"].values
+    ok = np.isfinite(measured)
+    assert ok.sum() > 600 and len(replayed["chl_true"]) == len(measured)
+    np.testing.assert_allclose(replayed["chl_true"].values[ok], measured[ok], rtol=0, atol=1e-9)
+    # the same map read smoothly (the sidecar says how) gives other samples: the look-up matters
+    side = tmp_path / "ros" / "replay.toml"
+    side.write_text(sidecar.replace('sensor_interpolation = "linear"', 'sensor_interpolation = "smooth"'))
+    replay(tmp_path / "ros", tmp_path / "smooth", kernel_path=kernel, data_dir=data_dir)
+    off = np.abs(read_log(tmp_path / "smooth" / "log")["chl_true"].values[ok] - measured[ok])
+    assert np.median(off) > 1e-3
+    # both truths, for the gradient on board and for the project's own GP and LSQ re-estimates
+    errors = m["gradient_errors"]
+    assert set(errors) == {"onboard", "gp", "lsq"}
+    for kind in errors:
+        assert set(errors[kind]) == {"world", "paper"}
+        for truth in ("world", "paper"):
+            assert errors[kind][truth]["samples"] > 100 and 0.0 < errors[kind][truth]["median_rad"] < 1.5
+    mine = compute_metrics(recorded)  # the on-board gradient replayed: the simulation's own figures, both truths
+    assert errors["onboard"]["world"]["median_rad"] == pytest.approx(mine["gradient_median_rad"], rel=0.02)
+    assert errors["onboard"]["paper"]["median_rad"] == pytest.approx(mine["gradient_paper_median_rad"], rel=0.02)
+    assert m["gradient_paper_median_rad"] == pytest.approx(mine["gradient_paper_median_rad"], rel=0.02)
+    assert m["onboard_vs_gp"]["median_rad"] < 0.02

@@ -38,6 +38,56 @@ class FrontLine:
         return float(np.sum(np.hypot(*np.diff(self.xy, axis=0).T)))
 
 
+def node_central_differences(lon: np.ndarray, lat: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(d/dlon, d/dlat) per degree at every node of a regular grid (n_lat, n_lon): the grid's central
+    differences (numpy.gradient's), one-sided next to a NaN node or the edge (interp.node_derivatives)."""
+    d = interp.node_derivatives(values)
+    return d[1] / np.gradient(lon)[None, :], d[2] / np.gradient(lat)[:, None]
+
+
+class PaperTruth:
+    """The true gradient direction as the paper's figures take it: the reference's
+    `gp4aes.plotter.mission_plotter.Plotter.gradient_comparison` computes `np.gradient(chl)` at the grid's
+    nodes, divides it by its norm there, and reads each component of that unit vector at the vehicle's
+    position with `RegularGridInterpolator((lon, lat), ...)`, linear in degrees.  This does the same, with one
+    change: the nodes' central differences are turned into metres east and north (the chain rule through the
+    frame at each node) before they are normalised, where the reference normalises in grid-index units.  So
+    at a node it is the direction of the grid's central difference, and inside a cell the bilinear blend of the
+    four nodes' directions (not unit length; only its direction is compared).  NaN off the grid, and in a cell
+    with a NaN corner (land, cloud) or a zero-gradient corner.
+
+    node_lon, node_lat: the grid axes (deg) that points are looked up on; ux, uy: the unit direction at every
+    node (n_lat, n_lon)."""
+
+    def __init__(self, node_lon: np.ndarray, node_lat: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> None:
+        self.lon, self.lat = node_lon, node_lat
+        self.ux, self.uy = np.ascontiguousarray(ux), np.ascontiguousarray(uy)
+
+    @classmethod
+    def of_grid(cls, lon, lat, values, jacobian_at_nodes) -> PaperTruth:
+        """From a grid's values and d(lon, lat)/d(x, y) at its nodes (four arrays of the grid's shape, in
+        degrees per metre of the frame the direction is wanted in)."""
+        g_lon, g_lat = node_central_differences(lon, lat, values)
+        dlon_dx, dlon_dy, dlat_dx, dlat_dy = jacobian_at_nodes
+        gx = g_lon * dlon_dx + g_lat * dlat_dx
+        gy = g_lon * dlon_dy + g_lat * dlat_dy
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = np.hypot(gx, gy)
+            n = np.where(n > 0, n, np.nan)
+            return cls(lon, lat, gx / n, gy / n)
+
+    def at(self, lon, lat) -> np.ndarray:
+        """(N, 2): the bilinear blend of the nodes' unit directions at points (lon, lat) of the grid."""
+        lon = np.ascontiguousarray(lon, dtype=float)
+        lat = np.ascontiguousarray(lat, dtype=float)
+        out = np.empty((3, lon.size))
+        res = np.empty((lon.size, 2))
+        for k, comp in enumerate((self.ux, self.uy)):
+            interp.many(self.lon, self.lat, comp, lon, lat, _EDGE_TOLERANCE_DEG, False, out)
+            res[:, k] = out[0]
+        return res
+
+
 class Field:
     """Chlorophyll (mg m-3) on a regular lon/lat grid, evaluated at points of a LocalFrame."""
 
@@ -73,6 +123,7 @@ class Field:
         self._chart: LandChart | None = None
         self._jacobian: JacobianGrid | None = None
         self._refined: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._paper: PaperTruth | None = None
 
     @classmethod
     def from_dataarray(
@@ -117,6 +168,11 @@ class Field:
             return interp.bicubic_at(self.lon, self.lat, self._grid, lon, lat, _EDGE_TOLERANCE_DEG)[0]
         return interp.bilinear_at(self.lon, self.lat, self._grid, lon, lat, _EDGE_TOLERANCE_DEG)[0]
 
+    def value_lonlat(self, lon, lat) -> np.ndarray:
+        """Chlorophyll (mg m-3) at points given in lon/lat (deg): the same interpolant, no frame in between."""
+        lon = np.atleast_1d(np.asarray(lon, dtype=float))
+        return self._many(np.empty((lon.size, 2)), (lon, np.atleast_1d(np.asarray(lat, dtype=float))))[0]
+
     def value(self, xy) -> np.ndarray:
         """Chlorophyll (mg m-3) at points xy (metres); NaN off the grid or next to a NaN cell."""
         pts, single = as_points(xy)
@@ -146,6 +202,21 @@ class Field:
         dlon_dx, dlon_dy, dlat_dx, dlat_dy = self.jacobian(pts[:, 0], pts[:, 1])
         g = np.stack([dv_dlon * dlon_dx + dv_dlat * dlat_dx, dv_dlon * dlon_dy + dv_dlat * dlat_dy], axis=-1)
         g[~inside] = np.nan
+        return g[0] if single else g
+
+    def paper_truth(self) -> PaperTruth:
+        """The paper's truth of this grid, in this field's frame (kept)."""
+        if self._paper is None:
+            gx, gy = self.grid_xy()
+            self._paper = PaperTruth.of_grid(self.lon, self.lat, self.values, self.jacobian(gx, gy))
+        return self._paper
+
+    def paper_gradient(self, xy, lonlat=None) -> np.ndarray:
+        """The true gradient's direction as the paper's figures take it (PaperTruth) at points xy; NaN off the
+        grid or in a cell with a NaN corner.  Its norm is not the gradient's: compare directions only."""
+        pts, single = as_points(xy)
+        lon, lat = self.frame.to_lonlat(pts[:, 0], pts[:, 1]) if lonlat is None else lonlat
+        g = self.paper_truth().at(lon, lat)
         return g[0] if single else g
 
     def is_valid(self, xy) -> np.ndarray:
@@ -232,6 +303,7 @@ class Field:
         out._grid = (1.0 - w) * self._grid + w * other._grid
         out._fronts = {}
         out._refined = {}
+        out._paper = None
         for k in self._refined.keys() & other._refined.keys():
             lon, lat, a = self._refined[k]
             out._refined[k] = (lon, lat, (1.0 - w) * a + w * other._refined[k][2])

@@ -84,6 +84,11 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "chl_true": ("mg m-3", "true chlorophyll-a where the sensor read"),
     "grad_true_x": ("mg m-4", "true gradient, east"),
     "grad_true_y": ("mg m-4", "true gradient, north"),
+    # the world's truth above is the exact derivative of the surface the sensor reads; the paper's truth is the
+    # direction its figures take (field.PaperTruth: the grid nodes' central differences, normalised, bilinearly
+    # blended): compare directions only
+    "grad_paper_x": ("1", "true gradient direction as the paper's figures take it, east"),
+    "grad_paper_y": ("1", "true gradient direction as the paper's figures take it, north"),
     "front_dist": ("m", "distance to the delta_ref front (true field)"),
     # inputs of the tracker core
     "chl_measured": ("mg m-3", "the chlorophyll-a sample given to the tracker (NaN: a NaN reading or none)"),
@@ -118,7 +123,15 @@ COLUMNS: dict[str, tuple[str, str]] = {
 NAMES = tuple(COLUMNS)
 COL = SimpleNamespace(**{n: i for i, n in enumerate(NAMES)})
 N_COLUMNS = len(NAMES)
-TRUTH = ("lon", "lat", "grad_true_x", "grad_true_y", "front_dist")  # filled per block at each flush
+TRUTH = (
+    "lon",
+    "lat",
+    "grad_true_x",
+    "grad_true_y",
+    "grad_paper_x",
+    "grad_paper_y",
+    "front_dist",
+)  # filled per block at each flush
 # A row in three named parts, in column order: what the driver knows, the core's decision (core.Decision
 # has these field names), and the compute time.  A driver builds a row as driver + decision + (compute,).
 DRIVER_COLUMNS = (
@@ -132,6 +145,8 @@ DRIVER_COLUMNS = (
     "chl_true",
     "grad_true_x",
     "grad_true_y",
+    "grad_paper_x",
+    "grad_paper_y",
     "front_dist",
     "chl_measured",
     "fix_x",

@@ -4,7 +4,10 @@ While tracking (phase == track):
 - tracking error d - delta_ref with d the true chlorophyll at the vehicle: RMS, mean, p95 and max of |.|;
   also the RMS once settled, from the first crossing of delta_ref on (tracking starts at 0.95
   delta_ref, so the approach to the front is part of the plain RMS)
-- gradient angle error between the estimated and the true gradient: median, p95, max (rad)
+- gradient angle error between the estimated and the true gradient: median, p95, max (rad) and the share
+  below 90 deg, under two named truths: the world's (`gradient_*`: the exact derivative of the surface the
+  sensor reads, columns grad_true_*) and the paper's (`gradient_paper_*`: the direction its figures take, the
+  grid nodes' central differences bilinearly blended, field.PaperTruth, columns grad_paper_*)
 - distance to the delta_ref front: mean and p95 (m)
 Over the whole mission: time to reach the front (first step tracking), path length, steps, wall
 time and steps per second of wall time.
@@ -55,6 +58,11 @@ def compute_metrics(ds: xr.Dataset) -> dict:
     g_est = np.column_stack([ds["grad_est_x"].values, ds["grad_est_y"].values])[tracking]
     g_true = np.column_stack([ds["grad_true_x"].values, ds["grad_true_y"].values])[tracking]
     angle = angle_between(g_est, g_true)
+    if "grad_paper_x" in ds:  # logs from before the paper's truth was logged have only the world's
+        g_paper = np.column_stack([ds["grad_paper_x"].values, ds["grad_paper_y"].values])[tracking]
+        angle_paper = angle_between(g_est, g_paper)
+    else:
+        angle_paper = np.full(len(g_est), np.nan)
     dist = ds["front_dist"].values[tracking]
     t = ds["time"].values
     xy = np.column_stack([ds["x"].values, ds["y"].values])
@@ -78,6 +86,11 @@ def compute_metrics(ds: xr.Dataset) -> dict:
         "gradient_median_rad": _stat(np.median, angle),
         "gradient_p95_rad": _stat(lambda v: np.percentile(v, 95), angle),
         "gradient_max_rad": _stat(np.max, angle),
+        "gradient_below_90deg": _stat(lambda v: np.mean(v < np.pi / 2), angle),
+        "gradient_paper_median_rad": _stat(np.median, angle_paper),
+        "gradient_paper_p95_rad": _stat(lambda v: np.percentile(v, 95), angle_paper),
+        "gradient_paper_max_rad": _stat(np.max, angle_paper),
+        "gradient_paper_below_90deg": _stat(lambda v: np.mean(v < np.pi / 2), angle_paper),
         "front_distance_mean_m": _stat(np.mean, dist),
         "front_distance_p95_m": _stat(lambda v: np.percentile(v, 95), dist),
         "front_distance_max_m": _stat(np.max, dist),  # the overshoot of the field trials

@@ -231,6 +231,15 @@ class MovingWorld:
         g = self.base.gradient(pts)
         return g[0] if single else g
 
+    def paper_gradient(self, xy, lonlat=None) -> np.ndarray:
+        pts, single = self._shift(xy)
+        g = self.base.paper_gradient(pts)
+        return g[0] if single else g
+
+    def paper_gradient_at_times(self, xy, t) -> np.ndarray:
+        """The paper's truth (field.PaperTruth) at points (N, 2), each at its own time (N,)."""
+        return paper_gradient_at(self.base, self.lagrangian(xy, t), t)
+
     def is_water(self, xy) -> np.ndarray:
         return self.base.is_water(xy)
 
@@ -271,6 +280,14 @@ def gradient_at(world, xy, t, lonlat=None) -> np.ndarray:
     if hasattr(world, "gradient_at_times"):
         return world.gradient_at_times(xy, t)
     return world.gradient(xy, lonlat=lonlat)
+
+
+def paper_gradient_at(world, xy, t, lonlat=None) -> np.ndarray:
+    """The world's true gradient direction as the paper's figures take it (field.PaperTruth) at points (N, 2)
+    at times t (N,), as gradient_at."""
+    if hasattr(world, "paper_gradient_at_times"):
+        return world.paper_gradient_at_times(xy, t)
+    return world.paper_gradient(xy, lonlat=lonlat)
 
 
 def front_distance_at(world, xy, t, level: float) -> np.ndarray:
@@ -362,6 +379,12 @@ class ImageSeriesWorld:
 
     def gradient_at_times(self, xy, t) -> np.ndarray:
         return self._at_times(xy, t, "gradient", 2)
+
+    def paper_gradient(self, xy, lonlat=None) -> np.ndarray:
+        return self._blend(self._a.paper_gradient(xy, lonlat), self._b.paper_gradient(xy, lonlat), self._w)
+
+    def paper_gradient_at_times(self, xy, t) -> np.ndarray:
+        return self._at_times(xy, t, "paper_gradient", 2)
 
     def value_at_times(self, xy, t) -> np.ndarray:
         return self._at_times(xy, t, "value", 1)

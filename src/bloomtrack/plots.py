@@ -229,7 +229,7 @@ def plot_mission_zooms(
         ds,
         idx,
         [
-            (v("grad_true_x"), v("grad_true_y"), "black", "true gradient"),
+            (v("grad_true_x"), v("grad_true_y"), "black", "true gradient (world's derivative)"),
             (v("grad_est_x"), v("grad_est_y"), "orange", "estimated gradient"),
         ],
         image,
@@ -271,7 +271,10 @@ def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
     ax.legend(fontsize=8, ncol=4)
     ax = axes[1]
     ang = lambda x, y: np.degrees(np.arctan2(ds[y].values, ds[x].values))  # noqa: E731
-    ax.plot(t_h, ang("grad_true_x", "grad_true_y"), ".", ms=1, color="black", label="true")
+    ax.plot(t_h, ang("grad_true_x", "grad_true_y"), ".", ms=1, color="black", label="true (world's derivative)")
+    if "grad_paper_x" in ds:
+        label = "true (paper's: nodes' central differences)"
+        ax.plot(t_h, ang("grad_paper_x", "grad_paper_y"), ".", ms=1, color="tab:red", label=label)
     ax.plot(t_h, ang("grad_est_x", "grad_est_y"), ".", ms=1, color="orange", label="estimated")
     ax.set_ylabel("gradient direction (deg from east)")
     ax.set_ylim(-180, 180)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .chart import LandChart
-from .field import Field, FrontLine, SegmentIndex
+from .field import Field, FrontLine, PaperTruth, SegmentIndex
 from .geo import LocalFrame, as_points, lonlat_jacobian
 
 
@@ -34,6 +34,7 @@ class ScaledMapWorld:
         self.land_mask = None
         self._fronts: dict[float, SegmentIndex | None] = {}
         self._chart: LandChart | None = None
+        self._paper: PaperTruth | None = None
 
     # -- the coordinate chain ------------------------------------------------------------------
     def real_to_virtual(self, lon, lat):
@@ -66,6 +67,11 @@ class ScaledMapWorld:
         out = self.map.value(self._map_xy(pts))
         return out[0] if single else out
 
+    def value_lonlat(self, lon, lat) -> np.ndarray:
+        """The map's value at real (GPS) positions in lon/lat, through the chain with no frame in between (a
+        replay reads the map at each recorded sample's own position)."""
+        return self.map.value_lonlat(*self.real_to_map(lon, lat))
+
     def value_at(self, x: float, y: float) -> float:
         lon, lat = self.frame.to_lonlat_scalar(x, y)
         mlon = self.origin[0] + (lon - self.offset[0] - self.origin[0]) * self.scale
@@ -81,6 +87,23 @@ class ScaledMapWorld:
         dlon_dx, dlon_dy, dlat_dx, dlat_dy = lonlat_jacobian(self.frame, pts[:, 0], pts[:, 1])
         g = np.stack([dv_dlon * dlon_dx + dv_dlat * dlat_dx, dv_dlon * dlon_dy + dv_dlat * dlat_dy], axis=-1)
         g[~inside] = np.nan
+        return g[0] if single else g
+
+    def paper_gradient(self, xy, lonlat=None):
+        """The true gradient's direction as the paper's figures take it (field.PaperTruth) at points at sea: the
+        map nodes' central differences, chained to metres at sea where each node lies, normalised, and
+        bilinearly blended in the map's lon/lat at the point's map position.  Compare directions only."""
+        pts, single = as_points(xy)
+        if self._paper is None:
+            m = self.map
+            nlon, nlat = np.meshgrid(m.lon, m.lat)
+            vlon, vlat = self.map_to_virtual(nlon, nlat)
+            x, y = self.frame.to_xy(vlon + self.offset[0], vlat + self.offset[1])
+            # d(map lon, lat)/d(x, y) = scale x d(real lon, lat)/d(x, y)
+            jac = tuple(self.scale * j for j in lonlat_jacobian(self.frame, x, y))
+            self._paper = PaperTruth.of_grid(m.lon, m.lat, m.values, jac)
+        lon, lat = self.frame.to_lonlat(pts[:, 0], pts[:, 1]) if lonlat is None else lonlat
+        g = self._paper.at(*self.real_to_map(lon, lat))
         return g[0] if single else g
 
     def is_water(self, xy):

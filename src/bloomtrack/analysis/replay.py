@@ -66,6 +66,11 @@ class TrialGeometry:
     map_at_export: Path | None = None
     gradient_axes: str = "lonlat_deg"  # the gradient topic's x, y: per degree of lon/lat, or metric east/north
     tracker: dict | None = None  # [control], [estimator], [sensor] of the vehicle's tracker (config sections)
+    # how the vehicle's virtual sensor read the map (trial.sensor_interpolation: "linear", the paper's, or
+    # "smooth") and where: at each sample's own position ("sample": the sampler's look-up, as at sea) or on the
+    # dead-reckoning track ("dr": a simulated trial that read at the vehicle's true position)
+    sensor_interpolation: str = "linear"
+    sensor_track: str = "sample"
 
     def find_map(self, data_dir: Path | None) -> Path:
         """The map file: as given if it exists, else its name in data_dir, else where it was at export."""
@@ -172,6 +177,8 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
         "day": cfg["data"]["day"],
         "scale": tr["scale"],
         "gradient_axes": "lonlat_deg",
+        "sensor_interpolation": from_log_dict(cfg, f"{logdir}/meta.json").trial.sensor_interpolation,
+        "sensor_track": "sample" if at_nav else "dr",
     }
     if tr.get("origin_lat") is not None:
         sidecar.update(origin_lat=tr["origin_lat"], origin_lon=tr["origin_lon"])
@@ -278,6 +285,9 @@ def load_geometry(logdir: Path, overrides: dict, sidecar_text: str | None = None
     axes = raw.get("gradient_axes", "lonlat_deg")
     if axes not in GRADIENT_AXES:
         raise ReplayError(f"{side}: gradient_axes = {axes!r}: expected one of {', '.join(GRADIENT_AXES)}")
+    for key, allowed in (("sensor_interpolation", ("linear", "smooth")), ("sensor_track", ("sample", "dr"))):
+        if raw.get(key, allowed[0]) not in allowed:
+            raise ReplayError(f"{side}: {key} = {raw[key]!r}: expected one of {', '.join(allowed)}")
     return TrialGeometry(
         map_path=Path(raw["map"]),
         day=str(raw["day"]),
@@ -287,6 +297,8 @@ def load_geometry(logdir: Path, overrides: dict, sidecar_text: str | None = None
         map_at_export=Path(raw["map_at_export"]) if raw.get("map_at_export") else None,
         gradient_axes=axes,
         tracker={sec: raw[sec] for sec in TRACKER_SECTIONS if isinstance(raw.get(sec), dict)},
+        sensor_interpolation=raw.get("sensor_interpolation", "linear"),
+        sensor_track=raw.get("sensor_track", "sample"),
     )
 
 
@@ -377,18 +389,42 @@ def _compare(onboard: np.ndarray, recomputed: np.ndarray) -> dict:
 _GRAD = 1 + NAMES[COL.nav_x :].index("grad_est_x")  # the gradient's place in a decisions_table row
 
 
+def _against_truths(g: np.ndarray, rows: np.ndarray, tracking: np.ndarray) -> dict:
+    """A gradient's error while tracking against each named truth: "world" (the derivative of the surface the
+    sensor read) and "paper" (the paper's figures' truth, field.PaperTruth): median, p95, share below 90 deg."""
+    out = {}
+    for truth, (cx, cy) in (
+        ("world", (COL.grad_true_x, COL.grad_true_y)),
+        ("paper", (COL.grad_paper_x, COL.grad_paper_y)),
+    ):
+        a = angle_between(g[tracking], rows[tracking][:, [cx, cy]])
+        a = a[np.isfinite(a)]
+        out[truth] = {
+            "samples": int(a.size),
+            "median_rad": float(np.median(a)) if a.size else None,
+            "p95_rad": float(np.percentile(a, 95)) if a.size else None,
+            "below_90deg": float(np.mean(a < np.pi / 2)) if a.size else None,
+        }
+    return out
+
+
 def _comparisons(rows: np.ndarray, recomputed: dict, steps: np.ndarray) -> dict:
-    """Angles between the recorded gradient and each recomputed one (at the steps both have one), and
-    between each recomputed one and the true gradient.  steps[k]: the row of the k-th recomputed step."""
+    """Angles between the recorded gradient and each recomputed one (at the steps both have one); and the
+    recorded and each recomputed gradient against both truths while the vehicle tracked (`gradient_errors`:
+    onboard, gp, lsq -> world, paper).  steps[k]: the row of the k-th recomputed step."""
     onboard = rows[:, [COL.grad_est_x, COL.grad_est_y]]
     true_g = rows[:, [COL.grad_true_x, COL.grad_true_y]]
+    tracking = rows[:, COL.phase] == PHASE.track
     extra = {}
+    errors = {"onboard": _against_truths(onboard, rows, tracking)}
     for kind, table in recomputed.items():
         g = np.full((len(rows), 2), np.nan)
         n = min(len(table), len(steps))
         g[steps[:n]] = table[:n, _GRAD : _GRAD + 2]
         extra[f"onboard_vs_{kind}"] = _compare(onboard, g)
         extra[f"{kind}_gradient_error_median_rad"] = _compare(g, true_g)["median_rad"]
+        errors[kind] = _against_truths(g, rows, tracking)
+    extra["gradient_errors"] = errors
     return extra
 
 
@@ -496,7 +532,8 @@ def _replay_ros(
             stacklevel=2,
         )
     map_file = geo.find_map(data_dir)
-    map_field = Field.from_dataarray(open_chlorophyll(map_file), day=geo.day)
+    interpolation = "bilinear" if geo.sensor_interpolation == "linear" else "bicubic"
+    map_field = Field.from_dataarray(open_chlorophyll(map_file), day=geo.day, interpolation=interpolation)
     origin = geo.origin or (float(map_field.lon[0]), float(map_field.lat[0]))
     t = samples["Time"].to_numpy(dtype=float)
     # the offset in force at each sample (the latest message at or before it, else the first)
@@ -524,7 +561,8 @@ def _replay_ros(
     rows[:, COL.nav_x], rows[:, COL.nav_y] = gx, gy
     rows[:, COL.chl_measured] = v_all
     rows[:, COL.chl_filtered] = v_all
-    rows[:, COL.chl_true] = world.value(np.column_stack([x, y]))
+    at_sample = geo.sensor_track == "sample"  # the truth where the sampler read: each sample's position, or the dr
+    rows[:, COL.chl_true] = world.value_lonlat(glon, glat) if at_sample else world.value(np.column_stack([x, y]))
     # the on-board gradient, matched to the sample with the same time stamp (else the latest before, if
     # no older than max_gap_s: a gradient topic that stops is not carried on over the samples after it)
     gt = grads["Time"].to_numpy(dtype=float)
@@ -555,7 +593,7 @@ def _replay_ros(
         "replay",
     )
     rows[:, COL.delta_ref] = cfg.control.delta_ref
-    truth_block(world, rows)
+    truth_block(world, rows, at_navigation=at_sample)  # nav_x, nav_y hold the samples' positions
     messages = []
     for k in range(n):
         messages += [Fix(rows[k, COL.time], x[k], y[k]), Sample(rows[k, COL.time], v_all[k], gx[k], gy[k])]
@@ -573,6 +611,8 @@ def _replay_ros(
                 "trial.origin_lat": origin[1],
                 "trial.anchor_lon": anchor[0],
                 "trial.anchor_lat": anchor[1],
+                "trial.sensor_interpolation": geo.sensor_interpolation,
+                "trial.sensor_position": "navigation" if at_sample else "actual",
                 "data.day": geo.day,
                 "data.world": str(map_file),
             },

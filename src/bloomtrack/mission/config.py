@@ -282,6 +282,14 @@ class TrialConfig:
         lambda v: v in ("navigation", "actual"),
         "'navigation' or 'actual' (the vehicle's simulated true position)",
     )
+    # how the virtual sensor (and the log's truth, and a replay's recomputed samples) reads the map: "linear",
+    # bilinear in the map's lon/lat degrees, as the paper's trial code did (RegularGridInterpolator((lon, lat),
+    # chl) in smarc_algal_bloom_tracking/util.py, read_mat_data); "smooth", the library's C1 bicubic surface
+    sensor_interpolation: str = _spec(
+        "linear",
+        lambda v: v in ("linear", "smooth"),
+        "'linear' (bilinear in lon/lat degrees, as SAM's sampler read the map) or 'smooth' (bicubic)",
+    )
 
 
 @dataclass(frozen=True)
@@ -454,6 +462,14 @@ def _section(cls, current, raw: dict, sec: str, source: str):
     return replace(current, **changes)
 
 
+def map_interpolation(cfg: MissionConfig) -> str:
+    """The Field interpolant the world's map is read with: a field trial's trial.sensor_interpolation ("linear":
+    the bilinear interpolant in lon/lat degrees, the paper's look-up), else data.interpolation ("smooth": it)."""
+    if cfg.trial.enabled and cfg.trial.sensor_interpolation == "linear":
+        return "bilinear"
+    return cfg.data.interpolation
+
+
 def merge(cfg: MissionConfig, raw: dict, source: str) -> MissionConfig:
     """cfg with the sections and keys of raw (a parsed TOML/JSON document) set, each checked."""
     changes = {}
@@ -476,6 +492,7 @@ def from_dict(raw: dict, source: str = "config") -> MissionConfig:
 BEFORE_THE_SETTING = {
     ("plan", "seek_prior_gradient_after_s"): None,  # 14 Dec 2026: 1800 s since
     ("trial", "sensor_position"): "actual",  # 14 Dec 2026: "navigation" since
+    ("trial", "sensor_interpolation"): "smooth",  # 24 Dec 2026: "linear" since
 }
 
 

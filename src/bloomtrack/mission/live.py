@@ -188,7 +188,24 @@ def run_live(
                 chl_measured = m.value if isinstance(m, Sample) else math.nan
                 fx, fy = (fix.x, fix.y) if fix is not None else (NAN, NAN)
                 # logschema.DRIVER_COLUMNS; the position is the one the vehicle reported, no truth
-                row = (d.t, d.nav_x, d.nav_y, NAN, NAN, heading, speed, NAN, NAN, NAN, NAN, chl_measured, fx, fy)
+                row = (
+                    d.t,
+                    d.nav_x,
+                    d.nav_y,
+                    NAN,
+                    NAN,
+                    heading,
+                    speed,
+                    NAN,
+                    NAN,
+                    NAN,
+                    NAN,
+                    NAN,
+                    NAN,
+                    chl_measured,
+                    fx,
+                    fy,
+                )
                 row = row + d[1:24] + (compute,)
                 if log is not None:
                     log.add(row)

@@ -16,7 +16,7 @@ from ..estimators import GPGradientEstimator, LSQGradientEstimator
 from ..field import Field
 from ..gp.kernels import Matern52
 from ..gp.training import KernelFit, train_kernel, training_days
-from .config import MissionConfig, MissionConfigError, changing_field
+from .config import MissionConfig, MissionConfigError, changing_field, map_interpolation
 from .simulate import MissionResult, simulate
 
 
@@ -63,8 +63,8 @@ def load_world(cfg: MissionConfig, data_dir: Path | None = None):
     if not cfg.data.world:
         raise MissionConfigError("data.world is empty: name the chlorophyll NetCDF of the mission day")
     da = open_chlorophyll(resolve(cfg.data.world, data_dir))
-    world = Field.from_dataarray(da, day=cfg.data.day or None, interpolation=cfg.data.interpolation)
     tr = cfg.trial
+    world = Field.from_dataarray(da, day=cfg.data.day or None, interpolation=map_interpolation(cfg))
     env = cfg.environment
     drift = field_drift(cfg, data_dir)
     changing = changing_field(env)

@@ -17,16 +17,21 @@ from ..plots import (
     plot_mission_timeseries,
     plot_mission_zooms,
 )
+from .config import from_log_dict, map_interpolation
 
 METRIC_LABELS = [
     ("reached_front", "front reached", ""),
     ("time_to_front_s", "time to the front", "s"),
     ("tracking_rms", "tracking error RMS (chl - delta_ref)", "mg m-3"),
     ("tracking_rms_settled", "the same from the first crossing of delta_ref", "mg m-3"),
-    ("tracking_p95", "tracking error p95 of |.|", "mg m-3"),
-    ("tracking_max", "tracking error max of |.|", "mg m-3"),
-    ("gradient_median_rad", "gradient angle error, median", "rad"),
-    ("gradient_p95_rad", "gradient angle error, p95", "rad"),
+    ("tracking_p95", "tracking error p95 of its absolute value", "mg m-3"),
+    ("tracking_max", "tracking error max of its absolute value", "mg m-3"),
+    ("gradient_median_rad", "gradient angle error, median (world's truth: the surface's derivative)", "rad"),
+    ("gradient_p95_rad", "gradient angle error, p95 (world's truth)", "rad"),
+    ("gradient_below_90deg", "share of steps with the gradient error below 90 deg (world's truth)", ""),
+    ("gradient_paper_median_rad", "gradient angle error, median (paper's truth: nodes' central differences)", "rad"),
+    ("gradient_paper_p95_rad", "gradient angle error, p95 (paper's truth)", "rad"),
+    ("gradient_paper_below_90deg", "share of steps with the gradient error below 90 deg (paper's truth)", ""),
     ("front_distance_mean_m", "distance to the front, mean", "m"),
     ("front_distance_p95_m", "distance to the front, p95", "m"),
     ("path_length_m", "path length", "m"),
@@ -63,7 +68,7 @@ def _mission_figures(ds, meta: dict, metrics: dict, level: float, outdir: Path, 
                 land = np.all(np.isnan(da.values), axis=0)
                 # the front the vehicle followed: the world's own level set (its interpolation's)
                 field = Field.from_dataarray(
-                    da, day=cfg["data"]["day"], interpolation=cfg["data"].get("interpolation", "bicubic")
+                    da, day=cfg["data"]["day"], interpolation=map_interpolation(from_log_dict(cfg, "the log"))
                 )
                 front_lines = [line.lonlat for line in field.front(level)]
             except (DataError, KeyError):
@@ -135,7 +140,13 @@ def write_report(
         "|---|---|---|",
     ]
     lines += [f"| {label} | {_fmt(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
-    lines += ["", "Tracking metrics are over the tracking phase; the true field is the world's interpolant.", ""]
+    lines += [
+        "",
+        "Tracking metrics are over the tracking phase. Two truths of the gradient: the world's (the exact derivative "
+        "of the surface the sensor reads) and the paper's (its figures' direction: the map nodes' central "
+        "differences, bilinearly blended; `bloomtrack.field.PaperTruth`).",
+        "",
+    ]
     no_figures = "No step was logged: no figures." if figures else NO_FIGURES
     lines += [f"![{name}]({p.name})" for name, p in drawn.items()] or [no_figures]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")

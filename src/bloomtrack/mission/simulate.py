@@ -25,7 +25,7 @@ import numpy as np
 
 from ..logschema import COL, DECISION_COLUMNS, REASON
 from ..missionlog import MissionLogWriter, StepLog
-from ..moving import front_distance_at, gradient_at
+from ..moving import front_distance_at, gradient_at, paper_gradient_at
 from ..sensors import GPS, ChlorophyllSensor
 from ..vehicle import AUV3DOF, MODELS, KinematicVehicle
 from .config import EnvironmentConfig, MissionConfig
@@ -98,8 +98,9 @@ def senses_at_navigation(cfg: MissionConfig) -> bool:
 
 
 def truth_block(world, rows: np.ndarray, at_navigation: bool = False) -> None:
-    """Fill the truth columns of a block of rows in place (vectorised): lon/lat of the vehicle, true gradient
-    and front distance where the sensor read (the vehicle; at_navigation: its navigation position)."""
+    """Fill the truth columns of a block of rows in place (vectorised): lon/lat of the vehicle, the true gradient
+    (the world's derivative, and the paper's truth: field.PaperTruth) and front distance where the sensor read
+    (the vehicle; at_navigation: its navigation position)."""
     xy = rows[:, [COL.x, COL.y]]
     lon, lat = world.frame.to_lonlat(xy[:, 0], xy[:, 1])
     rows[:, COL.lon] = lon
@@ -112,6 +113,9 @@ def truth_block(world, rows: np.ndarray, at_navigation: bool = False) -> None:
         g = gradient_at(world, xy, t, lonlat=(lon, lat))
     rows[:, COL.grad_true_x] = g[:, 0]
     rows[:, COL.grad_true_y] = g[:, 1]
+    p = paper_gradient_at(world, xy, t) if at_navigation else paper_gradient_at(world, xy, t, lonlat=(lon, lat))
+    rows[:, COL.grad_paper_x] = p[:, 0]
+    rows[:, COL.grad_paper_y] = p[:, 1]
     levels = rows[:, COL.delta_ref]
     for level in np.unique(levels[np.isfinite(levels)]):
         sel = levels == level
@@ -223,8 +227,10 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
             tl = time.perf_counter()
             fx, fy = fix if fix is not None else (NAN, NAN)
             # logschema.DRIVER_COLUMNS: time x y lon lat heading speed chl_true grad_true_x grad_true_y
-            # front_dist chl_measured fix_x fix_y (lon, lat and the true gradient and front distance: truth_block)
-            row = (t, x, y, NAN, NAN, heading, speed, true, NAN, NAN, NAN, measured, fx, fy) + d[1:24] + (compute,)
+            # grad_paper_x grad_paper_y front_dist chl_measured fix_x fix_y (truth_block fills lon, lat, the true
+            # gradients and the front distance)
+            row = (t, x, y, NAN, NAN, heading, speed, true, NAN, NAN, NAN, NAN, NAN, measured, fx, fy)
+            row = row + d[1:24] + (compute,)
             log.add(row)
             for code, text in d.events:
                 writer.event(t, code, text)

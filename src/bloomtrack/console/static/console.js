@@ -114,7 +114,7 @@ async function initMap() {
     S.arrows[k] = L.polyline([], { color, weight: 3, dashArray: dash || null, interactive: false }).addTo(arrows);
   }
   S.planLayer = L.layerGroup().addTo(map);
-  L.control.layers(days, { "front (δref)": frontLayer, "lon/lat grid": grid, "track": S.track, "arrows: gradient est (blue), true (black), seek (orange), follow (green)": arrows }, { collapsed: true }).addTo(map);
+  L.control.layers(days, { "front (δref)": frontLayer, "lon/lat grid": grid, "track": S.track, "arrows: gradient est (blue), true: world's derivative (black), seek (orange), follow (green)": arrows }, { collapsed: true }).addTo(map);
   L.control.scale({ imperial: false, maxWidth: 160 }).addTo(map);
   map.on("click", onMapClick);
   colorbar(info.scale);
@@ -337,7 +337,7 @@ function makePlots() {
   S.plots.chl = new uPlot(Object.assign(common("plot-chl", "chlorophyll (mg m-3) vs δref"), {
     series: [{ label: "t (s)" }, { label: "measured", stroke: "#a0aec0" }, { label: "filtered", stroke: "#2f855a", width: 1.5 }, { label: "δref", stroke: "#e6194b", dash: [6, 4] }],
   }), [[], [], [], []], $("plot-chl"));
-  S.plots.grad = new uPlot(Object.assign(common("plot-grad", "gradient error (rad)"), {
+  S.plots.grad = new uPlot(Object.assign(common("plot-grad", "gradient error vs the world's derivative (rad)"), {
     series: [{ label: "t (s)" }, { label: "|est − true|", stroke: "#2b6cb0" }],
   }), [[], []], $("plot-grad"));
   const branches = S.info.codes.branches;
