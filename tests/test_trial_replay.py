@@ -358,4 +358,20 @@ def test_replay_gives_back_the_samples_the_trial_recorded_and_names_both_truths(
     assert errors["onboard"]["world"]["median_rad"] == pytest.approx(mine["gradient_median_rad"], rel=0.02)
     assert errors["onboard"]["paper"]["median_rad"] == pytest.approx(mine["gradient_paper_median_rad"], rel=0.02)
     assert m["gradient_paper_median_rad"] == pytest.approx(mine["gradient_paper_median_rad"], rel=0.02)
-    assert m["onboard_vs_gp"]["median_rad"] < 0.02
+    assert m["onboard_vs_gp"]["median_rad"] < 0.01  # the on-board GP recomputed from the topics (0.004 rad)
+    # a log from before the paper's truth was logged: its metrics have the world's truth, the export NaN columns
+    import shutil
+
+    import xarray as xr
+
+    from bloomtrack.missionlog import export_log
+
+    old = tmp_path / "old_log"
+    shutil.copytree(run.mission.logdir, old)
+    with xr.open_dataset(old / "trajectory.nc", decode_times=False) as ds:
+        ds = ds.load()
+    ds.drop_vars(["grad_paper_x", "grad_paper_y"]).to_netcdf(old / "trajectory.nc")
+    m_old = compute_metrics(read_log(old))
+    assert m_old["gradient_median_rad"] == mine["gradient_median_rad"] and np.isnan(m_old["gradient_paper_median_rad"])
+    table = np.genfromtxt(export_log(old, tmp_path / "old.csv"), delimiter=",", names=True)
+    assert np.all(np.isnan(table["grad_paper_x"])) and np.isfinite(table["grad_true_x"]).sum() > 600

@@ -255,7 +255,9 @@ def export_log(logdir: str | Path, out: str | Path) -> Path:
     (Arrow IPC file), with the units in the column metadata."""
     ds = read_log(logdir)
     out = Path(out)
-    rows = np.column_stack([ds["time"].values] + [ds[n].values for n in NAMES[1:]]).reshape(-1, len(NAMES))
+    n = ds.sizes["obs"]  # a column a log from before it does not hold is NaN
+    cols = [ds[c].values if c in ds else np.full(n, np.nan) for c in NAMES[1:]]
+    rows = np.column_stack([ds["time"].values] + cols).reshape(-1, len(NAMES))
     tmp = out.with_name("." + out.name + ".part")
     if out.suffix == ".csv":
         with open(tmp, "w") as f:
