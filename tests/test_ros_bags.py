@@ -16,7 +16,8 @@ from bloomtrack.mission.config import load_config
 from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.bags import BagError, export_bag, read_bag
-from bloomtrack.ros.msgs import TOPICS, topic_name
+from bloomtrack.ros.profiles import BUILT_IN
+from bloomtrack.ros.waypoints import smarc_bt_accepts, utm_zone
 from conftest import LOW_RES_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,21 +82,38 @@ def test_a_bag_of_the_smarc_csv_layout_reads_back_field_for_field(trial, tmp_pat
                     np.testing.assert_array_equal(got[col].to_numpy(), csv[col].to_numpy(), err_msg=f"{kind} {col}")
 
 
-def test_bag_topics_and_types_are_the_vehicles(trial, tmp_path):
+@pytest.mark.parametrize("profile", list(BUILT_IN))
+def test_bag_topics_and_types_are_the_vehicles(trial, tmp_path, profile):
+    """Each vehicle profile's topic names and types, its definitions in the bag, and waypoints the vehicle's
+    behaviour tree takes (smarc_bt's rule); read back, the topics are the same tables whatever the profile."""
     from rosbags.highlevel import AnyReader
 
+    from bloomtrack.ros.msgs import to_plain
+
+    vehicle = BUILT_IN[profile]
     logdir, _, _ = trial
-    bag = export_bag(logdir, tmp_path / "t.bag")
-    with AnyReader([bag]) as reader:  # ROS 1: the definitions travel in the bag
+    bag = export_bag(logdir, tmp_path / ("t.bag" if vehicle.ros == 1 else "t.mcap"), profile=profile)
+    with AnyReader([bag]) as reader:  # the definitions travel in the bag
         types = {c.topic: c.msgtype for c in reader.connections}
-        first = next(reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages() if c.topic.endswith("wp"))
-    for kind, (_, msgtype) in TOPICS.items():
-        if kind == "wp_ack":  # the vehicle's live acknowledgement: no mission log holds it
-            assert topic_name(kind) not in types
+        wps = [
+            to_plain(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages() if c.topic.endswith("wp")
+        ]
+    for kind, (_, msgtype) in vehicle.topics.items():
+        if kind == "wp_ack":
             continue
-        assert types[topic_name(kind)] == msgtype
-    assert types["/sam/algae_tracking/chlorophyll_sampling"] == "smarc_msgs/msg/ChlorophyllSample"
-    assert first.name == "bloomtrack" and np.isfinite(first.lat) and 59 < first.lat < 60  # the trial is at Djuro
+        assert types[vehicle.topic(kind)] == msgtype, kind
+    assert wps and all(59 < wp["lat"] < 60 for wp in wps)  # the trial is at Djuro
+    zone = utm_zone(wps[0]["lon"], wps[0]["lat"])
+    verdicts = [smarc_bt_accepts(wp, zone) for wp in wps]
+    assert all(ok for ok, _ in verdicts), verdicts[0]
+    assert {wp["pose"]["header"]["frame_id"] for wp in wps} == {vehicle.waypoint_frame}
+    back, _ = read_bag(bag)
+    reference, _ = read_bag(export_bag(logdir, tmp_path / "reference.bag"))
+    for kind in ("chlorophyll_sampling", "gradient", "lat_lon_offset", "dr"):
+        for col in ("Time", "lat", "lon", "x", "y", "sample", "latitude", "longitude"):
+            if col in reference[kind]:
+                np.testing.assert_array_equal(back[kind][col].to_numpy(), reference[kind][col].to_numpy())
+    assert ("theta" in back["gradient"]) == (profile != "smarc-2022")
 
 
 def test_bad_bags_are_named(trial, tmp_path):
@@ -116,7 +134,7 @@ def test_bad_bags_are_named(trial, tmp_path):
     partial = write_bag(tables, tmp_path / "no_dr.mcap", sidecar)
     from bloomtrack.analysis.replay import ReplayError
 
-    with pytest.raises(ReplayError, match=r"no_dr\.mcap: no /sam/dr/lat_lon topic"):
+    with pytest.raises(ReplayError, match=r"no_dr\.mcap: no dr/lat_lon topic"):
         replay(partial, tmp_path / "out", data_dir=data_dir)
 
 

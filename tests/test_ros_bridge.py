@@ -41,10 +41,14 @@ def pure(real_files, tmp_path_factory):
     return cfg, read_log(res.mission.logdir)
 
 
-@pytest.mark.parametrize("kind", ["zenoh", "rosbridge"])
-def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, tmp_path):
+@pytest.mark.parametrize("kind,profile", [("zenoh", "smarc2"), ("rosbridge", "smarc-2022")])
+def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, profile, tmp_path):
+    """ROS 2 on Zenoh with SMaRC's ROS 2 types (waypoints in lat/lon), ROS 1 through rosbridge with the 2022
+    trial's (waypoints in UTM): the vehicle's tree takes every waypoint, and the track is the simulation's."""
+    from bloomtrack.ros.waypoints import smarc_bt_accepts, utm_zone
+
     cfg, sim_log = pure
-    live, link, vehicle = fly(cfg, kind, tmp_path / "bridge")
+    live, link, vehicle = fly(cfg, kind, tmp_path / "bridge", profile=profile)
     assert live.end_reason == "time limit reached (limits.max_time_s = 300)"
     assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
     log = read_log(tmp_path / "bridge" / "log")
@@ -63,7 +67,17 @@ def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, tmp_path
     assert log.sizes["obs"] == live.steps and np.all(steps_dt >= 0) and np.sum(steps_dt == 0) <= ticks
     assert np.isfinite(log["fix_x"].values).mean() > 0.99  # every step had its fix
     assert link.stats.sent == live.steps - 1 and len(link.stats.latency_s) > 0.9 * live.steps
-    assert link.stats.received["wp_ack"] >= link.stats.sent - 2  # the vehicle took every waypoint, and said so
+    # the vehicle's behaviour tree (smarc_bt's A_ReadWaypoint rule, applied by the vehicle to every waypoint)
+    # dropped none; the last one as sent, in the frame the profile's tree reads
+    assert vehicle.rejected == 0
+    wp = link.stats.last_waypoint
+    assert smarc_bt_accepts(wp, utm_zone(wp["lon"], wp["lat"])) == (True, "")
+    assert wp["pose"]["header"]["frame_id"] == link.profile.waypoint_frame
+    # no SMaRC vehicle acknowledges waypoints: the log says so once, and nothing waits for acknowledgements
+    assert "wp_ack" not in link.stats.received
+    events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
+    assert [e["code"] for e in events].count(REASON.link_has_no_acknowledgement) == 1
+    assert json.loads((tmp_path / "bridge" / "log" / "meta.json").read_text())["profile"] == profile
 
 
 def test_link_faults_are_handled_by_the_tree_and_logged(pure, tmp_path):
@@ -82,6 +96,10 @@ def test_link_faults_are_handled_by_the_tree_and_logged(pure, tmp_path):
         return {e["code"] for e in events if t0 <= e["t"] < t1}
 
     assert REASON.no_sample in codes(60, 91)  # no chlorophyll: steps on Ticks, logged
+    # the link down 15 s both ways, and back: an outage with what it cost (a muted sensor alone is not one)
+    (outage,) = [e for e in events if e["code"] == REASON.link_outage]
+    assert 215 <= outage["t"] <= 217 and outage["text"].startswith("link outage of 1")
+    assert "15 samples never came" in outage["text"] or "16 samples never came" in outage["text"], outage
     assert REASON.no_gps_fix_dead_reckoning in codes(120, 151)  # no fix: dead reckoning
     # the link down both ways: steps on Ticks, dead reckoning (a step logs one reason: navigation's)
     assert REASON.no_gps_fix_dead_reckoning in codes(201, 215)
@@ -101,6 +119,48 @@ def test_link_faults_are_handled_by_the_tree_and_logged(pure, tmp_path):
     assert np.nanmax(log["fix_age"].values) >= 29  # dead reckoning through the GPS gap
 
 
+def test_a_rosbridge_server_that_goes_away_ends_the_mission_in_one_line(pure, tmp_path):
+    """The vehicle's rosbridge server stops mid-mission: after reconnect_s without it, the bridge ends with
+    `link failed`, one event, and a log readable up to its last step."""
+    import threading
+    import time
+
+    from bloomtrack.mission.pipeline import load_world
+    from bloomtrack.ros.bridge import run_bridge
+    from bloomtrack.ros.vehicle_sim import VehicleSim, loopback_pair
+
+    cfg, _ = pure
+    world = load_world(cfg, REAL_DATA_DIR)
+    vehicle_side, bridge_side = loopback_pair("rosbridge")
+    bridge_t = bridge_side()
+    bridge_t.reconnect_s = 2.0
+    sim = VehicleSim(cfg, world, vehicle_side, speedup=SPEEDUP)
+
+    def fly_then_stop():
+        sim.run(max_steps=60)
+        vehicle_side.close()  # the server goes away
+
+    thread = threading.Thread(target=fly_then_stop, daemon=True)
+    t0 = time.monotonic()
+    try:
+        live, link = run_bridge(
+            cfg, bridge_t, tmp_path / "bridge", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, clock_rate=SPEEDUP,
+            max_wall_s=60.0, on_ready=lambda _: thread.start(),
+        )  # fmt: skip
+    finally:
+        thread.join(10)
+        bridge_t.close()
+    assert (
+        live.end_reason.startswith("link failed: rosbridge at ws://127.0.0.1:")
+        and "connection closed" in live.end_reason
+    )
+    assert time.monotonic() - t0 < 30.0
+    log = read_log(tmp_path / "bridge" / "log")
+    assert 55 <= log.sizes["obs"] <= 80 and log.attrs["end_reason"] == live.end_reason
+    events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
+    assert [e["code"] for e in events].count(REASON.link_failed) == 1
+
+
 def test_a_silence_beyond_the_limit_aborts(pure, tmp_path):
     cfg, _ = pure
     cfg = load_config(
@@ -114,10 +174,16 @@ def test_a_silence_beyond_the_limit_aborts(pure, tmp_path):
 
 
 def test_waypoints_not_acknowledged_are_logged_then_abort(pure, tmp_path):
+    """A vehicle whose profile (a user's profile file) has a waypoint feedback topic is held to it."""
     cfg, _ = pure
-    cfg = cfg.set({"limits.max_wp_ack_s": 40.0})
+    profile = tmp_path / "acking.toml"
+    profile.write_text(
+        'base = "smarc-ros1"\n[topics]\nwp_ack = ["smarc_bt/live_wp/ack", "smarc_bt/msg/GotoWaypoint"]\n'
+    )
+    cfg = cfg.set({"limits.max_wp_ack_s": 40.0, "link.profile": str(profile)})
     # the vehicle's waypoint behaviour stalls for 30 s, recovers, then stalls for good
-    live, _, vehicle = fly(cfg, "rosbridge", tmp_path / "bridge", deaf=[(100.0, 130.0), (200.0, 400.0)])
+    live, link, vehicle = fly(cfg, "rosbridge", tmp_path / "bridge", deaf=[(100.0, 130.0), (200.0, 400.0)])
+    assert link.profile.name == "acking" and link.stats.received["wp_ack"] > 90
     assert live.end_reason.startswith("abort: waypoints not acknowledged for 4")
     events = [json.loads(x) for x in (tmp_path / "bridge" / "log" / "events.jsonl").read_text().splitlines()]
     t_of = {code: [e["t"] for e in events if e["code"] == code] for code in {e["code"] for e in events}}
@@ -132,14 +198,54 @@ def test_waypoints_not_acknowledged_are_logged_then_abort(pure, tmp_path):
 
 def test_zenoh_key_expressions_are_rmw_zenohs():
     t = ZenohTransport(f"tcp/127.0.0.1:{free_port()}", listen=True)
+    humble = ZenohTransport(f"tcp/127.0.0.1:{free_port()}", listen=True, distro="humble", profile="smarc2")
     try:
         key = t.key("gps")
         assert key.startswith("0/sam/core/gps/sensor_msgs::msg::dds_::NavSatFix_/RIHS01_")
         assert len(key.rsplit("_", 1)[1]) == 64
         assert dds_type_name("smarc_msgs/msg/ChlorophyllSample") == "smarc_msgs::msg::dds_::ChlorophyllSample_"
         assert t.key("wp", "*").endswith("/smarc_bt/live_wp/wp/smarc_msgs::msg::dds_::GotoWaypoint_/*")
+        # Humble's rmw_zenoh has no type hashes in its keys; smarc2's waypoint type
+        assert humble.key("gps") == "0/sam/core/gps/sensor_msgs::msg::dds_::NavSatFix_/TypeHashNotSupported"
+        assert humble.key("wp").endswith("/smarc_mission_msgs::msg::dds_::GotoWaypoint_/TypeHashNotSupported")
+        assert humble.key("chlorophyll_sampling").startswith("0/sam/algae_tracking/measurement/")
     finally:
         t.close()
+        humble.close()
+
+
+def test_each_zenoh_publisher_has_its_own_gid_and_sequence():
+    """rmw_zenoh counts the gaps in each publisher's sequence numbers (per gid) as lost messages: each of
+    the bridge's publishers numbers its own messages from 1, under a gid of its own."""
+    import struct
+    import time
+
+    port = free_port()
+    vehicle = ZenohTransport(f"tcp/127.0.0.1:{port}", listen=True)
+    bridge = ZenohTransport(f"tcp/127.0.0.1:{port}")
+    got: dict[str, list] = {"vp": [], "wp_enable": []}
+    subs = []
+    try:
+        for kind in got:
+            on = lambda s, kind=kind: got[kind].append(s.attachment.to_bytes())  # noqa: E731
+            subs.append(vehicle.session.declare_subscriber(vehicle.key(kind, "*"), on))
+        time.sleep(0.5)
+        for _ in range(3):
+            bridge.publish("wp_enable", {"data": True})
+            bridge.publish("vp", {"position": {"latitude": 59.3, "longitude": 18.7}})
+        deadline = time.monotonic() + 10.0
+        while min(len(v) for v in got.values()) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        seq = {k: [struct.unpack("<q", a[:8])[0] for a in v] for k, v in got.items()}
+        gid = {k: {a[17:] for a in v} for k, v in got.items()}
+        assert seq == {"vp": [1, 2, 3], "wp_enable": [1, 2, 3]}
+        assert all(len(g) == 1 and len(next(iter(g))) == 16 for g in gid.values()) and gid["vp"] != gid["wp_enable"]
+        assert all(a[16] == 16 for v in got.values() for a in v)  # the gid's length, as rmw_zenoh writes it
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        bridge.close()
+        vehicle.close()
 
 
 def test_zenoh_liveliness_tokens_are_rmw_zenohs():
@@ -173,7 +279,7 @@ def test_zenoh_liveliness_tokens_are_rmw_zenohs():
                 "smarc_msgs::msg::dds_::GotoWaypoint_",
                 bridge.store.hash_rihs01("smarc_msgs/msg/GotoWaypoint"),
             ]
-            and parts[12] == "::,:,:,:,,"
+            and parts[12] == "::,10:,:,:,,"  # keep last 10 (rmw_zenoh's own default depth is 42)
         )
         assert sub.split("/")[5] == "MS" and sub.split("/")[9] == "%sam%core%gps"
         assert all(p for p in sub.split("/"))  # rmw_zenoh refuses a token with an empty part
@@ -203,7 +309,8 @@ def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(re
     assert tracking.sum() > 100 and live.end_reason.startswith("time limit")
     assert link.stats.gradients == int(np.sum(tracking & np.isfinite(log["grad_est_x"].values)))
     g = link.stats.last_gradient
-    assert math.hypot(g["x"], g["y"]) == pytest.approx(1.0) and g["theta"] == pytest.approx(math.atan2(g["y"], g["x"]))
+    assert math.hypot(g["x"], g["y"]) == pytest.approx(1.0)
+    assert "theta" not in g  # the 2022 trial's AlgaeFrontGradient (the default profile's) had no theta
     mx, my = (float(v[0]) for v in metres_per_degree_at(g["lon"], g["lat"]))
     last = np.flatnonzero(tracking & np.isfinite(log["grad_est_x"].values))[-1]  # the last one published
     east, north = log["grad_est_x"].values[last], log["grad_est_y"].values[last]
@@ -337,11 +444,13 @@ def test_the_vehicle_sim_reads_a_trial_map_where_the_simulation_driver_does(real
     as the simulation driver does; with trial.sensor_position = "actual", at the vehicle's true position.  Either
     way the sample carries the navigation position, which a 100-m GPS jump at 20 s does not move."""
     from bloomtrack.mission.pipeline import load_world
+    from bloomtrack.ros.profiles import load_profile
     from bloomtrack.ros.vehicle_sim import VehicleSim
 
     class Recorder:  # a transport that keeps what is published and answers nothing
         def __init__(self) -> None:
             self.sent: list[tuple[str, dict]] = []
+            self.profile = load_profile("smarc-2022")
 
         def subscribe(self, kind, callback) -> None:
             pass

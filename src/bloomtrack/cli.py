@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import typer
@@ -472,11 +473,14 @@ def export_rostopics_cmd(
 def export_bag_cmd(
     source: Path = typer.Argument(..., help="a field-trial mission log, or a folder of ROS-topic CSV files"),
     out: Path = typer.Argument(..., help="OUT.bag (ROS 1), OUT.mcap (ROS 2, MCAP) or a new folder (ROS 2, sqlite3)"),
+    profile: str = typer.Option(
+        "smarc-2022", "--profile", help="the topic names and types: smarc-2022 (the paper's), smarc-ros1, smarc2"
+    ),
 ):
     """Write a mission (simulated or recorded as CSV) as the vehicle's ROS topics in a bag."""
     from .ros.bags import export_bag
 
-    _say(f"wrote {export_bag(source, out)}")
+    _say(f"wrote {export_bag(source, out, profile=profile)}")
 
 
 @command(app, "replay")
@@ -613,6 +617,22 @@ ENDPOINT = typer.Option(
 )
 
 
+PROFILE = typer.Option(
+    None,
+    "--profile",
+    help="the vehicle's interface: smarc-2022 (the paper's trial, ROS 1), smarc-ros1, smarc2 (ROS 2) or a profile "
+    "file (.toml); default: the config's link.profile",
+)
+NAMESPACE = typer.Option(None, "--namespace", help="the vehicle's ROS namespace (default: the profile's, /sam)")
+
+
+def _profile(cfg, name: str | None):
+    """The vehicle profile: --profile, else the config's link.profile."""
+    from .ros.profiles import load_profile
+
+    return load_profile(name or cfg.link.profile)
+
+
 def _host_port(endpoint: str) -> tuple[str, int]:
     text = endpoint.removeprefix("ws://").rstrip("/")
     host, _, port = text.rpartition(":")
@@ -635,8 +655,8 @@ def bridge_cmd(
     overrides: list[str] = SET,
     data_dir: Path | None = DATA_DIR,
     out: Path = typer.Option(Path("out/bridge"), "-o", "--out"),
-    ros: int = typer.Option(1, "--ros", help="rosbridge only: the vehicle's ROS version (1 or 2)"),
-    namespace: str = typer.Option("/sam", "--namespace"),
+    profile: str | None = PROFILE,
+    namespace: str | None = NAMESPACE,
     clock_rate: float = typer.Option(
         1.0, "--clock-rate", help="vehicle seconds per wall second (a simulator's speed-up)"
     ),
@@ -659,6 +679,7 @@ def bridge_cmd(
         raise ValueError("--token: at least 16 characters")
     check_output_dir(out)
     cfg = _mission_config(config, out, overrides, plan)
+    vehicle = _profile(cfg, profile)
     con = None
     if console_port is not None:
         import secrets
@@ -670,11 +691,14 @@ def bridge_cmd(
             cfg, out / "console", data_dir=data_dir, token=token or secrets.token_urlsafe(24), log_dirs=[out]
         )
     if transport == "zenoh":
-        link = ZenohTransport(endpoint, namespace=namespace)
+        link = ZenohTransport(endpoint, namespace=namespace, profile=vehicle, distro=cfg.link.distro)
     else:
         host, port = _host_port(endpoint)
-        link = RosbridgeTransport(host, port, namespace=namespace, ros1=ros == 1)
-    _say(f"bridge: {transport} at {endpoint}, namespace {namespace}; waiting for the vehicle's topics")
+        link = RosbridgeTransport(host, port, namespace=namespace, profile=vehicle)
+    _say(
+        f"bridge: {transport} at {endpoint}, vehicle profile {vehicle.name} ({vehicle.description or 'a file'}), "
+        f"namespace {link.namespace}; waiting for the vehicle's topics"
+    )
 
     def fly(hooks=None):
         return run_bridge(
@@ -738,8 +762,8 @@ def vehicle_sim_cmd(
     data_dir: Path | None = DATA_DIR,
     out: Path = typer.Option(Path("out/vehicle"), "-o", "--out"),
     speedup: float = typer.Option(10.0, "--speedup", min=0.01, help="mission seconds per wall second"),
-    ros: int = typer.Option(1, "--ros", help="rosbridge only: the ROS version it speaks (1 or 2)"),
-    namespace: str = typer.Option("/sam", "--namespace"),
+    profile: str | None = PROFILE,
+    namespace: str | None = NAMESPACE,
     silence: list[str] = typer.Option([], "--silence", help="T0,T1: the link is down (s of mission time), repeatable"),
     deaf: list[str] = typer.Option(
         [], "--deaf", help="T0,T1: the vehicle takes (and acknowledges) no waypoint (s of mission time), repeatable"
@@ -755,12 +779,17 @@ def vehicle_sim_cmd(
     silences, deafness = _intervals("--silence", silence), _intervals("--deaf", deaf)
     check_output_dir(out)
     cfg = _mission_config(config, out, overrides, plan)
+    vehicle = _profile(cfg, profile)
+    if namespace is not None:
+        vehicle = replace(vehicle, namespace=namespace)
     world = load_world(cfg, data_dir)
     if transport == "zenoh":
-        link = ZenohTransport(endpoint, listen=True, namespace=namespace, node_name="bloomtrack_vehicle_sim")
+        link = ZenohTransport(
+            endpoint, listen=True, profile=vehicle, node_name="bloomtrack_vehicle_sim", distro=cfg.link.distro
+        )
     else:
         host, port = _host_port(endpoint)
-        link = RosbridgeServerTransport(RosbridgeServer(host, port), namespace=namespace, ros1=ros == 1)
+        link = RosbridgeServerTransport(RosbridgeServer(host, port), vehicle)
     _say(f"vehicle-sim: {transport} on {endpoint}, x{speedup:g} real time")
     try:
         run = VehicleSim(cfg, world, link, speedup=speedup, silences=silences, deaf=deafness).run()

@@ -63,6 +63,10 @@ REASONS = (
     "seek_prior_gradient",
     # tracking (control.return_band): off the front by more than the band, back to it (return_ahead_m along it)
     "return_to_front",
+    # a live link (ros.bridge): an outage that healed (with what it cost), a link that failed, no acknowledgements
+    "link_outage",
+    "link_failed",
+    "link_has_no_acknowledgement",
 )
 PHASE = SimpleNamespace(**{n: i for i, n in enumerate(PHASES)})
 BRANCH = SimpleNamespace(**{n: i for i, n in enumerate(BRANCHES)})

@@ -211,11 +211,12 @@ def _read_topic(logdir: Path, kind: str, allow_empty: bool = False, bag=None) ->
     """One topic's table: from its CSV file in logdir, or from a bag's tables (bag: (path, tables))."""
     name, columns = TOPICS[kind]
     if bag is not None:
-        from ..ros.msgs import topic_name
+        from ..ros.profiles import BUILT_IN
 
-        path = f"{bag[0]} topic {topic_name(kind)}"
+        names = " or ".join(sorted({p.topics[kind][0] for p in BUILT_IN.values() if kind in p.topics}))
+        path = f"{bag[0]} topic {names}"
         if kind not in bag[1]:
-            raise ReplayError(f"{bag[0]}: no {topic_name(kind)} topic (the {kind} topic) in the bag")
+            raise ReplayError(f"{bag[0]}: no {names} topic (the {kind} topic, under any namespace) in the bag")
         df = bag[1][kind]
     else:
         files = sorted(logdir.glob(f"*-{name}.csv"))

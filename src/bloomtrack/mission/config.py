@@ -342,6 +342,21 @@ class FleetConfig:
 
 
 @dataclass(frozen=True)
+class LinkConfig:
+    """The live link to a vehicle (ros.bridge, vehicle-sim, bags): which SMaRC version's interface it speaks."""
+
+    # a built-in vehicle profile (ros.profiles: "smarc-2022", the paper's trial; "smarc-ros1"; "smarc2") or the
+    # path of a user's profile file (.toml)
+    profile: str = _spec(
+        "smarc-2022",
+        lambda v: v in ("smarc-2022", "smarc-ros1", "smarc2") or str(v).endswith(".toml"),
+        "'smarc-2022', 'smarc-ros1', 'smarc2' or a profile file (.toml)",
+    )
+    # ROS 2 over Zenoh: the distribution's key expressions (Humble's rmw_zenoh has no type hashes)
+    distro: str = _spec("jazzy", lambda v: v in ("jazzy", "humble"), "'jazzy' or 'humble'")
+
+
+@dataclass(frozen=True)
 class MissionConfig:
     data: DataConfig = field(default_factory=DataConfig)
     start: StartConfig = field(default_factory=StartConfig)
@@ -357,6 +372,7 @@ class MissionConfig:
     trial: TrialConfig = field(default_factory=TrialConfig)
     run: RunConfig = field(default_factory=RunConfig)
     fleet: FleetConfig = field(default_factory=FleetConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
 
     @property
     def dt_s(self) -> float:

@@ -1,10 +1,15 @@
 """ROS bags in and out, with rosbags (pure Python, no ROS install): ROS 1 `.bag`, ROS 2 `.mcap` (one
 MCAP file, as Foxglove and `ros2 bag play` open it) and ROS 2 bag folders (sqlite3, `metadata.yaml`).
 
-A bag holds the vehicle's topics (msgs.TOPICS) under its namespace; this module turns them into the
-same tables as the ROS-topic CSV layout (analysis.replay: `Time` the receive time in UNIX s, header and
-message fields flattened with dots), and tables back into a bag.  The replay geometry (replay.toml's
-text) travels in the bag as one std_msgs/String on /bloomtrack/replay_toml.
+A bag holds the vehicle's topics under its namespace, with the topic names and types of one vehicle profile
+(profiles.py); this module turns them into the same tables as the ROS-topic CSV layout (analysis.replay:
+`Time` the receive time in UNIX s, header and message fields flattened with dots), and tables back into a
+bag.  Reading takes any built-in profile's topics (the 2022 trial's `algae_tracking/chlorophyll_sampling`
+and the 2023 `algae_tracking/measurement`; an AlgaeFrontGradient with or without `theta`), each message
+decoded with the definition the bag embeds.  Writing takes one profile (`smarc-2022` by default); the ROS 2
+bags' channels carry their offered QoS profile (reliable, volatile, keep last 10), as `ros2 bag record`
+writes it.  The replay geometry (replay.toml's text) travels in the bag as one std_msgs/String on
+/bloomtrack/replay_toml.
 """
 
 from __future__ import annotations
@@ -17,7 +22,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .msgs import SIDECAR_TOPIC, TOPICS, topic_name, typestore
+from . import waypoints
+from .msgs import from_plain
+from .profiles import BUILT_IN, DEFAULT_PROFILE, SIDECAR_TOPIC, VehicleProfile, load_profile
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 
@@ -46,17 +53,16 @@ def _header(store, row: dict, ros1: bool):
     return Header(stamp=stamp, frame_id=frame_id)
 
 
-def _message(store, kind: str, row: dict, ros1: bool):
-    """One table row as the kind's ROS message."""
+def _message(store, profile: VehicleProfile, kind: str, row: dict, ros1: bool):
+    """One table row as the kind's ROS message of the profile."""
     T = store.types
+    msgtype = profile.msgtype(kind)
     if kind == "chlorophyll_sampling":
-        return T[TOPICS[kind][1]](
-            header=_header(store, row, ros1), lat=row["lat"], lon=row["lon"], sample=row["sample"]
-        )
+        return T[msgtype](header=_header(store, row, ros1), lat=row["lat"], lon=row["lon"], sample=row["sample"])
     if kind == "gradient":
-        theta = math.atan2(row["y"], row["x"])
-        return T[TOPICS[kind][1]](
-            header=_header(store, row, ros1), lat=row["lat"], lon=row["lon"], x=row["x"], y=row["y"], theta=theta
+        extra = {"theta": math.atan2(row["y"], row["x"])} if "theta" in _fields(store, msgtype) else {}
+        return T[msgtype](
+            header=_header(store, row, ros1), lat=row["lat"], lon=row["lon"], x=row["x"], y=row["y"], **extra
         )
     if kind in ("lat_lon_offset", "vp"):
         point = T["geographic_msgs/msg/GeoPoint"](
@@ -80,34 +86,20 @@ def _message(store, kind: str, row: dict, ros1: bool):
             position_covariance=np.zeros(9),
             position_covariance_type=0,
         )
-    if kind == "wp":
-        return waypoint_message(store, row["lat"], row["lon"], _header(store, row, ros1), row.get("speed", 0.0))
+    if kind == "wp":  # filled as the profile's vehicle reads it (waypoints.fill); the recorded course is not kept
+        h = _header(store, row, ros1)
+        header = {"stamp": {"sec": h.stamp.sec, "nanosec": h.stamp.nanosec}, "frame_id": h.frame_id}
+        if ros1:
+            header["seq"] = int(row.get("header.seq", 0))
+        plain = waypoints.fill(profile, row["lon"], row["lat"], math.nan, row.get("speed", 0.0), header, "bloomtrack")
+        return from_plain(store, msgtype, plain)
     if kind == "wp_enable":
         return T["std_msgs/msg/Bool"](data=True)
     raise BagError(f"no message for the {kind} topic")
 
 
-def waypoint_message(store, lat: float, lon: float, header, speed_m_s: float = 0.0, tolerance_m: float = 1.0):
-    """A smarc_msgs/GotoWaypoint at (lat, lon), at the surface, at speed_m_s (0: the vehicle's own)."""
-    T = store.types
-    geo = T["geometry_msgs/msg/Pose"](
-        position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
-        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
-    )
-    W = T["smarc_msgs/msg/GotoWaypoint"]
-    return W(
-        pose=T["geometry_msgs/msg/PoseStamped"](header=header, pose=geo),
-        goal_tolerance=tolerance_m,
-        z_control_mode=W.Z_CONTROL_DEPTH,
-        travel_altitude=0.0,
-        travel_depth=0.0,
-        speed_control_mode=W.SPEED_CONTROL_SPEED if speed_m_s > 0 else W.SPEED_CONTROL_NONE,
-        travel_rpm=0.0,
-        travel_speed=float(speed_m_s),
-        lat=float(lat),
-        lon=float(lon),
-        name="bloomtrack",
-    )
+def _fields(store, msgtype: str) -> set[str]:
+    return {name for name, _ in store.fielddefs[msgtype][1]}
 
 
 def flatten(msg, prefix: str = "") -> dict:
@@ -145,11 +137,16 @@ def read_bag(path: str | Path) -> tuple[dict[str, pd.DataFrame], str | None]:
     path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such bag")
-    suffix_of = {f"/{name}": kind for kind, (name, _) in TOPICS.items()}
+    # every built-in profile's topic of each kind, and the types it may have there
+    suffix_of = {f"/{p.topics[k][0]}": k for p in BUILT_IN.values() for k in p.topics}
+    types_of: dict[str, set] = {}
+    for p in BUILT_IN.values():
+        for k, (_, t) in p.topics.items():
+            types_of.setdefault(k, set()).add(t)
     rows: dict[str, list] = {}
     sidecar = None
     try:
-        with AnyReader([path], default_typestore=typestore(ros1=False)) as reader:
+        with AnyReader([path], default_typestore=BUILT_IN["smarc2"].typestore()) as reader:
             declared = {k for c in reader.connections for k in [_kind_of(c.topic, suffix_of)] if k is not None}
             for conn, stamp_ns, raw in reader.messages():
                 if conn.topic == SIDECAR_TOPIC[0]:
@@ -158,9 +155,11 @@ def read_bag(path: str | Path) -> tuple[dict[str, pd.DataFrame], str | None]:
                 kind = _kind_of(conn.topic, suffix_of)
                 if kind is None:
                     continue
-                expected = TOPICS[kind][1]
-                if conn.msgtype != expected:
-                    raise BagError(f"{path}: topic {conn.topic} has type {conn.msgtype}; expected {expected}")
+                expected = types_of[kind]
+                if conn.msgtype not in expected:
+                    raise BagError(
+                        f"{path}: topic {conn.topic} has type {conn.msgtype}; expected {' or '.join(sorted(expected))}"
+                    )
                 msg = reader.deserialize(raw, conn.msgtype)
                 rows.setdefault(kind, []).append(_row(kind, msg, stamp_ns / 1e9))
     except BagError:
@@ -180,16 +179,37 @@ def _kind_of(topic: str, suffix_of: dict[str, str]) -> str | None:
 
 
 # ------------------------------------------------------------------------------------------------ writing
+def offered_qos():
+    """The QoS a ROS 2 bag's channel records as offered (ros2 bag's metadata, rosbags' Qos): what bloomtrack's
+    publishers offer, reliable, volatile, keep last 10, the rest the defaults (infinite durations)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    infinite = QosTime(sec=2147483647, nsec=4294967295)
+    return Qos(
+        QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE, infinite, infinite,
+        QosLiveliness.AUTOMATIC, infinite, False,
+    )  # fmt: skip
+
+
 def write_bag(
-    tables: dict[str, pd.DataFrame], out: str | Path, sidecar: str | None = None, namespace: str = "/sam"
+    tables: dict[str, pd.DataFrame],
+    out: str | Path,
+    sidecar: str | None = None,
+    namespace: str | None = None,
+    profile: VehicleProfile | str = DEFAULT_PROFILE,
 ) -> Path:
-    """Tables (kind -> DataFrame in the CSV layout, `Time` in UNIX s) as a bag: out.bag (ROS 1),
-    out.mcap (ROS 2, one MCAP file) or a folder (ROS 2 sqlite3 bag).  Written whole or not at all."""
+    """Tables (kind -> DataFrame in the CSV layout, `Time` in UNIX s) as a bag of a vehicle profile's topics:
+    out.bag (ROS 1), out.mcap (ROS 2, one MCAP file) or a folder (ROS 2 sqlite3 bag).  Written whole or not
+    at all."""
     out = Path(out)
     if out.exists():
         raise BagError(f"{out}: exists; give a new name (a bag is never overwritten)")
+    profile = load_profile(profile) if isinstance(profile, str) else profile
+    ns = profile.namespace if namespace is None else namespace
     ros1 = out.suffix == ".bag"
-    store = typestore(ros1)
+    from dataclasses import replace
+
+    store = replace(profile, ros=1 if ros1 else 2).typestore()
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
     events = []  # (time ns, kind, row)
     for kind, df in tables.items():
@@ -215,15 +235,19 @@ def write_bag(
             conns = {}
             # every table given is a topic of the bag, an empty one too (as an empty CSV keeps its header)
             kinds = [k for kind in tables for k in ((kind, "wp_enable") if kind == "wp" else (kind,))]
+            qos = {} if ros1 else {"offered_qos_profiles": [offered_qos()]}
             for kind in dict.fromkeys([*kinds, *(k for _, k, _ in events)]):
-                conns[kind] = writer.add_connection(topic_name(kind, namespace), TOPICS[kind][1], typestore=store)
+                conns[kind] = writer.add_connection(
+                    profile.topic(kind, ns), profile.msgtype(kind), typestore=store, **qos
+                )
             if sidecar is not None:
                 sc = writer.add_connection(SIDECAR_TOPIC[0], SIDECAR_TOPIC[1], typestore=store)
                 t0 = events[0][0] if events else 0
                 msg = store.types["std_msgs/msg/String"](data=sidecar)
                 writer.write(sc, t0, serialize(msg, SIDECAR_TOPIC[1]))
             for t_ns, kind, rec in events:
-                writer.write(conns[kind], t_ns, serialize(_message(store, kind, rec, ros1), TOPICS[kind][1]))
+                msg = _message(store, profile, kind, rec, ros1)
+                writer.write(conns[kind], t_ns, serialize(msg, profile.msgtype(kind)))
         out.parent.mkdir(parents=True, exist_ok=True)
         if ros1:
             target.replace(out)
@@ -236,8 +260,9 @@ def write_bag(
     return out
 
 
-def export_bag(source: str | Path, out: str | Path) -> Path:
-    """A simulated field trial's log, or a folder of SMaRC ROS-topic CSV files, as a bag of the vehicle's topics."""
+def export_bag(source: str | Path, out: str | Path, profile: VehicleProfile | str = DEFAULT_PROFILE) -> Path:
+    """A simulated field trial's log, or a folder of SMaRC ROS-topic CSV files, as a bag of the vehicle's topics
+    (a vehicle profile's names and types: the 2022 trial's by default)."""
     from ..analysis.replay import TOPICS as CSV_TOPICS
     from ..analysis.replay import _read_topic, rostopic_tables
 
@@ -250,4 +275,4 @@ def export_bag(source: str | Path, out: str | Path) -> Path:
         sidecar = side.read_text() if side.exists() else None
     else:
         raise BagError(f"{source}: expected a mission log folder or a folder of ROS-topic CSV files")
-    return write_bag(tables, out, sidecar)
+    return write_bag(tables, out, sidecar, profile=profile)

@@ -1,21 +1,25 @@
 """The live bridge: the vehicle's ROS topics into the tracker core, its decisions back as waypoints.
 
-`BridgeLink` is a `mission.live.VehicleLink` over a `Transport` (Zenoh or rosbridge).  In:
-`algae_tracking/chlorophyll_sampling` (a Sample at the sample's position), `core/gps` (a Fix; a
-NavSatFix with status < 0 is no fix), `algae_tracking/lat_lon_offset` (virtual = GPS - offset, the
-paper's trial set-up; zero by default).  The vehicle's topics carry no heading, so dead reckoning
-between fixes runs on the course and speed last commanded.  Mission time is the header stamp minus the first stamp seen;
-between messages it runs on at `clock_rate` (the vehicle's time per wall second: 1 at sea, the
-speed-up of a simulator).  Out, per decision: `smarc_bt/live_wp/enable` (true) then
-`smarc_bt/live_wp/wp` (the carrot waypoint at the commanded speed, stamped with the decision's time),
-`algae_tracking/vp` (the virtual position), and while tracking `algae_tracking/gradient` (unit
-length, SMaRC's per-degree lon/lat axes).  When the mission ends: enable false (the vehicle stops
-following live waypoints).  A vehicle that echoes the waypoints it takes on `smarc_bt/live_wp/ack`
-(bloomtrack's own topic; vehicle-sim does) is held to it: unacknowledged for 10 s is logged, for
-`limits.max_wp_ack_s` aborts; one that never echoes (SAM today) is not checked.
+`BridgeLink` is a `mission.live.VehicleLink` over a `Transport` (Zenoh or rosbridge), with the topics and types
+of the transport's vehicle profile (profiles.py).  In: the chlorophyll samples (a Sample at the sample's
+position), `core/gps` (a Fix; a NavSatFix with status < 0 is no fix), `algae_tracking/lat_lon_offset`
+(virtual = GPS - offset, the paper's trial set-up; zero by default).  The vehicle's topics carry no heading,
+so dead reckoning between fixes runs on the course and speed last commanded.  Mission time is the header
+stamp minus the first stamp seen; between messages it runs on at `clock_rate` (the vehicle's time per wall
+second: 1 at sea, the speed-up of a simulator).  Out, per decision: `smarc_bt/live_wp/enable` (true) then
+`smarc_bt/live_wp/wp` (the carrot waypoint at the commanded speed, stamped with the decision's time, filled
+as the profile's behaviour tree reads it: waypoints.fill), `algae_tracking/vp` (the virtual position), and
+while tracking `algae_tracking/gradient` (unit length, SMaRC's per-degree lon/lat axes).  When the mission
+ends: enable false (the vehicle stops following live waypoints).
 
-A silent link is a sequence of Ticks (run_live): the core's limits decide (hold, fall back to the
-plan, or abort on `limits.max_sample_gap_s` / `max_fix_age_s`); the log has each outcome.
+A vehicle whose profile has a waypoint feedback topic (`wp_ack`; no SMaRC version has one, bloomtrack's
+vehicle-sim can) is held to it: unacknowledged for 10 s is logged, for `limits.max_wp_ack_s` aborts; for one
+without, the log says once that the link has no acknowledgement.  A silence on the link is a sequence of
+Ticks (run_live): the core's limits decide (hold, fall back to the plan, or abort on
+`limits.max_sample_gap_s` / `max_fix_age_s`); when messages come back after nothing for more than
+`outage_s`, the log has a `link_outage` event with what it cost (its length, the samples that never came,
+the waypoints sent into it).  A link that fails (the transport's `check`: a rosbridge server's error, a
+closed connection) ends the mission with one line, `link_failed`, and a log that stays readable.
 """
 
 from __future__ import annotations
@@ -27,10 +31,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..logschema import PHASE
+from ..logschema import PHASE, REASON
 from ..mission.core import Decision
 from ..mission.messages import Attitude, Fix, Sample, WaypointAck
+from . import waypoints
 from .msgs import stamp, stamp_s
+from .transport import LinkError
 
 
 @dataclass
@@ -40,16 +46,34 @@ class LinkStats:
     latency_s: list | None = None  # sample arrival -> waypoint sent, wall s
     gradients: int = 0  # gradient messages published (while tracking)
     last_gradient: dict | None = None
+    last_waypoint: dict | None = None
+    outages: list | None = None  # (start s, end s, samples missed, waypoints sent into it) of each outage
 
 
 class BridgeLink:
     """A VehicleLink over a Transport, in a frame (the map's); see the module docstring."""
 
     def __init__(
-        self, transport, frame, *, clock_rate: float = 1.0, clock=time.monotonic, reorder_s: float = 0.005
+        self,
+        transport,
+        frame,
+        *,
+        clock_rate: float = 1.0,
+        clock=time.monotonic,
+        reorder_s: float = 0.005,
+        outage_s: float = 5.0,
+        on_event=None,
     ) -> None:
         self.transport, self.frame = transport, frame
+        self.profile = transport.profile
         self.reorder_s = reorder_s
+        self.outage_s = outage_s
+        self.on_event = on_event or (lambda t, code, text: None)  # (mission t, REASON code, text): the log
+        self.failure = ""  # why the link failed (LinkError's text), or ""
+        self._last_sample_t: float | None = None  # the newest sample's stamp (mission s)
+        self._sample_dt: float | None = None  # the vehicle's sample period (its first two samples)
+        self._last_heard_t: float | None = None  # the newest stamp of anything from the vehicle
+        self._sent_since_heard = 0  # waypoints sent since then
         self._held: list = []
         self.clock_rate, self.clock = clock_rate, clock
         self.ros1 = getattr(transport, "ros1", False)
@@ -60,8 +84,10 @@ class BridgeLink:
         self._closed = threading.Event()
         self._arrival: dict[float, float] = {}  # sample t -> wall time it arrived
         self._attitude: Attitude | None = None
-        inputs = ("chlorophyll_sampling", "gps", "lat_lon_offset", "wp_ack")
-        self.stats = LinkStats(received=dict.fromkeys(inputs, 0), latency_s=[])
+        self._zone: tuple[int, bool] | None = None  # the UTM zone of the vehicle's first position
+        inputs = ("chlorophyll_sampling", "gps", "lat_lon_offset") + (("wp_ack",) if self.profile.acknowledges else ())
+        self.stats = LinkStats(received=dict.fromkeys(inputs, 0), latency_s=[], outages=[])
+        self._gradient_fields = {f for f, _ in self.profile.typestore().fielddefs[self.profile.msgtype("gradient")][1]}
         for kind in inputs:
             transport.subscribe(kind, lambda m, kind=kind: self._in(kind, m))
         for kind in ("wp_enable", "wp", "vp", "gradient"):
@@ -93,6 +119,16 @@ class BridgeLink:
         Topics travel separately, so a fix may arrive just after the sample it goes with: after a
         sample, messages stamped no later than it are waited for up to `reorder_s` of wall time."""
         out = []
+        try:
+            self.transport.check()
+        except LinkError as exc:  # the link failed: no more messages; the live driver ends on `closed`
+            if not self.failure:
+                self.failure = str(exc)
+                self.on_event(
+                    self.now() if self.t0_unix is not None else 0.0, REASON.link_failed, f"link failed: {exc}"
+                )
+            self.close()
+            return out
         if self._attitude is not None:  # the motion commanded last step: dead reckoning's input
             out.append(self._attitude)
             self._attitude = None
@@ -141,13 +177,14 @@ class BridgeLink:
         if kind == "lat_lon_offset":
             p = msg.get("position", {})
             self.offset = (float(p.get("longitude", 0.0)), float(p.get("latitude", 0.0)))
-            self._t(msg.get("header", {}))
+            self._heard(self._t(msg.get("header", {})))
             return None
         if kind == "wp_ack":  # stamped with the waypoint's header: the decision it answers
             if self.t0_unix is None:
                 return None
             return WaypointAck(self.now(), stamp_s(msg.get("pose", {}).get("header", {})) - self.t0_unix)
         t = self._t(msg.get("header", {}))
+        self._heard(t)
         if kind == "gps":
             if int(msg.get("status", {}).get("status", 0)) < 0:
                 return None  # STATUS_NO_FIX
@@ -157,8 +194,31 @@ class BridgeLink:
             return Fix(t, *self._xy(lon, lat))
         lat, lon = float(msg.get("lat", math.nan)), float(msg.get("lon", math.nan))
         x, y = self._xy(lon, lat) if math.isfinite(lat) and math.isfinite(lon) else (math.nan, math.nan)
+        if self._zone is None and math.isfinite(lat) and math.isfinite(lon):
+            self._zone = waypoints.utm_zone(lon, lat)
         self._arrival[round(t, 6)] = wall
+        if self._last_sample_t is not None and self._sample_dt is None and t > self._last_sample_t:
+            self._sample_dt = t - self._last_sample_t
+        self._last_sample_t = t
         return Sample(t, float(msg.get("sample", math.nan)), x, y)
+
+    def _heard(self, t: float) -> None:
+        """Note a message from the vehicle stamped t; after nothing for over outage_s, log the outage and what
+        it cost: its length, the samples that never came (at the vehicle's sample period), the waypoints sent."""
+        last = self._last_heard_t
+        if last is not None and t - last > self.outage_s:
+            dt = self._sample_dt or 1.0
+            missed = max(int(round((t - last) / dt)) - 1, 0)
+            self.stats.outages.append((last, t, missed, self._sent_since_heard))
+            self.on_event(
+                t,
+                REASON.link_outage,
+                f"link outage of {t - last:.1f} s ({last:.1f}-{t:.1f} s): nothing from the vehicle, {missed} samples "
+                f"never came, {self._sent_since_heard} waypoints sent into it",
+            )
+        if last is None or t > last:
+            self._last_heard_t = t
+        self._sent_since_heard = 0
 
     def send(self, d: Decision) -> None:
         unix = (self.t0_unix or 0.0) + d.t
@@ -174,19 +234,10 @@ class BridgeLink:
         vlon, vlat = self.frame.to_lonlat_scalar(d.nav_x, d.nav_y)
         ox, oy = self.offset
         self.transport.publish("wp_enable", {"data": True})
-        self.transport.publish(
-            "wp",
-            {
-                "pose": {"header": header},
-                "goal_tolerance": 1.0,
-                "z_control_mode": 1,
-                "speed_control_mode": 2,
-                "travel_speed": float(d.speed_cmd),
-                "lat": wlat + oy,
-                "lon": wlon + ox,
-                "name": "bloomtrack",
-            },
-        )
+        wp = waypoints.fill(self.profile, wlon + ox, wlat + oy, d.course, d.speed_cmd, header, "bloomtrack")
+        self.transport.publish("wp", wp)
+        self.stats.last_waypoint = wp
+        self._sent_since_heard += 1
         arrived = self._arrival.pop(round(d.t, 6), None)
         if arrived is not None:
             self.stats.latency_s.append(self.clock() - arrived)
@@ -200,7 +251,8 @@ class BridgeLink:
             n = math.hypot(gx, gy)
             if n > 0:
                 msg = {"header": header, "lat": vlat + oy, "lon": vlon + ox, "x": gx / n, "y": gy / n}
-                msg["theta"] = math.atan2(gy, gx)
+                if "theta" in self._gradient_fields:  # the 2023 message has it, the 2022 one not
+                    msg["theta"] = math.atan2(gy, gx)
                 self.transport.publish("gradient", msg)
                 self.stats.gradients += 1
                 self.stats.last_gradient = msg
@@ -251,14 +303,24 @@ def run_bridge(
         kernel=mk.kernel if mk is not None else None,
         prior=prior,
     )
-    link = BridgeLink(transport, world.frame, clock_rate=clock_rate)
-    writer = MissionLogWriter(out / "log", mission_meta(cfg, world, mk, core, {"driver": "bridge"}))
+    profile = transport.profile
+    meta = {"driver": "bridge", "profile": profile.name, "transport": type(transport).__name__}
+    writer = MissionLogWriter(out / "log", mission_meta(cfg, world, mk, core, meta))
+    link = BridgeLink(transport, world.frame, clock_rate=clock_rate, on_event=writer.event)
+    if not profile.acknowledges:
+        writer.event(
+            0.0,
+            REASON.link_has_no_acknowledgement,
+            f"the vehicle's profile ({profile.name}) has no waypoint feedback topic: waypoints are not acknowledged",
+        )
     if on_ready is not None:
         on_ready(link)
     try:
         result = run_live(core, link, writer, max_wall_s=max_wall_s, hooks=hooks, sample_timeout_s=None)
     finally:
         link.close()
+    if link.failure:
+        result.end_reason = f"link failed: {link.failure}"
     writer.finish(result.end_reason, {"steps": result.steps}, extra_meta={"tree_ticks": core.ticks})
     core.close()
     return result, link

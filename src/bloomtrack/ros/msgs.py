@@ -1,103 +1,11 @@
-"""The vehicle's ROS interface: topics, message types, and the SMaRC message definitions as text,
-registered in rosbags' typestores (ROS 1 Noetic and ROS 2 Humble) so that bags and live links need no
-ROS install.
-
-The SMaRC messages are defined here as the tracker uses them (the text below is the definition;
-`docs` in the README).  `geographic_msgs` is not in rosbags' stores either, so its two messages are
-defined from the ROS package's text.  Topic names are relative to the vehicle's namespace (`/sam`).
+"""Messages as plain data: rosbags' message objects to and from nested dicts (rosbridge's JSON form), and
+header time stamps in ROS 1's or ROS 2's names.  Which topics and types a vehicle has is its profile's
+(profiles.py); topic names are relative to the vehicle's namespace (`/sam`).
 """
 
 from __future__ import annotations
 
-from functools import cache
-
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-MSG_DEFINITIONS = {
-    "geographic_msgs/msg/GeoPoint": """
-# a position in WGS 84 (geographic_msgs/GeoPoint)
-float64 latitude
-float64 longitude
-float64 altitude
-""",
-    "geographic_msgs/msg/GeoPointStamped": """
-std_msgs/Header header
-geographic_msgs/GeoPoint position
-""",
-    "smarc_msgs/msg/ChlorophyllSample": """
-# one chlorophyll-a reading of the vehicle's fluorometer and where it was taken
-std_msgs/Header header
-float64 lat      # degrees north (the vehicle's GPS position at the sample)
-float64 lon      # degrees east
-float64 sample   # mg m-3
-""",
-    "smarc_msgs/msg/AlgaeFrontGradient": """
-# the tracker's gradient estimate at a sample: unit length, along lon and lat (SMaRC's convention,
-# per degree), or metric east and north when the tracker says so (replay's gradient_axes)
-std_msgs/Header header
-float64 lat
-float64 lon
-float64 x
-float64 y
-float64 theta    # atan2(y, x), rad
-""",
-    "smarc_msgs/msg/GotoWaypoint": """
-# a waypoint for the vehicle's live-waypoint behaviour (the fields bloomtrack sets; the rest zero)
-uint8 Z_CONTROL_NONE=0
-uint8 Z_CONTROL_DEPTH=1
-uint8 Z_CONTROL_ALTITUDE=2
-uint8 SPEED_CONTROL_NONE=0
-uint8 SPEED_CONTROL_RPM=1
-uint8 SPEED_CONTROL_SPEED=2
-geometry_msgs/PoseStamped pose
-float64 goal_tolerance       # m
-uint8 z_control_mode
-float64 travel_altitude      # m
-float64 travel_depth         # m
-uint8 speed_control_mode
-float64 travel_rpm
-float64 travel_speed         # m/s
-float64 lat                  # degrees north
-float64 lon                  # degrees east
-string name
-""",
-}
-
 NAMESPACE = "/sam"
-# kind -> (topic under the namespace, message type)
-TOPICS = {
-    "chlorophyll_sampling": ("algae_tracking/chlorophyll_sampling", "smarc_msgs/msg/ChlorophyllSample"),
-    "gps": ("core/gps", "sensor_msgs/msg/NavSatFix"),
-    "lat_lon_offset": ("algae_tracking/lat_lon_offset", "geographic_msgs/msg/GeoPointStamped"),
-    "dr": ("dr/lat_lon", "geographic_msgs/msg/GeoPoint"),
-    "gradient": ("algae_tracking/gradient", "smarc_msgs/msg/AlgaeFrontGradient"),
-    "vp": ("algae_tracking/vp", "geographic_msgs/msg/GeoPointStamped"),
-    "wp": ("smarc_bt/live_wp/wp", "smarc_msgs/msg/GotoWaypoint"),
-    "wp_enable": ("smarc_bt/live_wp/enable", "std_msgs/msg/Bool"),
-    # bloomtrack's own: the vehicle echoes each live waypoint it takes (its header is the waypoint's)
-    "wp_ack": ("smarc_bt/live_wp/ack", "smarc_msgs/msg/GotoWaypoint"),
-}
-SIDECAR_TOPIC = ("/bloomtrack/replay_toml", "std_msgs/msg/String")  # the replay geometry, as text
-
-
-def topic_name(kind: str, namespace: str = NAMESPACE) -> str:
-    return f"{namespace.rstrip('/')}/{TOPICS[kind][0]}"
-
-
-@cache
-def typestore(ros1: bool):
-    """rosbags' typestore of ROS 1 Noetic or ROS 2 Humble, with the definitions above registered."""
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    types = {}
-    for name, text in MSG_DEFINITIONS.items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
-
-
-def msg_text(name: str) -> str:
-    """A message's definition as .msg text (what a ROS workspace would hold in <pkg>/msg/<Name>.msg)."""
-    return MSG_DEFINITIONS[name].strip() + "\n"
 
 
 # ------------------------------------------------------------------------------------------------ plain dicts

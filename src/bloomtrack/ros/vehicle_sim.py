@@ -5,11 +5,14 @@ and steers for the live waypoints it receives; enable = false ends its run.
 
 Each step has dt / speedup of wall time: the vehicle publishes its sample, waits (at most to the end
 of the step's wall time) for the waypoint that answers it, then moves dt along the bearing to the
-latest waypoint.  With a fast link this is the simulation's lock step, so the track is the pure
-simulation's; a slow or silent link makes the vehicle carry on to its last waypoint, as at sea.
+latest waypoint it took: as SAM's behaviour tree reads it (waypoints.read: lat/lon with frame "latlon", else a
+UTM pose in the vehicle's zone; an empty UTM waypoint dropped), counted in `rejected` when dropped.  With a
+fast link this is the simulation's lock step, so the track is the pure simulation's; a slow or silent link
+makes the vehicle carry on to its last waypoint, as at sea.
 `silences`: intervals of mission time when the link is down both ways (nothing sent, nothing heard);
 `deaf`: intervals when the vehicle's waypoint behaviour takes no waypoint (it neither follows nor
-acknowledges them: a stalled behaviour tree).  Each waypoint taken is echoed on `wp_ack`.
+acknowledges them: a stalled behaviour tree).  Where the profile has a feedback topic (`wp_ack`; no SMaRC
+version has one), each waypoint taken is echoed on it.
 
 For rosbridge the vehicle side is the server (as SAM runs rosbridge_server): `RosbridgeServer` speaks
 the rosbridge v2 protocol (advertise, publish, subscribe, unsubscribe) on a WebSocket.
@@ -27,7 +30,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .msgs import TOPICS, stamp, stamp_s, topic_name
+from . import waypoints
+from .msgs import stamp, stamp_s
+from .profiles import DEFAULT_PROFILE, VehicleProfile, load_profile
 
 
 # ------------------------------------------------------------------------------------------------ rosbridge
@@ -90,17 +95,22 @@ class RosbridgeServer:
 class RosbridgeServerTransport:
     """The Transport interface on the server side of rosbridge (the vehicle's end)."""
 
-    def __init__(self, server: RosbridgeServer, namespace: str = "/sam", ros1: bool = True) -> None:
-        self.server, self.namespace, self.ros1 = server, namespace, ros1
+    def __init__(self, server: RosbridgeServer, profile: VehicleProfile | str = DEFAULT_PROFILE) -> None:
+        self.server = server
+        self.profile = load_profile(profile) if isinstance(profile, str) else profile
+        self.ros1 = self.profile.ros == 1
 
     def subscribe(self, kind: str, callback) -> None:
-        self.server.on_publish(topic_name(kind, self.namespace), callback)
+        self.server.on_publish(self.profile.topic(kind), callback)
 
     def publish(self, kind: str, message: dict) -> None:
-        self.server.publish(topic_name(kind, self.namespace), message)
+        self.server.publish(self.profile.topic(kind), message)
 
     def advertise(self, kind: str) -> None:
         pass  # the server sends to whoever subscribed
+
+    def check(self) -> None:
+        pass
 
     def close(self) -> None:
         self.server.close()
@@ -113,6 +123,7 @@ class VehicleRun:
     end_reason: str
     waited_steps: int = 0  # steps whose waypoint did not come within the step's wall time
     sent: dict = field(default_factory=dict)
+    rejected: int = 0  # waypoints the vehicle's behaviour tree dropped (waypoints.read)
 
 
 def unix_day_start(day: str) -> float:
@@ -165,9 +176,12 @@ class VehicleSim:
         self._stop = threading.Event()
         self.offset = (0.0, 0.0)
         self._t_now = 0.0  # mission time of the step being flown
+        self.acknowledges = transport.profile.acknowledges
+        self.zone = waypoints.utm_zone(cfg.start.lon, cfg.start.lat)  # the vehicle's UTM zone (SMaRC's /utm_zone)
+        self.rejected = 0
         transport.subscribe("wp", self._on_wp)
         transport.subscribe("wp_enable", self._on_enable)
-        for kind in ("lat_lon_offset", "gps", "chlorophyll_sampling", "wp_ack"):
+        for kind in ("lat_lon_offset", "gps", "chlorophyll_sampling") + (("wp_ack",) if self.acknowledges else ()):
             transport.advertise(kind)
 
     def _silent(self, t: float) -> bool:
@@ -179,11 +193,15 @@ class VehicleSim:
     def _on_wp(self, msg: dict) -> None:
         if self._silent(self._t_now) or any(a <= self._t_now < b for a, b in self.deaf):
             return
-        x, y = self.world.frame.to_xy_scalar(float(msg["lon"]) - self.offset[0], float(msg["lat"]) - self.offset[1])
+        target = waypoints.read(msg, self.zone)  # as the vehicle's behaviour tree reads it
+        if target is None:
+            self.rejected += 1
+            return
+        x, y = self.world.frame.to_xy_scalar(target[0] - self.offset[0], target[1] - self.offset[1])
         t = stamp_s(msg.get("pose", {}).get("header", {})) - self.t0_unix
         speed = float(msg.get("travel_speed", 0.0)) or self.cfg.vehicle.speed_m_s
         self._wp = (t, x, y, speed)
-        if not self._muted("wp_ack", self._t_now):
+        if self.acknowledges and not self._muted("wp_ack", self._t_now):
             self.transport.publish("wp_ack", msg)  # taken: echoed as it came
         self._wp_event.set()
 
@@ -287,7 +305,7 @@ class VehicleSim:
         track = pd.DataFrame(rows, columns=["t", "x", "y", "chl_true", "chl_measured", "course", "unanswered"])
         lon, lat = world.frame.to_lonlat(track["x"].to_numpy(), track["y"].to_numpy())
         track["lon"], track["lat"] = lon, lat
-        return VehicleRun(track=track, end_reason=end, waited_steps=waited)
+        return VehicleRun(track=track, end_reason=end, waited_steps=waited, rejected=self.rejected)
 
 
 def write_track(run: VehicleRun, path: str | Path) -> Path:
@@ -297,11 +315,8 @@ def write_track(run: VehicleRun, path: str | Path) -> Path:
     return path
 
 
-__all__ = ["RosbridgeServer", "RosbridgeServerTransport", "VehicleSim", "VehicleRun", "TOPICS"]
-
-
-def loopback_pair(kind: str, port: int = 0):
-    """(vehicle side, a factory of the bridge side) of one transport on 127.0.0.1."""
+def loopback_pair(kind: str, port: int = 0, profile: VehicleProfile | str = DEFAULT_PROFILE):
+    """(vehicle side, a factory of the bridge side) of one transport on 127.0.0.1, for one vehicle profile."""
     if kind == "zenoh":
         from .transport import ZenohTransport
 
@@ -312,26 +327,37 @@ def loopback_pair(kind: str, port: int = 0):
                 s.bind(("127.0.0.1", 0))
                 port = s.getsockname()[1]
         endpoint = f"tcp/127.0.0.1:{port}"
-        return ZenohTransport(endpoint, listen=True, node_name="bloomtrack_vehicle_sim"), lambda: ZenohTransport(
-            endpoint
-        )
+        vehicle = ZenohTransport(endpoint, listen=True, node_name="bloomtrack_vehicle_sim", profile=profile)
+        return vehicle, lambda: ZenohTransport(endpoint, profile=profile)
     if kind == "rosbridge":
         from .transport import RosbridgeTransport
 
         server = RosbridgeServer("127.0.0.1", port)
-        return RosbridgeServerTransport(server), lambda: RosbridgeTransport("127.0.0.1", server.port)
+        return RosbridgeServerTransport(server, profile), lambda: RosbridgeTransport(
+            "127.0.0.1", server.port, profile=profile
+        )
     raise ValueError(f"transport {kind!r}: expected zenoh or rosbridge")
 
 
-def rehearse(cfg, kind: str, out, *, data_dir=None, kernel=None, speedup: float = 10.0, **vehicle_kw):
+def rehearse(
+    cfg,
+    kind: str,
+    out,
+    *,
+    data_dir=None,
+    kernel=None,
+    speedup: float = 10.0,
+    profile: VehicleProfile | str | None = None,
+    **vehicle_kw,
+):
     """A mission rehearsed on the real middleware in one process, on loopback: the bridge (this thread)
-    and the vehicle simulator (a thread) over one transport, both stopped at the end.
-    Returns (LiveResult, BridgeLink, VehicleRun)."""
+    and the vehicle simulator (a thread) over one transport, both stopped at the end; the vehicle profile
+    is the config's (link.profile) unless given.  Returns (LiveResult, BridgeLink, VehicleRun)."""
     from ..mission.pipeline import load_world
     from .bridge import run_bridge
 
     world = load_world(cfg, data_dir)
-    vehicle_side, bridge_side = loopback_pair(kind)
+    vehicle_side, bridge_side = loopback_pair(kind, profile=profile or cfg.link.profile)
     bridge_t = bridge_side()
     sim = VehicleSim(cfg, world, vehicle_side, speedup=speedup, **vehicle_kw)
     runs: dict = {}

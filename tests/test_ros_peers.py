@@ -1,0 +1,221 @@
+"""bloomtrack against ROS software it did not write, on 127.0.0.1 only.
+
+- Zenoh: a vehicle written on zenoh-ros2-sdk (an independent ROS 2-over-Zenoh implementation: its own key
+  expressions, RIHS01 type hashes, attachments and liveliness tokens; only its message classes and CDR come
+  from rosbags) flies the paper mission against `bloomtrack bridge`'s ZenohTransport, both directions, with
+  SMaRC's ROS 2 types (profile smarc2); the track is the pure simulation's.
+- Bags: ROS 1's own rosbag library (rosbag-standalone) and Foxglove's mcap-ros2-support read bloomtrack's
+  bags, and their definitions embedded.
+The standard messages' .msg texts the SDK needs (std_msgs/Header, sensor_msgs/NavSatFix, ...) are ROS 2's
+own, from the ROS 2 Jazzy wheels' venv (.ci/run makes it; BLOOMTRACK_ROS2_PYTHON names its Python).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import socket
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bloomtrack.mission.config import load_config
+from bloomtrack.mission.pipeline import load_world, run_pipeline
+from bloomtrack.missionlog import read_log
+from bloomtrack.ros.msgs import from_plain, to_plain
+from bloomtrack.ros.profiles import BUILT_IN
+from conftest import OLCI_KERNEL, REAL_DATA_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEEDUP = 20.0
+STANDARD = {  # what the SMaRC types and the vehicle's other topics use, from ROS 2's own packages
+    "std_msgs": ["Header", "Bool"],
+    "builtin_interfaces": ["Time"],
+    "sensor_msgs": ["NavSatFix", "NavSatStatus"],
+    "geometry_msgs": ["PoseStamped", "Pose", "Point", "Quaternion"],
+}
+
+
+def ros2_share() -> Path:
+    python = os.environ.get("BLOOMTRACK_ROS2_PYTHON", "")
+    if not python or not Path(python).exists():
+        pytest.skip("needs the ROS 2 Jazzy wheels' venv (the standard .msg texts): set BLOOMTRACK_ROS2_PYTHON")
+    return Path(python).absolute().parents[1] / "share"  # the venv (its python is a symlink)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def sdk_messages(tmp_path_factory):
+    """A message directory for zenoh-ros2-sdk's registry: ROS 2's standard .msg files and the profile's own."""
+    share = ros2_share()
+    root = tmp_path_factory.mktemp("msgs")
+    for pkg, names in STANDARD.items():
+        (root / pkg / "msg").mkdir(parents=True)
+        for name in names:
+            shutil.copy(share / pkg / "msg" / f"{name}.msg", root / pkg / "msg" / f"{name}.msg")
+    for msgtype, text in BUILT_IN["smarc2"].definitions.items():
+        pkg, _, name = msgtype.split("/")
+        (root / pkg / "msg").mkdir(parents=True, exist_ok=True)
+        (root / pkg / "msg" / f"{name}.msg").write_text(text)
+    return root
+
+
+class SdkTransport:
+    """The Transport interface (ros.transport) on zenoh-ros2-sdk's publishers and subscribers: what a vehicle
+    written on the SDK alone does with each topic of its profile."""
+
+    def __init__(self, port: int, profile, messages_dir: Path) -> None:
+        import zenoh_ros2_sdk
+
+        zenoh_ros2_sdk.get_registry(str(messages_dir))  # the registry is the SDK's module singleton: set it first
+        self.sdk, self.port, self.profile, self.ros1 = zenoh_ros2_sdk, port, profile, False
+        self.messages_dir = messages_dir
+        self.pubs: dict = {}
+        self.subs: list = []
+        # the SDK registers a type's message class but not its nested types': register every type used, the
+        # nested ones first (its register_message_type, with the .msg texts)
+        session = zenoh_ros2_sdk.ZenohSession.get_instance("127.0.0.1", port)
+        order = ["builtin_interfaces/msg/Time", "std_msgs/msg/Header", "std_msgs/msg/Bool"]
+        order += [f"geometry_msgs/msg/{n}" for n in ("Point", "Quaternion", "Pose", "PoseStamped")]
+        order += ["sensor_msgs/msg/NavSatStatus", "sensor_msgs/msg/NavSatFix", *profile.definitions]
+        for msgtype in order:
+            session.register_message_type(self._definition(msgtype), msgtype)
+
+    def _definition(self, msgtype: str) -> str:
+        pkg, _, name = msgtype.split("/")
+        return (self.messages_dir / pkg / "msg" / f"{name}.msg").read_text()
+
+    def subscribe(self, kind: str, callback) -> None:
+        msgtype = self.profile.msgtype(kind)
+        self.subs.append(
+            self.sdk.ROS2Subscriber(
+                topic=self.profile.topic(kind),
+                msg_type=msgtype,
+                callback=lambda msg: callback(to_plain(msg)),
+                msg_definition=self._definition(msgtype),
+                node_name="sdk_vehicle",
+                router_ip="127.0.0.1",
+                router_port=self.port,
+            )
+        )
+
+    def advertise(self, kind: str) -> None:
+        if kind not in self.pubs:
+            msgtype = self.profile.msgtype(kind)
+            self.pubs[kind] = self.sdk.ROS2Publisher(
+                topic=self.profile.topic(kind),
+                msg_type=msgtype,
+                msg_definition=self._definition(msgtype),
+                node_name="sdk_vehicle",
+                router_ip="127.0.0.1",
+                router_port=self.port,
+            )
+
+    def publish(self, kind: str, message: dict) -> None:
+        self.advertise(kind)
+        pub = self.pubs[kind]
+        msg = from_plain(pub.session_mgr.store, pub.msg_type, message)  # the SDK's own message classes
+        pub.publish(**{f: getattr(msg, f) for f in msg.__dataclass_fields__})
+
+    def check(self) -> None:
+        pass
+
+    def close(self) -> None:
+        for p in self.pubs.values():
+            p.close()
+        for s in self.subs:
+            s.close()
+
+
+def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messages, tmp_path):
+    """The SDK computes its own RIHS01 hashes from the .msg texts: were bloomtrack's keys (rosbags' hashes) not
+    the same, no message would pass either way.  The vehicle's tree takes every waypoint (lat/lon, smarc2)."""
+    from bloomtrack.ros.bridge import run_bridge
+    from bloomtrack.ros.transport import ZenohTransport
+    from bloomtrack.ros.vehicle_sim import VehicleSim
+
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0", "link.profile=smarc2"])
+    pure = read_log(run_pipeline(cfg, tmp_path / "pure", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL).mission.logdir)
+    port = free_port()
+    bridge_t = ZenohTransport(f"tcp/127.0.0.1:{port}", listen=True, profile="smarc2")
+    vehicle_t = SdkTransport(port, BUILT_IN["smarc2"], sdk_messages)
+    world = load_world(cfg, REAL_DATA_DIR)
+    sim = VehicleSim(cfg, world, vehicle_t, speedup=SPEEDUP)
+    runs: dict = {}
+    thread = threading.Thread(target=lambda: runs.update(vehicle=sim.run()), daemon=True)
+    try:
+        import time
+
+        time.sleep(1.0)  # the SDK's subscriptions and the bridge's find each other (discovery over one link)
+        live, link = run_bridge(
+            cfg,
+            bridge_t,
+            tmp_path / "bridge",
+            data_dir=REAL_DATA_DIR,
+            kernel=OLCI_KERNEL,
+            clock_rate=SPEEDUP,
+            max_wall_s=cfg.limits.max_time_s / SPEEDUP + 60,
+            on_ready=lambda _: thread.start(),
+        )
+    finally:
+        sim.stop()
+        thread.join(30)
+        bridge_t.close()
+        vehicle_t.close()
+    vehicle = runs["vehicle"]
+    assert live.end_reason == "time limit reached (limits.max_time_s = 300)", live.end_reason
+    assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
+    assert vehicle.rejected == 0 and link.stats.sent >= live.steps - 3
+    assert link.stats.received["chlorophyll_sampling"] == len(vehicle.track)
+    n = min(len(vehicle.track), pure.sizes["obs"])
+    d = np.hypot(vehicle.track["x"][:n] - pure["x"].values[:n], vehicle.track["y"][:n] - pure["y"].values[:n])
+    assert n >= 300 and d.max() < 0.15, f"track differs by up to {d.max():.3f} m"
+    # the SDK's own type hashes are rosbags' (both from the .msg texts)
+    assert {p.msg_type: p.type_hash for p in vehicle_t.pubs.values()}["smarc_msgs/msg/ChlorophyllSample"] == (
+        bridge_t.type_hash("smarc_msgs/msg/ChlorophyllSample")
+    )
+
+
+def test_ros1s_rosbag_and_foxglove_mcap_read_bloomtracks_bags(real_files, tmp_path):
+    """rosbag-standalone (ROS 1's rosbag Python library) reads the .bag, mcap-ros2-support the .mcap: the same
+    values, decoded with the definitions the bags embed (the 2022 trial's AlgaeFrontGradient has no theta)."""
+    import rosbag
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from bloomtrack.ros.bags import export_bag, read_bag
+
+    cfg = load_config(ROOT / "configs" / "field_trial.toml")  # 11 minutes: it tracks, and publishes gradients
+    logdir = run_pipeline(cfg, tmp_path / "trial", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
+    ours, _ = read_bag(export_bag(logdir.mission.logdir, tmp_path / "t.bag"))
+    with rosbag.Bag(str(tmp_path / "t.bag")) as bag:
+        info = bag.get_type_and_topic_info().topics
+        samples = [m.sample for _, m, _ in bag.read_messages(topics=["/sam/algae_tracking/chlorophyll_sampling"])]
+        grads = [m for _, m, _ in bag.read_messages(topics=["/sam/algae_tracking/gradient"])]
+        wps = [m for _, m, _ in bag.read_messages(topics=["/sam/smarc_bt/live_wp/wp"])]
+    assert info["/sam/algae_tracking/gradient"].msg_type == "smarc_msgs/AlgaeFrontGradient"
+    np.testing.assert_array_equal(samples, ours["chlorophyll_sampling"]["sample"].to_numpy())
+    assert grads and not hasattr(grads[0], "theta") and math.hypot(grads[0].x, grads[0].y) == pytest.approx(1.0)
+    assert wps[0].pose.header.frame_id == "utm" and wps[0].pose.pose.position.x > 300_000
+    export_bag(logdir.mission.logdir, tmp_path / "t.mcap", profile="smarc2")
+    back, _ = read_bag(tmp_path / "t.mcap")
+    got = {"samples": [], "theta": [], "qos": set()}
+    with open(tmp_path / "t.mcap", "rb") as f:
+        for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            if channel.topic.endswith("/algae_tracking/measurement"):
+                got["samples"].append(msg.sample)
+                got["qos"].add(channel.metadata.get("offered_qos_profiles", ""))
+            elif channel.topic.endswith("/algae_tracking/gradient"):
+                got["theta"].append(math.atan2(msg.y, msg.x) - msg.theta)
+    np.testing.assert_array_equal(got["samples"], back["chlorophyll_sampling"]["sample"].to_numpy())
+    assert got["theta"] and np.abs(got["theta"]).max() < 1e-12
+    (qos,) = got["qos"]
+    assert "reliability: 1" in qos and "depth: 10" in qos and "durability: 2" in qos
