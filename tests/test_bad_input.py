@@ -94,6 +94,7 @@ def test_non_finite_values_are_refused(value, tmp_path):
     _one_line_error(r, "limits.max_time_s")
 
 
+@pytest.mark.slow
 def test_metrics_json_is_strict_json_with_null_for_missing_numbers(tmp_path):
     """A mission that never reaches the front has no tracking numbers: null, which JavaScript parses."""
     r = runner.invoke(app, ["mission", "--set", "limits.max_time_s=30", "-o", str(tmp_path / "m")])
@@ -116,6 +117,7 @@ def _readme_block(title: str) -> list[str]:
     return [ln.split("#", 1)[0].strip() for ln in block.splitlines() if ln.split("#", 1)[0].strip()]
 
 
+@pytest.mark.slow
 def test_the_readmes_field_trial_and_replay_commands_run_as_written(real_files, tmp_path):
     """Run verbatim from a folder laid out as the README assumes: the project, ../shared beside it."""
     model, _ = real_files

@@ -187,6 +187,7 @@ def click_lonlat(page, lon: float, lat: float) -> None:
     page.mouse.click(box["x"] + pt[0], box["y"] + pt[1])
 
 
+@pytest.mark.slow
 def test_console_in_chromium(browser, server, console):
     page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
     assert "token" not in page.url  # not left in the address bar
@@ -247,16 +248,7 @@ def test_console_in_chromium(browser, server, console):
     k = records(page)
     wait_for(lambda: records(page) > k + 20, what="records after the reconnect")
     assert page.evaluate("bloomtrack.records.every((r, i) => r[0] === i)")
-    try:  # for the README's screenshot: tracking, with gradient arrows and an error plot to show
-        page.wait_for_function(
-            "(() => { const r = bloomtrack.records.at(-1); "
-            "return r && bloomtrack.info.codes.phases[r[bloomtrack.F.phase]] === 'track'; })()",
-            timeout=60_000,
-        )
-    except Exception:  # a slow machine: the screenshot shows the approach instead
-        pass
-    page.wait_for_timeout(400)
-    page.screenshot(path=str(ARTIFACTS / "console.png"))
+    page.screenshot(path=str(ARTIFACTS / "console.png"))  # as it is (the docs' screenshot is taken on purpose)
 
     # abort: within one step, with the reason in the log
     page.click("#abort")
@@ -325,6 +317,7 @@ def test_pause_resume_and_a_misbehaving_viewer(client, console):
     assert session.state == "ended"
 
 
+@pytest.mark.slow
 def test_a_fleet_mission_in_the_console(browser, tmp_path):
     """`serve --set fleet.vehicles=3`: one stream of every vehicle's steps (by vehicle index), one track per
     vehicle on the map, plots of vehicle 0; a command goes to every vehicle and is in each one's log."""
@@ -380,6 +373,7 @@ def test_a_fleet_mission_in_the_console(browser, tmp_path):
         assert any("delta_ref = 7.2" in e["text"] for e in log_events(ds)), f"vehicle {k}"
 
 
+@pytest.mark.slow
 def test_a_moving_front_in_the_console(browser, tmp_path):
     """A drifting field (0.5 m/s west): /api/front.geojson?t= is the front at that mission time (the day's
     front translated by the drift), and the page redraws the front as the mission's time passes."""
@@ -463,6 +457,7 @@ def test_the_foxglove_stream_sends_a_moving_front_again_every_front_step(tmp_pat
     assert [t for t, _ in fronts(None, tmp_path / "frozen.mcap")] == [0.0]
 
 
+@pytest.mark.slow
 def test_missions_stream_to_foxglove_and_record_to_mcap(tmp_path):
     """serve --foxglove: a Foxglove client (the foxglove.sdk.v1 WebSocket protocol) sees the topics and
     gets the vehicle's fixes live; the mission's MCAP holds every step, the plan and the front."""

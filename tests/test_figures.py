@@ -21,14 +21,14 @@ ROOT = Path(__file__).resolve().parents[1]
 def captured(monkeypatch):
     """The figures the report draws, by file name, before they are saved and closed."""
     figs = {}
-    real = plots._save
+    real = plots.save_figure
 
     def keep(fig, out):
         figs[Path(out).name] = fig
         fig.canvas.draw()
         return real(fig, out)
 
-    monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setattr(plots, "save_figure", keep)
     return figs
 
 

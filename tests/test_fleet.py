@@ -13,7 +13,7 @@ from bloomtrack.logschema import REASON
 from bloomtrack.mission.config import MissionConfigError, load_config
 from bloomtrack.mission.fleet import fleet_parallelism, fleet_starts, run_fleet
 from bloomtrack.mission.pipeline import load_world, run_pipeline
-from bloomtrack.missionlog import read_log
+from bloomtrack.missionlog import log_meta, read_log
 from conftest import OLCI_KERNEL, REAL_DATA_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,11 +49,8 @@ def test_a_fleet_vehicle_alone_is_the_single_mission(world, tmp_path):
     assert a.sizes["obs"] == b.sizes["obs"] == 901
     for col in ("x", "y", "chl_measured", "grad_est_x", "course"):
         np.testing.assert_array_equal(a[col].values, b[col].values, err_msg=col)
-    assert (
-        read_log(fr.logdirs[1]).attrs["fleet_vehicle"] == 1
-        if "fleet_vehicle" in read_log(fr.logdirs[1]).attrs
-        else True
-    )
+    assert [log_meta(read_log(d))["fleet_vehicle"] for d in fr.logdirs] == list(range(len(fr.logdirs)))
+    assert log_meta(read_log(fr.logdirs[1]))["fleet_size"] == len(fr.logdirs)
 
 
 def test_fleet_outputs_link_and_separation(world, tmp_path):
@@ -77,6 +74,7 @@ def test_fleet_outputs_link_and_separation(world, tmp_path):
     assert d == pytest.approx(200.0, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_a_lossy_link_and_the_range(world, tmp_path, monkeypatch):
     """Half the batches lost; config + seed give the same fleet mission again, the vehicles taking turns in this
     process, in two processes (vehicles 0 and 2 in turns in one) or in one each (the losses and the order of
@@ -224,6 +222,7 @@ def test_before_any_message_a_vehicle_knows_where_the_others_start():
     assert positions == (pytest.approx((7.0, 2.0)), (120.0, 0.0)) and ages == (2.0, 7.0)
 
 
+@pytest.mark.slow
 def test_a_fleet_vehicles_log_replays_with_what_its_link_gave_it(world, tmp_path):
     """Each vehicle's log holds its link journal (link.jsonl: the samples delivered to its core and the
     others' positions as the link knew them), so `bloomtrack replay` of one vehicle of a sharing,

@@ -142,9 +142,26 @@ IN_RANGE = st.sampled_from(PLAUSIBLE).flatmap(lambda k: st.tuples(st.just(k), pl
 CHANGE = st.one_of(IN_RANGE, IN_RANGE, st.tuples(ANY_KEY, VALUES))  # 2 in type and range : 1 anything
 
 
+def _shares(test: str) -> dict:
+    """The fuzz test's draws by exit code; not vacuous: a good share fly a mission and a good share are refused
+    (the draws are the same on every run: derandomised in conftest)."""
+    outcomes = {code: n for (name, code), n in OUTCOMES.items() if name == test}
+    total = sum(outcomes.values())
+    assert total > 0 and outcomes.get(0, 0) >= 0.15 * total and outcomes.get(2, 0) >= 0.15 * total, outcomes
+    return outcomes
+
+
+@pytest.mark.slow
+def test_random_config_values_run_or_fail_in_one_line(base, tmp_path_factory):
+    for key in [k for k in OUTCOMES if k[0] == "config"]:
+        del OUTCOMES[key]
+    _fuzz_config(base, tmp_path_factory)  # hypothesis draws its examples here
+    _shares("config")
+
+
 @settings(FUZZ, max_examples=30)  # the slowest test of the suite (fleets of up to 16 vehicles): 30 draws
 @given(changes=st.lists(CHANGE, max_size=3))
-def test_random_config_values_run_or_fail_in_one_line(base, tmp_path_factory, changes):
+def _fuzz_config(base, tmp_path_factory, changes):
     sections = json.loads(json.dumps(base))
     for (sec, key), value in changes:
         if (sec, key) == ("limits", "max_time_s"):
@@ -173,21 +190,18 @@ ANY_PLAN = st.fixed_dictionaries(
 )
 
 
+@pytest.mark.slow
+def test_random_plan_files_run_or_fail_in_one_line(base, tmp_path_factory):
+    for key in [k for k in OUTCOMES if k[0] == "plan"]:
+        del OUTCOMES[key]
+    _fuzz_plan(base, tmp_path_factory)
+    _shares("plan")
+
+
 @FUZZ
 @given(plan=st.one_of(PLAUSIBLE_PLAN, ANY_PLAN))
-def test_random_plan_files_run_or_fail_in_one_line(base, tmp_path_factory, plan):
+def _fuzz_plan(base, tmp_path_factory, plan):
     d = tmp_path_factory.mktemp("plan")
     (d / "plan.toml").write_text(toml({"plan": plan}))
     r, out = _run(tmp_path_factory, base, ["--plan", str(d / "plan.toml")])
     _check(r, out, "plan")
-
-
-@pytest.mark.parametrize("test", ["config", "plan"])
-def test_the_fuzzing_drew_both_missions_that_run_and_inputs_that_fail(test):
-    """Not vacuous: of each fuzz test's draws (the same on every run: derandomised in conftest), a good share fly a
-    mission and a good share are refused."""
-    outcomes = {code: n for (name, code), n in OUTCOMES.items() if name == test}
-    if not outcomes:
-        pytest.skip("run with the fuzz tests above")
-    total = sum(outcomes.values())
-    assert outcomes.get(0, 0) >= 0.15 * total and outcomes.get(2, 0) >= 0.15 * total, outcomes

@@ -23,6 +23,7 @@ def low_res_fit(real_files):
     return train_kernel(days, 1e-3, n_starts=4, seed=0, workers=2, frame=frame)
 
 
+@pytest.mark.slow
 def test_training_on_low_res_finishes_every_start(low_res_fit):
     fit = low_res_fit
     assert len(fit.starts) == 4
@@ -34,6 +35,7 @@ def test_training_on_low_res_finishes_every_start(low_res_fit):
     assert fit.lengthscales_deg is not None and 0.02 < fit.lengthscales_deg[0] < 1.0
 
 
+@pytest.mark.slow
 def test_reconstruction_of_17_april_with_the_low_res_kernel(low_res_fit, real_files):
     _, olci = real_files
     whole = day_slice(open_chlorophyll(olci), "2021-04-17")

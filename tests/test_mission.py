@@ -36,13 +36,22 @@ def run_mission(cfg, logdir, data_dir=None, kernel=None):
     return res.mission
 
 
-def test_config_defaults_are_the_papers():
-    cfg = load_config()
-    assert cfg.control.delta_ref == 7.45 and cfg.control.alpha_seek == 10
-    assert cfg.control.alpha_follow == 1 and cfg.vehicle.speed_m_s == 1.0
-    assert cfg.estimator.window == 200 and cfg.sensor.noise_std == 1e-3
-    assert cfg.control.measurement_weights == (0.2, 0.3, 0.5) and cfg.control.gradient_alpha == 0.97
-    assert cfg.sensor.rate_hz == 1.0 and cfg.limits.max_lat is None
+def test_the_paper_mission_config_holds_the_papers_settings():
+    """configs/paper_mission.toml against the paper's own figures (../shared/data's README quotes them): sensor
+    noise 1e-3, alpha_seek 10, alpha_follow 1, 1 m/s, n = 200, delta_ref 7.45, weights [0.2, 0.3, 0.5], 1 Hz,
+    the 17 April 2021 mission day and the reference code's stop latitude; and where the library's own defaults
+    differ from the paper's (the Matern 5/2, the Kalman filter), the paper's choice is one --set away."""
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml")
+    assert cfg.control.delta_ref == 7.45 and cfg.control.alpha_seek == 10 and cfg.control.alpha_follow == 1
+    assert cfg.vehicle.speed_m_s == 1.0 and cfg.estimator.window == 200 and cfg.sensor.noise_std == 1e-3
+    assert cfg.control.measurement_weights == (0.2, 0.3, 0.5) and cfg.sensor.rate_hz == 1.0
+    assert cfg.data.day == "2021-04-17" and cfg.limits.max_lat == 61.64 and cfg.data.days_before == 3
+    assert cfg.control.gradient_alpha == 0.97  # the paper's low-pass alpha, when the low-pass is chosen
+    paper = load_config(
+        ROOT / "configs" / "paper_mission.toml", ["estimator.kernel_nu=1.5", "control.gradient_filter=lowpass"]
+    )
+    assert paper.estimator.kernel_nu == 1.5 and paper.control.gradient_filter == "lowpass"
+    assert load_config().estimator.kernel_nu == 2.5  # the library's default (CHANGELOG: 3/2 -> 5/2)
 
 
 @pytest.mark.parametrize(
@@ -94,6 +103,7 @@ def test_short_real_data_mission_reaches_and_keeps_the_front(real_files, tmp_pat
         np.testing.assert_array_equal(a[name].values, b[name].values)
 
 
+@pytest.mark.slow
 def test_the_prior_seeks_walk_out_of_the_bloom_to_the_front(real_files, tmp_path):
     """From inside the bloom, 3 km off the 17 April front: the straight seek on the start bearing circles in
     the bloom's local lows; plan.seek = "prior_gradient" goes down the previous days' smoothed log mean from
@@ -373,6 +383,7 @@ def test_stop_bounds_fire_on_the_right_side():
     assert Safety(load_config(), None, (0.0, 0.0)).end(10.0, 0.0, 90.0) == (0, "")
 
 
+@pytest.mark.slow
 def test_a_seek_that_has_not_found_the_front_turns_to_the_prior_gradient(real_files, tmp_path):
     """plan.seek_prior_gradient_after_s (1800 s by default): from 21.10 E 62.05 N the previous days' nearest
     front point leads the seek without the switch (none) away from today's front for the 3 hours; switched

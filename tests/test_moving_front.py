@@ -232,6 +232,7 @@ def test_a_cmems_physics_file_moves_the_front(real_files, tmp_path):
     np.testing.assert_allclose(ds["chl_true"].values, world.base.value(world.lagrangian(xy, ds["time"].values)))
 
 
+@pytest.mark.slow
 def test_the_tracker_given_the_current_forecast_tracks_the_moving_front(real_files, tmp_path):
     """The front moved by a physics file's current; the tracker given the same file as its forecast
     (estimator.field_current_file) samples in the water's frame: the gradient error is the frozen map's

@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 from bloomtrack.analysis.replay import TOPICS as CSV_TOPICS
-from bloomtrack.analysis.replay import _read_topic, export_rostopics, replay
+from bloomtrack.analysis.replay import export_rostopics, replay
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission.config import load_config
 from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.bags import BagError, export_bag, read_bag
 from bloomtrack.ros.profiles import BUILT_IN
+from bloomtrack.ros.topic_csv import read_topic
 from bloomtrack.ros.waypoints import smarc_bt_accepts, utm_zone
 from conftest import LOW_RES_KERNEL
 
@@ -35,6 +36,7 @@ def trial(real_files, tmp_path_factory):
     return res.logdir, olci.parent, kernel
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["trial.bag", "trial.mcap", "trial_sqlite"])
 def test_simulate_export_bag_replay_gives_the_simulations_metrics(trial, tmp_path, name):
     logdir, data_dir, kernel = trial
@@ -69,7 +71,7 @@ def test_a_bag_of_the_smarc_csv_layout_reads_back_field_for_field(trial, tmp_pat
         tables, sidecar = read_bag(export_bag(ros, tmp_path / f"csv{suffix}"))
         assert sidecar == (ros / "replay.toml").read_text()
         for kind in CSV_TOPICS:
-            csv = _read_topic(ros, kind)
+            csv = read_topic(ros, kind)
             got = tables[kind]
             assert len(got) == len(csv), kind
             np.testing.assert_allclose(got["Time"], csv["Time"], rtol=0, atol=1e-6)  # bag times are integer ns

@@ -41,6 +41,7 @@ def pure(real_files, tmp_path_factory):
     return cfg, read_log(res.mission.logdir)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind,profile", [("zenoh", "smarc2"), ("rosbridge", "smarc-2022")])
 def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, profile, tmp_path):
     """ROS 2 on Zenoh with SMaRC's ROS 2 types (waypoints in lat/lon), ROS 1 through rosbridge with the 2022
@@ -80,6 +81,7 @@ def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, profile,
     assert json.loads((tmp_path / "bridge" / "log" / "meta.json").read_text())["profile"] == profile
 
 
+@pytest.mark.slow
 def test_link_faults_are_handled_by_the_tree_and_logged(pure, tmp_path):
     cfg, _ = pure
     live, _, vehicle = fly(
@@ -119,6 +121,7 @@ def test_link_faults_are_handled_by_the_tree_and_logged(pure, tmp_path):
     assert np.nanmax(log["fix_age"].values) >= 29  # dead reckoning through the GPS gap
 
 
+@pytest.mark.slow
 def test_a_rosbridge_server_that_goes_away_ends_the_mission_in_one_line(pure, tmp_path):
     """The vehicle's rosbridge server stops mid-mission: after reconnect_s without it, the bridge ends with
     `link failed`, one event, and a log readable up to its last step."""
@@ -161,6 +164,7 @@ def test_a_rosbridge_server_that_goes_away_ends_the_mission_in_one_line(pure, tm
     assert [e["code"] for e in events].count(REASON.link_failed) == 1
 
 
+@pytest.mark.slow
 def test_a_silence_beyond_the_limit_aborts(pure, tmp_path):
     cfg, _ = pure
     cfg = load_config(
@@ -173,6 +177,7 @@ def test_a_silence_beyond_the_limit_aborts(pure, tmp_path):
     assert len(abort) == 1 and 69 <= abort[0]["t"] <= 75
 
 
+@pytest.mark.slow
 def test_waypoints_not_acknowledged_are_logged_then_abort(pure, tmp_path):
     """A vehicle whose profile (a user's profile file) has a waypoint feedback topic is held to it."""
     cfg, _ = pure
@@ -294,6 +299,7 @@ def test_zenoh_liveliness_tokens_are_rmw_zenohs():
         vehicle.close()
 
 
+@pytest.mark.slow
 def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(real_files, tmp_path):
     """From a start near the front (engaged in about 7 minutes) the bridge tracks, and publishes the
     gradient topic: unit length, per degree of lon and lat, at the virtual position."""
@@ -317,6 +323,7 @@ def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(re
     assert math.atan2(g["y"] / my, g["x"] / mx) == pytest.approx(math.atan2(north, east), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_path):
     """The bridge as the console's live session, in Chromium: the page follows it (no truth, the vehicle's
     pace); the operator's delta_ref reaches the tracker core over the vehicle's link and is logged."""
@@ -396,6 +403,7 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
     assert any(e["code"] == REASON.operator_set and "delta_ref = 7.2" in e["text"] for e in events)
 
 
+@pytest.mark.slow
 def test_bridge_command_with_console_flies_and_reports(pure, tmp_path):
     """`bloomtrack bridge --console 0` against a vehicle simulator on loopback: the mission flies, the
     console's URL is printed, the log is written; the console closes after the mission (--console-linger 0)."""

@@ -135,6 +135,7 @@ class SdkTransport:
             s.close()
 
 
+@pytest.mark.slow
 def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messages, tmp_path):
     """The SDK computes its own RIHS01 hashes from the .msg texts: were bloomtrack's keys (rosbags' hashes) not
     the same, no message would pass either way.  The vehicle's tree takes every waypoint (lat/lon, smarc2)."""

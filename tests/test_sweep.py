@@ -37,6 +37,7 @@ def test_parse_duration():
         sweep_mod.parse_duration("soon")
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_rows_as_one_by_one(base, tmp_path):
     from distributed import Client, LocalCluster
 
@@ -59,6 +60,7 @@ def test_dask_local_cluster_gives_the_same_rows_as_one_by_one(base, tmp_path):
     assert sweep_mod.run_config(study, specs[0]).control.measurement_weights == ()
 
 
+@pytest.mark.slow
 def test_fleet_missions_run_in_the_dask_sweep_like_single_ones(base, tmp_path):
     """A config with fleet.vehicles = 2: every run is a fleet mission; Dask gives the rows one by one gives,
     and a row is the fleet's metrics of that mission flown directly (all vehicles pooled)."""
@@ -226,6 +228,7 @@ SWEEP_CMD = [
 ]
 
 
+@pytest.mark.slow
 def test_kill_and_resume_does_every_run_once(tmp_path):
     out = tmp_path / "res"
     cmd = [str(BIN / "bloomtrack"), *SWEEP_CMD, "-o", str(out)]
@@ -276,6 +279,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_remote_scheduler_on_localhost(tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"

@@ -182,6 +182,7 @@ def test_off_the_front_the_vehicle_heads_back_to_where_it_was_last_on_it(trial_l
     assert checked >= len(returns) and checked > 10
 
 
+@pytest.mark.slow
 def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
     _, logdir, data_dir = trial_log
     original = compute_metrics(read_log(logdir))
@@ -220,6 +221,7 @@ def test_simulate_export_replay_reproduces_the_metrics(trial_log, tmp_path):
     assert own["decisions_reproduced"] and own["onboard_vs_gp"]["median_rad"] == 0.0
 
 
+@pytest.mark.slow
 def test_the_gradient_topic_is_in_the_vehicles_degrees_and_replay_converts_it(trial_log, tmp_path):
     """SMaRC's GP ran in raw lon/lat: the topic's x, y are per degree of lon and lat.  Read as metric
     components they turn the direction (at 59.3 N a degree of lon is half a degree of lat)."""
@@ -302,6 +304,7 @@ def test_cli_replay_and_export(trial_log, tmp_path):
     assert r.exit_code == 2 and "no such log directory" in r.output
 
 
+@pytest.mark.slow
 def test_a_gradient_topic_cut_short_is_reported_and_not_carried_over(ros_dir, trial_log, tmp_path):
     _, _, data_dir = trial_log
     full = replay(ros_dir, tmp_path / "full", data_dir=data_dir)

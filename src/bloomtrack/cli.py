@@ -282,7 +282,7 @@ def mission(
 ) -> None:
     """Run a mission end to end: kernel, simulation by the tracker core and its tree, log, metrics, figures, report."""
     from .mission.pipeline import run_pipeline
-    from .mission.report import METRIC_LABELS, _fmt
+    from .mission.report import METRIC_LABELS, format_value
 
     if show_tree:
         from .mission.core import Route
@@ -332,7 +332,7 @@ def mission(
     _table(
         "mission metrics",
         ("metric", "value", "units"),
-        [(label, _fmt(res.metrics.get(key)), units) for key, label, units in METRIC_LABELS],
+        [(label, format_value(res.metrics.get(key)), units) for key, label, units in METRIC_LABELS],
     )
     written = ", ".join(["metrics.json", "report.md"] + [p.name for p in res.figures.values()])
     _say(f"wrote {written} in {out} and the log in {out / 'log'} (total {time.perf_counter() - t0:.1f} s)")

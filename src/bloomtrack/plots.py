@@ -94,7 +94,7 @@ def plot_chlorophyll_map(
 
 
 # ---------------------------------------------------------------------------------------- missions
-def _save(fig, out: Path) -> Path:
+def save_figure(fig, out: Path) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -138,7 +138,7 @@ def plot_mission_overview(
     _one_legend(ax, loc="upper left")
     t_h = float(ds["time"].values[-1]) / 3600.0 if ds.sizes["obs"] else 0.0
     ax.set_title(f"mission overview: {t_h:.2f} h")
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def draw_front_at_end(ax, lines: list[np.ndarray]) -> None:
@@ -250,7 +250,7 @@ def plot_mission_zooms(
         front_lines=front_lines,
     )
     axes[1].set_title(f"control law: seek and follow, to scale ({when})")
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
@@ -286,7 +286,7 @@ def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
     ax.set_ylabel("control component magnitude")
     ax.set_xlabel("time (h)")
     ax.legend(fontsize=8)
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def plot_branch_timeline(ds: xr.Dataset, branches: dict, events: list[dict], out: Path) -> Path:
@@ -318,4 +318,4 @@ def plot_branch_timeline(ds: xr.Dataset, branches: dict, events: list[dict], out
     ax.set_yticks(list(branches.values()), list(branches.keys()))
     ax.set_xlabel("time (h)")
     ax.set_title("behaviour tree: active branch")
-    return _save(fig, out)
+    return save_figure(fig, out)

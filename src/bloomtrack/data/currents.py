@@ -15,7 +15,7 @@ import numpy as np
 import pyproj
 import xarray as xr
 
-from .loader import DEPTH_NAMES, LAT_NAMES, LON_NAMES, DataError, DataFileNotFoundError, _find_dim
+from .loader import DEPTH_NAMES, LAT_NAMES, LON_NAMES, DataError, DataFileNotFoundError, find_dim
 
 EAST_NAMES = ("eastward_sea_water_velocity", "surface_eastward_sea_water_velocity")
 NORTH_NAMES = ("northward_sea_water_velocity", "surface_northward_sea_water_velocity")
@@ -32,12 +32,12 @@ def _variable(ds: xr.Dataset, names: tuple[str, ...], path: Path) -> xr.DataArra
 
 def _surface_grid(da: xr.DataArray, path: Path) -> xr.DataArray:
     """(time, lat, lon) of the shallowest level, in m/s, NaN on land."""
-    lat, lon = _find_dim(da, LAT_NAMES, "latitude"), _find_dim(da, LON_NAMES, "longitude")
+    lat, lon = find_dim(da, LAT_NAMES, "latitude"), find_dim(da, LON_NAMES, "longitude")
     if lat is None or lon is None or "time" not in da.dims:
         raise DataError(
             f"{path}: variable {da.name!r} has dims {da.dims}; expected (time, [depth,] latitude, longitude)"
         )
-    depth = _find_dim(da, DEPTH_NAMES, "depth")
+    depth = find_dim(da, DEPTH_NAMES, "depth")
     if depth is not None:
         da = da.isel({depth: int(np.argmin(np.abs(da[depth].values)))}, drop=True)
     units = str(da.attrs.get("units", "")).strip()

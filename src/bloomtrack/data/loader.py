@@ -101,7 +101,7 @@ def _find_chl_variable(ds: xr.Dataset, path: Path) -> str:
     )
 
 
-def _find_dim(da: xr.DataArray, names: Sequence[str], what: str) -> str | None:
+def find_dim(da: xr.DataArray, names: Sequence[str], what: str) -> str | None:
     for d in da.dims:
         standard_name = da[d].attrs.get("standard_name") if d in da.coords else None
         if d in names or standard_name == what:
@@ -142,11 +142,11 @@ def _check_axes(da: xr.DataArray, attrs: dict, path: Path) -> None:
 def _canonicalise(ds: xr.Dataset, path: Path) -> xr.DataArray:
     var = _find_chl_variable(ds, path)
     da = ds[var]
-    lat = _find_dim(da, LAT_NAMES, "latitude")
-    lon = _find_dim(da, LON_NAMES, "longitude")
+    lat = find_dim(da, LAT_NAMES, "latitude")
+    lon = find_dim(da, LON_NAMES, "longitude")
     if lat is None or lon is None:
         raise DataError(f"{path}: variable {var!r} has dims {da.dims}; expected latitude and longitude dims")
-    depth = _find_dim(da, DEPTH_NAMES, "depth")
+    depth = find_dim(da, DEPTH_NAMES, "depth")
     if depth is not None:
         # The surface layer: the shallowest depth.
         da = da.isel({depth: int(np.argmin(np.abs(da[depth].values)))}, drop=True)

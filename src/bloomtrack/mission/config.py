@@ -14,6 +14,7 @@ compass degrees (0 = north, 90 = east); inside the library angles are radians fr
 from __future__ import annotations
 
 import datetime
+import json
 import math
 import tomllib
 import types
@@ -523,6 +524,94 @@ def from_log_dict(raw: dict, source: str = "the log's config") -> MissionConfig:
     return from_dict(raw, source)
 
 
+# ------------------------------------------------------------------------------- plan files
+class PlanError(MissionConfigError):
+    """A mission plan that cannot be flown; the message names the field and the value."""
+
+
+# every [plan] setting of the config, and the three a plan moves to their owners
+PLAN_KEYS = {f.name for f in fields(PlanConfig)} | {"start", "bearing_deg", "delta_ref"}
+PLAN_SECTIONS = {"plan", "limits", "sanity", "faults", "environment"}
+
+
+def plan_sections(raw: dict, source: str = "plan") -> dict:
+    """A plan document as config sections ([plan] start/bearing/delta_ref moved to their owners)."""
+    for sec in raw:
+        if sec not in PLAN_SECTIONS:
+            raise PlanError(f"{source}: unknown section [{sec}]; known: {', '.join(sorted(PLAN_SECTIONS))}")
+    p = dict(raw.get("plan", {}))
+    for k in p:
+        if k not in PLAN_KEYS:
+            raise PlanError(f"{source}: unknown key plan.{k} = {p[k]!r}; known: {', '.join(sorted(PLAN_KEYS))}")
+    if "current" in raw.get("faults", {}):
+        raise PlanError(
+            f"{source}: faults.current = {raw['faults']['current']!r}: the current is set in "
+            "[environment] (current_m_s, current_bearing_deg, tidal_period_s)"
+        )
+    out = {sec: dict(v) for sec, v in raw.items() if sec != "plan"}
+    start = p.pop("start", None)
+    waypoints = p.get("waypoints", [])
+    first = waypoints[0] if isinstance(waypoints, list) and waypoints else None
+    if start is None and isinstance(first, (list, tuple)) and len(first) == 2:
+        start = first  # the default start: the first waypoint
+    if start is None and first is None:
+        raise PlanError(f"{source}: plan.start is required when plan.waypoints is empty")
+    if start is not None:
+        if not (isinstance(start, (list, tuple)) and len(start) == 2):
+            raise PlanError(f"{source}: plan.start = {start!r}: expected [lon, lat]")
+        out.setdefault("start", {}).update(lon=start[0], lat=start[1])
+    if "bearing_deg" in p:
+        out["start"]["bearing_deg"] = p.pop("bearing_deg")
+    if "delta_ref" in p:
+        out.setdefault("control", {})["delta_ref"] = p.pop("delta_ref")
+    p.setdefault("waypoints", [])
+    out["plan"] = p
+    return out
+
+
+def apply_plan(raw: dict, cfg: MissionConfig, source: str = "plan") -> MissionConfig:
+    """cfg with a plan document merged over it; errors say 'plan.<key>' as written in the plan file."""
+    sections = plan_sections(raw, source)
+    try:
+        return merge(cfg, sections, source)
+    except MissionConfigError as exc:
+        text = str(exc).replace("start.lon", "plan.start").replace("start.lat", "plan.start")
+        text = text.replace("start.bearing_deg", "plan.bearing_deg").replace("control.delta_ref", "plan.delta_ref")
+        raise PlanError(text) from None
+
+
+def load_plan(path: str | Path, cfg: MissionConfig | None = None) -> MissionConfig:
+    """The config (default: the defaults) with the plan file at path merged over it."""
+    path = Path(path)
+    if path.suffix == ".json":
+        if not path.exists():
+            raise PlanError(f"{path}: no such mission plan")
+        try:
+            raw = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise PlanError(f"{path}: not valid JSON: {exc}") from None
+    else:
+        try:
+            raw = read_toml(path, "mission plan")
+        except MissionConfigError as exc:
+            raise PlanError(str(exc)) from None
+    if not isinstance(raw, dict):
+        raise PlanError(f"{path}: expected a table of sections ([plan], [limits], ...)")
+    return apply_plan(raw, cfg or MissionConfig(), str(path))
+
+
+def plan_document(cfg: MissionConfig) -> dict:
+    """The plan file a config corresponds to (for saving a plan drawn in the console)."""
+    d = cfg.to_dict()
+    plan = dict(
+        d["plan"],
+        start=[d["start"]["lon"], d["start"]["lat"]],
+        bearing_deg=d["start"]["bearing_deg"],
+        delta_ref=d["control"]["delta_ref"],
+    )
+    return {"plan": plan, "limits": {k: v for k, v in d["limits"].items() if v is not None}, "sanity": d["sanity"]}
+
+
 def parse_override(text: str) -> tuple[str, str, Any]:
     """'section.key=value' (value in TOML syntax, bare words as strings) -> (section, key, value)."""
     if "=" not in text or "." not in text.split("=", 1)[0]:
@@ -571,7 +660,5 @@ def load_config(
     if path is not None:
         cfg = merge(cfg, read_toml(path), str(path))
     if plan is not None:
-        from .plan import load_plan
-
         cfg = load_plan(plan, cfg)
     return apply_overrides(cfg, overrides)

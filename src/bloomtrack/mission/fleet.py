@@ -678,7 +678,7 @@ def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Pat
 
     from ..data.loader import day_slice, open_chlorophyll
     from ..missionlog import read_log
-    from ..plots import _save, draw_chlorophyll_map, draw_front_at_end, mission_bbox
+    from ..plots import draw_chlorophyll_map, draw_front_at_end, mission_bbox, save_figure
 
     base = getattr(world, "base", world)
     logs = [read_log(d) for d in logdirs]
@@ -706,4 +706,4 @@ def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Pat
         ax.plot(ds["lon"].values[0], ds["lat"].values[0], marker="*", ms=12, color=c, mec="black", ls="none")
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(f"fleet of {len(logs)}: tracks (start: star)")
-    return _save(fig, out)
+    return save_figure(fig, out)

@@ -40,7 +40,7 @@ METRIC_LABELS = [
 ]
 
 
-def _fmt(v) -> str:
+def format_value(v) -> str:
     if isinstance(v, bool) or v is None:
         return str(v)
     if isinstance(v, float):
@@ -139,7 +139,7 @@ def write_report(
         "| metric | value | units |",
         "|---|---|---|",
     ]
-    lines += [f"| {label} | {_fmt(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
+    lines += [f"| {label} | {format_value(metrics.get(key))} | {units} |" for key, label, units in METRIC_LABELS]
     lines += [
         "",
         "Tracking metrics are over the tracking phase. Two truths of the gradient: the world's (the exact derivative "
@@ -157,7 +157,7 @@ def front_at_end(cfg: dict, data_dir: Path | None, ds, level: float) -> list[np.
     """The front at the mission's last time when the world changed in time (a drift, a tide, a current
     file, interpolated images), as lon/lat polylines; None for a frozen map."""
     from .config import changing_field, from_dict
-    from .pipeline import load_world
+    from .worlds import load_world
 
     if not changing_field(cfg.get("environment", {})) or ds.sizes["obs"] == 0:
         return None
@@ -184,11 +184,12 @@ def fleet_summary(metrics: dict, end_reasons: list[str]) -> list[str]:
         if not m.get("reached_front"):
             lines.append(f"vehicle {k}: {why}; it did not reach the front")
             continue
-        lines.append(f"vehicle {k}: {why}; tracking RMS {_fmt(m.get('tracking_rms'))} mg m-3, "
-                     f"gradient median {_fmt(m.get('gradient_median_rad'))} rad")  # fmt: skip
+        lines.append(f"vehicle {k}: {why}; tracking RMS {format_value(m.get('tracking_rms'))} mg m-3, "
+                     f"gradient median {format_value(m.get('gradient_median_rad'))} rad")  # fmt: skip
+    v = {k: format_value(metrics[k]) for k in ("front_covered_m", "front_covered_m_per_h", "front_share_covered")}
     lines.append(
-        f"fleet: front covered {_fmt(metrics['front_covered_m'])} m ({_fmt(metrics['front_covered_m_per_h'])} m/h, "
-        f"share {_fmt(metrics['front_share_covered'])}), minimum separation {_fmt(metrics['min_separation_m'])} m"
+        f"fleet: front covered {v['front_covered_m']} m ({v['front_covered_m_per_h']} m/h, "
+        f"share {v['front_share_covered']}), minimum separation {format_value(metrics['min_separation_m'])} m"
     )
     return lines
 
@@ -202,7 +203,7 @@ def write_fleet_report(out: str | Path, metrics: dict, end_reasons: list[str], f
     lines += ["", "| metric | units | " + " | ".join(f"vehicle {k}" for k in range(len(end_reasons))) + " |"]
     lines += ["|---|---|" + "---|" * len(end_reasons)]
     lines += [
-        f"| {label} | {units} | " + " | ".join(_fmt(m.get(key)) for m in metrics["per_vehicle"]) + " |"
+        f"| {label} | {units} | " + " | ".join(format_value(m.get(key)) for m in metrics["per_vehicle"]) + " |"
         for key, label, units in keys
     ]
     link = metrics.get("link", {})

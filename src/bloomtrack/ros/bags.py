@@ -2,7 +2,7 @@
 MCAP file, as Foxglove and `ros2 bag play` open it) and ROS 2 bag folders (sqlite3, `metadata.yaml`).
 
 A bag holds the vehicle's topics under its namespace, with the topic names and types of one vehicle profile
-(profiles.py); this module turns them into the same tables as the ROS-topic CSV layout (analysis.replay:
+(profiles.py); this module turns them into the same tables as the ROS-topic CSV layout (topic_csv.py:
 `Time` the receive time in UNIX s, header and message fields flattened with dots), and tables back into a
 bag.  Reading takes any built-in profile's topics (the 2022 trial's `algae_tracking/chlorophyll_sampling`
 and the 2023 `algae_tracking/measurement`; an AlgaeFrontGradient with or without `theta`), each message
@@ -166,7 +166,7 @@ def read_bag(path: str | Path) -> tuple[dict[str, pd.DataFrame], str | None]:
         raise
     except Exception as exc:  # rosbags' own errors: a damaged or unknown file
         raise BagError(f"{path}: cannot be read as a ROS bag: {type(exc).__name__}: {exc}") from None
-    from ..analysis.replay import TOPICS as CSV_TOPICS
+    from .topic_csv import TOPICS as CSV_TOPICS
 
     tables = {kind: pd.DataFrame(r) for kind, r in rows.items()}
     for kind in sorted(declared - set(tables)):  # a topic the bag declares but holds no message on
@@ -263,14 +263,14 @@ def write_bag(
 def export_bag(source: str | Path, out: str | Path, profile: VehicleProfile | str = DEFAULT_PROFILE) -> Path:
     """A simulated field trial's log, or a folder of SMaRC ROS-topic CSV files, as a bag of the vehicle's topics
     (a vehicle profile's names and types: the 2022 trial's by default)."""
-    from ..analysis.replay import TOPICS as CSV_TOPICS
-    from ..analysis.replay import _read_topic, rostopic_tables
+    from .topic_csv import TOPICS as CSV_TOPICS
+    from .topic_csv import read_topic, rostopic_tables
 
     source = Path(source)
     if (source / "meta.json").exists():
         tables, sidecar = rostopic_tables(source, extra=True)
     elif source.is_dir():
-        tables = {kind: _read_topic(source, kind, allow_empty=True) for kind in CSV_TOPICS}
+        tables = {kind: read_topic(source, kind, allow_empty=True) for kind in CSV_TOPICS}
         side = source / "replay.toml"
         sidecar = side.read_text() if side.exists() else None
     else:
