@@ -402,7 +402,7 @@ def sweep(
         cfg = _mission_config(config, out, overrides, None)
         world = load_world(cfg, data_dir)
         specs = grid(noise_levels, kinds, seeds)
-        needs = "gp" in kinds or cfg.control.gradient_filter == "kalman"
+        needs = any(cfg.needs_kernel(k) for k in kinds)
         kernel = study_kernel(cfg, out, data_dir, world, _say) if needs else None
         if gp_noise not in GP_NOISE:
             raise SweepError(f"--gp-noise must be one of {', '.join(GP_NOISE)} (got {gp_noise!r})")

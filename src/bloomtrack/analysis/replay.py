@@ -188,7 +188,7 @@ def _recompute(cfg, messages, kernel, frame, prior=None) -> dict:
         if kind == "gp" and kernel is None:
             continue
         c = cfg.set({"estimator.kind": kind}, "replay")
-        if kernel is None and c.control.gradient_filter == "kalman":  # its increments come from the kernel
+        if kernel is None and c.needs_kernel():  # the Kalman filter's increments come from the kernel
             c = c.set({"control.gradient_filter": "lowpass"}, "replay (no kernel: the low-pass filter)")
         core = TrackerCore(
             c, estimator_for(c, kernel), None, frame, kernel=kernel.kernel if kernel else None, prior=prior

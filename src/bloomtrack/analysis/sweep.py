@@ -123,7 +123,7 @@ def identity(cfg: MissionConfig, kernel: dict | None) -> str:
 
 def uses_kernel(study: MissionConfig, estimator: str) -> bool:
     """Whether a run needs the kernel: a GP, or any estimator under the Kalman gradient filter (its increments)."""
-    return estimator == "gp" or study.control.gradient_filter == "kalman"
+    return study.needs_kernel(estimator)
 
 
 def run_id(study: MissionConfig, spec: RunSpec, kernel: dict | None, gp_noise: str = "config") -> str:

@@ -572,8 +572,7 @@ def build_console(
     day = cfg.data.day or str(da["time"].values[-1])[:10]
     lines = [line.lonlat for line in world.front(cfg.control.delta_ref)]
     layers = build_layers(da, day, lines, cfg.control.delta_ref)
-    needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"
-    kernel = prepare_kernel(cfg, data_dir, world, progress=progress) if needs_kernel else None
+    kernel = prepare_kernel(cfg, data_dir, world, progress=progress) if cfg.needs_kernel() else None
     if kernel is not None:
         kernel.save(out / "kernel.json")
     return Console(cfg, world, layers, kernel, out, data_dir=data_dir, token=token, log_dirs=list(log_dirs or []))

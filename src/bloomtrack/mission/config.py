@@ -379,6 +379,11 @@ class MissionConfig:
     def dt_s(self) -> float:
         return 1.0 / self.sensor.rate_hz
 
+    def needs_kernel(self, estimator: str | None = None) -> bool:
+        """Whether a mission of this config (with `estimator` instead of estimator.kind, if given) needs the
+        field's kernel: the GP's, or the Kalman gradient filter's increments whatever the estimator."""
+        return (estimator or self.estimator.kind) == "gp" or self.control.gradient_filter == "kalman"
+
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Every setting as plain TOML/JSON data (tuples as lists, None kept): what the log's metadata holds."""
         return _plain(asdict(self))

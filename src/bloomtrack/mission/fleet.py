@@ -381,8 +381,7 @@ def run_fleet(
         except PlanError as exc:
             raise PlanError(f"fleet vehicle {k} (fleet.starts[{k}]): {exc}") from None
     prior = prior_knowledge(cfg, data_dir, world)
-    needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"
-    if kernel is None and needs_kernel:
+    if kernel is None and cfg.needs_kernel():
         kernel = prepare_kernel(cfg, data_dir, world)
         kernel.save(out / "kernel.json")
     n = len(cfgs)

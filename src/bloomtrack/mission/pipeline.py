@@ -121,8 +121,8 @@ def run_pipeline(
     validate_route(cfg, world.chart(), "start and plan")
     # the prior front before training: a world file without the days before fails in the first second
     prior = prior_knowledge(cfg, data_dir, world)
-    needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"  # the filter's increments
-    if kernel is None and needs_kernel and (estimator is None or cfg.control.gradient_filter == "kalman"):
+    # a given estimator needs no kernel, but the Kalman filter needs its increments whatever the estimator
+    if kernel is None and cfg.needs_kernel() and (estimator is None or cfg.control.gradient_filter == "kalman"):
         if on_kernel:
             on_kernel("start", None)
         kernel = prepare_kernel(

@@ -290,8 +290,7 @@ def run_bridge(
 
     out = check_output_dir(out)
     world = load_world(cfg, data_dir)
-    needs_kernel = cfg.estimator.kind == "gp" or cfg.control.gradient_filter == "kalman"
-    if kernel is None and needs_kernel:
+    if kernel is None and cfg.needs_kernel():
         kernel = prepare_kernel(cfg, data_dir, world)
     prior = prior_knowledge(cfg, data_dir, world)
     mk = mission_kernel(cfg, kernel, world) if kernel is not None else None
