@@ -1,4 +1,4 @@
-"""Shared test fixtures: the real CMEMS data (../shared/data from the project root) and the synthetic scenario."""
+"""Shared test fixtures: the paper's real CMEMS data (shipped: bloomtrack.examples) and the synthetic scenario."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+from bloomtrack.examples import EXAMPLE_DATA, KERNELS
 from bloomtrack.gp.training import KernelFit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,10 +18,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # CI sees what a developer saw, and the fuzz tests' share of runs and refusals is a fixed figure.
 settings.register_profile("bloomtrack", derandomize=True, database=None)
 settings.load_profile("bloomtrack")
-# What `bloomtrack train` finds on the days before 17 April 2021 (configs/kernels, shared with the
+# What `bloomtrack train` finds on the days before 17 April 2021 (bloomtrack.examples, shared with the
 # benchmarks): the three low-res model days, and the three 300 m OLCI days (the mission's scale).
-LOW_RES_KERNEL = KernelFit.load(ROOT / "configs" / "kernels" / "pori_2021-04-17_model.json")
-OLCI_KERNEL_FILE = ROOT / "configs" / "kernels" / "pori_2021-04-17_olci300m.json"
+LOW_RES_KERNEL = KernelFit.load(KERNELS / "pori_2021-04-17_model.json")
+OLCI_KERNEL_FILE = KERNELS / "pori_2021-04-17_olci300m.json"
 OLCI_KERNEL = KernelFit.load(OLCI_KERNEL_FILE)
 # A kernel of the synthetic scenario's model days (variance and length scales of its 1.5-1.9 km grid).
 SYNTHETIC_KERNEL = KernelFit(
@@ -41,7 +42,7 @@ def central_difference_gradient(value, pts: np.ndarray, h_m: float) -> np.ndarra
     )
 
 
-REAL_DATA_DIR = ROOT.parent / "shared" / "data" / "cmems_pori_2021-04"
+REAL_DATA_DIR = EXAMPLE_DATA  # the paper's two CMEMS files, as bloomtrack ships them
 MODEL_FILE = REAL_DATA_DIR / "finland_forecast_14_04_17_04.nc"
 OLCI_FILE = REAL_DATA_DIR / "finland_ocean_color_14_04_17_04.nc"
 
@@ -71,10 +72,8 @@ def return_courses_checked(ds, delta_ref: float, band: float, ahead_m: float, dr
 
 @pytest.fixture(scope="session")
 def real_files():
-    if not (MODEL_FILE.exists() and OLCI_FILE.exists()):
-        pytest.skip(
-            f"real CMEMS test data not found in {REAL_DATA_DIR} (it lives in ../shared/data beside the project)"
-        )
+    """The paper's two CMEMS files, shipped with bloomtrack (bloomtrack.examples): always there."""
+    assert MODEL_FILE.exists() and OLCI_FILE.exists(), f"the shipped example data is missing from {REAL_DATA_DIR}"
     return MODEL_FILE, OLCI_FILE
 
 

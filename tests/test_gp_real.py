@@ -1,4 +1,4 @@
-"""The GP engine on the paper's real CMEMS data (skipped where ../shared/data is absent)."""
+"""The GP engine on the paper's real CMEMS data (shipped with bloomtrack: bloomtrack.examples)."""
 
 import numpy as np
 import pytest

@@ -58,7 +58,9 @@ def test_the_paper_mission_config_holds_the_papers_settings():
     "text, message",
     [
         ("[control]\nalpha_seek = 'ten'\n", r"control\.alpha_seek = 'ten' has the wrong type; expected a number"),
-        ("[control]\nalpha_sek = 10\n", r"unknown key control\.alpha_sek = 10"),
+        ("[control]\nalpha_sek = 10\n", r"unknown key control\.alpha_sek = 10 \(did you mean control\.alpha_seek\?\)"),
+        ("[contrl]\nalpha_seek = 10\n", r"unknown section \[contrl\] \(did you mean control\?\)"),
+        ("[data]\nday = '2021-13-45'\n", r"data\.day = '2021-13-45' is out of range; expected a date as YYYY-MM-DD"),
         ("[estimator]\nkind = 'kriging'\n", r"estimator\.kind = 'kriging' is out of range; expected 'gp' or 'lsq'"),
         ("[sensor]\nnoise_std = -1.0\n", r"sensor\.noise_std = -1\.0 is out of range"),
         ("[weather]\nwind = 3\n", r"unknown section \[weather\]"),

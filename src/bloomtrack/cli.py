@@ -24,6 +24,25 @@ app = typer.Typer(
 data_app = typer.Typer(no_args_is_help=True, help="Inspect and plot chlorophyll NetCDF files.")
 app.add_typer(data_app, name="data")
 console = Console(highlight=False)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from . import __version__
+
+        console.print(f"bloomtrack {__version__}", markup=False, highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print bloomtrack's version and exit."
+    ),
+) -> None:
+    """Find and follow algal-bloom fronts with an AUV, using CMEMS chlorophyll as prior."""
+
+
 # bad input, named: one line, exit code 2.  bloomtrack's own (data.DataError, mission.config.MissionConfigError,
 # mission.plan.PlanError) are ValueErrors, so this module needs none of the heavy packages until a command runs:
 # `bloomtrack --help` starts in a fraction of the time

@@ -53,8 +53,16 @@ class TrialGeometry:
 
     def find_map(self, data_dir: Path | None) -> Path:
         """The map file: as given if it exists, else its name in data_dir, else where it was at export."""
+        from ..examples import example_file
+
         tried = []
-        for p in (self.map_path, (Path(data_dir) / self.map_path.name) if data_dir else None, self.map_at_export):
+        shipped = example_file(self.map_path.name)  # the paper's map, as bloomtrack ships it
+        for p in (
+            self.map_path,
+            (Path(data_dir) / self.map_path.name) if data_dir else None,
+            self.map_at_export,
+            shipped,
+        ):
             if p is None:
                 continue
             tried.append(str(p))

@@ -46,11 +46,19 @@ def _nonneg(v) -> bool:
     return v >= 0
 
 
+def _is_iso_day(text: str) -> bool:
+    try:
+        datetime.date.fromisoformat(str(text)[:10])
+    except ValueError:
+        return False
+    return len(str(text)) == 10 or str(text)[10] in "T "
+
+
 @dataclass(frozen=True)
 class DataConfig:
     world: str = _spec("")  # chlorophyll NetCDF whose mission day is the world
     training: str = _spec("")  # NetCDF with the days before (kernel training); "" = the world file (its scale)
-    day: str = _spec("")  # mission day, ISO
+    day: str = _spec("", lambda v: v == "" or _is_iso_day(v), "a date as YYYY-MM-DD (e.g. 2021-04-17)")  # mission day
     days_before: int = _spec(3, lambda v: v >= 1, ">= 1")
     training_points: int = _spec(1000, lambda v: 10 <= v <= 20_000, "in [10, 20000] (the ML fit is cubic in it)")
     training_starts: int = _spec(4, lambda v: 1 <= v <= 100, "in [1, 100]")
@@ -464,6 +472,14 @@ def _convert(value, tp, name: str, source: str):
     raise wrong  # pragma: no cover - a field type this parser does not know
 
 
+def did_you_mean(name: str, known, prefix: str = "") -> str:
+    """' (did you mean X?)' for the nearest known name (difflib), or ''."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), list(known), n=1, cutoff=0.6)
+    return f" (did you mean {prefix}{close[0]}?)" if close else ""
+
+
 def _section(cls, current, raw: dict, sec: str, source: str):
     if not isinstance(raw, dict):
         raise MissionConfigError(f"{source}: [{sec}] must be a table; got {raw!r}")
@@ -473,7 +489,8 @@ def _section(cls, current, raw: dict, sec: str, source: str):
     for key, value in raw.items():
         if key not in hints:
             raise MissionConfigError(
-                f"{source}: unknown key {sec}.{key} = {value!r}; known in [{sec}]: {', '.join(known)}"
+                f"{source}: unknown key {sec}.{key} = {value!r}{did_you_mean(key, known, sec + '.')}; "
+                f"known in [{sec}]: {', '.join(known)}"
             )
         v = _convert(value, hints[key], f"{sec}.{key}", source)
         meta = next(f.metadata for f in fields(cls) if f.name == key)
@@ -499,7 +516,9 @@ def merge(cfg: MissionConfig, raw: dict, source: str) -> MissionConfig:
         if sec in MOVED:
             raise MissionConfigError(f"{source}: [{sec}] is no longer a section: {MOVED[sec]}")
         if sec not in SECTIONS:
-            raise MissionConfigError(f"{source}: unknown section [{sec}]; known: {', '.join(SECTIONS)}")
+            raise MissionConfigError(
+                f"{source}: unknown section [{sec}]{did_you_mean(sec, SECTIONS)}; known: {', '.join(SECTIONS)}"
+            )
         changes[sec] = _section(SECTIONS[sec], changes.get(sec, getattr(cfg, sec)), keys, sec, source)
     return replace(cfg, **changes)
 

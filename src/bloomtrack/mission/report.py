@@ -57,9 +57,13 @@ def _mission_figures(ds, meta: dict, metrics: dict, level: float, outdir: Path, 
     cfg = meta.get("config", {})
     image, land, front_lines = None, None, None
     world = meta.get("world") or ""
+    from ..examples import example_file
+
     candidates = [Path(world)]
     if data_dir is not None:
         candidates.insert(0, Path(data_dir) / Path(world).name)
+    if world and not any(p.exists() for p in candidates) and example_file(Path(world).name) is not None:
+        candidates.append(example_file(Path(world).name))  # the paper's map, as bloomtrack ships it
     for path in candidates:
         if world and path.exists():
             try:

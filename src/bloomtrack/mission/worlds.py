@@ -13,10 +13,18 @@ from .config import MissionConfig, MissionConfigError, changing_field, map_inter
 
 
 def resolve(path_text: str, data_dir: Path | None) -> Path:
-    """A config's data path: relative names are looked up in data_dir (when given)."""
+    """A config's data path: relative names are looked up in data_dir (when given, else the working folder),
+    then among the example data bloomtrack ships (the paper's two files, its kernels by name:
+    bloomtrack.examples)."""
+    from ..examples import example_file
+
     p = Path(path_text)
     if not p.is_absolute() and data_dir is not None:
         p = Path(data_dir) / p
+    if not p.exists() and not Path(path_text).is_absolute():
+        shipped = example_file(str(path_text))
+        if shipped is not None:
+            return shipped
     return p
 
 
