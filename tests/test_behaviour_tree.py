@@ -277,3 +277,49 @@ def test_energy_and_distance_limits(scenario, tmp_path, limits, expected):
     assert reason == expected
     if "energy_wh" in limits:  # 25 W for 2 Wh: 288 s
         assert ds["time"].values[-1] == pytest.approx(2.0 / 25.0 * 3600.0, abs=2.0)
+
+
+def test_the_trees_leaves_hold_the_behaviours_the_core_runs(scenario):
+    """The tree decides: each action leaf holds one of the core's behaviour objects, and the core steps with
+    the one the tree selected (behaviours.py); a pause selects Hold, a resume the behaviour before it."""
+    import py_trees
+
+    from bloomtrack.mission.core import TrackerCore
+    from bloomtrack.mission.messages import Command
+
+    cfg, world = scenario
+    cfg = apply_plan({"plan": {"waypoints": [START, EAST]}, "limits": {"max_time_s": 600.0}}, cfg)
+    cfg = cfg.set({"estimator.kind": "lsq", "control.gradient_filter": "lowpass"})
+    core = TrackerCore(cfg, build_estimator(cfg, None, world), world.chart(), world.frame)
+    try:
+        leaves = {n.name: n.behaviour for n in core.tree.iterate() if hasattr(n, "behaviour")}
+        assert leaves["TrackFront: seek + follow"] is core.track and leaves["FollowPlan"] is core.behaviours["plan"]
+        assert {id(b) for b in leaves.values()} <= {id(b) for b in core.behaviours.values()}
+        x, y = core.start_xy
+        d = core.step(0.0, 3.0, (x, y), 0.0, 1.0)
+        assert BRANCHES[d.branch] == "plan" and core.active is core.behaviours["plan"]
+        core.command(Command(1.0, "pause"))
+        core.step(1.0, 3.0, (x, y), 0.0, 0.0)
+        assert core.active is core.behaviours["hold"] and core.active.branch == "hold"
+        tip = core.tree.tip()
+        assert isinstance(tip, py_trees.behaviour.Behaviour) and tip.name == "Hold"
+        core.command(Command(2.0, "resume"))
+        d = core.step(2.0, 3.0, (x, y), 0.0, 0.0)
+        assert core.active is core.behaviours["plan"] and d.speed_cmd == cfg.vehicle.speed_m_s
+    finally:
+        core.close()
+
+
+def test_a_steps_events_keep_the_first_reason_and_the_rest_beside_it():
+    from bloomtrack.mission.behaviours import StepEvents
+
+    e = StepEvents()
+    e.offer(7, "engaged")  # none yet: it becomes the reason
+    e.offer(8, "late seek")  # a reason already: dropped
+    e.add(9, "back to the front")  # a reason already: kept beside it
+    assert (e.code, e.detail, e.also) == (7, "engaged", [(9, "back to the front")])
+    e.set(5, "no GPS fix")  # navigation's verdict overrides
+    assert (e.code, e.detail) == (5, "no GPS fix")
+    f = StepEvents()
+    f.add(9, "back")
+    assert (f.code, f.also) == (9, [])

@@ -304,10 +304,9 @@ def mission(
     from .mission.report import METRIC_LABELS, format_value
 
     if show_tree:
-        from .mission.core import Route
-        from .mission.tree import ascii_tree, build
+        from .mission.tree import ascii_tree, for_display
 
-        _say(ascii_tree(build("/show-tree", "surface", Route([], 0.0, 20.0), (0.0, 0.0))))
+        _say(ascii_tree(for_display("surface")))
         return
     from .outputs import check_output_dir
 

@@ -16,10 +16,10 @@ One step (`step`), at the sample rate:
                  gradient; off the front (|filtered - delta_ref| > front_band) for front_lost_s -> back to the plan
   safety         operating area, chart (off it, on land, too near land), energy, fix age, distance from
                  start; limits that end the mission as planned: time, latitude/longitude bounds
-  tree           the behaviour tree (tree.py) picks the branch from these verdicts
-  command        the active branch's course: seek + follow law (paper eq. 12), the plan's leg, hold, stop;
-                 tracking further than control.return_band off delta_ref: back to the front, return_ahead_m
-                 along it from where the measurement was last within the band
+  tree           the behaviour tree (tree.py) selects a behaviour from these verdicts (its leaves hold them)
+  decide         the selected behaviour's command (behaviours.py: Seek inside FollowPlan, TrackFront, Hold,
+                 Surface), then the fleet's rules on it (separation, spacing along the front): course,
+                 speed, waypoint; the step's events gathered in one StepEvents
 The tree is ticked when one of the verdicts it reads changes (and at the first step): it is a
 function of them, so the branch is the same as ticking every step, at a fraction of the cost
 (a py_trees tick of this tree is about 100-150 us, a whole step of the core about 40 us plus the estimator's 20-30;
@@ -38,13 +38,29 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..control import FrontTrackingLaw, GradientKalman, LowPassGradient, WeightedMovingAverage, at_norm
+from ..control import FrontTrackingLaw, GradientKalman, LowPassGradient, WeightedMovingAverage
 from ..geo import LocalFrame
 from ..logschema import BRANCH, PHASE, REASON
+from .behaviours import (  # noqa: F401 - crab_course: the tracker's steering, imported from here by its users
+    FollowPlan,
+    Hold,
+    Observation,
+    Seek,
+    Steering,
+    StepEvents,
+    Surface,
+    TrackFront,
+    crab_course,
+)
 from .config import MissionConfig, MissionConfigError
 from .messages import Attitude, Command, Fix, Neighbours, Sample, Shared, Tick, WaypointAck
 
 NAN = math.nan
+BRANCH_CODE = vars(BRANCH)  # branch name -> its log code
+NAV_TEXT = {
+    REASON.gps_fix_rejected_dead_reckoning: "GPS fix rejected (jump): dead reckoning",
+    REASON.no_gps_fix_dead_reckoning: "no GPS fix: dead reckoning",
+}
 WP_ACK_WARN_S = 10.0  # unacknowledged waypoints for longer than this: logged (the abort is limits.max_wp_ack_s)
 _CORE_IDS = itertools.count()
 
@@ -141,22 +157,6 @@ class Decision(NamedTuple):
         """Every event of the step, (code, text) each: its reason, then the others that came with it (none
         without a reason code)."""
         return ((self.reason_code, self.detail), *self.also) if self.reason_code else ()
-
-
-def crab_course(dx: float, dy: float, speed_m_s: float, drift: tuple[float, float]) -> float:
-    """The course that moves the vehicle along (dx, dy) relative to a field drifting at `drift` (m/s):
-    speed * (cos c, sin c) - drift is parallel to (dx, dy).  A drift faster than the vehicle cannot be
-    made good: then the course is (dx, dy) itself."""
-    n = math.hypot(dx, dy)
-    if n == 0.0:
-        return math.atan2(dy, dx)
-    ux, uy = dx / n, dy / n
-    b = drift[0] * ux + drift[1] * uy
-    disc = b * b - (drift[0] ** 2 + drift[1] ** 2) + speed_m_s**2
-    if disc < 0:
-        return math.atan2(uy, ux)
-    lam = -b + math.sqrt(disc)
-    return math.atan2(drift[1] + lam * uy, drift[0] + lam * ux)
 
 
 # ------------------------------------------------------------------------------------------ the checks
@@ -537,15 +537,11 @@ class TrackerCore:
         seeks_prior = cfg.plan.seek in ("prior_gradient", "prior_front")
         self._prior_field = getattr(prior, "field", None) if not wps and seeks_prior else None
         self._prior_from_start = cfg.plan.seek == "prior_gradient"
-        self._seek_course: float | None = None
         # plan.seek_prior_gradient_after_s while the switch is pending (a prior_front seek that has not met the
-        # front, its band or the prior point yet), else None; _seek_late: switched
+        # front, its band or the prior point yet), else None
         self._late_s = cfg.plan.seek_prior_gradient_after_s if self._prior_field is not None else None
         if self._prior_from_start:
             self._late_s = None
-        self._seek_late = False
-        self._return_xy: tuple[float, float] | None = None  # tracking: the point to return to (control.return_band)
-        self._returning = False
         self.heading0 = (
             self.route.course(*self.start_xy)[0]
             if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
@@ -578,11 +574,24 @@ class TrackerCore:
         self.abort_code = 0
         self.done = False
         self.tick_every_step = tick_every_step
+        # the behaviours (behaviours.py) the tree's leaves select, one object each with its own state
+        guided = target is not None or self._prior_field is not None  # a seek with prior knowledge
+        self.seek = Seek(self.route, cfg.plan, self._prior_field, self._prior_from_start, self) if guided else None
+        self.track = TrackFront(self, self.speed, ctl, self._drift)
+        self.behaviours = {
+            "track": self.track,
+            "plan": FollowPlan(self.route, self.seek),
+            "hold": Hold("hold"),
+            "idle": Hold("idle"),
+            "abort": Surface("abort", lambda: self._surface_reason("abort")),
+            "end": Surface("end", lambda: self._surface_reason("end")),
+        }
         self.ns = f"/tracker{next(_CORE_IDS)}"
-        self.tree = tree.build(self.ns, cfg.plan.end_action, self.route, self.start_xy)
+        self.tree = tree.build(self.ns, cfg.plan.end_action, self.route, self.start_xy, self.behaviours)
         self.bb = tree.TreeInputs(self.ns)
         self._inputs: tuple | None = None
         self.branch = "idle"
+        self.active = self.behaviours["idle"]  # the behaviour the tree selected (its first tick is at the first step)
         self._tree_code, self._tree_reason = 0, ""
         self.ticks = 0
         self._pending_fix: tuple[float, float] | None = None
@@ -774,7 +783,7 @@ class TrackerCore:
                 self.delta_ref = d
                 self.law = replace(self.law, delta_ref=d)
                 self.engagement.set_reference(d)
-                self._return_xy = None  # that was the old level's front
+                self.track.return_xy = None  # that was the old level's front
                 return True, f"operator: delta_ref = {d:g}"
             if kind == "set_gains":
                 if not isinstance(v, dict) or not v or set(v) - {"alpha_seek", "alpha_follow"}:
@@ -818,39 +827,6 @@ class TrackerCore:
             return self.kalman.update_xy(gx, gy, self._covariance(), ds)
         return self.lowpass.update_xy(gx, gy)
 
-    def _seek(self, t, x, y, course, have_grad, gx, gy, filtered, across_std) -> float:
-        """The open leg before the front is found: towards the prior front's nearest point; from there, along
-        the gradient of the previous days' smoothed log mean at the vehicle (up it below delta_ref, down it
-        above; on the last such course where it has none).  Without that prior field (a field trial): from the
-        prior point along the filtered gradient (the direction to the front as the vehicle measures it) once
-        the estimate can see across the track (its across-track std under 0.3 of its norm), else on the last
-        such course.  Within zigzag_within_m of the prior point, while the estimate is blind across the track
-        (none yet, or its across-track std above 0.3 of its norm), a zig-zag of +-zigzag_deg, so that the
-        first estimate is not blind.  With plan.seek = "prior_gradient": along the prior field's gradient from
-        the start; with plan.seek_prior_gradient_after_s, from then on if no measurement came within
-        limits.front_band of delta_ref before (the prior front is not where today's is)."""
-        route, plan = self.route, self.cfg.plan
-        if self._prior_field is not None and (self._prior_from_start or route.at_prior or self._seek_late):
-            # up the previous days' large-scale gradient below delta_ref, down above
-            px, py = self._prior_field.gradient((x, y))
-            if math.isfinite(filtered) and math.isfinite(px) and math.hypot(px, py) > 0:
-                sign = 1.0 if filtered < self.delta_ref else -1.0
-                self._seek_course = math.atan2(sign * py, sign * px)
-            return self._seek_course if self._seek_course is not None else course
-        g = math.hypot(gx, gy) if have_grad else 0.0
-        sees = have_grad and across_std < 0.3 * g
-        if route.at_prior:
-            if sees:
-                sign = 1.0 if filtered < self.delta_ref else -1.0
-                self._seek_course = math.atan2(sign * gy, sign * gx)
-                return self._seek_course
-            course = self._seek_course if self._seek_course is not None else course
-        near = route.at_prior or math.hypot(route.seek_target[0] - x, route.seek_target[1] - y) <= plan.zigzag_within_m
-        if plan.zigzag_deg > 0 and near and not sees:
-            side = 1.0 if int(t // (0.5 * plan.zigzag_period_s)) % 2 == 0 else -1.0
-            course += side * math.radians(plan.zigzag_deg)
-        return course
-
     # ----------------------------------------------------------------------------- the step
     def step(
         self,
@@ -862,74 +838,119 @@ class TrackerCore:
         sample_xy: tuple[float, float] | None = None,
     ) -> Decision:
         """One step at time t (s): chl the sample (None: no sample), fix the position fix (None: none),
-        heading and speed for dead reckoning, sample_xy where the sample was taken (None: here)."""
+        heading and speed for dead reckoning, sample_xy where the sample was taken (None: here).
+        sense -> check -> decide (the tree's behaviour, then the fleet's rules) -> the Decision."""
         if self.done:
             raise RuntimeError("TrackerCore.step after the mission ended")
-        code, detail = 0, ""
-        also: list[tuple[int, str]] = []  # the step's events beyond (code, detail): Decision.also
+        events = StepEvents()
         if self._last_t is not None:  # energy of the interval just flown, at the speed commanded for it
             hotel, drag = self.power_w
             self.energy_wh += (hotel + drag * self._speed_cmd**3) * (t - self._last_t) / 3600.0
         self._last_t = t
-        nav = self.nav
-        nav_code = nav.update(t, fix, heading, speed)
-        x, y = nav.x, nav.y
-        # sanity and estimate
-        gx = gy = NAN
-        have_grad = False
-        est = None
+        # sense: navigation, the sample's sanity, the estimator
+        nav_code = self.nav.update(t, fix, heading, speed)
+        x, y = self.nav.x, self.nav.y
+        have_grad, gx, gy = self._sense(t, chl, x, y, sample_xy, events)
+        if nav_code:
+            events.set(nav_code, NAV_TEXT[nav_code])
+        # check: the front (engagement, the fleet's follow side, a late seek), the limits; the tree when they change
+        eng = self.engagement.update(t, self.filtered, have_grad)
+        if eng or self._late_s is not None:
+            self._check_front(t, x, y, eng, have_grad, gx, gy, events)
+        self._check_limits(t, x, y)
+        branch = self._tick(x, y)
+        # decide: the active behaviour's command, then the fleet's rules on it
+        sa = sc = NAN
+        if have_grad and self._covariance is not None:
+            sa, sc = along_across(gx, gy, self._covariance())
+        obs = Observation(t, x, y, self.filtered, have_grad, gx, gy, sc, self.course, self._filter)
+        cmd = self.active.command(obs, events)  # the behaviour the tree's leaf selected
+        if cmd.done:
+            self.done = True
+        elif branch in ("track", "plan") and self.neighbours:
+            self._fleet_rule(cmd, obs, branch == "track", events)
+        if branch != "track":  # a return goes on only while tracking: after a pause or a lost front, it is a new one
+            self.track.returning = False
+        if not cmd.done and not math.isfinite(cmd.wp_x):  # the carrot along the course
+            cmd.wp_x, cmd.wp_y = (
+                x + self.lookahead_m * math.cos(cmd.course),
+                y + self.lookahead_m * math.sin(cmd.course),
+            )
+        self.course = cmd.course
+        self._speed_cmd = self.speed if math.isnan(cmd.speed) else cmd.speed
+        if not cmd.done and math.isfinite(cmd.wp_x):
+            self._sent_wp_t = t
+        if ack := self._ack_change(t):
+            events.also.append(ack)
+        events.also += [(c, text) for _, c, text in self._events]  # the operator's commands, in the order they came
+        self._events.clear()
+        if events.also and not events.code:
+            (events.code, events.detail), events.also = events.also[0], events.also[1:]
+        (sx, sy), (fx, fy) = cmd.seek, cmd.follow
+        return Decision(
+            t, x, y, self.nav.fix_age, self.filtered, gx, gy, cmd.ex, cmd.ey, sa, sc, sx, sy, fx, fy,
+            self.course, self._speed_cmd, cmd.wp_x, cmd.wp_y, PHASE.track if branch == "track" else PHASE.seek,
+            BRANCH_CODE[branch], events.code, self.energy_wh, self.delta_ref, cmd.done, events.detail,
+            tuple(events.also),
+        )  # fmt: skip
+
+    def _sense(self, t: float, chl, x: float, y: float, sample_xy, events: StepEvents) -> tuple[bool, float, float]:
+        """The sample's sanity, the filtered measurement and the estimator's step: (have_grad, gx, gy)."""
         if self._last_sample_t is None:
             self._last_sample_t = t
         if chl is None:
-            code, detail = REASON.no_sample, "no chlorophyll sample"
-            chl = NAN
-        else:
-            self._last_sample_t = t
-            code, detail = self.sanity.check(chl)
-            if code == 0:
-                self.filtered = self.wma.update(chl) if self.wma is not None else chl
-                px, py = sample_xy if sample_xy is not None else (x, y)
-                if self._set_position_noise is not None:  # the navigation filter's position std (NIGP)
-                    self._set_position_noise(nav.position_std_m)
-                if self._drift is not None:  # the estimator works in the drifting field's frame
-                    ddx, ddy, _, _ = self._drift.at(t)
-                    px, py = px - ddx, py - ddy
-                est = self.estimator.step(px, py, chl)
-                if est is not None:
-                    gx, gy = est
-                    have_grad = True
-                    if self._measure_estimate:
-                        self.filtered = self.estimator.value()
-        if nav_code:
-            code, detail = (
-                nav_code,
-                (
-                    "GPS fix rejected (jump): dead reckoning"
-                    if nav_code == REASON.gps_fix_rejected_dead_reckoning
-                    else "no GPS fix: dead reckoning"
-                ),
-            )
+            events.set(REASON.no_sample, "no chlorophyll sample")
+            return False, NAN, NAN
+        self._last_sample_t = t
+        events.set(*self.sanity.check(chl))
+        if events.code:
+            return False, NAN, NAN
+        self.filtered = self.wma.update(chl) if self.wma is not None else chl
+        px, py = sample_xy if sample_xy is not None else (x, y)
+        if self._set_position_noise is not None:  # the navigation filter's position std (NIGP)
+            self._set_position_noise(self.nav.position_std_m)
+        if self._drift is not None:  # the estimator works in the drifting field's frame
+            ddx, ddy, _, _ = self._drift.at(t)
+            px, py = px - ddx, py - ddy
+        est = self.estimator.step(px, py, chl)
+        if est is None:
+            return False, NAN, NAN
+        if self._measure_estimate:
+            self.filtered = self.estimator.value()
+        return True, est[0], est[1]
+
+    def _check_front(
+        self, t: float, x: float, y: float, eng: int, have_grad: bool, gx: float, gy: float, events
+    ) -> None:
+        """What engagement found (eng: front engaged / lost), the fleet's follow side at the first engagement, and
+        a prior_front seek that has met nothing near delta_ref by plan.seek_prior_gradient_after_s."""
         filtered = self.filtered
-        eng = self.engagement.update(t, filtered, have_grad)
-        if eng and not code:
-            code, detail = eng, ("front engaged" if eng == REASON.front_engaged else "front lost: back to the plan")
+        if eng:
+            events.offer(eng, "front engaged" if eng == REASON.front_engaged else "front lost: back to the plan")
         if eng == REASON.front_engaged and self._follow_away and self.neighbours and have_grad:
             self._follow_away = False
             side = follow_side_away(x, y, gx, gy, carried_forward(self.neighbours, t)[0])
             if side:
                 self.law = replace(self.law, follow_side=side)
-                if code == REASON.front_engaged:
-                    detail = f"front engaged: following it with follow side {side:+d}, away from the nearest vehicle"
+                if events.code == REASON.front_engaged:
+                    events.detail = (
+                        f"front engaged: following it with follow side {side:+d}, away from the nearest vehicle"
+                    )
         if self._late_s is not None:
             near = abs(filtered - self.delta_ref) <= self.cfg.limits.front_band  # the seek is where the front is
             if near or eng == REASON.front_engaged or self.route.at_prior:
                 self._late_s = None
             elif t >= self._late_s:
-                late_s, self._late_s, self._seek_late = self._late_s, None, True
-                if not code:
-                    code = REASON.seek_prior_gradient
-                    detail = f"nothing near delta_ref by {late_s:g} s: the previous days' smoothed gradient"
-        # safety and limits
+                late_s, self._late_s = self._late_s, None
+                if self.seek is not None:
+                    self.seek.late = True
+                events.offer(
+                    REASON.seek_prior_gradient,
+                    f"nothing near delta_ref by {late_s:g} s: the previous days' smoothed gradient",
+                )
+
+    def _check_limits(self, t: float, x: float, y: float) -> None:
+        """The abort verdict (sanity, operator, no progress, acknowledgements, safety) and the planned end."""
         safety = self.safety
         lon = lat = NAN
         if safety.need_lonlat:
@@ -947,10 +968,12 @@ class TrackerCore:
             )
         else:
             self.abort_code, self.abort_text = safety.abort(
-                t, x, y, lon, lat, nav.fix_age, self.energy_wh, t - self._last_sample_t
+                t, x, y, lon, lat, self.nav.fix_age, self.energy_wh, t - self._last_sample_t
             )
         self.end_code, self.end_text = safety.end(t, lon, lat)
-        # the tree, when its inputs change
+
+    def _tick(self, x: float, y: float) -> str:
+        """The tree, ticked when its inputs change (and at the first step): the active branch's name."""
         route = self.route
         route.advance(x, y)
         inputs = (self.abort_text, self.end_text, self.state, self.engagement.engaged, route.left)
@@ -959,127 +982,27 @@ class TrackerCore:
             self.bb.write(*inputs)
             self.tree.tick_once()
             self.ticks += 1
-            self.branch, self._tree_code, self._tree_reason = self.bb.read()
+            self.branch, self.active, self._tree_code, self._tree_reason = self.bb.read()
             inputs = (self.abort_text, self.end_text, self.state, self.engagement.engaged, route.left)
             if inputs != self._inputs:  # the tree changed the route (return to start): tick again next step
                 self._inputs = None
-        branch = self.branch
-        # the command of the active branch
-        ex = ey = sx_ = sy_ = fx = fy = NAN
-        wx = wy = NAN
-        speed_cmd = self.speed
-        done = False
-        sa = sc = NAN
-        if have_grad and self._covariance is not None:
-            sa, sc = along_across(gx, gy, self._covariance())
-        guided = route.seek_target is not None or self._prior_field is not None  # a seek with prior knowledge
-        seeking = branch == "plan" and guided and not route.waypoints
-        if have_grad and (branch == "track" or (seeking and route.at_prior)):
-            ux, uy = self._filter(x, y, gx, gy)
-            ex, ey = at_norm(ux, uy, math.hypot(gx, gy))
-        if branch == "track":
-            band = self.cfg.control.return_band
-            back = band is not None and abs(filtered - self.delta_ref) > band
-            if have_grad:
-                dx, dy, sx_, sy_, fx, fy = self.law.command_xy(filtered, ux, uy)
-                self.course = (
-                    math.atan2(dy, dx)
-                    if self._drift is None
-                    else crab_course(dx, dy, self.speed, self._drift.at(t)[2:])
-                )
-            ddx = ddy = 0.0  # the point is kept in the field's own frame: a drifting field carries it along
-            if band is not None and self._drift is not None:
-                ddx, ddy, _, _ = self._drift.at(t)
-            if band is not None and not back:  # on the front: the point to come back to, ahead along it
-                ahead, n_follow = self.cfg.control.return_ahead_m, math.hypot(fx, fy)
-                if n_follow > 0:  # (NaN when there is no gradient: the point stays)
-                    self._return_xy = (x + ahead * fx / n_follow - ddx, y + ahead * fy / n_follow - ddy)
-                elif self._return_xy is None:
-                    self._return_xy = (x - ddx, y - ddy)
-            if back and self._return_xy is not None:  # off the front: back to it, ahead of where it was last on it
-                bx, by = self._return_xy[0] + ddx, self._return_xy[1] + ddy
-                if math.hypot(bx - x, by - y) > 1e-6:
-                    self.course = math.atan2(by - y, bx - x)
-                if not self._returning:
-                    back_text = f"{filtered - self.delta_ref:+.2f} mg m-3 off delta_ref: back to the front"
-                    if code:
-                        also.append((REASON.return_to_front, back_text))
-                    else:
-                        code, detail = REASON.return_to_front, back_text
-            self._returning = back and self._return_xy is not None
-            c = self.course
-            if self.neighbours:
-                c, speed_cmd, close = self._fleet_adjust(t, x, y, c, speed_cmd, fx, fy, True)
-                if close:
-                    self.course = c
-                    if not code:
-                        code, detail = REASON.vehicle_too_close, "another vehicle too close: steering away"
-            wx, wy = x + self.lookahead_m * math.cos(c), y + self.lookahead_m * math.sin(c)
-        elif branch == "plan":
-            course, wx, wy = route.course(x, y)
-            if seeking:
-                course = self._seek(t, x, y, course, have_grad, ex, ey, filtered, sc)
-                wx = NAN
-            self.course = course
-            if self.neighbours:
-                c, speed_cmd, close = self._fleet_adjust(t, x, y, self.course, speed_cmd, NAN, NAN, False)
-                if close:
-                    self.course, wx = c, NAN
-                    if not code:
-                        code, detail = REASON.vehicle_too_close, "another vehicle too close: steering away"
-            if not math.isfinite(wx):
-                wx, wy = x + self.lookahead_m * math.cos(self.course), y + self.lookahead_m * math.sin(self.course)
-        elif branch in ("hold", "idle"):
-            speed_cmd = 0.0
-            wx, wy = x, y
-        else:  # abort or end: stop and surface
-            done = True
-            speed_cmd = 0.0
-            if branch == "abort":
-                code, detail = self.abort_code, f"abort: {self.abort_text}"
-            elif self.end_code:
-                code, detail = self.end_code, self.end_text
-            else:
-                code, detail = self._tree_code, self._tree_reason
-            self.done = True
-            self.course = NAN
-        if branch != "track":  # a return goes on only while tracking: after a pause or a lost front, it is a new one
-            self._returning = False
-        if not done and math.isfinite(wx):
-            self._sent_wp_t = t
-        if ack := self._ack_change(t):
-            also.append(ack)
-        also += [(c, text) for _, c, text in self._events]  # the operator's commands, in the order they came
-        self._events.clear()
-        if also and not code:
-            (code, detail), also = also[0], also[1:]
-        self._speed_cmd = speed_cmd
-        return Decision(
-            t,
-            x,
-            y,
-            nav.fix_age,
-            filtered,
-            gx,
-            gy,
-            ex,
-            ey,
-            sa,
-            sc,
-            sx_,
-            sy_,
-            fx,
-            fy,
-            self.course,
-            speed_cmd,
-            wx,
-            wy,
-            PHASE.track if branch == "track" else PHASE.seek,
-            getattr(BRANCH, branch),
-            code,
-            self.energy_wh,
-            self.delta_ref,
-            done,
-            detail,
-            tuple(also),
-        )
+        return self.branch
+
+    def _surface_reason(self, branch: str) -> tuple[int, str]:
+        """Why the mission ends: the abort's verdict, the limit reached, or the plan's end (the tree's)."""
+        if branch == "abort":
+            return self.abort_code, f"abort: {self.abort_text}"
+        if self.end_code:
+            return self.end_code, self.end_text
+        return self._tree_code, self._tree_reason
+
+    def _fleet_rule(self, cmd: Steering, obs: Observation, tracking: bool, events: StepEvents) -> None:
+        """Minimum separation and spacing along the front (_fleet_adjust) on a behaviour's command: steering
+        away replaces its course (and, on the plan, its waypoint by the carrot)."""
+        fx, fy = cmd.follow if tracking else (NAN, NAN)
+        c, speed, close = self._fleet_adjust(obs.t, obs.x, obs.y, cmd.course, self.speed, fx, fy, tracking)
+        cmd.speed = speed
+        if close:
+            cmd.course = c
+            cmd.wp_x = cmd.wp_y = NAN
+            events.offer(REASON.vehicle_too_close, "another vehicle too close: steering away")

@@ -18,10 +18,11 @@
     │   └── FollowPlan                    towards the current waypoint
     └── EndOfPlan                         surface at the last waypoint, or return to the start first
 
-Each behaviour reads and writes only the blackboard keys it registers.  The verdicts (sanity,
-safety, limits, engagement, route) are computed every step by the tracker core (core.py), which
-writes them to the blackboard and ticks the tree whenever one of them changes; the action that
-the tree selects names the branch whose command the core computes until the next tick.
+Each node reads and writes only the blackboard keys it registers.  The verdicts (sanity, safety,
+limits, engagement, route) are computed every step by the tracker core (core.py), which writes them to
+the blackboard and ticks the tree whenever one of them changes.  Each action leaf holds its behaviour
+(behaviours.py: Surface, Hold, TrackFront, FollowPlan); the leaf the tree selects puts its behaviour
+and the branch's name on the blackboard, and the core runs that behaviour every step until the next tick.
 """
 
 from __future__ import annotations
@@ -62,39 +63,44 @@ class Condition(_Node):
 
 
 class Select(_Node):
-    """An action: selects its branch (the core computes the branch's command every step until the next tick)."""
+    """An action: selects its behaviour, which the core runs every step until the next tick."""
 
-    writes = ("branch",)
+    writes = ("branch", "behaviour")
 
-    def __init__(self, ns: str, name: str, branch: str) -> None:
+    def __init__(self, ns: str, name: str, behaviour) -> None:
         super().__init__(name, ns)
-        self.branch = branch
+        self.behaviour = behaviour
 
     def update(self) -> Status:
-        self.bb.branch = self.branch
-        return Status.SUCCESS if self.branch in ("abort", "end") else Status.RUNNING
+        self.bb.branch, self.bb.behaviour = self.behaviour.branch, self.behaviour
+        return Status.SUCCESS if self.behaviour.branch in ("abort", "end") else Status.RUNNING
 
 
 class Hold(_Node):
-    reads = ("state",)
-    writes = ("branch",)
+    """Before the operator's start (the idle behaviour) or paused (hold): speed 0, here."""
 
-    def __init__(self, ns: str) -> None:
+    reads = ("state",)
+    writes = ("branch", "behaviour")
+
+    def __init__(self, ns: str, hold, idle) -> None:
         super().__init__("Hold", ns)
+        self.hold, self.idle = hold, idle
 
     def update(self) -> Status:
-        self.bb.branch = "idle" if self.bb.state == "waiting" else "hold"
+        chosen = self.idle if self.bb.state == "waiting" else self.hold
+        self.bb.branch, self.bb.behaviour = chosen.branch, chosen
         return Status.RUNNING
 
 
 class EndOfPlan(_Node):
-    """Surface at the last waypoint; with return_to_start, first one more leg to the start."""
+    """Surface at the last waypoint; with return_to_start, first one more leg to the start (FollowPlan's)."""
 
-    writes = ("branch", "end_code", "end_reason")
+    writes = ("branch", "behaviour", "end_code", "end_reason")
 
-    def __init__(self, ns: str, end_action: str, route, start_xy) -> None:
+    def __init__(self, ns: str, end_action: str, route, start_xy, follow, surface) -> None:
         super().__init__(f"EndOfPlan ({end_action})", ns)
         self.end_action, self.route, self.start_xy = end_action, route, start_xy
+        self.follow, self.surface = follow, surface
         self.returning = False
 
     def update(self) -> Status:
@@ -102,9 +108,9 @@ class EndOfPlan(_Node):
         if self.end_action == "return_to_start" and not self.returning:
             self.returning = True
             self.route.waypoints.append(self.start_xy)  # one more leg; the waypoint branch takes it
-            b.branch = "plan"
+            b.branch, b.behaviour = "plan", self.follow
             return Status.RUNNING
-        b.branch = "end"
+        b.branch, b.behaviour = "end", self.surface
         if self.returning:
             b.end_code, b.end_reason = (
                 REASON.plan_complete_returned,
@@ -119,10 +125,12 @@ def _seq(name: str, *children) -> py_trees.composites.Sequence:
     return py_trees.composites.Sequence(name, memory=False, children=list(children))
 
 
-def build(ns: str, end_action: str, route, start_xy) -> py_trees.behaviour.Behaviour:
+def build(ns: str, end_action: str, route, start_xy, behaviours: dict) -> py_trees.behaviour.Behaviour:
     """The tree of the figure above, its blackboard keys under namespace ns (one per tracker core).
 
-    route: the core's Route, which EndOfPlan extends to return to the start."""
+    route: the core's Route, which EndOfPlan extends to return to the start; behaviours: the core's behaviour
+    objects by branch name (abort, end, hold, idle, track, plan), which the leaves select."""
+    b = behaviours
     root = py_trees.composites.Selector(
         "mission",
         memory=False,
@@ -130,15 +138,21 @@ def build(ns: str, end_action: str, route, start_xy) -> py_trees.behaviour.Behav
             _seq(
                 "abort",
                 Condition(ns, "sanity or safety failed?", "abort"),
-                Select(ns, "Emergency: stop, surface, log", "abort"),
+                Select(ns, "Emergency: stop, surface, log", b["abort"]),
             ),
-            _seq("stop", Condition(ns, "limit reached?", "end"), Select(ns, "Stop: surface, log the limit", "end")),
-            _seq("hold", Condition(ns, "waiting or paused?", "state", ("waiting", "paused")), Hold(ns)),
+            _seq("stop", Condition(ns, "limit reached?", "end"), Select(ns, "Stop: surface, log the limit", b["end"])),
             _seq(
-                "front tracking", Condition(ns, "engaged?", "engaged"), Select(ns, "TrackFront: seek + follow", "track")
+                "hold",
+                Condition(ns, "waiting or paused?", "state", ("waiting", "paused")),
+                Hold(ns, b["hold"], b["idle"]),
             ),
-            _seq("waypoints", Condition(ns, "leg left?", "route_left"), Select(ns, "FollowPlan", "plan")),
-            EndOfPlan(ns, end_action, route, start_xy),
+            _seq(
+                "front tracking",
+                Condition(ns, "engaged?", "engaged"),
+                Select(ns, "TrackFront: seek + follow", b["track"]),
+            ),
+            _seq("waypoints", Condition(ns, "leg left?", "route_left"), Select(ns, "FollowPlan", b["plan"])),
+            EndOfPlan(ns, end_action, route, start_xy, b["plan"], b["end"]),
         ],
     )
     root.setup_with_descendants()
@@ -153,17 +167,18 @@ class TreeInputs:
         self.client = py_trees.blackboard.Client(name="tracker core", namespace=ns)
         for k in INPUTS:
             self.client.register_key(key=k, access=Access.WRITE)
-        for k in ("branch", "end_code", "end_reason"):
+        for k in ("branch", "behaviour", "end_code", "end_reason"):
             self.client.register_key(key=k, access=Access.READ)
 
     def write(self, abort: str, end: str, state: str, engaged: bool, route_left: bool) -> None:
         c = self.client
         c.abort, c.end, c.state, c.engaged, c.route_left = abort, end, state, engaged, route_left
 
-    def read(self) -> tuple[str, int, str]:
+    def read(self) -> tuple[str, object, int, str]:
+        """(branch name, its behaviour, the plan's end code, its text)."""
         c = self.client
         code = c.end_code if c.exists("end_code") else 0
-        return c.branch, code, (c.end_reason if c.exists("end_reason") else "")
+        return c.branch, c.behaviour, code, (c.end_reason if c.exists("end_reason") else "")
 
     def release(self) -> None:
         """Forget this core's blackboard keys (the blackboard is process-wide)."""
@@ -174,3 +189,28 @@ class TreeInputs:
 
 def ascii_tree(root) -> str:
     return py_trees.display.ascii_tree(root)
+
+
+def for_display(end_action: str) -> py_trees.behaviour.Behaviour:
+    """The tree as a tracker core builds it (`bloomtrack mission --show-tree`), its leaves holding the same
+    behaviour classes, not wired to a core: for printing."""
+    from types import SimpleNamespace
+
+    from . import behaviours as bh
+
+    route = SimpleNamespace(waypoints=[])  # a route of no waypoints (only EndOfPlan's return leg touches it)
+    none = lambda: (0, "")  # noqa: E731
+    b = {
+        "abort": bh.Surface("abort", none),
+        "end": bh.Surface("end", none),
+        "hold": bh.Hold("hold"),
+        "idle": bh.Hold("idle"),
+        "track": bh.TrackFront(None, 1.0, _NoReturnBand(), None),
+        "plan": bh.FollowPlan(route, None),
+    }
+    return build("/show-tree", end_action, route, (0.0, 0.0), b)
+
+
+class _NoReturnBand:
+    return_band = None
+    return_ahead_m = 0.0
