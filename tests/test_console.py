@@ -518,3 +518,51 @@ def test_missions_stream_to_foxglove_and_record_to_mcap(tmp_path):
     assert [c["measured"] for c in chl] == [r[measured] for r in session.telemetry.records]
     assert {c["phase"] for c in chl} <= {"seek", "track"}
     assert b'"name": "start"' in plan_bytes and b"20.93" in plan_bytes  # the plan's start point
+
+
+def _listening(port: int) -> set[str]:
+    """The local addresses (hex, as /proc/net/tcp writes them) listening on a TCP port of this machine."""
+    out = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        if not os.path.exists(table):
+            continue
+        for line in open(table).read().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.rsplit(":", 1)
+            if state == "0A" and int(p, 16) == port:  # LISTEN
+                out.add(addr)
+    return out
+
+
+def test_the_foxglove_stream_stays_on_loopback_when_the_console_is_served_wider(tmp_path):
+    """`--foxglove PORT` has no token: served beside a console on another address (127.0.0.2 here: tests bind
+    loopback only), it stays on 127.0.0.1 unless --foxglove-host says otherwise, and the console says so."""
+    import re
+    import subprocess
+    import sys
+    import time
+
+    from conftest import SYNTHETIC_KERNEL
+
+    kernel = tmp_path / "kernel.json"
+    SYNTHETIC_KERNEL.save(kernel)
+    cmd = [sys.executable, "-c", "from bloomtrack.cli import app; app()", "serve", "-o", str(tmp_path / "con")]
+    cmd += ["--host", "127.0.0.2"]
+    cmd += ["--port", "0", "--token", "test-token-0123456789abc", "--foxglove", "0", "--set", f'data.kernel="{kernel}"']
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and not any("bloomtrack console on" in ln for ln in lines):
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+        text = "".join(lines)
+        m = re.search(r"Foxglove: open ws://127\.0\.0\.1:(\d+)", text)
+        assert m, text
+        assert "the Foxglove stream stays on 127.0.0.1 (no token)" in text
+        assert _listening(int(m.group(1))) == {"0100007F"}  # 127.0.0.1 only, not 0.0.0.0 nor 127.0.0.2
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)

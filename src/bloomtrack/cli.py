@@ -578,6 +578,11 @@ def serve(
         max=65535,
         help="also stream missions to Foxglove on a WebSocket at PORT, and to MCAP",
     ),
+    foxglove_host: str = typer.Option(
+        "127.0.0.1",
+        "--foxglove-host",
+        help="address the Foxglove stream binds (default: this machine only, whatever --host is: it has no token)",
+    ),
 ) -> None:
     """The operator console: plan, run (x1 to x1000), watch and replay missions in the browser."""
     import secrets
@@ -616,11 +621,19 @@ def serve(
         from .console.foxglove_stream import FoxgloveStream
         from .console.session import code_tables
 
-        console_state.foxglove = FoxgloveStream(host, foxglove_port, codes=code_tables())
+        console_state.foxglove = FoxgloveStream(foxglove_host, foxglove_port, codes=code_tables())
+        fox_shown = "127.0.0.1" if foxglove_host in ("0.0.0.0", "::") else foxglove_host
         _say(
-            f"Foxglove: open ws://{shown}:{console_state.foxglove.port} "
+            f"Foxglove: open ws://{fox_shown}:{console_state.foxglove.port} "
             "(watch only; each mission is also recorded to its mission.mcap)"
         )
+        if foxglove_host not in LOOPBACK:
+            _say(
+                f"warning: the Foxglove stream on {foxglove_host} has no token: anyone who reaches that address "
+                "can watch every mission"
+            )
+        elif host not in LOOPBACK:
+            _say(f"the Foxglove stream stays on {foxglove_host} (no token); --foxglove-host to serve it wider")
     _say(f"bloomtrack console on http://{shown}:{port}/" + (f"?token={access}" if access else ""))
     _say("open that URL in a browser (the token gives control; without it a page may only watch); Ctrl-C stops")
     try:
