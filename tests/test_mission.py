@@ -13,7 +13,7 @@ from matplotlib.image import imread
 from typer.testing import CliRunner
 
 from bloomtrack.cli import app
-from bloomtrack.logschema import COL, N_COLUMNS, NAMES
+from bloomtrack.logschema import COL, N_COLUMNS, NAMES, REASONS
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import MissionConfigError, load_config, run_pipeline
 from bloomtrack.mission.report import write_report
@@ -427,3 +427,39 @@ def test_a_seek_that_has_not_found_the_front_turns_to_the_prior_gradient(real_fi
         paper[name] = read_log(r.mission.logdir)
     for col in ("x", "y", "course", "grad_est_x"):
         np.testing.assert_array_equal(paper["paper"][col].values, paper["paper_switched"][col].values, err_msg=col)
+
+
+def test_ctrl_c_ends_a_mission_with_the_metrics_and_report_of_what_was_flown(tmp_path):
+    """SIGINT (Ctrl-C) in the middle of `bloomtrack mission`: the mission ends at once, the log is complete
+    (trajectory.nc, an `interrupted` event), metrics.json and report.md are written, one line says so, exit 130."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import SYNTHETIC_KERNEL
+
+    kernel = tmp_path / "kernel.json"
+    SYNTHETIC_KERNEL.save(kernel)
+    out = tmp_path / "m"
+    cmd = [sys.executable, "-c", "from bloomtrack.cli import app; app()", "mission", "-o", str(out), "--no-figures"]
+    cmd += ["--set", f'data.kernel="{kernel}"', "--set", "limits.max_time_s=86400"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if not line or "mission 0 %" in line:
+            break
+    time.sleep(1.0)  # some steps flown
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=60)
+    text = "".join(lines) + rest
+    assert proc.returncode == 130, text
+    assert "interrupted: the log, metrics and report above are of the" in text
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["end_reason"].startswith("interrupted (Ctrl-C)") and 10 < metrics["steps"] < 86400
+    assert (out / "report.md").exists() and (out / "log" / "trajectory.nc").exists()
+    events = [json.loads(x) for x in (out / "log" / "events.jsonl").read_text().splitlines()]
+    assert events[-1]["code"] == REASONS.index("interrupted")

@@ -340,6 +340,9 @@ def mission(
             _say(line)
         _say(f"wrote fleet.json, report.md{', fleet.png' if figures else ''} and vehicle_<k>/log in {out} "
              f"({fr.wall_time_s:.1f} s)")  # fmt: skip
+        if any(r.startswith("interrupted") for r in fr.end_reasons):
+            _say("interrupted: the logs, metrics and report above are of the steps flown")
+            raise typer.Exit(code=130)
         return
     with mission_progress() as tick:
         res = run_pipeline(cfg, out, data_dir=data_dir, on_kernel=on_kernel, progress=tick, figures=figures)
@@ -354,6 +357,9 @@ def mission(
     )
     written = ", ".join(["metrics.json", "report.md"] + [p.name for p in res.figures.values()])
     _say(f"wrote {written} in {out} and the log in {out / 'log'} (total {time.perf_counter() - t0:.1f} s)")
+    if res.mission.end_reason.startswith("interrupted"):
+        _say(f"interrupted: the log, metrics and report above are of the {res.mission.steps} steps flown")
+        raise typer.Exit(code=130)
 
 
 @command(app, "report")

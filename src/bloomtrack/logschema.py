@@ -67,6 +67,8 @@ REASONS = (
     "link_outage",
     "link_failed",
     "link_has_no_acknowledgement",
+    # the operator stopped the run (Ctrl-C): the log, metrics and report hold what was flown
+    "interrupted",
 )
 PHASE = SimpleNamespace(**{n: i for i, n in enumerate(PHASES)})
 BRANCH = SimpleNamespace(**{n: i for i, n in enumerate(BRANCHES)})

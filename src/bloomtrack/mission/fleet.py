@@ -301,6 +301,21 @@ class _Chain:
                 h.before_log_write()
 
 
+class _StopTogether:
+    """StepHooks that end a vehicle's mission (as Ctrl-C does) once another vehicle's was interrupted: the fleet
+    stops together, each log complete up to its last step."""
+
+    def __init__(self, stopped) -> None:
+        self.stopped = stopped  # a threading.Event, set when a vehicle's mission was interrupted
+
+    def before_step(self, t: float, core) -> None:
+        if self.stopped.is_set():
+            raise KeyboardInterrupt
+
+    def after_step(self, t: float, row: tuple, decision) -> None:
+        pass
+
+
 def fleet_starts(cfg: MissionConfig, frame) -> list[tuple[float, float]]:
     """Each vehicle's start (lon, lat): fleet.starts, else the config's start and the others
     fleet.start_spacing_m apart on the left of the start bearing."""
@@ -363,6 +378,7 @@ def run_fleet(
     """The fleet mission end to end: world, kernel (trained once), one simulation loop per vehicle in lock
     step, then (report) the fleet's metrics and (figures) its figure.  vehicle_hooks(k): more StepHooks for
     vehicle k (the console's), run after the fleet's own."""
+    import threading
     import time
 
     from ..outputs import check_output_dir
@@ -387,11 +403,14 @@ def run_fleet(
     n = len(cfgs)
     start_xy = [world.frame.to_xy_scalar(*s) for s in starts]
 
+    stopped = threading.Event()  # Ctrl-C in one vehicle's loop ends every vehicle's mission
+
     def fly(k: int, channel) -> tuple:
         """Vehicle k's mission: (MissionResult, its link's counts)."""
         w = world.copy() if hasattr(world, "set_time") else world  # a moving world keeps a time: a view each
         logdir = out / f"vehicle_{k}" / "log"
         link = _VehicleLink(cfg, k, start_xy, channel, logdir / LINK_JOURNAL)  # the fleet's seed draws the losses
+        hooks = (link, _StopTogether(stopped)) + ((vehicle_hooks(k),) if vehicle_hooks is not None else ())
         try:
             result = simulate(
                 cfgs[k],
@@ -400,9 +419,11 @@ def run_fleet(
                 logdir,
                 kernel=mission_kernel(cfgs[k], kernel, w) if kernel is not None else None,
                 prior=prior,
-                hooks=link if vehicle_hooks is None else _Chain((link, vehicle_hooks(k))),
+                hooks=_Chain(hooks),
                 meta_extra={"fleet_vehicle": k, "fleet_size": n},
             )
+            if result.end_reason.startswith("interrupted"):
+                stopped.set()
         finally:
             link.flush()
         return result, link.counts
@@ -411,11 +432,11 @@ def run_fleet(
     if parallel == "processes":
         runs = _fly_processes(fly, n, min(n, usable_cores()))
     else:
-        by_vehicle = _fly_turns(fly, list(range(n)))
+        by_vehicle = _fly_turns(fly, list(range(n)), on_interrupt=stopped.set)
         runs = [by_vehicle[k] for k in range(n)]
-    results = [r if isinstance(r, Exception) else r[0] for r in runs]
-    errors = [r for r in results if isinstance(r, Exception)]
-    if errors:
+    results = [r if isinstance(r, BaseException) else r[0] for r in runs]
+    errors = [r for r in results if isinstance(r, BaseException)]
+    if errors:  # an error; or Ctrl-C outside a vehicle's loop (its log readable up to its last flush)
         raise errors[0]
     logdirs = [r.logdir for r in results]
     sim_wall = time.perf_counter() - t0
@@ -471,13 +492,16 @@ def fleet_parallelism(cfg: MissionConfig, vehicle_hooks=None) -> str:
     return "processes"
 
 
-def _fly_turns(fly, members: list[int], outgoing: dict | None = None, incoming: dict | None = None) -> dict:
+def _fly_turns(
+    fly, members: list[int], outgoing: dict | None = None, incoming: dict | None = None, on_interrupt=None
+) -> dict:
     """The members' fly(k, channel) in this thread, taking turns (a greenlet each): a vehicle runs until, at a
     link boundary, it waits for a member behind it, which runs next.  No thread or process switch between
     them (as threads, what the vehicles were before, the interpreter's lock switching them every 5 ms took
     1.5x the CPU time; processes in lock step pay the system's switches at every boundary).  outgoing[k],
     incoming[k]: member k's pipes to and from the vehicles of other processes.  An exception is its
-    vehicle's result (the others go on; its log says why it stopped)."""
+    vehicle's result (the others go on; its log says why it stopped).  Ctrl-C between turns: on_interrupt()
+    (every vehicle then ends at its next step, as if the Ctrl-C had come in its own loop)."""
     from greenlet import getcurrent, greenlet
 
     from .core import one_blas_thread
@@ -490,6 +514,10 @@ def _fly_turns(fly, members: list[int], outgoing: dict | None = None, incoming: 
             runs[k] = fly(k, channel)
         except Exception as exc:
             runs[k] = exc
+        except KeyboardInterrupt as exc:  # Ctrl-C in this vehicle's greenlet, outside its mission loop
+            runs[k] = exc
+            if on_interrupt is not None:
+                on_interrupt()
         finally:
             channel.close()
 
@@ -497,10 +525,16 @@ def _fly_turns(fly, members: list[int], outgoing: dict | None = None, incoming: 
     with one_blas_thread():  # for all members at once: one vehicle ending must not lift the others' limit
         while turns:
             changes = hub.changes
-            for k, g in list(turns.items()):
-                g.switch(k)  # starts one(k), or resumes it where it gave up its turn
-                if g.dead:
-                    del turns[k]
+            try:
+                for k, g in list(turns.items()):
+                    g.switch(k)  # starts one(k), or resumes it where it gave up its turn
+                    if g.dead:
+                        del turns[k]
+            except KeyboardInterrupt:
+                if on_interrupt is None:
+                    raise
+                on_interrupt()
+                continue
             if turns and hub.changes == changes:  # pragma: no cover - the member furthest behind always goes on
                 raise RuntimeError(f"fleet: vehicles {sorted(turns)} wait on each other")
     return runs

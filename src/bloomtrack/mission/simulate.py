@@ -246,6 +246,9 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
                 progress(t, core.progress(t))
         else:
             end_reason = "step budget exhausted"  # pragma: no cover - the core ends at max_time_s first
+    except KeyboardInterrupt:  # Ctrl-C: the mission ends here, its log complete up to the last step flown
+        end_reason = f"interrupted (Ctrl-C) after {steps * dt:g} s of mission time"
+        writer.event(steps * dt, REASON.interrupted, end_reason)
     except Exception as exc:
         end_reason = f"error: {type(exc).__name__}: {exc}"
         traceback_text = traceback.format_exc(limit=8)
