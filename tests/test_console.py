@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -566,3 +567,39 @@ def test_the_foxglove_stream_stays_on_loopback_when_the_console_is_served_wider(
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+
+
+@pytest.mark.slow
+def test_the_page_shows_a_lost_link_refuses_commands_and_rereads_the_state_when_it_comes_back(browser, console):
+    """The console server stops mid-mission: within 5 s the page shows LINK LOST (a red banner), marks the state
+    as stale, refuses Pause with a line that says why; served again, the banner is back to connected and the
+    session's state is read again."""
+    from bloomtrack.console.app import ServerThread, create_app
+
+    app = create_app(console)
+    srv = ServerThread(app).__enter__()
+    port = int(srv.url.rsplit(":", 1)[1])
+    page, errors = open_page(browser, srv.url + f"/?token={TOKEN}")
+    try:
+        wait_for(lambda: "link: connected" in page.inner_text("#link"), what="the link connected")
+        page.fill("#speedup", "20")
+        page.click("#start")
+        wait_for(lambda: records(page) > 5, what="the mission's records")
+        t0 = time.monotonic()
+        srv.__exit__(None, None, None)  # the server goes away
+        wait_for(lambda: "LINK LOST" in page.inner_text("#link"), timeout_s=8.0, what="the lost-link banner")
+        assert time.monotonic() - t0 < 5.0 + 2.0  # its own 3 s, and the server's shutdown
+        assert "err" in page.get_attribute("#link", "class")
+        wait_for(lambda: "as last heard" in page.inner_text("#state"), timeout_s=3.0, what="the state marked stale")
+        page.click("#pause")
+        wait_for(lambda: "pause refused" in page.inner_text("#cmd-msg"), timeout_s=3.0, what="the refusal")
+        assert "link to the console server is lost" in page.inner_text("#cmd-msg")
+        srv = ServerThread(app, port=port).__enter__()  # back, on the same address
+        wait_for(lambda: "link: connected" in page.inner_text("#link"), timeout_s=10.0, what="the link back")
+        wait_for(lambda: "as last heard" not in page.inner_text("#state"), timeout_s=5.0, what="the state read again")
+        # while the server was away, Chromium logs each refused reconnection; nothing else went wrong
+        assert not [e for e in errors if "ERR_CONNECTION_REFUSED" not in e], errors
+    finally:
+        page.close()
+        console.stop_all()
+        srv.__exit__(None, None, None)

@@ -11,6 +11,7 @@ const S = {                       // the page's state (window.bloomtrack, for te
   plan: { start: null, bearing_deg: 90, waypoints: [], area: [], delta_ref: null },
   mode: null, planLayer: null,
   session: null, kind: null, records: [], alarms: [], ws: null, wsWanted: null, reconnects: 0,
+  link: "connecting", lastContact: null, lastUpdate: null,   // the link to the console server (pingLink)
   track: null, vehicle: null, cursor: null, arrows: {}, plots: {}, dirty: false,
   main: [],                       // the records of vehicle 0 (all of them for one vehicle): track, plots, slider
   fleet: {},                      // a fleet's other vehicles: index -> {points, line, marker}
@@ -34,7 +35,10 @@ async function api(path, body) {
   const opts = { headers: { "Content-Type": "application/json" } };
   if (S.token) opts.headers["X-Bloomtrack-Token"] = S.token;
   if (body !== undefined) { opts.method = "POST"; opts.body = JSON.stringify(body); }
-  const r = await fetch(path, opts);
+  let r;
+  try { r = await fetch(path, opts); } catch (e) {   // the server is gone: said, never swallowed
+    return { ok: false, status: 0, data: { error: "no connection to the console server: the request was not sent" } };
+  }
   let data = {};
   try { data = await r.json(); } catch (e) { data = { error: `HTTP ${r.status}` }; }
   return { ok: r.ok, status: r.status, data };
@@ -204,13 +208,78 @@ function connect() {
   const proto = location.protocol === "https:" ? "wss" : "ws";
   const ws = new WebSocket(`${proto}://${location.host}/ws?session=${encodeURIComponent(name)}&since=${S.records.length}`);
   S.ws = ws; S.wsWanted = name;
-  ws.onmessage = (ev) => onBatch(JSON.parse(ev.data));
+  ws.onmessage = (ev) => { S.lastContact = S.lastUpdate = Date.now(); onBatch(JSON.parse(ev.data)); };
   ws.onclose = () => {
     if (S.wsWanted === name && S.session === name) {   // dropped, not replaced: resume where we were
       S.reconnects += 1;
+      if (S.link === "connected") setLink("reconnecting");
       setTimeout(() => { if (S.session === name) connect(); }, 500);
     }
   };
+}
+
+// ------------------------------------------------------------------------------------------------ link state
+// The server is pinged every second (and every stream batch counts as contact): no contact for 1.5 s is
+// "reconnecting", for 3 s "lost" (a red banner; commands are refused until it is back).  When it comes back,
+// the session's real state is read again: a restarted server may no longer know the mission.
+const LINK_RECONNECTING_S = 1.5, LINK_LOST_S = 3.0;
+
+function setLink(state) {
+  if (S.link === state) return;
+  const was = S.link;
+  S.link = state;
+  if (state === "connected" && (was === "lost" || was === "reconnecting")) rereadSession();
+  S.dirty = true;
+  renderLink();
+}
+
+function renderLink() {
+  const el = $("link");
+  const age = S.lastContact ? (Date.now() - S.lastContact) / 1000 : null;
+  const upd = S.lastUpdate ? (Date.now() - S.lastUpdate) / 1000 : null;
+  let text, cls;
+  if (S.link === "connected") {
+    cls = "ok";
+    text = "link: connected" + (upd !== null && S.session ? ` · last update ${upd.toFixed(1)} s ago` : "");
+  } else if (S.link === "lost") {
+    cls = "err";
+    text = `LINK LOST: no contact with the console server for ${age === null ? "?" : age.toFixed(0)} s; ` +
+      "the state shown is stale and commands are refused (still retrying)";
+  } else {
+    cls = "warn";
+    text = S.link === "reconnecting" ? `link: reconnecting… (no contact for ${age === null ? "?" : age.toFixed(1)} s)` : "link: connecting…";
+  }
+  el.textContent = text;
+  el.className = "link " + cls;
+}
+
+async function pingLink() {
+  const ctl = new AbortController();
+  const timer = setTimeout(() => ctl.abort(), 900);
+  try {
+    const r = await fetch("/api/sessions", { signal: ctl.signal, cache: "no-store" });
+    if (r.ok) { S.lastContact = Date.now(); S.sessionsSeen = (await r.json()).sessions || []; }
+  } catch (e) { /* no contact: judged below */ }
+  clearTimeout(timer);
+  const age = S.lastContact ? (Date.now() - S.lastContact) / 1000 : Infinity;
+  setLink(age <= LINK_RECONNECTING_S ? "connected" : age <= LINK_LOST_S ? "reconnecting" : "lost");
+  renderLink();
+}
+
+function rereadSession() {
+  if (!S.session) return;
+  const s = (S.sessionsSeen || []).find((x) => x.name === S.session);
+  if (!s) {   // a restarted server: the mission shown is not one it knows
+    S.status = Object.assign({}, S.status || {}, { state: "unknown (the console server restarted)" });
+    say("cmd-msg", "the console server no longer knows this mission: it was restarted", false);
+  } else {
+    S.status = Object.assign({}, S.status || {}, s);
+  }
+  S.dirty = true;
+}
+
+function linkDown() {
+  return S.link === "lost" || S.link === "reconnecting";
 }
 
 function onBatch(msg) {
@@ -314,7 +383,7 @@ function render() {
   const rows = [
     ["session", st.name], ["vehicle", st.kind === "replay" ? "replay of a log" : st.live ? "live (bridge)"
       : st.vehicles > 1 ? `simulated fleet of ${st.vehicles} (plots: vehicle 0)` : "simulated"],
-    ["state", st.state], ["end", st.end_reason || ""], ["speed-up", st.live ? "the vehicle's pace" : st.speedup ? `×${st.speedup}` : "—"],
+    ["state", linkDown() ? `${st.state} (as last heard: the link is ${S.link})` : st.state], ["end", st.end_reason || ""], ["speed-up", st.live ? "the vehicle's pace" : st.speedup ? `×${st.speedup}` : "—"],
     ["mission time", last ? `${last[F.t].toFixed(0)} s` : "—"],
     ["phase", last ? S.info.codes.phases[last[F.phase]] : "—"], ["branch", last ? S.info.codes.branches[last[F.branch]] : "—"],
     ["chlorophyll", last && last[F.chl_measured] !== null ? `${last[F.chl_measured].toFixed(3)} mg m-3` : "—"],
@@ -351,6 +420,7 @@ function makePlots() {
 // ------------------------------------------------------------------------------------------------ controls
 async function command(kind, value) {
   if (!S.session) { say("cmd-msg", "no mission", false); return; }
+  if (linkDown()) { say("cmd-msg", `${kind} refused: the link to the console server is ${S.link}`, false); return; }
   const r = await api(`/api/sessions/${encodeURIComponent(S.session)}/command`, { kind, value });
   say("cmd-msg", r.data.text || r.data.error || `HTTP ${r.status}`, r.ok);
 }
@@ -379,6 +449,7 @@ function wire() {
     if (r.ok) { setPlanFromDoc(r.data.plan); say("plan-msg", `loaded ${name}`, true); } else say("plan-msg", r.data.error, false);
   };
   $("start").onclick = async () => {
+    if (linkDown()) { say("cmd-msg", `start refused: the link to the console server is ${S.link}`, false); return; }
     const r = await api("/api/mission/start", { plan: planDoc(), speedup: Number($("speedup").value) });
     if (!r.ok) { say("cmd-msg", r.data.error || `HTTP ${r.status}`, false); return; }
     say("cmd-msg", `started ${r.data.session}`, true);
@@ -438,6 +509,10 @@ async function main() {
   if (live) subscribe(live.name, "mission");   // a viewer arriving mid-mission sees it at once
   setInterval(render, 200);
   setInterval(() => { if (S.status && S.status.state === "ended" && !S.listed) { S.listed = true; refreshLists(); } }, 1000);
+  S.lastContact = Date.now();
+  setLink("connected");
+  setInterval(pingLink, 1000);
+  setInterval(renderLink, 500);
   S.ready = true;
 }
 
