@@ -251,6 +251,17 @@ def test_console_in_chromium(browser, server, console):
     assert page.evaluate("bloomtrack.records.every((r, i) => r[0] === i)")
     page.screenshot(path=str(ARTIFACTS / "console.png"))  # as it is (the docs' screenshot is taken on purpose)
 
+    # the vehicle's health in the state table, updating with the stream
+    table = page.inner_text("#state")
+    assert all(k in table for k in ("energy used", "energy left", "GPS fix age", "heading", "speed")), table
+    used = lambda: float(page.evaluate("bloomtrack.main.at(-1)[bloomtrack.F.energy_wh]"))  # noqa: E731
+    e1 = used()
+    wait_for(lambda: used() > e1, what="the energy used growing")
+    # abort asks first: one click arms it (nothing sent), the second within 5 s sends it
+    page.click("#abort")
+    assert "Confirm abort" in page.inner_text("#abort") and "click Confirm abort" in page.inner_text("#cmd-msg")
+    page.wait_for_timeout(300)
+    assert console.sessions[page.evaluate("bloomtrack.session")].state == "running"
     # abort: within one step, with the reason in the log
     page.click("#abort")
     page.wait_for_function("document.querySelector('#cmd-msg').textContent === 'operator: abort'", timeout=10_000)
@@ -263,6 +274,12 @@ def test_console_in_chromium(browser, server, console):
 
     log = read_log(session.logdir)
     assert any("operator abort" in e["text"] for e in log_events(log))
+    # the abort is a fault in the alarms, highlighted until acknowledged
+    fault = page.locator("#alarms li.sev-fault", has_text="operator_abort").first
+    wait_for(lambda: fault.count() > 0, what="the abort among the alarms")
+    assert "unacked" in fault.get_attribute("class") and "FAULT" in fault.inner_text()
+    fault.locator("button.ack").click()
+    assert "unacked" not in fault.get_attribute("class")
     page.wait_for_function("bloomtrack.status && bloomtrack.status.state === 'ended'", timeout=20_000)
 
     # replay of the finished log: the slider puts the marker at the logged position

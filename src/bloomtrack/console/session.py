@@ -44,6 +44,11 @@ RECORD_FIELDS = (
     "phase",
     "branch",
     "reason_code",
+    # the vehicle's health: speed through the water and commanded, the GPS fix's age, the energy used
+    "speed",
+    "speed_cmd",
+    "fix_age",
+    "energy_wh",
     "wall",
     "vehicle",  # 0 for a single vehicle; a fleet's vehicle index
 )
@@ -216,6 +221,10 @@ class MissionSession:
             int(d.phase),
             int(d.branch),
             int(d.reason_code),
+            _num(row[COL.speed]),
+            _num(d.speed_cmd),
+            _num(d.fix_age),
+            _num(d.energy_wh),
             time.time(),  # when the step was made (wall clock, for latency)
             vehicle,
         ]

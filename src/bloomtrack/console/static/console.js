@@ -194,6 +194,7 @@ function escapeHtml(s) {
 function subscribe(name, kind) {
   if (S.ws) { S.wsWanted = null; S.ws.close(); }
   S.session = name; S.kind = kind; S.records = []; S.alarms = []; S.reconnects = 0; S.listed = false; S.frontStep = null;
+  S.healthRaised = {};
   S.main = [];
   for (const f of Object.values(S.fleet)) { f.line.remove(); f.marker.remove(); }
   S.fleet = {};
@@ -321,14 +322,61 @@ async function updateFront(t) {
   S.frontT = step * fs;
 }
 
+// an event's severity: a fault ends the mission or breaks a part of it, a warning needs the operator's eye,
+// the rest is information; faults and warnings stay highlighted until acknowledged
+const FAULTS = new Set(["stuck_sensor", "left_operating_area", "off_the_chart", "on_land", "too_near_land",
+  "energy_spent", "no_position_fix", "too_far_from_start", "no_sample_timeout", "operator_abort", "error",
+  "no_progress", "waypoint_ack_timeout", "link_failed", "left_the_data"]);
+const WARNINGS = new Set(["nan_sample_skipped", "out_of_range_sample_skipped", "spike_sample_skipped", "no_sample",
+  "gps_fix_rejected_dead_reckoning", "no_gps_fix_dead_reckoning", "front_lost", "vehicle_too_close",
+  "waypoints_unacknowledged", "link_outage", "operator_refused", "health"]);
+
+function severity(a) {
+  return FAULTS.has(a.code) ? "fault" : WARNINGS.has(a.code) ? "warning" : "info";
+}
+
 function addAlarm(a) {
   S.alarms.push(a);
+  const sev = severity(a);
   const li = document.createElement("li");
-  li.textContent = `${Number(a.t).toFixed(0)} s  ${a.code}: ${a.text}`;
-  if (a.final) li.className = "final";
+  li.className = `sev-${sev}` + (a.final ? " final" : "") + (sev !== "info" ? " unacked" : "");
+  li.dataset.severity = sev;
+  li.textContent = `${Number(a.t).toFixed(0)} s  ${sev.toUpperCase()}  ${a.code}: ${a.text}`;
+  if (sev !== "info") {
+    const ack = document.createElement("button");
+    ack.textContent = "ack";
+    ack.className = "ack";
+    ack.onclick = () => { li.classList.remove("unacked"); ack.remove(); };
+    li.append(" ", ack);
+  }
   const ul = $("alarms");
   ul.prepend(li);
   while (ul.children.length > 60) ul.removeChild(ul.lastChild);
+}
+
+// the vehicle's health in the state table, and a warning alarm once when a threshold is crossed
+function healthRows(last) {
+  if (!last || S.F.energy_wh === undefined) return [];
+  const F = S.F, h = S.info.health || {};
+  const fmt = (v, d, u) => (v === null || v === undefined ? "—" : `${Number(v).toFixed(d)} ${u}`);
+  const used = last[F.energy_wh], budget = h.energy_wh;
+  const left = budget && used !== null ? budget - used : null;
+  const heading = last[F.heading] === null ? null : ((90 - last[F.heading] / DEG) % 360 + 360) % 360;
+  const fixAge = last[F.fix_age];
+  if (budget && left !== null && left < 0.2 * budget) healthAlarm("energy", last, `energy left ${left.toFixed(0)} Wh (under 20 % of ${budget} Wh)`);
+  if (h.max_fix_age_s && fixAge !== null && fixAge > 0.5 * h.max_fix_age_s) healthAlarm("fix", last, `no GPS fix for ${fixAge.toFixed(0)} s (the limit is ${h.max_fix_age_s} s)`);
+  return [
+    ["energy used", fmt(used, 1, "Wh")], ["energy left", budget ? fmt(left, 1, `Wh of ${budget}`) : "no budget set"],
+    ["GPS fix age", fmt(fixAge, 0, "s")], ["heading", heading === null ? "—" : `${heading.toFixed(0)}°`],
+    ["speed", `${fmt(last[F.speed], 2, "m/s")} (commanded ${fmt(last[F.speed_cmd], 2, "m/s")})`],
+  ];
+}
+
+function healthAlarm(kind, last, text) {
+  S.healthRaised = S.healthRaised || {};
+  if (S.healthRaised[kind]) return;
+  S.healthRaised[kind] = true;
+  addAlarm({ t: last[S.F.t], code: "health", text });
 }
 
 // ------------------------------------------------------------------------------------------------ drawing
@@ -388,6 +436,7 @@ function render() {
     ["phase", last ? S.info.codes.phases[last[F.phase]] : "—"], ["branch", last ? S.info.codes.branches[last[F.branch]] : "—"],
     ["chlorophyll", last && last[F.chl_measured] !== null ? `${last[F.chl_measured].toFixed(3)} mg m-3` : "—"],
     ["δref", last && last[F.delta_ref] !== null ? last[F.delta_ref] : "—"],
+    ...healthRows(last),
   ];
   if (S.info.control) $("set-speedup").disabled = !!st.live;  // a live vehicle sets its own pace
   $("state").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${escapeHtml(v ?? "")}</td></tr>`).join("");
@@ -425,6 +474,13 @@ async function command(kind, value) {
   say("cmd-msg", r.data.text || r.data.error || `HTTP ${r.status}`, r.ok);
 }
 
+function disarmAbort() {
+  clearTimeout(S.abortTimer);
+  S.abortArmed = false;
+  $("abort").textContent = "Abort";
+  $("abort").classList.remove("armed");
+}
+
 function wire() {
   for (const id of ["mode-start", "mode-waypoints", "mode-area"]) {
     $(id).onclick = () => {
@@ -457,7 +513,18 @@ function wire() {
   };
   $("pause").onclick = () => command("pause");
   $("resume").onclick = () => command("resume");
-  $("abort").onclick = () => command("abort");
+  $("abort").onclick = () => {   // confirmed: the first click arms it for 5 s, the second sends it
+    if (!S.abortArmed) {
+      S.abortArmed = true;
+      $("abort").textContent = "Confirm abort";
+      $("abort").classList.add("armed");
+      say("cmd-msg", "abort: click Confirm abort within 5 s to surface and end the mission", false);
+      S.abortTimer = setTimeout(disarmAbort, 5000);
+      return;
+    }
+    disarmAbort();
+    command("abort");
+  };
   $("set-speedup").onclick = () => command("speedup", Number($("speedup").value));
   $("set-delta").onclick = () => command("set_delta_ref", Number($("delta").value));
   $("set-gains").onclick = () => {
