@@ -110,23 +110,22 @@ def test_metrics_json_is_strict_json_with_null_for_missing_numbers(tmp_path):
     assert meta["end_reason"]
 
 
-def _readme_block(title: str) -> list[str]:
-    text = (ROOT / "README.md").read_text()
-    section = text.split(f"### {title}", 1)[1]
+def _readme_block(title: str, page: str = "README.md") -> list[str]:
+    """The first bash block of a README or docs page's section, its commands without comments."""
+    text = (ROOT / page).read_text()
+    section = text.split(f"# {title}", 1)[1]
     block = re.search(r"```bash\n(.*?)```", section, re.S).group(1)
     return [ln.split("#", 1)[0].strip() for ln in block.splitlines() if ln.split("#", 1)[0].strip()]
 
 
 @pytest.mark.slow
 def test_the_readmes_field_trial_and_replay_commands_run_as_written(real_files, tmp_path):
-    """Run verbatim from a folder laid out as the README assumes: the project, ../shared beside it."""
-    model, _ = real_files
+    """Run verbatim from a folder laid out as the docs assume: the project's configs (the data is shipped)."""
     project = tmp_path / "project"
     project.mkdir()
     (project / "configs").symlink_to(ROOT / "configs")
-    (tmp_path / "shared").symlink_to(model.parents[2])
     exe = Path(sys.executable).with_name("bloomtrack")
-    lines = _readme_block("Field trials and replay")
+    lines = _readme_block("Field trials and replay", "docs/field-trial.md")
     assert [ln.split()[1] for ln in lines] == ["mission", "export-rostopics", "replay"]
     for line in lines:
         args = shlex.split(line)

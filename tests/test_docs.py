@@ -1,0 +1,39 @@
+"""The documentation site: its reference pages are generated from the code (docs/gen_reference.py) and must be
+up to date, and every page the README points to exists."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_reference_pages_are_the_codes():
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "docs" / "gen_reference.py"), "--check"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    config = (ROOT / "docs" / "reference" / "config.md").read_text()
+    from bloomtrack.mission.config import SECTIONS
+
+    for sec, cls in SECTIONS.items():
+        assert f"## [{sec}]" in config
+        for name in cls.__dataclass_fields__:
+            assert f"| `{name}` |" in config, (sec, name)
+    cli = (ROOT / "docs" / "reference" / "cli.md").read_text()
+    for cmd in ("mission", "bridge", "replay", "serve", "sweep", "vehicle-sim", "export-bag", "data info"):
+        assert f"## bloomtrack {cmd}\n" in cli, cmd
+
+
+def test_the_readme_is_short_and_its_links_lead_somewhere():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    for target in re.findall(r"\]\(([^)#]+)\)", text):
+        if not target.startswith("http"):
+            assert (ROOT / target).exists(), target
