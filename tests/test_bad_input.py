@@ -169,3 +169,22 @@ def test_every_input_error_of_bloomtrack_is_one_line_and_the_cli_starts_without_
     code = f"import sys, bloomtrack.cli; print(sorted(m for m in {heavy!r} if m in sys.modules))"
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert loaded.stdout.strip() == "[]", loaded.stdout + loaded.stderr
+
+
+def test_a_run_refused_for_bad_input_leaves_no_folder_behind(tmp_path):
+    """A bad key, a bad date, a missing world file: one line of error, exit 2, and no output folder (the
+    synthetic scenario is not written for a config that is refused; a folder the run made is removed)."""
+    cases = [
+        (["mission", "--set", "control.alpha_sek=3"], "did you mean control.alpha_seek?"),
+        (["mission", "--set", "data.day=2021-13-45"], "data.day = '2021-13-45' is out of range"),
+        (["mission", str(ROOT / "configs" / "paper_mission.toml"), "--set", 'data.world="nowhere.nc"'], "nowhere.nc"),
+    ]
+    for k, (args, message) in enumerate(cases):
+        out = tmp_path / f"new_{k}" / "run"
+        r = runner.invoke(app, [*args, "-o", str(out)])
+        _one_line_error(r, message.split(" ")[0], message)
+        assert not out.exists() and not out.parent.exists(), (args, list(tmp_path.iterdir()))
+    kept = tmp_path / "kept"
+    kept.mkdir()  # a folder that was there before the run stays
+    r = runner.invoke(app, ["mission", "--set", "control.alpha_sek=3", "-o", str(kept)])
+    assert r.exit_code == 2 and kept.is_dir()

@@ -29,6 +29,8 @@ def test_the_reference_pages_are_the_codes():
     cli = (ROOT / "docs" / "reference" / "cli.md").read_text()
     for cmd in ("mission", "bridge", "replay", "serve", "sweep", "vehicle-sim", "export-bag", "data info"):
         assert f"## bloomtrack {cmd}\n" in cli, cmd
+    silent = [ln for ln in cli.splitlines() if ln.startswith("| `") and ln.rstrip().endswith("|  |")]
+    assert not silent, f"options without help text: {silent}"
 
 
 def test_the_readme_is_short_and_its_links_lead_somewhere():

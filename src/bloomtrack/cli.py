@@ -83,9 +83,16 @@ def command(typer_app: typer.Typer, name: str):
     def wrap(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
+            from . import outputs
+
+            outputs.CREATED.clear()
             try:
                 return fn(*args, **kwargs)
             except INPUT_ERRORS as exc:
+                import shutil
+
+                for made in reversed(outputs.CREATED):  # what this failed run made: no empty folder left
+                    shutil.rmtree(made, ignore_errors=True)
                 _fail(exc)
 
         return typer_app.command(name)(run)
@@ -210,16 +217,16 @@ def fetch(
 def train(
     data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF with the days before the mission"),
     day: str = typer.Option(..., "--day", help="the mission day; training uses the days before it"),
-    days_before: int = typer.Option(3, "--days-before", min=1),
+    days_before: int = typer.Option(3, "--days-before", min=1, help="how many days before --day to train on"),
     points: int = typer.Option(1000, "--points", min=10, help="random water points per day"),
     noise_std: float = typer.Option(1e-3, "--noise-std", help="measurement noise std (mg m-3)"),
     starts: int = typer.Option(10, "--starts", min=1, help="multi-start count (Latin hypercube)"),
     workers: int = typer.Option(0, "--workers", help="parallel processes (0: one per core)"),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help="seed of the random draws (training points and starts; samples)"),
     time_scale_cells: int = typer.Option(
         0, "--time-scale-cells", min=0, help="also fit the space-time kernel's time scale on this many cells (0: no)"
     ),
-    out: Path = typer.Option(Path("kernel.json"), "-o", "--out"),
+    out: Path = typer.Option(Path("kernel.json"), "-o", "--out", help="the kernel JSON written"),
 ) -> None:
     """Maximum-likelihood Matern 3/2 hyperparameters from the days before DAY (paper eq. 3)."""
     import os
@@ -269,13 +276,13 @@ def train(
 @command(app, "fit")
 def fit_check(
     data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF holding the day to reconstruct"),
-    day: str = typer.Option(..., "--day"),
+    day: str = typer.Option(..., "--day", help="the day to reconstruct, e.g. 2021-04-17"),
     kernel_path: Path = typer.Option(..., "--kernel", help="kernel JSON from 'bloomtrack train'"),
     fraction: float = typer.Option(0.1, "--fraction", help="share of water cells used as samples"),
-    noise_std: float = typer.Option(1e-3, "--noise-std"),
+    noise_std: float = typer.Option(1e-3, "--noise-std", help="the GP's noise std (mg m-3)"),
     bbox: str | None = typer.Option(None, "--bbox", help="west,south,east,north: restrict to this region"),
-    seed: int = typer.Option(0, "--seed"),
-    out: Path = typer.Option(Path("reconstruction.png"), "-o", "--out"),
+    seed: int = typer.Option(0, "--seed", help="seed of the random draws (training points and starts; samples)"),
+    out: Path = typer.Option(Path("reconstruction.png"), "-o", "--out", help="the figure written (PNG)"),
 ) -> None:
     """The paper's reconstruction check: scattered noisy samples of DAY predict the rest of it."""
     from .gp.reconstruction import reconstruct_file
@@ -391,12 +398,12 @@ def export(
 def sweep(
     config: Path | None = CONFIG,
     noise: str = typer.Option("0.001,0.002,0.005,0.01,0.02,0.05,0.1", "--noise", help="sensor noise levels"),
-    estimators: str = typer.Option("gp,lsq", "--estimators"),
-    seeds: int = typer.Option(10, "--seeds", min=1),
+    estimators: str = typer.Option("gp,lsq", "--estimators", help="the gradient estimators compared: gp and/or lsq"),
+    seeds: int = typer.Option(10, "--seeds", min=1, help="seeds per noise level and estimator"),
     duration: str = typer.Option("6h", "--duration", help="simulated duration per run: 6h, 90min, 3600s"),
     scheduler: str | None = typer.Option(None, "--scheduler", help="address of a running Dask scheduler"),
     workers: int = typer.Option(0, "--workers", help="LocalCluster workers (0: one per core)"),
-    out: Path = typer.Option(Path("results"), "-o", "--out"),
+    out: Path = typer.Option(Path("results"), "-o", "--out", help="the sweep's folder (resumed if it exists)"),
     overrides: list[str] = SET,
     data_dir: Path | None = DATA_DIR,
     keep_logs: bool = typer.Option(False, "--keep-logs", help="keep every run's log in OUT/logs"),
@@ -510,10 +517,10 @@ def export_bag_cmd(
 @command(app, "replay")
 def replay_cmd(
     logdir: Path = typer.Argument(..., help="a mission log, a directory of ROS-topic CSV files, or a ROS bag"),
-    out: Path = typer.Option(Path("out/replay"), "-o", "--out"),
+    out: Path = typer.Option(Path("out/replay"), "-o", "--out", help="where the replay's log and report go"),
     map_path: Path | None = typer.Option(None, "--map", help="the chlorophyll map (else replay.toml)"),
-    day: str | None = typer.Option(None, "--day"),
-    scale: float | None = typer.Option(None, "--scale"),
+    day: str | None = typer.Option(None, "--day", help="the map's day (ROS topics; default: replay.toml's)"),
+    scale: float | None = typer.Option(None, "--scale", help="the map's shrink factor (default: replay.toml's)"),
     origin: str | None = typer.Option(None, "--origin", help="lon,lat of the scaling origin"),
     kernel: Path | None = typer.Option(None, "--kernel", help="kernel JSON (map scale) for the GP"),
     data_dir: Path | None = DATA_DIR,
@@ -573,7 +580,7 @@ def serve(
     data_dir: Path | None = DATA_DIR,
     out: Path = typer.Option(Path("out/console"), "-o", "--out", help="missions, plans and logs go here"),
     host: str = typer.Option("127.0.0.1", "--host", help="address to bind (default: this machine only)"),
-    port: int = typer.Option(8765, "--port", min=0, max=65535),
+    port: int = typer.Option(8765, "--port", min=0, max=65535, help="port to serve on (0: any free one)"),
     token: str | None = typer.Option(None, "--token", help="access token for control (default: a random one)"),
     no_token: bool = typer.Option(False, "--no-token", help="no token: any local page may control"),
     logs: list[Path] = typer.Option([], "--logs", help="a folder of recorded mission logs to offer for replay"),
@@ -691,7 +698,7 @@ def bridge_cmd(
     plan: Path | None = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) merged over the config"),
     overrides: list[str] = SET,
     data_dir: Path | None = DATA_DIR,
-    out: Path = typer.Option(Path("out/bridge"), "-o", "--out"),
+    out: Path = typer.Option(Path("out/bridge"), "-o", "--out", help="where the mission's log goes"),
     profile: str | None = PROFILE,
     namespace: str | None = NAMESPACE,
     clock_rate: float = typer.Option(
@@ -794,10 +801,10 @@ def vehicle_sim_cmd(
     config: Path | None = CONFIG,
     transport: str = TRANSPORT,
     endpoint: str = ENDPOINT,
-    plan: Path | None = typer.Option(None, "--plan"),
+    plan: Path | None = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) merged over the config"),
     overrides: list[str] = SET,
     data_dir: Path | None = DATA_DIR,
-    out: Path = typer.Option(Path("out/vehicle"), "-o", "--out"),
+    out: Path = typer.Option(Path("out/vehicle"), "-o", "--out", help="where the vehicle's track goes"),
     speedup: float = typer.Option(10.0, "--speedup", min=0.01, help="mission seconds per wall second"),
     profile: str | None = PROFILE,
     namespace: str | None = NAMESPACE,

@@ -11,6 +11,11 @@ class OutputError(ValueError):
     """An output path that cannot be written."""
 
 
+# the folders check_output_dir made that did not exist before (the top-most new one of each): a run that then
+# fails on bad input removes them (cli.command), so a failed run leaves no empty or half-written folder behind
+CREATED: list[Path] = []
+
+
 def _first_existing(path: Path) -> Path:
     p = path
     while not p.exists() and p != p.parent:
@@ -28,10 +33,16 @@ def check_output_dir(path: str | Path) -> Path:
         raise OutputError(f"-o {path}: {base} is a file, so no folder can be made under it")
     if not os.access(base, os.W_OK | os.X_OK):
         raise OutputError(f"-o {path}: {base} is not writable")
+    new = path
+    while not new.parent.exists() and new.parent != new:
+        new = new.parent
+    made = not new.exists()
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"-o {path}: cannot create the folder ({exc.strerror})") from None
+    if made:
+        CREATED.append(new)
     return path
 
 

@@ -13,7 +13,9 @@ SYNTHETIC_DURATION_S = 6 * 3600.0  # about 1.2 h to reach the front, then follow
 def synthetic_config(
     outdir: str | Path, seed: int = 0, overrides: list[str] | None = None, plan: str | Path | None = None
 ) -> MissionConfig:
-    """Write the synthetic scenario under outdir/scenario and return a validated mission config for it."""
+    """Write the synthetic scenario under outdir/scenario and return a validated mission config for it.  The
+    overrides and the plan are checked first: a bad one is refused before anything is written."""
+    load_config(None, list(overrides or []), plan=plan)
     scen = generate(Path(outdir) / "scenario", seed=seed)
     base = [
         f'data.world="{scen.l3_path}"',
