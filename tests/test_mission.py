@@ -325,6 +325,22 @@ def test_mission_cli_on_the_synthetic_scenario_and_report(tmp_path):
         assert _not_blank(out / name), name
         assert name in r.output
     assert "| steps | 901 |" in (out / "report.md").read_text()
+    # the report's table renders: a Markdown parser (markdown-it, with tables) finds every metric in a row of
+    # three cells (an unescaped "|" in a label would split its row)
+    from markdown_it import MarkdownIt
+
+    from bloomtrack.mission.report import METRIC_LABELS
+
+    tokens = MarkdownIt("commonmark").enable("table").parse((out / "report.md").read_text())
+    rows, cells = [], 0
+    for tok in tokens:
+        if tok.type == "tr_open":
+            cells = 0
+        elif tok.type in ("td_open", "th_open"):
+            cells += 1
+        elif tok.type == "tr_close":
+            rows.append(cells)
+    assert rows == [3] * (1 + len(METRIC_LABELS)), rows
     again = tmp_path / "again"
     r = runner.invoke(app, ["report", str(out / "log"), "-o", str(again)])
     assert r.exit_code == 0, r.output

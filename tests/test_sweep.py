@@ -209,6 +209,16 @@ def test_summary_and_comparison_on_known_rows():
     assert gp["gradient_median_rad_hi"] - 0.1 == pytest.approx(half)
     cmp = compare_gp_lsq(df)
     assert cmp["gp_lower_95"].all() and (cmp["p_value"] < 0.01).all()
+    # two seeds far apart: the t-interval (1 degree of freedom) would reach below zero; it stops at zero
+    two = pd.DataFrame(
+        [
+            dict(rows[0], seed=k, run_id=f"t{k}", tracking_rms=v, gradient_median_rad=v)
+            for k, v in enumerate((0.01, 0.2))
+        ]
+    )
+    t = summarise(two).iloc[0]
+    assert t["tracking_rms_mean"] == pytest.approx(0.105) and t["tracking_rms_lo"] == 0.0
+    assert t["gradient_median_rad_lo"] == 0.0 and t["gradient_median_rad_hi"] <= np.pi
 
 
 SWEEP_CMD = [
@@ -332,6 +342,7 @@ def test_remote_scheduler_on_localhost(tmp_path):
         r = CliRunner().invoke(app, ["sweep-report", str(out)])
         assert r.exit_code == 0, r.output
         assert (out / "gradient_error_vs_noise.png").exists() and (out / "summary.csv").exists()
+        assert "warning: only 1 run(s) behind the" in " ".join(r.output.split())  # one seed: no interval at all
     finally:
         for p in (worker, sched):
             p.terminate()

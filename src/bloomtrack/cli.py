@@ -484,6 +484,8 @@ def sweep_report(results: Path = typer.Argument(..., help="a sweep output direct
         _table(title, header, rows)
     if rep["not_ok"]:
         _say(f"{len(rep['not_ok'])} run(s) not ok: " + ", ".join(rep["not_ok"]))
+    for text in rep["warnings"]:
+        _say(f"warning: {text}")
     _say("wrote " + ", ".join(str(p) for p in rep["written"]))
 
 

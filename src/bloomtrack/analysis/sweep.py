@@ -459,8 +459,14 @@ class Cluster:
 
 
 # ---------------------------------------------------------------------------------- the report
+# what each metric can take: an interval is clipped to it (a t-interval of few seeds can reach below zero)
+METRIC_RANGE = {"tracking_rms": (0.0, np.inf), "gradient_median_rad": (0.0, np.pi)}
+FEW_SEEDS = 3  # fewer runs than this behind an interval: the report says it is too wide to mean much
+
+
 def summarise(df: pd.DataFrame, metrics=("tracking_rms", "gradient_median_rad")) -> pd.DataFrame:
-    """Mean and 95 % t-interval over seeds, per noise level and estimator, of the successful runs."""
+    """Mean and 95 % t-interval over seeds, per noise level and estimator, of the successful runs; the interval
+    is clipped to what the metric can take (METRIC_RANGE)."""
     from scipy import stats
 
     ok = df[df["status"] == "ok"]
@@ -471,7 +477,9 @@ def summarise(df: pd.DataFrame, metrics=("tracking_rms", "gradient_median_rad"))
             v = g[m].dropna().to_numpy(dtype=float)
             mean = float(np.mean(v)) if v.size else np.nan
             half = float(stats.t.ppf(0.975, v.size - 1) * np.std(v, ddof=1) / np.sqrt(v.size)) if v.size > 1 else np.nan
-            row[f"{m}_mean"], row[f"{m}_lo"], row[f"{m}_hi"] = mean, mean - half, mean + half
+            lo, hi = METRIC_RANGE.get(m, (-np.inf, np.inf))
+            row[f"{m}_mean"] = mean
+            row[f"{m}_lo"], row[f"{m}_hi"] = max(mean - half, lo), min(mean + half, hi)
         rows.append(row)
     return pd.DataFrame(rows).sort_values(["noise_std", "estimator"]).reset_index(drop=True)
 
@@ -503,7 +511,7 @@ def compare_gp_lsq(df: pd.DataFrame, metric: str = "gradient_median_rad") -> pd.
 
 def write_study_report(results: str | Path) -> dict:
     """summary.csv, gp_vs_lsq.csv and the two figures of a sweep folder; returns its tables as text
-    ({"tables": [(title, header, rows)], "not_ok": [...], "written": [paths]})."""
+    ({"tables": [(title, header, rows)], "not_ok": [...], "warnings": [...], "written": [paths]})."""
     results = Path(results)
     df = collect(results)
     summary = summarise(df)
@@ -549,7 +557,18 @@ def write_study_report(results: str | Path) -> dict:
         )
     bad = df[df["status"] != "ok"]
     written += list(plot_sweep(summary, results).values())
-    return {"tables": tables, "not_ok": [f"{r.run_id} ({r.status})" for r in bad.itertuples()], "written": written}
+    few = summary[summary["runs"] < FEW_SEEDS]
+    warnings = [
+        f"only {r['runs']} run(s) behind the {r['estimator']} interval at noise {r['noise_std']:g}: a 95 % interval "
+        f"of so few seeds is too wide to compare (or none with one); use --seeds {FEW_SEEDS + 2} or more"
+        for _, r in few.iterrows()
+    ]
+    return {
+        "tables": tables,
+        "not_ok": [f"{r.run_id} ({r.status})" for r in bad.itertuples()],
+        "warnings": warnings,
+        "written": written,
+    }
 
 
 def plot_sweep(summary: pd.DataFrame, out: Path) -> dict[str, Path]:
