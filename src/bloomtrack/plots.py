@@ -82,7 +82,7 @@ def plot_chlorophyll_map(
     """Write a one-panel chlorophyll map with a colour bar in mg m-3 to out (PNG)."""
     fig, ax = plt.subplots(figsize=(7, 7), constrained_layout=True)
     mesh = draw_chlorophyll_map(ax, image, land_mask=land_mask, level=level)
-    fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
+    chlorophyll_colorbar(fig, mesh, ax, shrink=0.8)
     if title is None and "time" in image.coords:
         title = f"chlorophyll-a, {np.datetime_as_string(image['time'].values, unit='D')}"
     ax.set_title(title or "chlorophyll-a")
@@ -94,6 +94,19 @@ def plot_chlorophyll_map(
 
 
 # ---------------------------------------------------------------------------------------- missions
+def chlorophyll_colorbar(fig, mesh, ax, shrink: float):
+    """The chlorophyll colour bar of a log-scaled map, ticked at plain values (0.5, 1, 2, 5, 10, ... mg m-3)."""
+    from matplotlib.ticker import FixedLocator, NullLocator
+
+    bar = fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=shrink)
+    lo, hi = mesh.norm.vmin, mesh.norm.vmax
+    ticks = [v * 10.0**e for e in range(-3, 4) for v in (1, 2, 5) if lo <= v * 10.0**e <= hi]
+    bar.ax.yaxis.set_major_locator(FixedLocator(ticks))
+    bar.ax.yaxis.set_minor_locator(NullLocator())
+    bar.ax.set_yticklabels([f"{t:g}" for t in ticks])
+    return bar
+
+
 def save_figure(fig, out: Path) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -130,7 +143,7 @@ def plot_mission_overview(
         else:
             land = land_mask
         mesh = draw_chlorophyll_map(ax, image, land_mask=land, level=level, front_lines=front_lines)
-        fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
+        chlorophyll_colorbar(fig, mesh, ax, shrink=0.8)
     draw_front_at_end(ax, end_front_lines or [])
     ax.plot(lon, lat, color="red", lw=1.2, label="AUV trajectory")
     ax.plot(lon[0], lat[0], marker="*", ms=14, color="red", mec="black", ls="none", label="start")
@@ -205,7 +218,7 @@ def _quiver_panel(ax, ds, idx, pairs, image, level, land_mask, unit: bool = True
     ax.set_ylim(c_lat - pad_lat, c_lat + pad_lat)
     _one_legend(ax, fontsize=7)
     if mesh is not None:
-        ax.figure.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.7)
+        chlorophyll_colorbar(ax.figure, mesh, ax, shrink=0.7)
     return mesh
 
 
@@ -262,10 +275,10 @@ def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
     ax.plot(t_h, ds["chl_filtered"].values, color="green", lw=0.8, label="filtered")
     ax.plot(t_h, ds["chl_true"].values, color="black", lw=0.8, label="true")
     ax.axhline(level, color="red", lw=1.0, ls="--", label=f"reference {level:g}")
-    track = ds["phase"].values == 1
-    if track.any():
-        tv = ds["chl_true"].values[track]
-        lo, hi = np.nanpercentile(tv, [1, 99])
+    tv = ds["chl_true"].values  # the whole mission: the approach to the front too, not only the tracking
+    tv = tv[np.isfinite(tv)]
+    if tv.size:
+        lo, hi = np.percentile(tv, [0.5, 99.5])
         ax.set_ylim(min(lo, level - 0.2), max(hi, level + 0.2))
     ax.set_ylabel("chlorophyll-a (mg m$^{-3}$)")
     ax.legend(fontsize=8, ncol=4)
@@ -283,7 +296,7 @@ def plot_mission_timeseries(ds: xr.Dataset, out: Path, level: float) -> Path:
     ax.plot(t_h, np.hypot(ds["seek_x"].values, ds["seek_y"].values), lw=0.7, color="blue", label="|seek|")
     ax.plot(t_h, np.hypot(ds["follow_x"].values, ds["follow_y"].values), lw=0.7, color="magenta", label="|follow|")
     ax.set_yscale("log")
-    ax.set_ylabel("control component magnitude")
+    ax.set_ylabel("|seek|, |follow| (1: the law's unit-free components)")
     ax.set_xlabel("time (h)")
     ax.legend(fontsize=8)
     return save_figure(fig, out)
