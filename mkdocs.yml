@@ -23,6 +23,7 @@ nav:
       - On a real vehicle: vehicles.md
       - Sweeps (the sensitivity study): sensitivity.md
       - Fleets and moving fronts: fleet-and-moving-front.md
+      - The bloom map: bloom-map.md
   - Reference:
       - Commands: reference/cli.md
       - Config keys: reference/config.md
@@ -37,3 +38,4 @@ nav:
       - Speed: speed.md
   - Results:
       - The field trial under both truths: results/field_trial.md
+      - The bloom map's speed and accuracy: results/bloom_map.md

@@ -332,3 +332,41 @@ def plot_branch_timeline(ds: xr.Dataset, branches: dict, events: list[dict], out
     ax.set_xlabel("time (h)")
     ax.set_title("behaviour tree: active branch")
     return save_figure(fig, out)
+
+
+# ------------------------------------------------------------------------------------------- bloom map
+def plot_bloom_map(bloom: xr.Dataset, track_lon, track_lat, out: Path, level: float | None = None) -> Path:
+    """The bloom map (bloomtrack.bloommap's CF dataset) in three panels: the posterior with its delta_ref
+    contour beside the prior's, its standard deviation, and posterior minus prior, each with the track."""
+    post, std, prior = (bloom[k] for k in ("chl_posterior", "chl_posterior_std", "chl_prior"))
+    level = bloom.attrs.get("delta_ref", level)
+    lon, lat = bloom["lon"].values, bloom["lat"].values
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), constrained_layout=True)
+    ax = axes[0]
+    mesh = draw_chlorophyll_map(ax, post, level=None)
+    chlorophyll_colorbar(fig, mesh, ax, shrink=0.8)
+    if level is not None:
+        for values, colour, style in ((post.values, "red", "-"), (prior.values, "black", "--")):
+            if np.nanmin(values) < level < np.nanmax(values):
+                ax.contour(lon, lat, values, levels=[level], colors=colour, linewidths=1.2, linestyles=style)
+        ax.plot([], [], color="red", label=f"{level:g} mg m$^{{-3}}$, posterior")
+        ax.plot([], [], color="black", ls="--", label="the same, prior")
+    ax.set_title("posterior mean chlorophyll-a")
+    s = axes[1].pcolormesh(lon, lat, np.ma.masked_invalid(std.values), cmap="magma_r", shading="nearest")
+    fig.colorbar(s, ax=axes[1], label="posterior std (mg m$^{-3}$)", shrink=0.8)
+    axes[1].set_title("what the vehicle is unsure of")
+    diff = post.values - prior.values
+    lim = float(np.nanpercentile(np.abs(diff), 99.5)) if np.isfinite(diff).any() else 1.0
+    d = axes[2].pcolormesh(lon, lat, np.ma.masked_invalid(diff), cmap="RdBu_r", vmin=-lim, vmax=lim, shading="nearest")
+    fig.colorbar(d, ax=axes[2], label="posterior - prior (mg m$^{-3}$)", shrink=0.8)
+    axes[2].set_title("what the samples changed")
+    for ax in axes:
+        ax.plot(track_lon, track_lat, color="tab:cyan", lw=0.8, label="AUV track")
+        ax.set_xlim(lon[0], lon[-1])
+        ax.set_ylim(lat[0], lat[-1])
+        ax.set_xlabel("longitude (deg E)")
+        ax.set_aspect(1.0 / np.cos(np.deg2rad(np.mean(lat))))
+    axes[0].set_ylabel("latitude (deg N)")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"bloom map: the previous days' mean conditioned on {bloom.attrs.get('n_samples', '?')} samples")
+    return save_figure(fig, out)

@@ -17,13 +17,15 @@ class GPRegressor:
         self.chunk_size = int(chunk_size)
         self._X: np.ndarray | None = None
 
-    def fit(self, X, y) -> GPRegressor:
+    def fit(self, X, y, noise_var=None) -> GPRegressor:
+        """Condition on samples y at X; noise_var (n,) gives each sample its own noise variance (an average of
+        several readings), else every sample has noise_std**2."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
         y = np.asarray(y, dtype=float)
         if len(X) != len(y) or not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))):
             raise ValueError("GPRegressor.fit needs finite X (n, 2) and y (n,) of the same length")
         K = self.kernel(X)
-        K[np.diag_indices_from(K)] += self.noise_std**2
+        K[np.diag_indices_from(K)] += self.noise_std**2 if noise_var is None else np.asarray(noise_var, dtype=float)
         jitter = 0.0
         while True:
             L, info = lapack.dpotrf(K + jitter * np.eye(len(K)) if jitter else K, lower=1, clean=1)

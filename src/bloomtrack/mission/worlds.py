@@ -203,3 +203,13 @@ def prior_knowledge(cfg: MissionConfig, data_dir: Path | None, world) -> Prior:
         smooth = None if hasattr(world, "at_sea") else smoothed_prior(cfg, data_dir, world)
         return Prior(front=prior_front(cfg, data_dir, world), field=smooth, current=current)
     return Prior(field=smoothed_prior(cfg, data_dir, world), current=current)
+
+
+def prior_mean(cfg: MissionConfig, data_dir: Path | None, world) -> Field | None:
+    """The previous days' mean (chlorophyll, mg m-3) as a Field of the world's frame and land: the bloom map's
+    prior mean.  None without an earlier day in data.world."""
+    mean = _previous_days_mean(cfg, data_dir)
+    if mean is None:
+        return None
+    base = getattr(world, "base", world)
+    return Field(mean, frame=base.frame, land_mask=base.land_mask, interpolation=base.interpolation)
