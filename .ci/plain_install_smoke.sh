@@ -59,15 +59,15 @@ PY
 kill "$SPID"; wait "$SPID" 2>/dev/null || true
 grep -q "?token=ci-token-0123456789abc" serve.txt || { cat serve.txt; exit 1; }
 grep -q "Foxglove: open ws://127.0.0.1:$FOXPORT" serve.txt || { cat serve.txt; exit 1; }
-# field trial export and replay need the real data beside the project (as in the tests)
-if [ -d "$ROOT/../shared/data/cmems_pori_2021-04" ]; then
-  D="$ROOT/../shared/data/cmems_pori_2021-04"
-  run mission "$ROOT/configs/field_trial.toml" --data-dir "$D" -o trial --set limits.max_time_s=120
-  run export-rostopics trial/log ros
-  run replay ros -o rep --data-dir "$D"
-  run export-bag trial/log trial.mcap
-  run replay trial.mcap -o rep_bag --data-dir "$D"
-fi
+# field trial export and replay, and a bloom map, on the data bloomtrack ships (no --data-dir)
+run mission "$ROOT/configs/field_trial.toml" -o trial --set limits.max_time_s=120
+run export-rostopics trial/log ros
+run replay ros -o rep
+run export-bag trial/log trial.mcap
+run replay trial.mcap -o rep_bag
+run mission "$ROOT/configs/paper_mission.toml" -o paper --no-figures --set limits.max_time_s=1800 --set data.kernel=pori_2021-04-17_olci300m
+run bloom-map paper/log
+test -s paper/bloom_map.nc || { echo "bloom-map wrote no paper/bloom_map.nc"; exit 1; }
 # fetch without credentials: one line saying what to do, exit 2 (never a traceback)
 set +e
 HOME="$WORK/nohome" bloomtrack fetch --help > /dev/null
