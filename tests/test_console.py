@@ -620,3 +620,58 @@ def test_the_page_shows_a_lost_link_refuses_commands_and_rereads_the_state_when_
         page.close()
         console.stop_all()
         srv.__exit__(None, None, None)
+
+
+def test_the_live_bloom_map_follows_the_samples_in_the_page(browser, console):
+    """The bloom map layers, switched on in the page's layer control while a mission runs: the posterior and
+    its uncertainty are drawn over the map and redrawn as samples arrive, the posterior's front is drawn, and
+    the map downloads as CF NetCDF holding the samples so far (read by netCDF4)."""
+    import netCDF4
+    from starlette.testclient import TestClient
+
+    from bloomtrack.console.app import ServerThread, create_app
+
+    app = create_app(console)
+    with ServerThread(app) as srv:
+        page, errors = open_page(browser, srv.url + f"/?token={TOKEN}")
+        try:
+            page.fill("#speedup", "200")
+            page.click("#start")
+            wait_for(lambda: records(page) > 300, what="the mission's records")
+            page.hover(".leaflet-control-layers")  # the layer switch opens under the pointer
+            for label in ("prior + samples", "uncertainty", "front of the posterior"):
+                page.locator(".leaflet-control-layers-overlays label", has_text=label).locator("input").check()
+            wait_for(lambda: page.evaluate("bloomtrack.bloom.loaded.mean") >= 1, what="the posterior drawn")
+            wait_for(lambda: page.evaluate("bloomtrack.bloom.loaded.std") >= 1, what="the uncertainty drawn")
+            wait_for(lambda: page.evaluate("bloomtrack.bloom.loaded.front") >= 1, what="the posterior's front")
+            img = page.evaluate(
+                "[...document.querySelectorAll('#map img.leaflet-image-layer')].filter(i => i.src.includes('/bloom/'))"
+                ".map(i => [i.src, i.naturalWidth, i.complete])"
+            )
+            assert {src.split("/bloom/")[1].split("?")[0] for src, _, _ in img} == {"mean.png", "std.png"}
+            assert all(w > 100 and done for _, w, done in img), img
+            first = page.evaluate("bloomtrack.bloom.records.mean")
+            wait_for(lambda: page.evaluate("bloomtrack.bloom.records.mean") > first, timeout_s=10.0,
+                     what="the posterior redrawn with more samples")  # fmt: skip
+            # the posterior's front is drawn where the samples taught something: once the vehicle has met it
+            wait_for(lambda: page.evaluate("bloomtrack.bloom.front.getLayers().length") > 0, timeout_s=30.0,
+                     what="the posterior's front near the track")  # fmt: skip
+            assert page.evaluate("bloomtrack.bloom.error") is None
+            ARTIFACTS.mkdir(parents=True, exist_ok=True)
+            page.wait_for_timeout(300)
+            page.screenshot(path=str(ARTIFACTS / "console_bloom_map.png"))
+            name = page.evaluate("bloomtrack.session")
+            with TestClient(app) as c:
+                r = c.get(f"/api/sessions/{name}/bloom/bloom_map.nc")
+                assert r.status_code == 200 and r.headers["content-type"] == "application/x-netcdf"
+                with netCDF4.Dataset("bloom_map.nc", memory=r.content) as nc:
+                    assert nc.Conventions == "CF-1.8" and nc["chl_posterior"].units == "mg m-3"
+                    assert 0 < nc.n_samples <= len(console.sessions[name].telemetry.records)
+                    std = nc["chl_posterior_std"][:]
+                    assert float(std.min()) < 0.5 * np.sqrt(console.kernel.variance)  # known along the track
+                assert c.get(f"/api/sessions/{name}/bloom/nonsense.png").status_code == 404
+                assert c.get("/api/sessions/no-such/bloom/mean.png").status_code == 404
+            assert not errors, errors
+        finally:
+            page.close()
+            console.stop_all()

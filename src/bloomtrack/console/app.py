@@ -58,7 +58,10 @@ class Console:
     token: str | None = None  # None: no token, control is open (loopback only)
     log_dirs: list[Path] = field(default_factory=list)  # recorded logs to offer for replay
     foxglove: object | None = None  # a foxglove_stream.FoxgloveStream: missions also go to Foxglove
+    prior: object | None = None  # the previous days' mean (a Field): the live bloom map's prior mean
     sessions: dict = field(default_factory=dict)
+    bloom_maps: dict = field(default_factory=dict)  # session name -> console.bloom.SessionBloomMap
+    _bloom_renders: dict = field(default_factory=dict)  # (session, layer) -> (records seen, bytes)
     _listeners: dict = field(default_factory=dict)  # session name -> set of asyncio.Event
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -84,6 +87,42 @@ class Console:
         d = self.out / "plans"
         d.mkdir(parents=True, exist_ok=True)
         return d
+
+    # ------------------------------------------------------------------ the live bloom map
+    def bloom_layer(self, name: str, layer: str) -> bytes:
+        """A session's bloom map as `layer` (BLOOM_LAYERS), rendered again only when samples came in."""
+        from . import bloom
+
+        session = self.sessions.get(name)
+        if session is None:
+            raise KeyError(f"no session {name!r}")
+        if self.prior is None:
+            raise MissionConfigError(f"{self.cfg.data.world}: no day before data.day: the bloom map has no prior")
+        if self.kernel is None:
+            raise MissionConfigError("the bloom map needs a kernel: set data.kernel (this config's estimator has none)")
+        with self._lock:
+            if name not in self.bloom_maps:
+                base = getattr(self.world, "base", self.world)
+                self.bloom_maps[name] = bloom.SessionBloomMap(
+                    self.prior, self.kernel.kernel, self.cfg.sensor.noise_std, self.layers.bounds, base
+                )
+        records = session.telemetry.records
+        n = len(records)
+        seen = self._bloom_renders.get((name, layer))
+        if seen is not None and seen[0] == n:
+            return seen[1]
+        bmap = self.bloom_maps[name].current(records[:n])
+        level = self.layers.level
+        if layer == "mean.png":
+            data = bloom.mean_png(bmap, self.layers.scale)
+        elif layer == "std.png":
+            data = bloom.std_png(bmap, self.kernel.variance)
+        elif layer == "front.geojson":
+            data = json.dumps(bloom.front_of(bmap, level, self.world.frame, self.kernel.variance)).encode()
+        else:
+            data = bloom.netcdf_bytes(bmap, level)
+        self._bloom_renders[(name, layer)] = (n, data)
+        return data
 
     # ------------------------------------------------------------------ sessions
     def active_mission(self) -> MissionSession | None:
@@ -429,6 +468,33 @@ async def download(request: Request):
     return FileResponse(path, filename=f"{session.name}-{fname}")
 
 
+BLOOM_LAYERS = {
+    "mean.png": "image/png",
+    "std.png": "image/png",
+    "front.geojson": "application/geo+json",
+    "bloom_map.nc": "application/x-netcdf",
+}
+
+
+async def bloom_layer(request: Request):
+    """A session's live bloom map: the posterior (mean.png), its std (std.png), its front (front.geojson), or
+    all of it as CF NetCDF (bloom_map.nc)."""
+    console: Console = request.app.state.console
+    name, layer = request.path_params["name"], request.path_params["layer"]
+    if layer not in BLOOM_LAYERS:
+        return _error(404, f"no bloom map layer {layer!r}; layers: {', '.join(BLOOM_LAYERS)}")
+    try:
+        data = await asyncio.to_thread(console.bloom_layer, name, layer)
+    except KeyError as e:
+        return _error(404, str(e.args[0]))
+    except MissionConfigError as e:
+        return _error(409, str(e))
+    headers = {"Cache-Control": "no-store"}
+    if layer == "bloom_map.nc":
+        headers["Content-Disposition"] = f'attachment; filename="{name}-bloom_map.nc"'
+    return Response(data, media_type=BLOOM_LAYERS[layer], headers=headers)
+
+
 async def stream(ws: WebSocket):
     """Telemetry of one session from record `since` on, then as it comes; a heartbeat of status."""
     console: Console = ws.app.state.console
@@ -509,6 +575,7 @@ def create_app(console: Console, host: str = "127.0.0.1") -> Starlette:
         Route("/api/sessions/{name}/records", session_records),
         Route("/api/sessions/{name}/command", mission_command, methods=["POST"]),
         Route("/api/sessions/{name}/download/{file}", download),
+        Route("/api/sessions/{name}/bloom/{layer}", bloom_layer),
         Route("/api/logs", logs_list),
         Route("/api/replay", replay_open, methods=["POST"]),
         WebSocketRoute("/ws", stream),
@@ -562,6 +629,7 @@ def build_console(
     """Load the world, its layers and the kernel (trained once, here, when the config names none)."""
     from ..data.loader import open_chlorophyll
     from ..mission.pipeline import load_world, prepare_kernel, resolve
+    from ..mission.worlds import prior_mean
     from ..outputs import check_output_dir
     from .layers import build_layers
 
@@ -574,7 +642,10 @@ def build_console(
     day = cfg.data.day or str(da["time"].values[-1])[:10]
     lines = [line.lonlat for line in world.front(cfg.control.delta_ref)]
     layers = build_layers(da, day, lines, cfg.control.delta_ref)
-    kernel = prepare_kernel(cfg, data_dir, world, progress=progress) if cfg.needs_kernel() else None
+    kernel = prepare_kernel(cfg, data_dir, world, progress=progress) if cfg.needs_kernel() or cfg.data.kernel else None
     if kernel is not None:
         kernel.save(out / "kernel.json")
-    return Console(cfg, world, layers, kernel, out, data_dir=data_dir, token=token, log_dirs=list(log_dirs or []))
+    prior = prior_mean(cfg, data_dir, world)  # the live bloom map's prior (None: no earlier day in the file)
+    return Console(
+        cfg, world, layers, kernel, out, data_dir=data_dir, token=token, log_dirs=list(log_dirs or []), prior=prior
+    )

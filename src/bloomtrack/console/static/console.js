@@ -86,11 +86,21 @@ function graticule(bounds) {
   return g;
 }
 
+function logTicks(vmin, vmax) {   // plain values (0.5, 1, 2, 5, 10 ...) on a log colour bar: [value, fraction]
+  const ticks = [];
+  for (let e = -3; e <= 3; e++) for (const m of [1, 2, 5]) {
+    const v = m * 10 ** e;
+    const f = Math.log(v / vmin) / Math.log(vmax / vmin);
+    if (v >= vmin && v <= vmax && (!ticks.length || f - ticks[ticks.length - 1][1] > 0.12)) ticks.push([+v.toPrecision(3), f]);
+  }
+  return ticks;
+}
+
 function colorbar(scale) {
   const stops = scale.stops.map(([f, c]) => `${c} ${100 * f}%`).join(", ");
   $("colorbar").innerHTML =
     `<div>chlorophyll-a (${scale.units}, log)</div><div class="bar" style="background:linear-gradient(to right, ${stops})"></div>` +
-    `<div style="display:flex;justify-content:space-between"><span>${scale.vmin.toFixed(2)}</span><span>${scale.vmax.toFixed(2)}</span></div>` +
+    `<div class="ticks">${logTicks(scale.vmin, scale.vmax).map(([v, f]) => `<span style="left:${(100 * f).toFixed(1)}%">${v}</span>`).join("")}</div>` +
     `<div><span style="color:#e6194b">━</span> front δ<sub>ref</sub> = ${S.info.level}</div>`;
 }
 
@@ -118,7 +128,23 @@ async function initMap() {
     S.arrows[k] = L.polyline([], { color, weight: 3, dashArray: dash || null, interactive: false }).addTo(arrows);
   }
   S.planLayer = L.layerGroup().addTo(map);
-  L.control.layers(days, { "front (δref)": frontLayer, "lon/lat grid": grid, "track": S.track, "arrows: gradient est (blue), true: world's derivative (black), seek (orange), follow (green)": arrows }, { collapsed: true }).addTo(map);
+  // the live bloom map: the previous days' mean conditioned on the session's samples (bloomtrack.bloommap)
+  const blank = "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAQAAAC1HAwCAAAAC0lEQVR42mNkYAAAAAYAAjCB0C8AAAAASUVORK5CYII=";
+  S.bloom = {
+    mean: L.imageOverlay(blank, info.bounds, { interactive: false, opacity: 0.95 }),
+    std: L.imageOverlay(blank, info.bounds, { interactive: false }),
+    front: L.geoJSON(null, { style: { color: "#d69e2e", weight: 2.5, dashArray: "6 4" }, interactive: false }),
+    loaded: { mean: 0, std: 0, front: 0 }, records: { mean: -1, std: -1, front: -1 }, error: null,
+  };
+  for (const k of ["mean", "std"]) S.bloom[k].on("load", () => { S.bloom.loaded[k] += 1; });
+  L.control.layers(days, {
+    "front (δref)": frontLayer, "lon/lat grid": grid, "track": S.track,
+    "arrows: gradient est (blue), true: world's derivative (black), seek (orange), follow (green)": arrows,
+    "bloom map: prior + samples (posterior mean)": S.bloom.mean,
+    "bloom map: uncertainty (dark: known)": S.bloom.std,
+    "bloom map: front of the posterior (gold, dashed)": S.bloom.front,
+  }, { collapsed: true }).addTo(map);
+  map.on("overlayadd", () => refreshBloom());
   L.control.scale({ imperial: false, maxWidth: 160 }).addTo(map);
   map.on("click", onMapClick);
   colorbar(info.scale);
@@ -445,8 +471,28 @@ function render() {
   $("slider").max = Math.max(recs.length - 1, 0);
   if (over && st.kind === "mission" && S.session) {
     const base = `/api/sessions/${encodeURIComponent(S.session)}/download`;
-    $("downloads").innerHTML = (st.live ? ["trajectory.nc"] : ["trajectory.nc", "metrics.json", "report.md"]).map((f) => `<a href="${base}/${f}" download>${f}</a>`).join(" · ");
+    $("downloads").innerHTML = (st.live ? ["trajectory.nc"] : ["trajectory.nc", "metrics.json", "report.md"]).map((f) => `<a href="${base}/${f}" download>${f}</a>`).join(" · ")
+      + ` · <a href="/api/sessions/${encodeURIComponent(S.session)}/bloom/bloom_map.nc" download>bloom_map.nc</a>`;
   } else if (!over) { $("downloads").innerHTML = ""; }
+}
+
+// ------------------------------------------------------------------------------------------------ bloom map
+async function refreshBloom() {
+  if (!S.session || !S.map || !S.bloom) return;
+  const base = `/api/sessions/${encodeURIComponent(S.session)}/bloom`;
+  const n = S.records.length;
+  for (const k of ["mean", "std"]) {
+    if (S.map.hasLayer(S.bloom[k]) && S.bloom.records[k] !== n) {
+      S.bloom.records[k] = n;
+      S.bloom[k].setUrl(`${base}/${k}.png?n=${n}`);
+    }
+  }
+  if (S.map.hasLayer(S.bloom.front) && S.bloom.records.front !== n) {
+    S.bloom.records.front = n;
+    const r = await api(`${base}/front.geojson?n=${n}`);
+    if (r.ok) { S.bloom.front.clearLayers(); S.bloom.front.addData(r.data); S.bloom.loaded.front += 1; S.bloom.error = null; }
+    else { S.bloom.error = r.data.error; }
+  }
 }
 
 function makePlots() {
@@ -580,6 +626,7 @@ async function main() {
   setLink("connected");
   setInterval(pingLink, 1000);
   setInterval(renderLink, 500);
+  setInterval(refreshBloom, 3000);   // the bloom map layers shown follow the samples
   S.ready = true;
 }
 
