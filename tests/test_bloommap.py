@@ -99,6 +99,9 @@ def test_a_paper_mission_s_bloom_map_beats_the_prior_and_opens_in_netcdf4(tmp_pa
         ],
     )  # fmt: skip
     assert r.exit_code == 0, r.output
+    report = (out / "report.md").read_text()  # the mission's report writes and draws it too
+    assert (out / "bloom_map.nc").exists() and "![bloom map](bloom_map.png)" in report
+    assert re.search(r"Bloom map .*7201 samples.* track [\d.]+ mg m-3, the prior alone [\d.]+ mg m-3", report), report
     r = runner.invoke(app, ["bloom-map", str(out / "log"), "--data-dir", str(REAL_DATA_DIR)])
     assert r.exit_code == 0, r.output
     m = re.search(r"posterior ([\d.]+), prior alone ([\d.]+) mg m-3", r.output)
@@ -127,6 +130,7 @@ def test_a_field_trial_log_is_refused_by_name(tmp_path):
         ],
     )  # fmt: skip
     assert r.exit_code == 0, r.output
+    assert "No bloom map: " in (out / "report.md").read_text() and not (out / "bloom_map.nc").exists()
     r = runner.invoke(app, ["bloom-map", str(out / "log")])
     assert r.exit_code != 0
     assert "field trials" in r.output and str(out / "log") in r.output

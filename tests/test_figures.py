@@ -107,7 +107,7 @@ def test_a_mission_without_figures_writes_its_metrics_and_report_draws_them_late
     r = runner.invoke(app, ["report", str(out / "log"), "-o", str(tmp_path / "r")])
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in (tmp_path / "r").glob("*.png")) == [
-        "branches.png", "overview.png", "timeseries.png", "zooms.png"
+        "bloom_map.png", "branches.png", "overview.png", "timeseries.png", "zooms.png"
     ]  # fmt: skip
     again = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert {k: v for k, v in again.items() if k != "steps_per_second"} == {

@@ -354,8 +354,15 @@ def test_report_of_a_real_mission_has_figures(real_files, tmp_path):
     cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=2500"])
     res = run_mission(cfg, tmp_path / "log", data_dir=olci.parent, kernel=LOW_RES_KERNEL)
     metrics, figures = write_report(res.logdir, tmp_path / "rep", data_dir=olci.parent)
-    assert metrics["steps"] == 2501 and set(figures) == {"overview", "zooms", "timeseries", "branch timeline"}
+    assert metrics["steps"] == 2501 and set(figures) == {
+        "overview",
+        "zooms",
+        "timeseries",
+        "branch timeline",
+        "bloom map",
+    }
     assert _not_blank(tmp_path / "rep" / "overview.png")
+    assert _not_blank(tmp_path / "rep" / "bloom_map.png") and (tmp_path / "rep" / "bloom_map.nc").exists()
 
 
 def test_auv3dof_sam_mission_on_real_data(real_files, tmp_path):

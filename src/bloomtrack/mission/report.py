@@ -131,6 +131,9 @@ def write_report(
     (outdir / "metrics.json").write_text(dumps(metrics, indent=2))
 
     drawn = _mission_figures(ds, meta, metrics, level, outdir, data_dir) if figures else {}
+    bloom_line = None
+    if figures and ds.sizes["obs"] > 0:
+        bloom_line = _bloom_map(logdir, outdir, data_dir, level, drawn)
     lines = [
         "# Mission report",
         "",
@@ -151,10 +154,34 @@ def write_report(
         "differences, bilinearly blended; `bloomtrack.field.PaperTruth`).",
         "",
     ]
+    if bloom_line:
+        lines += [bloom_line, ""]
     no_figures = "No step was logged: no figures." if figures else NO_FIGURES
     lines += [f"![{name}]({p.name})" for name, p in drawn.items()] or [no_figures]
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
     return metrics, drawn
+
+
+def _bloom_map(logdir: Path, outdir: Path, data_dir: Path | None, level: float, drawn: dict) -> str:
+    """Write the mission's bloom map (bloom_map.nc and its figure) in outdir; the report's line on it."""
+    from ..plots import plot_bloom_map
+    from .bloom import error_near_track, mapper_for_log
+
+    try:
+        mapper, ds, world = mapper_for_log(logdir, data_dir)
+    except (ValueError, OSError) as e:  # a field trial, no kernel, no earlier day, the world not here
+        return f"No bloom map: {e}"
+    bmap = mapper.update()
+    bmap.write(outdir / "bloom_map.nc", level)
+    lon, lat = ds["lon"].values, ds["lat"].values
+    drawn["bloom map"] = plot_bloom_map(bmap.to_dataset(level), lon, lat, outdir / "bloom_map.png")
+    within_m = 2.0 * max(mapper.kernel.lengthscales)
+    err = error_near_track(bmap, world, lon, lat, within_m, float(ds["time"].values[-1]))
+    return (
+        f"Bloom map (`bloom_map.nc`: the previous days' mean conditioned on {bmap.n_samples} samples): RMS against "
+        f"the mission day's image within {within_m:.0f} m of the track {format_value(err.rms_posterior)} mg m-3, "
+        f"the prior alone {format_value(err.rms_prior)} mg m-3."
+    )
 
 
 def front_at_end(cfg: dict, data_dir: Path | None, ds, level: float) -> list[np.ndarray] | None:
