@@ -48,13 +48,11 @@ def fresh_mapper(logdir: Path, n: int | None):
     from bloomtrack.mission.bloom import mapper_for_log
 
     mapper, ds, world = mapper_for_log(logdir, DEFAULT_DATA)
-    if n is None:
-        return mapper, ds, world
-    fresh, _, _ = mapper_for_log(logdir, DEFAULT_DATA)  # same grid and prior, emptied below
-    fresh._sums[:] = 0.0
-    fresh.n_samples = 0
-    fresh.add(ds["lon"].values[:n], ds["lat"].values[:n], ds["chl_measured"].values[:n])
-    return fresh, ds, world
+    if n is not None:  # emptied, then given the first n
+        mapper._sums[:] = 0.0
+        mapper.n_samples = 0
+        mapper.add(ds["lon"].values[:n], ds["lat"].values[:n], ds["chl_measured"].values[:n])
+    return mapper, ds, world
 
 
 def naive_map(mapper, ds, n: int):

@@ -394,30 +394,20 @@ def bloom_map_cmd(
 ) -> None:
     """Write the bloom map of a mission: the previous days' mean conditioned on the log's samples (CF NetCDF),
     and print how far it and the prior alone are from the mission day's image near the track."""
-    import time
+    from .mission.bloom import write_bloom_map
 
-    from .mission.bloom import error_near_track, mapper_for_log
-    from .plots import plot_bloom_map
-
-    mapper, ds, world = mapper_for_log(log, data_dir, spacing_m)
-    t0 = time.perf_counter()
-    bmap = mapper.update()
-    took_s = time.perf_counter() - t0
-    level = float(ds.attrs.get("delta_ref", 7.45))
-    path = bmap.write(out or log.parent / "bloom_map.nc", level)
-    figure = plot_bloom_map(bmap.to_dataset(level), ds["lon"].values, ds["lat"].values, path.with_suffix(".png"))
-    within_m = 2.0 * max(mapper.kernel.lengthscales)
-    err = error_near_track(bmap, world, ds["lon"].values, ds["lat"].values, within_m, float(ds["time"].values[-1]))
+    w = write_bloom_map(log, out or log.parent / "bloom_map.nc", data_dir, spacing_m)
+    bmap, err = w.bloom_map, w.error
     n_lat, n_lon = bmap.mean.shape
     _say(
-        f"{bmap.n_samples} samples in {bmap.n_cells_sampled} cells of {mapper.bin_m:.0f} m; "
-        f"map {n_lon} x {n_lat} cells of {spacing_m:g} m, updated in {took_s * 1e3:.0f} ms"
+        f"{bmap.n_samples} samples in {bmap.n_cells_sampled} cells of {w.bin_m:.0f} m; "
+        f"map {n_lon} x {n_lat} cells of {spacing_m:g} m, updated in {w.update_s * 1e3:.0f} ms"
     )
     _say(
-        f"RMS against the mission day's image within {within_m:.0f} m of the track ({err.n_cells} cells): "
+        f"RMS against the mission day's image within {err.within_m:.0f} m of the track ({err.n_cells} cells): "
         f"posterior {err.rms_posterior:.3f}, prior alone {err.rms_prior:.3f} mg m-3"
     )
-    _say(f"wrote {path} and {figure}")
+    _say(f"wrote {w.netcdf} and {w.figure}")
 
 
 @command(app, "export")

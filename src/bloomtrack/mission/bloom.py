@@ -87,3 +87,38 @@ def error_near_track(
         return BloomMapError(float("nan"), float("nan"), 0, within_m)
     rms = lambda v: float(np.sqrt(np.mean((v[use] - true[use]) ** 2)))  # noqa: E731
     return BloomMapError(rms(post), rms(prior), int(use.sum()), within_m)
+
+
+@dataclass(frozen=True)
+class WrittenBloomMap:
+    """What write_bloom_map wrote and measured."""
+
+    bloom_map: BloomMap
+    netcdf: Path
+    figure: Path
+    error: BloomMapError
+    update_s: float  # the GP update's wall time
+    bin_m: float  # the pseudo-samples' cell size
+
+
+def write_bloom_map(
+    logdir: str | Path, netcdf: str | Path, data_dir: Path | None = None, spacing_m: float = 100.0
+) -> WrittenBloomMap:
+    """A log's bloom map written as CF NetCDF (netcdf) and its figure beside it (.png), with its RMS and the
+    prior's against the mission day's image within two length scales of the track."""
+    import time
+
+    from ..plots import plot_bloom_map
+
+    mapper, ds, world = mapper_for_log(logdir, data_dir, spacing_m)
+    t0 = time.perf_counter()
+    bmap = mapper.update()
+    update_s = time.perf_counter() - t0
+    level = float(ds.attrs.get("delta_ref", np.nan))
+    level = level if np.isfinite(level) else None  # the log's delta_ref (its contour), if it has one
+    path = bmap.write(netcdf, level)
+    lon, lat = ds["lon"].values, ds["lat"].values
+    figure = plot_bloom_map(bmap.to_dataset(level), lon, lat, path.with_suffix(".png"))
+    within_m = 2.0 * max(mapper.kernel.lengthscales)
+    err = error_near_track(bmap, world, lon, lat, within_m, float(ds["time"].values[-1]))
+    return WrittenBloomMap(bmap, path, figure, err, update_s, mapper.bin_m)

@@ -133,7 +133,7 @@ def write_report(
     drawn = _mission_figures(ds, meta, metrics, level, outdir, data_dir) if figures else {}
     bloom_line = None
     if figures and ds.sizes["obs"] > 0:
-        bloom_line = _bloom_map(logdir, outdir, data_dir, level, drawn)
+        bloom_line = _bloom_map(logdir, outdir, data_dir, drawn)
     lines = [
         "# Mission report",
         "",
@@ -162,25 +162,20 @@ def write_report(
     return metrics, drawn
 
 
-def _bloom_map(logdir: Path, outdir: Path, data_dir: Path | None, level: float, drawn: dict) -> str:
+def _bloom_map(logdir: Path, outdir: Path, data_dir: Path | None, drawn: dict) -> str:
     """Write the mission's bloom map (bloom_map.nc and its figure) in outdir; the report's line on it."""
-    from ..plots import plot_bloom_map
-    from .bloom import error_near_track, mapper_for_log
+    from .bloom import write_bloom_map
 
     try:
-        mapper, ds, world = mapper_for_log(logdir, data_dir)
+        w = write_bloom_map(logdir, outdir / "bloom_map.nc", data_dir)
     except (ValueError, OSError) as e:  # a field trial, no kernel, no earlier day, the world not here
         return f"No bloom map: {e}"
-    bmap = mapper.update()
-    bmap.write(outdir / "bloom_map.nc", level)
-    lon, lat = ds["lon"].values, ds["lat"].values
-    drawn["bloom map"] = plot_bloom_map(bmap.to_dataset(level), lon, lat, outdir / "bloom_map.png")
-    within_m = 2.0 * max(mapper.kernel.lengthscales)
-    err = error_near_track(bmap, world, lon, lat, within_m, float(ds["time"].values[-1]))
+    drawn["bloom map"] = w.figure
+    err = w.error
     return (
-        f"Bloom map (`bloom_map.nc`: the previous days' mean conditioned on {bmap.n_samples} samples): RMS against "
-        f"the mission day's image within {within_m:.0f} m of the track {format_value(err.rms_posterior)} mg m-3, "
-        f"the prior alone {format_value(err.rms_prior)} mg m-3."
+        f"Bloom map (`bloom_map.nc`: the previous days' mean conditioned on {w.bloom_map.n_samples} samples): RMS "
+        f"against the mission day's image within {err.within_m:.0f} m of the track "
+        f"{format_value(err.rms_posterior)} mg m-3, the prior alone {format_value(err.rms_prior)} mg m-3."
     )
 
 
