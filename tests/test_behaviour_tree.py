@@ -131,6 +131,57 @@ def test_a_waypoint_on_land_rejects_the_plan_before_it_starts(scenario, tmp_path
         fly(scenario, tmp_path, plan={"waypoints": [], "start": [21.45, 61.45], "area": []})
 
 
+def test_a_leg_across_land_is_refused_and_named_though_both_ends_are_at_sea(scenario):
+    from bloomtrack.mission.plan import RouteError, check_route, route_summary
+
+    cfg, world = scenario
+    chart = world.chart()
+    a, b = [21.36, 61.47], [21.36, 61.52]  # at sea, with the headland at 61.49-61.50 between them
+    assert chart.land_at_lonlat(*a) == chart.land_at_lonlat(*b) == "water"
+    assert chart.land_at_lonlat(21.36, 61.495) == "land"
+    plan = apply_plan({"plan": {"waypoints": [START, a, b], "area": []}}, cfg)
+    with pytest.raises(RouteError, match=r"the leg plan\.waypoints\[1\] -> plan\.waypoints\[2\] is on land at") as exc:
+        validate_route(plan, chart)
+    assert (exc.value.kind, exc.value.index) == ("leg", 2)  # the route is start, wp0, wp1, wp2: leg 2 is wp1 -> wp2
+    # round the headland by the west instead: accepted, with the legs' length, time and energy
+    west = [21.30, 61.47]
+    around = apply_plan({"plan": {"waypoints": [START, west, a], "area": []}, "limits": {"energy_wh": 1.0}}, cfg)
+    check = check_route(around, chart)
+    assert check.problem is None and len(check.legs_m) == 3
+    import pyproj
+
+    geod = pyproj.Geod(ellps="WGS84")
+    route = [START, START, west, a]
+    want = sum(geod.inv(*route[k], *route[k + 1])[2] for k in range(3))
+    assert check.length_m == pytest.approx(want, rel=1e-12)
+    assert check.time_s == pytest.approx(want / around.vehicle.speed_m_s)
+    assert check.energy_wh == pytest.approx(around.limits.power_w(around.vehicle.speed_m_s) * check.time_s / 3600)
+    summary = route_summary(around, check)
+    assert summary["text"].startswith(f"3 leg(s), {want / 1000:.2f} km") and "of 1 Wh" in summary["text"]
+    assert any("more than limits.energy_wh = 1" in w for w in summary["warnings"])
+
+
+def test_the_stop_latitude_and_the_return_leg_are_checked(scenario):
+    from bloomtrack.mission.plan import RouteError, check_route
+
+    cfg, world = scenario
+    chart = world.chart()
+    north = apply_plan({"plan": {"waypoints": [START, [21.1, 61.5]], "area": []}, "limits": {"max_lat": 61.45}}, cfg)
+    with pytest.raises(RouteError, match=r"plan\.waypoints\[1\] = \[21\.1, 61\.5\] is beyond limits\.max_lat = 61\.45"):
+        validate_route(north, chart)
+    # return_to_start adds the leg home; a leg nearer land than min_land_distance_m is a warning, not a refusal
+    home = apply_plan(
+        {
+            "plan": {"waypoints": [START, [21.30, 61.47]], "area": [], "end_action": "return_to_start"},
+            "limits": {"min_land_distance_m": 5000.0},
+        },
+        cfg,
+    )
+    check = check_route(home, chart)
+    assert check.problem is None and len(check.legs_m) == 3 and check.points[-1] == check.points[0]
+    assert any("passes" in w and "limits.min_land_distance_m = 5000" in w for w in check.warnings)
+
+
 def test_a_current_at_1_5_times_the_speed_ends_by_the_limits(scenario, tmp_path):
     reason, ds, meta = fly(
         scenario,

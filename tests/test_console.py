@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "test-token-0123456789abcdef"
 WATER = [(20.93, 61.49), (20.97, 61.50)]  # lon, lat: sea off Pori
 LAND = (21.70, 61.492)
+ACROSS = [(21.45, 61.495), (21.58, 61.495)]  # at sea both, with land between (21.485-21.555 E)
 ARTIFACTS = Path(os.environ.get("BLOOMTRACK_ARTIFACTS", ROOT / "out" / "test-artifacts"))
 
 
@@ -75,10 +76,16 @@ def test_info_and_layers(client, console):
 
 def test_plan_rules_are_the_plan_files(client, console, tmp_path):
     ok = client.post("/api/plan/validate", json=plan(waypoints=WATER))
-    assert ok.status_code == 200 and ok.json()["text"] == "plan accepted"
+    assert ok.status_code == 200 and ok.json()["text"].startswith("plan accepted: 2 leg(s), ")
+    route = ok.json()["route"]  # start, WATER[0], WATER[1]: the legs' length, time and energy at cruise speed
+    assert len(route["legs_m"]) == 2 and route["time_s"] == pytest.approx(route["length_m"] / 1.0, rel=1e-3)
     land = client.post("/api/plan/validate", json=plan(waypoints=[WATER[0], LAND]))
     assert land.status_code == 422
     assert land.json()["error"] == f"plan.waypoints[1] = [{LAND[0]}, {LAND[1]}] is on land: the plan is rejected"
+    assert land.json()["bad"] == {"kind": "point", "index": 2}  # start, waypoints[0], waypoints[1]
+    across = client.post("/api/plan/validate", json=plan(waypoints=[ACROSS[0], ACROSS[1]]))
+    assert across.status_code == 422 and across.json()["bad"] == {"kind": "leg", "index": 1}
+    assert across.json()["error"].startswith("the leg plan.waypoints[0] -> plan.waypoints[1] is on land at [")
     bad = client.post("/api/plan/validate", json={"plan": {"start": [20.93, 61.49], "bogus": 1}})
     assert bad.status_code == 422 and "unknown key plan.bogus" in bad.json()["error"]
     area = client.post(
@@ -214,7 +221,9 @@ def test_console_in_chromium(browser, server, console):
     page.click("#mode-waypoints")
     for lon, lat in WATER:
         click_lonlat(page, lon, lat)
-    page.wait_for_function("document.querySelector('#plan-msg').textContent === 'plan accepted'", timeout=10_000)
+    page.wait_for_function(
+        "document.querySelector('#plan-msg').textContent.startsWith('plan accepted')", timeout=10_000
+    )
     assert page.evaluate("bloomtrack.plan.waypoints.length") == 2
     click_lonlat(page, *LAND)
     page.wait_for_function("document.querySelector('#plan-msg').textContent.includes('on land')", timeout=10_000)
@@ -222,7 +231,9 @@ def test_console_in_chromium(browser, server, console):
     assert page.locator("#plan-msg").is_visible()
     page.click("#plan-clear")  # back to start + bearing (the config's), then fly it
     page.click("#mode-waypoints")
-    page.wait_for_function("document.querySelector('#plan-msg').textContent === 'plan accepted'", timeout=10_000)
+    page.wait_for_function(
+        "document.querySelector('#plan-msg').textContent.startsWith('plan accepted')", timeout=10_000
+    )
 
     # start: the track appears and grows; a second viewer (no token) watches the same stream
     page.fill("#speedup", "200")
@@ -675,3 +686,53 @@ def test_the_live_bloom_map_follows_the_samples_in_the_page(browser, console):
         finally:
             page.close()
             console.stop_all()
+
+
+def test_a_plan_is_checked_whole_in_the_page(browser, server):
+    """Typed coordinates add waypoints; a leg across land is refused with that leg drawn in red; a point beyond
+    the stop latitude (drawn on the map) is refused and marked; right-click deletes a waypoint, Undo brings it
+    back; an accepted plan shows its length, time and energy before Start."""
+    page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+    msg = lambda: page.inner_text("#plan-msg")  # noqa: E731
+    try:
+        wait_for(lambda: page.locator("path.plan-limit-max_lat").count() == 1, what="the stop latitude drawn")
+        label = page.evaluate(
+            "bloomtrack.planLayer.getLayers().find(l => (l.options.className || '').includes('plan-limit-max_lat'))"
+            ".getTooltip().getContent()"
+        )
+        assert label == "limits.max_lat = 61.64: the mission stops here"
+        page.click("#plan-clear")
+        page.click("#mode-waypoints")
+        page.fill("#plan-coords", f"{ACROSS[0][0]}, {ACROSS[0][1]}")
+        page.press("#plan-coords", "Enter")
+        wait_for(lambda: msg().startswith("plan accepted: 1 leg(s), "), what="one leg accepted")
+        assert " km, " in msg() and " min at 1 m/s, " in msg() and msg().endswith(" Wh")
+        assert page.locator("path.plan-bad-leg").count() == 0
+        page.fill("#plan-coords", f"{ACROSS[1][0]} {ACROSS[1][1]}")
+        page.click("#plan-add")
+        wait_for(lambda: "is on land at" in msg(), what="the leg across land refused")
+        assert msg().startswith("the leg plan.waypoints[0] -> plan.waypoints[1] is on land at [")
+        assert page.locator("path.plan-bad-leg").count() == 1  # that leg, drawn in red on the map
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        page.evaluate(f"bloomtrack.map.setView([{ACROSS[0][1]}, {(ACROSS[0][0] + ACROSS[1][0]) / 2}], 11)")
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(ARTIFACTS / "console_plan_check.png"))
+        assert page.evaluate("bloomtrack.plan.waypoints.length") == 2
+        page.locator('.leaflet-marker-icon[title="waypoint 1"]').click(button="right")  # delete it
+        wait_for(lambda: msg().startswith("plan accepted: 1 leg(s)"), what="accepted without it")
+        assert page.locator("path.plan-bad-leg").count() == 0
+        page.click("#plan-undo")  # back, and refused again
+        wait_for(lambda: "is on land at" in msg(), what="the waypoint back by Undo")
+        assert page.evaluate("bloomtrack.plan.waypoints") == [list(ACROSS[0]), list(ACROSS[1])]
+        page.click("#plan-undo")
+        wait_for(lambda: msg().startswith("plan accepted: 1 leg(s)"), what="undone")
+        page.fill("#plan-coords", "21.0, 61.70")  # north of the stop latitude
+        page.press("#plan-coords", "Enter")
+        wait_for(lambda: "beyond limits.max_lat = 61.64" in msg(), what="the point beyond the stop latitude")
+        assert page.locator('.leaflet-marker-icon.bad[title="waypoint 1"]').count() == 1
+        page.fill("#plan-coords", "21.0 north")
+        page.press("#plan-coords", "Enter")
+        assert 'expected "lon, lat" in degrees' in msg() and page.evaluate("bloomtrack.plan.waypoints.length") == 2
+        assert errors == ["422 api/plan/validate"] * 3, errors  # each refusal, and nothing else
+    finally:
+        page.close()

@@ -85,6 +85,17 @@ class LandChart:
             return math.nan
         return self._rows[cell[0]][cell[1]] * self.distance_scale
 
+    def along_segment(self, lon0: float, lat0: float, lon1: float, lat1: float) -> np.ndarray:
+        """Points (n, 2) of lon/lat from (lon0, lat0) to (lon1, lat1), at most half a chart cell apart."""
+        (m0, n0), (m1, n1) = (
+            (self.to_map(lon0, lat0), self.to_map(lon1, lat1)) if self.to_map else ((lon0, lat0), (lon1, lat1))
+        )
+        cell_lon = (self.lon[-1] - self.lon[0]) / max(len(self.lon) - 1, 1)
+        cell_lat = (self.lat[-1] - self.lat[0]) / max(len(self.lat) - 1, 1)
+        cells = max(abs(m1 - m0) / cell_lon, abs(n1 - n0) / cell_lat)
+        s = np.linspace(0.0, 1.0, max(int(math.ceil(2.0 * cells)), 1) + 1)
+        return np.column_stack([lon0 + s * (lon1 - lon0), lat0 + s * (lat1 - lat0)])
+
     def land_at_lonlat(self, lon: float, lat: float) -> str:
         """'water', 'land' or 'off' (outside the chart) at (lon, lat)."""
         cell = self._cell(lon, lat)

@@ -31,7 +31,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from ..mission.config import MissionConfig, MissionConfigError
-from ..mission.plan import apply_plan, plan_document, validate_route
+from ..mission.plan import RouteCheck, RouteError, apply_plan, plan_document, route_summary, validate_route
 from .layers import MapLayers
 from .session import MAX_SPEEDUP, MIN_SPEEDUP, RECORD_FIELDS, MissionSession, ReplaySession, code_tables
 
@@ -68,6 +68,10 @@ class Console:
     # ------------------------------------------------------------------ plans
     def plan_config(self, doc: dict, source: str = "console plan") -> MissionConfig:
         """The base config with a plan document merged over it, validated against the chart."""
+        return self.plan_check(doc, source)[0]
+
+    def plan_check(self, doc: dict, source: str = "console plan") -> tuple[MissionConfig, RouteCheck]:
+        """The base config with a plan document merged over it, and its route checked whole (validate_route)."""
         if not isinstance(doc, dict):
             raise MissionConfigError(f"{source}: expected a plan document {{plan: {{...}}, limits: {{...}}}}")
         from ..mission.pipeline import world_settings
@@ -80,8 +84,7 @@ class Console:
                 f"{source}: environment.{', '.join(changed)}: the console's world is loaded at its start; "
                 "start the console with this setting (--set) to fly it"
             )
-        validate_route(cfg, self.world.chart(), source)
-        return cfg
+        return cfg, validate_route(cfg, self.world.chart(), source)
 
     def plans_dir(self) -> Path:
         d = self.out / "plans"
@@ -361,8 +364,18 @@ async def front_geojson(request: Request):
 
 @_posted(token=False)
 async def plan_validate(request: Request, console: Console, doc):
-    cfg = console.plan_config(doc)
-    return JSONResponse({"ok": True, "plan": plan_document(cfg), "text": "plan accepted"})
+    """The plan checked whole: accepted with its legs' length, time and energy, or refused with the point or
+    leg that cannot be flown ("bad": {kind, index}, index into the start-then-waypoints route)."""
+    try:
+        cfg, check = console.plan_check(doc)
+    except RouteError as exc:
+        return JSONResponse(
+            {"ok": False, "error": str(exc), "bad": {"kind": exc.kind, "index": exc.index}}, status_code=422
+        )
+    summary = route_summary(cfg, check)
+    return JSONResponse(
+        {"ok": True, "plan": plan_document(cfg), "route": summary, "text": f"plan accepted: {summary['text']}"}
+    )
 
 
 @_controlled

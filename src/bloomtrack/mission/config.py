@@ -216,6 +216,10 @@ class Limits:
         "> 0 (s a live vehicle may leave waypoints unacknowledged before the abort, once it acked one; none: off)",
     )
 
+    def power_w(self, speed_m_s: float) -> float:
+        """The vehicle's power draw (W) at a speed: hotel load plus drag, hotel_w + drag_w_per_m3s3 * speed^3."""
+        return self.hotel_w + self.drag_w_per_m3s3 * speed_m_s**3
+
 
 @dataclass(frozen=True)
 class Sanity:

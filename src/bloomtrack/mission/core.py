@@ -562,7 +562,6 @@ class TrackerCore:
         self.progress_check = Progress(cfg.limits.no_progress_s, cfg.limits.no_progress_returns, cfg.vehicle.speed_m_s)
         self.speed = cfg.vehicle.speed_m_s
         self.lookahead_m = cfg.vehicle.carrot_m or 10.0 * self.speed
-        self.power_w = (cfg.limits.hotel_w, cfg.limits.drag_w_per_m3s3)
         self.energy_wh = 0.0
         self.filtered = NAN
         self.course = self.heading0
@@ -809,7 +808,8 @@ class TrackerCore:
         new = with_route(self.cfg, waypoints=pts)
         if self.chart is not None:
             try:
-                validate_route(replace(new, start=self.cfg.start), self.chart, "set_plan")
+                here = self.frame.to_lonlat_scalar(self.nav.x, self.nav.y)  # the first leg starts where it is
+                validate_route(new, self.chart, "set_plan", here)
             except PlanError as exc:
                 return False, f"set_plan refused: {exc}"
         self.cfg = new
@@ -844,8 +844,7 @@ class TrackerCore:
             raise RuntimeError("TrackerCore.step after the mission ended")
         events = StepEvents()
         if self._last_t is not None:  # energy of the interval just flown, at the speed commanded for it
-            hotel, drag = self.power_w
-            self.energy_wh += (hotel + drag * self._speed_cmd**3) * (t - self._last_t) / 3600.0
+            self.energy_wh += self.cfg.limits.power_w(self._speed_cmd) * (t - self._last_t) / 3600.0
         self._last_t = t
         # sense: navigation, the sample's sanity, the estimator
         nav_code = self.nav.update(t, fix, heading, speed)

@@ -9,6 +9,7 @@ const M_PER_DEG_LAT = 111320;
 const S = {                       // the page's state (window.bloomtrack, for tests)
   token: null, info: null, map: null, F: null,
   plan: { start: null, bearing_deg: 90, waypoints: [], area: [], delta_ref: null },
+  planUndo: [], planBad: null, planLimits: {},   // earlier plans (for Undo); the refused point or leg; [limits]
   mode: null, planLayer: null,
   session: null, kind: null, records: [], alarms: [], ws: null, wsWanted: null, reconnects: 0,
   link: "connecting", lastContact: null, lastUpdate: null,   // the link to the console server (pingLink)
@@ -168,40 +169,110 @@ function setPlanFromDoc(doc) {
   S.plan.area = p.area || [];
   $("bearing").value = p.bearing_deg ?? 90;
   $("plan-delta").value = p.delta_ref ?? "";
+  if (doc.limits) S.planLimits = doc.limits;
   drawPlan();
 }
 
-function onMapClick(e) {
-  if (!S.mode) return;
-  const pt = [Number(e.latlng.lng.toFixed(6)), Number(e.latlng.lat.toFixed(6))];
-  if (S.mode === "start") S.plan.start = pt;
-  else if (S.mode === "waypoints") S.plan.waypoints.push(pt);
-  else if (S.mode === "area") S.plan.area.push(pt);
+// every change to the plan goes through editPlan: it is kept for Undo, drawn and checked
+function editPlan(change) {
+  S.planUndo.push(JSON.stringify(S.plan));
+  if (S.planUndo.length > 100) S.planUndo.shift();
+  change(S.plan);
   drawPlan();
   validatePlan();
 }
 
-function dragMarker(lonlat, opts, onMove) {
+function undoPlan() {
+  const last = S.planUndo.pop();
+  if (last === undefined) { say("plan-msg", "nothing to undo", false); return; }
+  Object.assign(S.plan, JSON.parse(last));
+  drawPlan();
+  validatePlan();
+}
+
+function addPoint(pt) {
+  if (!S.mode) { say("plan-msg", "choose Start point, Waypoints or Area first", false); return; }
+  editPlan((p) => {
+    if (S.mode === "start") p.start = pt;
+    else if (S.mode === "waypoints") p.waypoints.push(pt);
+    else if (S.mode === "area") p.area.push(pt);
+  });
+}
+
+function onMapClick(e) {
+  if (!S.mode) return;
+  addPoint([Number(e.latlng.lng.toFixed(6)), Number(e.latlng.lat.toFixed(6))]);
+}
+
+function addTypedPoint() {
+  const parts = $("plan-coords").value.split(/[\s,;]+/).filter((v) => v !== "").map(Number);
+  if (parts.length !== 2 || !parts.every(Number.isFinite) || Math.abs(parts[1]) > 90) {
+    say("plan-msg", `typed coordinates: expected "lon, lat" in degrees, e.g. 21.05, 61.48; got "${$("plan-coords").value}"`, false);
+    return;
+  }
+  addPoint(parts);
+}
+
+function dragMarker(lonlat, opts, onMove, onDelete) {
   const m = L.marker([lonlat[1], lonlat[0]], Object.assign({ draggable: true, autoPan: true }, opts));
-  m.on("dragend", () => { const ll = m.getLatLng(); onMove([Number(ll.lng.toFixed(6)), Number(ll.lat.toFixed(6))]); drawPlan(); validatePlan(); });
+  m.on("dragend", () => { const ll = m.getLatLng(); editPlan(() => onMove([Number(ll.lng.toFixed(6)), Number(ll.lat.toFixed(6))])); });
+  if (onDelete) m.on("contextmenu", (e) => { L.DomEvent.preventDefault(e.originalEvent); editPlan(onDelete); });
   return m;
+}
+
+// the route as the server checks it: the start, the waypoints (and the start again with return_to_start)
+function routePoints() {
+  const p = S.plan;
+  return (p.start ? [p.start] : []).concat(p.waypoints);
 }
 
 function drawPlan() {
   const g = S.planLayer;
   g.clearLayers();
   const p = S.plan;
-  const route = (p.start ? [p.start] : []).concat(p.waypoints);
+  const route = routePoints();
+  const bad = S.planBad;
   if (route.length > 1) L.polyline(route.map(([x, y]) => [y, x]), { color: "#2b6cb0", weight: 2, dashArray: "6 4", interactive: false }).addTo(g);
+  if (bad && bad.kind === "leg" && route.length > 1) {
+    const a = route[bad.index % route.length], b = route[(bad.index + 1) % route.length];
+    L.polyline([[a[1], a[0]], [b[1], b[0]]], { color: "#c53030", weight: 5, className: "plan-bad-leg" }).bindTooltip(S.planBadText || "refused").addTo(g);
+  }
   if (p.area.length > 1) L.polygon(p.area.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 1.5, fillOpacity: 0.05, interactive: false }).addTo(g);
-  if (p.start) dragMarker(p.start, { title: "start", icon: L.divIcon({ className: "wplabel", html: "S", iconSize: [16, 16] }) }, (v) => { p.start = v; }).addTo(g);
-  p.waypoints.forEach((w, i) => dragMarker(w, { title: `waypoint ${i}`, icon: L.divIcon({ className: "wplabel", html: String(i), iconSize: [16, 16] }) }, (v) => { p.waypoints[i] = v; }).addTo(g));
-  p.area.forEach((a, i) => dragMarker(a, { title: `area ${i}`, icon: L.divIcon({ className: "wplabel", html: "◆", iconSize: [12, 12] }) }, (v) => { p.area[i] = v; }).addTo(g));
+  drawLimits(g);
+  const badPoint = (k) => bad && bad.kind === "point" && bad.index % Math.max(route.length, 1) === k;
+  const icon = (html, k, size = 16) => L.divIcon({ className: "wplabel" + (badPoint(k) ? " bad" : ""), html, iconSize: [size, size] });
+  const k0 = p.start ? 1 : 0;
+  if (p.start) dragMarker(p.start, { title: "start", icon: icon("S", 0) }, (v) => { p.start = v; }).addTo(g);
+  p.waypoints.forEach((w, i) => dragMarker(w, { title: `waypoint ${i}`, icon: icon(String(i), i + k0) }, (v) => { p.waypoints[i] = v; }, (q) => { q.waypoints.splice(i, 1); }).addTo(g));
+  p.area.forEach((a, i) => dragMarker(a, { title: `area ${i}`, icon: L.divIcon({ className: "wplabel", html: "◆", iconSize: [12, 12] }) }, (v) => { p.area[i] = v; }, (q) => { q.area.splice(i, 1); }).addTo(g));
+}
+
+// the [limits] lon/lat bounds (the mission stops on crossing one): dashed red lines across the data's extent
+function drawLimits(g) {
+  const b = S.info && S.info.bounds;
+  if (!b) return;
+  const [[s, w], [n, e]] = b;
+  const lines = {
+    max_lat: (v) => [[v, w], [v, e]], min_lat: (v) => [[v, w], [v, e]],
+    max_lon: (v) => [[s, v], [n, v]], min_lon: (v) => [[s, v], [n, v]],
+  };
+  for (const [key, line] of Object.entries(lines)) {
+    const v = S.planLimits[key];
+    if (v === undefined || v === null) continue;
+    L.polyline(line(v), { color: "#c53030", weight: 1.5, dashArray: "8 4 2 4", className: `plan-limit plan-limit-${key}` })
+      .bindTooltip(`limits.${key} = ${v}: the mission stops here`, { sticky: true }).addTo(g);
+  }
 }
 
 async function validatePlan() {
   const r = await api("/api/plan/validate", planDoc());
+  S.planBad = r.ok ? null : (r.data.bad || null);
+  S.planBadText = r.ok ? null : r.data.error;
+  if (r.ok && r.data.plan) S.planLimits = r.data.plan.limits || {};
+  drawPlan();
   say("plan-msg", r.ok ? r.data.text : (r.data.error || `HTTP ${r.status}`), r.ok);
+  const warnings = (r.ok && r.data.route && r.data.route.warnings) || [];
+  $("plan-warnings").innerHTML = warnings.map((w) => `<li>⚠ ${escapeHtml(w)}</li>`).join("");
   return r.ok;
 }
 
@@ -535,7 +606,10 @@ function wire() {
       for (const b of ["mode-start", "mode-waypoints", "mode-area"]) $(b).classList.toggle("active", $(b).dataset.mode === S.mode);
     };
   }
-  $("plan-clear").onclick = () => { S.plan.waypoints = []; S.plan.area = []; drawPlan(); validatePlan(); };
+  $("plan-clear").onclick = () => editPlan((p) => { p.waypoints = []; p.area = []; });
+  $("plan-undo").onclick = undoPlan;
+  $("plan-add").onclick = addTypedPoint;
+  $("plan-coords").onkeydown = (e) => { if (e.key === "Enter") addTypedPoint(); };
   $("plan-validate").onclick = validatePlan;
   $("bearing").onchange = validatePlan;
   $("plan-delta").onchange = validatePlan;
@@ -548,7 +622,7 @@ function wire() {
     const name = $("plan-list").value;
     if (!name) return;
     const r = await api(`/api/plans/${encodeURIComponent(name)}`);
-    if (r.ok) { setPlanFromDoc(r.data.plan); say("plan-msg", `loaded ${name}`, true); } else say("plan-msg", r.data.error, false);
+    if (r.ok) { editPlan(() => setPlanFromDoc(r.data.plan)); } else say("plan-msg", r.data.error, false);
   };
   $("start").onclick = async () => {
     if (linkDown()) { say("cmd-msg", `start refused: the link to the console server is ${S.link}`, false); return; }
