@@ -8,7 +8,7 @@ simulation's, the latency from a sample's arrival at the bridge to its waypoint 
 that latency over the tracker core's own step time (the log's compute_s), i.e. what the middleware
 and the conversions add.
 
-Run:  python benchmarks/bench_bridge.py [--mission-s 900] [--speedup 10] [--data-dir ../shared/data/cmems_pori_2021-04]
+Run:  python benchmarks/bench_bridge.py [--mission-s 900] [--speedup 10] [--data-dir DIR]
 """
 
 from __future__ import annotations

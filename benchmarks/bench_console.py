@@ -6,7 +6,7 @@ for comparison in the same run, by polling the records endpoint twice a second (
 Per mode: records delivered to every viewer (and whether any was lost or duplicated), latency from
 the step (server wall clock) to its receipt by a viewer (p50, p95, max), and the server's CPU.
 
-Run:  python benchmarks/bench_console.py [--viewers 20] [--duration 120] [--data-dir ../shared/data/cmems_pori_2021-04]
+Run:  python benchmarks/bench_console.py [--viewers 20] [--duration 120] [--data-dir DIR]
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Each run is a new Python process flying one 2-hour mission of three vehicles 10 
 2021 front (the benchmark fleet of fleet_acceptance.py); the two kinds alternate, so a busy spell of the
 shared machine falls on both.  Prints each run's wall time of the mission, the means and their ratio.
 
-Run:  python benchmarks/bench_fleet_start.py [--runs 4] [--data-dir ../shared/data/cmems_pori_2021-04]
+Run:  python benchmarks/bench_fleet_start.py [--runs 4] [--data-dir DIR]
 """
 
 from __future__ import annotations

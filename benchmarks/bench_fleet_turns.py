@@ -13,7 +13,7 @@ steps; --no-stop-lat lets every vehicle fly the full --hours (three missions' st
 the same bit for bit in every kind (tests/test_fleet.py).
 
 Run:  python benchmarks/bench_fleet_turns.py [--runs 4] [--hours 2] [--no-stop-lat]
-                                             [--data-dir ../shared/data/cmems_pori_2021-04]
+                                             [--data-dir DIR]
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@
 2. Training: 3 days x 1000 points, 10 starts, analytic-gradient L-BFGS-B (1 and 2 workers) against
    L-BFGS-B with finite-difference gradients from the same starts; wall time and best NLL.
 
-Run:  python benchmarks/bench_gp.py [--data-dir ../shared/data/cmems_pori_2021-04] [--quick]
+Run:  python benchmarks/bench_gp.py [--data-dir DIR] [--quick]
 Without the real data it uses the synthetic scenario.
 """
 

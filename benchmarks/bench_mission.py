@@ -9,7 +9,7 @@ machine is shared and its speed varies by 2x.  Also: the log writer's share of t
 time (journal, truth columns, the NetCDF at the end), the median compute time of a tracking step
 in the core, AUV3DOF and LSQ missions.
 
-Run:  python benchmarks/bench_mission.py [--data-dir ../shared/data/cmems_pori_2021-04] [--naive-steps 3000]
+Run:  python benchmarks/bench_mission.py [--data-dir DIR] [--naive-steps 3000]
           [--repeats 3]
 """
 

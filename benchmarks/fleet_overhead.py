@@ -11,7 +11,7 @@ No stop latitude: every vehicle flies the full --hours, so all three fly the sam
 wall time, then the means as ratios to "alone", and the core's step time in each (the logs' compute_s over
 all vehicles and runs: median, 90th percentile, mean).
 
-Run:  python benchmarks/fleet_overhead.py [--runs 2] [--hours 6] [--data-dir ../shared/data/cmems_pori_2021-04]
+Run:  python benchmarks/fleet_overhead.py [--runs 2] [--hours 6] [--data-dir DIR]
 """
 
 from __future__ import annotations

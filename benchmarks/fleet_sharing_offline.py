@@ -6,7 +6,7 @@ shared; then, offline on those same tracks and samples, vehicle 0's GP (the miss
 fleet link would, for two window lengths.  The gradient error is against the true gradient at
 vehicle 0, over the tracking part of the mission.
 
-Run:  python benchmarks/fleet_sharing_offline.py [--data-dir ../shared/data/cmems_pori_2021-04]
+Run:  python benchmarks/fleet_sharing_offline.py [--data-dir DIR]
 """
 
 from __future__ import annotations

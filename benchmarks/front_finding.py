@@ -12,7 +12,7 @@ once, kilometres from the front).  `--seek prior_gradient` follows the gradient 
 smoothed log mean instead (up it below delta_ref, down it above; tracking engages only near delta_ref);
 `--seek bearing` runs the straight seek on the start bearing, for comparison.
 
-Run:  python benchmarks/front_finding.py [--data-dir ../shared/data/cmems_pori_2021-04] [--seek bearing]
+Run:  python benchmarks/front_finding.py [--data-dir DIR] [--seek bearing]
       [--set plan.seek_prior_gradient_after_s=2700]
 """
 

@@ -10,7 +10,7 @@ fed to the same loop (the oracle: exact, so the Kalman filter takes it as it is)
 whether the oracle is a floor (RMS and settled RMS at most each row's).  `--bearings` adds a table of
 GP and oracle against the start bearing (seed 0).
 
-Run:  python benchmarks/paper_acceptance.py [--data-dir ../shared/data/cmems_pori_2021-04]
+Run:  python benchmarks/paper_acceptance.py [--data-dir DIR]
           [--bearings 90 110 135 157] [--set SECTION.KEY=VALUE ...]
 """
 

@@ -13,7 +13,7 @@ Each variant is one sweep folder (resumable: a rerun skips what is done):
 Every GP variant is compared with the LSQ run under the same filter, per noise level, by the one-sided
 Welch t-test on the per-run median gradient error (H1: GP lower), 95 %.
 
-    python benchmarks/sensitivity_study.py --data-dir ../shared/data/cmems_pori_2021-04 -o out/study
+    python benchmarks/sensitivity_study.py [--data-dir DIR] -o out/study
         [--variants default/lsq,default/gp] [--noise 0.01,0.02] [--set estimator.window=400]
 
 prints the table and writes OUT/study.csv and OUT/gradient_error_by_variant.png.  --quick runs

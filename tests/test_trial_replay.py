@@ -299,7 +299,8 @@ def test_cli_replay_and_export(trial_log, tmp_path):
     assert r.exit_code == 0, r.output
     r = runner.invoke(app, ["replay", str(tmp_path / "ros"), "-o", str(tmp_path / "rep"), "--data-dir", str(data_dir)])
     assert r.exit_code == 0, r.output
-    assert "tracking_rms" in r.output and (tmp_path / "rep" / "comparison.json").exists()
+    assert "tracking error RMS (chl - delta_ref)" in r.output and (tmp_path / "rep" / "comparison.json").exists()
+    assert "on board (recorded)  world" in r.output and "chlorophyll_sampling" in r.output  # the tables
     r = runner.invoke(app, ["replay", str(tmp_path / "nowhere"), "-o", str(tmp_path / "x")])
     assert r.exit_code == 2 and "no such log directory" in r.output
 

@@ -77,6 +77,17 @@ def _table(title: str, header, rows) -> None:
             _say("  " + "  ".join("-" * w for w in widths))
 
 
+def _metrics_table(title: str, metrics: dict) -> None:
+    """The mission metrics table (mission.report.METRIC_LABELS): what `mission` and `replay` print.  A replay
+    has no wall time of its own: its steps-per-second row is left out."""
+    from .mission.report import METRIC_LABELS, format_value
+
+    rate = metrics.get("steps_per_second")
+    unmeasured = {"steps_per_second"} if rate is None or rate != rate else set()  # None or NaN
+    rows = [(label, format_value(metrics.get(k)), units) for k, label, units in METRIC_LABELS if k not in unmeasured]
+    _table(title, ("metric", "value", "units"), rows)
+
+
 def command(typer_app: typer.Typer, name: str):
     """A CLI command whose bad input (INPUT_ERRORS) ends as one line of error."""
 
@@ -308,7 +319,6 @@ def mission(
 ) -> None:
     """Run a mission end to end: kernel, simulation by the tracker core and its tree, log, metrics, figures, report."""
     from .mission.pipeline import run_pipeline
-    from .mission.report import METRIC_LABELS, format_value
 
     if show_tree:
         from .mission.tree import ascii_tree, for_display
@@ -357,11 +367,7 @@ def mission(
         f"mission ended after {res.mission.steps} steps: {res.mission.end_reason} "
         f"({res.mission.wall_time_s:.1f} s wall time)"
     )
-    _table(
-        "mission metrics",
-        ("metric", "value", "units"),
-        [(label, format_value(res.metrics.get(key)), units) for key, label, units in METRIC_LABELS],
-    )
+    _metrics_table("mission metrics", res.metrics)
     written = ", ".join(["metrics.json", "report.md"] + [p.name for p in res.figures.values()])
     _say(f"wrote {written} in {out} and the log in {out / 'log'} (total {time.perf_counter() - t0:.1f} s)")
     if res.mission.end_reason.startswith("interrupted"):
@@ -587,16 +593,36 @@ def replay_cmd(
     for w in caught:
         if not issubclass(w.category, DeprecationWarning):  # a library's deprecations are not the data's
             _say(f"warning: {w.message}")
-    for k, v in metrics.items():
-        if k != "topics":
-            _say(f"{k}: {v}")
-    for name, c in metrics.get("topics", {}).items():
-        if not c["messages"]:
-            _say(f"topic {name}: no messages")
-            continue
-        _say(
-            f"topic {name}: {c['messages']} messages, {c['first_s']:.1f} .. {c['last_s']:.1f} s "
-            f"(from the first sample), longest gap {c['max_gap_s']:.1f} s"
+    _say(f"replayed {metrics['steps']} steps ({metrics['end_reason']})")
+    _metrics_table("mission metrics (the recorded gradient, against the map)", metrics)
+    estimators = {"onboard": "on board (recorded)", "gp": "GP (recomputed)", "lsq": "LSQ (recomputed)"}
+    _table(
+        "gradient angle error by estimator, under each truth",
+        ("estimator", "truth", "median rad", "p95 rad", "below 90 deg", "samples"),
+        [
+            (
+                estimators.get(kind, kind),
+                truth,
+                f"{e['median_rad']:.4g}",
+                f"{e['p95_rad']:.4g}",
+                f"{e['below_90deg']:.3f}",
+                e["samples"],
+            )  # fmt: skip
+            for kind, by_truth in metrics.get("gradient_errors", {}).items()
+            for truth, e in by_truth.items()
+        ],
+    )
+    topics = metrics.get("topics", {})
+    if topics:  # a ROS recording's (a bloomtrack log has none)
+        _table(
+            "topics (times from the first sample)",
+            ("topic", "messages", "first s", "last s", "longest gap s"),
+            [
+                (name, c["messages"], f"{c['first_s']:.1f}", f"{c['last_s']:.1f}", f"{c['max_gap_s']:.1f}")
+                if c["messages"]
+                else (name, 0, "-", "-", "-")
+                for name, c in topics.items()
+            ],
         )
     _say(f"wrote {out}/metrics.json, comparison.json, figures and the recomputed log in {out}/log")
 

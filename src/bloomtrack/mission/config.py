@@ -172,6 +172,8 @@ class PlanConfig:
     )
     end_action: str = _spec("surface", lambda v: v in ("surface", "return_to_start"), "'surface' or 'return_to_start'")
     waypoint_radius_m: float = _spec(20.0, _pos, "> 0")
+    # false: a survey: fly the waypoints (and the end action) and never engage the front tracking
+    track_front: bool = _spec(True, lambda v: isinstance(v, bool), "true or false (false: a survey, never track)")
     # with no waypoints, before the front is found: head for the nearest front of the previous days' images,
     # and from there follow the gradient of their smoothed log mean, up it below delta_ref and down it above
     # ("prior_front"); follow that gradient from the start ("prior_gradient"); or keep the start bearing ("bearing")

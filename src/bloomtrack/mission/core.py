@@ -264,7 +264,8 @@ class SampleSanity:
 class Engagement:
     """Front tracking engages once filtered >= engage_fraction * delta_ref with a gradient (near_only: once
     filtered is within (1 - engage_fraction) delta_ref of delta_ref, from either side: inside the bloom it
-    waits for the front); it is lost after front_lost_s off the front band (None: never)."""
+    waits for the front); it is lost after front_lost_s off the front band (None: never).  enabled=False (a
+    survey, plan.track_front = false) never engages."""
 
     def __init__(
         self,
@@ -273,9 +274,11 @@ class Engagement:
         front_band: float,
         front_lost_s: float | None,
         near_only: bool = False,
+        enabled: bool = True,
     ) -> None:
         self.engage_fraction = engage_fraction
         self.near_only = near_only
+        self.enabled = enabled
         self.band = front_band
         self.lost_s = math.inf if front_lost_s is None else front_lost_s
         self.set_reference(delta_ref)
@@ -293,7 +296,7 @@ class Engagement:
         on = math.isfinite(filtered)
         if on and abs(filtered - self.delta_ref) <= self.band:
             self.last_on_front = t
-        if not self.engaged:
+        if not self.engaged and self.enabled:
             near = abs(filtered - self.delta_ref) <= self.delta_ref - self.level if self.near_only else True
             if self.have_gradient and on and filtered >= self.level and near:
                 self.engaged = True
@@ -557,6 +560,7 @@ class TrackerCore:
             cfg.limits.front_band,
             cfg.limits.front_lost_s,
             near_only=self._prior_field is not None,
+            enabled=cfg.plan.track_front,
         )
         self.safety = Safety(cfg, chart, self.start_xy)
         self.progress_check = Progress(cfg.limits.no_progress_s, cfg.limits.no_progress_returns, cfg.vehicle.speed_m_s)

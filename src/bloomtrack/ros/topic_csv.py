@@ -127,10 +127,13 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
         sent = np.isfinite(wx) & np.isfinite(wy)
         wlon, wlat = frame.to_lonlat(wx, wy)
         table("wp", "map", {"lat": wlat, "lon": wlon}, keep=sent, columns=WP_COLUMNS)
+    from ..examples import example_file
+
     world = Path(meta.get("world", ""))
+    shipped = example_file(world.name) == world.resolve()  # the map bloomtrack ships: found by its name
     sidecar = {
         "map": world.name,
-        "map_at_export": str(world.resolve()),
+        **({} if shipped else {"map_at_export": str(world.resolve())}),
         "day": cfg["data"]["day"],
         "scale": tr["scale"],
         "gradient_axes": "lonlat_deg",
