@@ -39,3 +39,25 @@ def test_the_readme_is_short_and_its_links_lead_somewhere():
     for target in re.findall(r"\]\(([^)#]+)\)", text):
         if not target.startswith("http"):
             assert (ROOT / target).exists(), target
+
+
+def test_every_commands_help_shows_a_flag_as_a_flag():
+    """`--help` of every command: flags without a value type (no "<bool>"), repeatable options with what one
+    value looks like (no "<list[str]>"), and every option with its text."""
+    import typer.main
+    from typer.testing import CliRunner
+
+    from bloomtrack.cli import app
+
+    root = typer.main.get_command(app)
+    paths = [[name] for name in root.commands if name != "data"] + [["data", n] for n in root.commands["data"].commands]
+    assert len(paths) >= 18
+    for path in paths:
+        r = CliRunner().invoke(app, [*path, "--help"], env={"COLUMNS": "160"})
+        assert r.exit_code == 0, (path, r.output)
+        options = r.output.split("Options:", 1)[1]
+        assert "<bool>" not in options and "<list[" not in options, (path, r.output)
+    mission = CliRunner().invoke(app, ["mission", "--help"], env={"COLUMNS": "160"}).output
+    assert (
+        "  --show-tree  " in mission and "--set SECTION.KEY=VALUE" in mission and "--figures / --no-figures" in mission
+    )

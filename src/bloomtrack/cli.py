@@ -15,13 +15,17 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+# plain click help (rich_markup_mode=None): an option's value type is shown, a flag's is not (Typer's rich panels
+# print "<bool>" beside every flag)
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    context_settings={"max_content_width": 120},
     help="Find and follow algal-bloom fronts with an AUV, using CMEMS chlorophyll as prior.",
 )
-data_app = typer.Typer(no_args_is_help=True, help="Inspect and plot chlorophyll NetCDF files.")
+data_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None, help="Inspect and plot chlorophyll NetCDF files.")
 app.add_typer(data_app, name="data")
 console = Console(highlight=False)
 
@@ -157,12 +161,14 @@ def _mission_config(config: Path | None, out: Path, overrides: list[str], plan: 
 
 
 CONFIG = typer.Argument(None, help="mission TOML; none: the built-in synthetic scenario")
-SET = typer.Option([], "--set", help="SECTION.KEY=VALUE, repeatable (TOML values)")
+SET = typer.Option([], "--set", metavar="SECTION.KEY=VALUE", help="a config setting, repeatable (TOML values)")
 DATA_DIR = typer.Option(None, "--data-dir", help="where the config's data file names are")
 
 
 @command(data_app, "info")
-def data_info(paths: list[Path] = typer.Argument(..., help="CMEMS chlorophyll NetCDF file(s)")) -> None:
+def data_info(
+    paths: list[Path] = typer.Argument(..., metavar="FILE", help="CMEMS chlorophyll NetCDF file(s)"),
+) -> None:
     """Times, bbox, grid spacing in m, NaN fraction per day and value range of each file."""
     from .data.loader import describe, open_chlorophyll, summary
 
@@ -638,7 +644,9 @@ def serve(
     port: int = typer.Option(8765, "--port", min=0, max=65535, help="port to serve on (0: any free one)"),
     token: str | None = typer.Option(None, "--token", help="access token for control (default: a random one)"),
     no_token: bool = typer.Option(False, "--no-token", help="no token: any local page may control"),
-    logs: list[Path] = typer.Option([], "--logs", help="a folder of recorded mission logs to offer for replay"),
+    logs: list[Path] = typer.Option(
+        [], "--logs", metavar="DIR", help="a folder of recorded mission logs to offer for replay, repeatable"
+    ),
     foxglove_port: int | None = typer.Option(
         None,
         "--foxglove",
@@ -863,9 +871,11 @@ def vehicle_sim_cmd(
     speedup: float = typer.Option(10.0, "--speedup", min=0.01, help="mission seconds per wall second"),
     profile: str | None = PROFILE,
     namespace: str | None = NAMESPACE,
-    silence: list[str] = typer.Option([], "--silence", help="T0,T1: the link is down (s of mission time), repeatable"),
+    silence: list[str] = typer.Option(
+        [], "--silence", metavar="T0,T1", help="the link is down from T0 to T1 (s of mission time), repeatable"
+    ),
     deaf: list[str] = typer.Option(
-        [], "--deaf", help="T0,T1: the vehicle takes (and acknowledges) no waypoint (s of mission time), repeatable"
+        [], "--deaf", metavar="T0,T1", help="the vehicle takes (and acknowledges) no waypoint from T0 to T1, repeatable"
     ),
 ) -> None:
     """A simulated vehicle on the middleware (the bridge's partner): its topics from the world, it follows waypoints."""
