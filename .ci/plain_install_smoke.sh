@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # A plain `pip install .` (no extras) in a fresh venv, then every command the CLI offers, on the
-# project's own synthetic scenario: each must run, or (fetch, without credentials) fail with one
-# line that says what to do.  Catches a command that needs a package the core does not declare.
+# project's own synthetic scenario and the data it ships: each must run, or say in one line what to
+# install (serve, bridge, vehicle-sim and sweep need an extra) or do (fetch, without credentials).
+# Then the README's own commands, as written; then `pip install .[all]` and the commands of the extras.
+# Catches a command that needs a package its install does not declare.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT="$PWD"
@@ -25,6 +27,36 @@ run fit --data scen/synthetic_olci_l3_chl_300m_daily.nc --day 2024-05-04 --kerne
 run mission -o m --set limits.max_time_s=600 --set data.kernel="\"$WORK/kernel.json\""
 run report m/log -o m2
 run export m/log m.parquet
+# without their extra, the commands that need one say which, in one line (exit 2), and do nothing
+refused() {  # refused EXTRA COMMAND ARGS...: exit 2 and the pip line for EXTRA
+  local extra="$1"; shift
+  echo "+ bloomtrack $* (no [$extra] extra)"
+  set +e; bloomtrack "$@" > "$WORK/last.txt" 2>&1; local rc=$?; set -e
+  if [ "$rc" -ne 2 ] || ! grep -q "pip install 'bloomtrack\[$extra\]'" "$WORK/last.txt" || grep -q Traceback "$WORK/last.txt"; then
+    cat "$WORK/last.txt"; echo "expected one line naming the [$extra] extra (exit 2), got $rc"; exit 1
+  fi
+}
+refused console serve -o con_refused
+refused ros bridge --transport zenoh --endpoint tcp/127.0.0.1:1 -o br_refused
+refused ros vehicle-sim --transport rosbridge --endpoint 127.0.0.1:1 -o vs_refused
+refused distributed sweep -o sw_refused --noise 0.01 --seeds 1
+test ! -e con_refused && test ! -e br_refused && test ! -e vs_refused && test ! -e sw_refused
+# the README's commands, as written (its bash blocks' `bloomtrack` lines), beside the clone's configs
+mkdir -p readme && ln -s "$ROOT/configs" readme/configs && ln -s "$ROOT/examples" readme/examples
+python - "$ROOT/README.md" > readme/commands.txt <<'PY'
+import re, sys
+for block in re.findall(r"```bash\n(.*?)```", open(sys.argv[1]).read(), flags=re.S):
+    for line in block.splitlines():
+        if line.startswith("bloomtrack "):
+            print(line)
+PY
+test -s readme/commands.txt || { echo "no bloomtrack command in the README's bash blocks"; exit 1; }
+while IFS= read -r line; do
+  echo "+ (README) $line"
+  (cd readme && eval "$line" > "$WORK/last.txt" 2>&1) || { cat "$WORK/last.txt"; exit 1; }
+done < readme/commands.txt
+# the extras: console, vehicle links and Dask
+python -m pip install --quiet "$ROOT[all]" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
 run sweep -o sw --noise 0.01 --estimators lsq --seeds 1 --duration 10min --workers 1
 run sweep-report sw
 # the console: refuses a non-loopback address without a token; starts on loopback, answers, stops
@@ -75,4 +107,4 @@ HOME="$WORK/nohome" bloomtrack fetch cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olc
 rc=$?
 set -e
 if [ "$rc" -ne 2 ] || grep -q Traceback fetch.txt; then cat fetch.txt; echo "fetch: expected a one-line error (exit 2), got $rc"; exit 1; fi
-echo "plain install: every command ran"
+echo "plain install: every command ran, or named its extra; the README's commands ran; with [all], the extras' commands ran"

@@ -188,3 +188,28 @@ def test_a_run_refused_for_bad_input_leaves_no_folder_behind(tmp_path):
     kept.mkdir()  # a folder that was there before the run stays
     r = runner.invoke(app, ["mission", "--set", "control.alpha_sek=3", "-o", str(kept)])
     assert r.exit_code == 2 and kept.is_dir()
+
+
+@pytest.mark.parametrize(
+    ("argv", "blocked", "extra"),
+    [
+        (["serve", "--port", "1"], "starlette", "console"),
+        (["bridge", "--transport", "zenoh", "--endpoint", "tcp/127.0.0.1:1"], "zenoh", "ros"),
+        (["vehicle-sim", "--transport", "rosbridge", "--endpoint", "127.0.0.1:1"], "websockets", "ros"),
+        (["sweep", "--noise", "0.01", "--seeds", "1"], "distributed", "distributed"),
+        (["bridge", "--transport", "zenoh", "--endpoint", "tcp/127.0.0.1:1", "--console", "1"], "uvicorn", "console"),
+    ],
+)
+def test_a_command_without_its_extra_says_which_to_install(argv, blocked, extra, tmp_path, monkeypatch):
+    """The package of an extra is not installed (None in sys.modules: its import fails as a missing module's
+    does): the command ends with one line naming the package and the extra, and leaves no folder."""
+    for name in [m for m in sys.modules if m == blocked or m.startswith(blocked + ".")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, blocked, None)
+    for mine in ("bloomtrack.console.app", "bloomtrack.ros.transport", "bloomtrack.ros.vehicle_sim",
+                 "bloomtrack.analysis.sweep"):  # fmt: skip
+        monkeypatch.delitem(sys.modules, mine, raising=False)  # imported again, without the package
+    out = tmp_path / "out"
+    r = runner.invoke(app, [*argv, "-o", str(out)])
+    _one_line_error(r, f"needs {blocked}, of the [{extra}] extra", f"pip install 'bloomtrack[{extra}]'")
+    assert not out.exists()

@@ -736,3 +736,69 @@ def test_a_plan_is_checked_whole_in_the_page(browser, server):
         assert errors == ["422 api/plan/validate"] * 3, errors  # each refusal, and nothing else
     finally:
         page.close()
+
+
+def test_a_replay_is_reviewed_panel_by_panel_and_left_cleanly(browser, server, console):
+    """A finished log replayed: its plan is drawn; at the slider's record the state table, the arrows (which
+    stay there), the plots' cursors and the alarms (only those until then) follow it; Play moves it at the chosen
+    pace and Pause stops it; Back to live and a new mission leave no cursor and no replayed plan behind."""
+    from bloomtrack.mission import run_pipeline
+    from bloomtrack.mission.plan import apply_plan
+    from bloomtrack.missionlog import log_events, read_log
+
+    faults = {"chl_nan": [[300.0, 302.0]], "chl_spike": [[600.0, 80.0]], "gps_dropout": [[1000.0, 1010.0]]}
+    cfg = apply_plan(
+        {"plan": {"waypoints": [list(w) for w in WATER]}, "limits": {"max_time_s": 1500.0}, "faults": faults},
+        console.cfg,
+    )
+    run = run_pipeline(cfg, console.out / "missions" / "review", world=console.world, kernel=OLCI_KERNEL,
+                       report=False)  # fmt: skip
+    log = read_log(run.mission.logdir)
+    n, t = log.sizes["obs"], log["time"].values
+    page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+    try:
+        page.wait_for_function("[...document.querySelectorAll('#log-list option')].some(o => o.value === 'review/log')")
+        page.select_option("#log-list", "review/log")
+        page.click("#replay-open")
+        page.wait_for_function(f"bloomtrack.records.length === {n} && !document.querySelector('#slider').disabled")
+        assert page.locator("path.review-route").count() == 1 and page.locator("path.review-point").count() == 3
+        k = 800  # after the NaN readings and the spike, before the GPS dropout and the end
+        page.locator("#slider").fill(str(k))
+        state = lambda: dict(  # noqa: E731
+            page.evaluate("[...document.querySelectorAll('#state tr')].map(r => [...r.cells].map(c => c.textContent))")
+        )
+        assert state()["mission time"] == f"{t[k]:.0f} s"
+        est = lambda: page.evaluate("bloomtrack.arrows.truth.getLatLngs().map(p => [p.lat, p.lng])")  # noqa: E731
+        assert est()[0] == pytest.approx([float(log["lat"].values[k]), float(log["lon"].values[k])], abs=1e-9)
+        page.wait_for_timeout(1200)  # the stream's render keeps the reviewed record
+        assert est()[0] == pytest.approx([float(log["lat"].values[k]), float(log["lon"].values[k])], abs=1e-9)
+        assert state()["mission time"] == f"{t[k]:.0f} s"
+        events = log_events(log)
+        shown = page.evaluate("[...document.querySelectorAll('#alarms li')].filter(li => !li.hidden).length")
+        assert shown == sum(1 for e in events if e["t"] <= t[k]) < len(events)
+        cursor_x = page.evaluate("bloomtrack.plots.chl.posToVal(bloomtrack.plots.chl.cursor.left, 'x')")
+        assert cursor_x == pytest.approx(t[k], abs=(t[-1] - t[0]) / 100)
+        # Play at x600: the record moves on (about 600 s of mission a second), Pause holds it
+        page.select_option("#replay-speed", "600")
+        page.click("#replay-play")
+        page.wait_for_timeout(1000)
+        page.click("#replay-play")  # Pause
+        k2 = int(page.locator("#slider").input_value())
+        assert 200 < t[k2] - t[k] < 1100, (k, k2)
+        page.wait_for_timeout(500)
+        assert int(page.locator("#slider").input_value()) == k2 and "Play" in page.inner_text("#replay-play")
+        assert f"record {k2} of {n}" in page.inner_text("#slider-label")
+        # Back to live: no cursor, every alarm listed again; a new mission clears the replayed plan
+        page.click("#replay-live")
+        assert page.evaluate("bloomtrack.reviewK === null && !bloomtrack.map.hasLayer(bloomtrack.cursor)")
+        assert page.evaluate("[...document.querySelectorAll('#alarms li')].every(li => !li.hidden)")
+        page.fill("#speedup", "200")
+        page.click("#start")
+        wait_for(lambda: page.evaluate("bloomtrack.session.startsWith('mission-')") and records(page) > 20,
+                 what="the new mission's records")  # fmt: skip
+        assert page.locator("path.review-route").count() == 0
+        assert page.evaluate("!bloomtrack.map.hasLayer(bloomtrack.cursor)")
+        assert not errors, errors
+    finally:
+        page.close()
+        console.stop_all()

@@ -92,8 +92,42 @@ def _metrics_table(title: str, metrics: dict) -> None:
     _table(title, ("metric", "value", "units"), rows)
 
 
+# the packages of each extra (pyproject.toml) that a command may need
+EXTRA_MODULES = {
+    "console": ("starlette", "uvicorn", "websockets", "foxglove"),
+    "ros": ("zenoh", "roslibpy", "websockets"),
+    "distributed": ("distributed",),
+}
+
+
+def _install_line(command_name: str, module: str, extra: str) -> str:
+    return f"`bloomtrack {command_name}` needs {module}, of the [{extra}] extra: pip install 'bloomtrack[{extra}]'"
+
+
+def _needs(extra: str, command_name: str) -> None:
+    """Before any work: the packages of `extra` are installed, else one line saying what to install."""
+    import importlib
+
+    for module in EXTRA_MODULES[extra]:
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            raise MissingExtraError(_install_line(command_name, module, extra)) from None
+
+
+class MissingExtraError(ValueError):
+    """A command needs a package of an extra that is not installed."""
+
+
+def missing_extra(exc: ModuleNotFoundError, command_name: str) -> str | None:
+    """What to install when a package of an extra is found missing under way (None: not an extra's package)."""
+    module = (exc.name or "").split(".")[0]
+    extras = [e for e, modules in EXTRA_MODULES.items() if module in modules]
+    return _install_line(command_name, module, extras[0]) if extras else None
+
+
 def command(typer_app: typer.Typer, name: str):
-    """A CLI command whose bad input (INPUT_ERRORS) ends as one line of error."""
+    """A CLI command whose bad input (INPUT_ERRORS) ends as one line of error, as does a missing extra."""
 
     def wrap(fn):
         @functools.wraps(fn)
@@ -103,12 +137,15 @@ def command(typer_app: typer.Typer, name: str):
             outputs.CREATED.clear()
             try:
                 return fn(*args, **kwargs)
-            except INPUT_ERRORS as exc:
+            except (*INPUT_ERRORS, ModuleNotFoundError) as exc:
                 import shutil
 
+                why = missing_extra(exc, name) if isinstance(exc, ModuleNotFoundError) else str(exc)
+                if why is None:
+                    raise
                 for made in reversed(outputs.CREATED):  # what this failed run made: no empty folder left
                     shutil.rmtree(made, ignore_errors=True)
-                _fail(exc)
+                _fail(why)
 
         return typer_app.command(name)(run)
 
@@ -451,6 +488,7 @@ def sweep(
     ),
 ) -> None:
     """GP vs LSQ over sensor noise: one mission per (noise, estimator, seed), on Dask, resumable."""
+    _needs("distributed", "sweep")
     from .analysis.sweep import (
         GP_NOISE,
         Cluster,
@@ -661,6 +699,7 @@ def serve(
     ),
 ) -> None:
     """The operator console: plan, run (x1 to x1000), watch and replay missions in the browser."""
+    _needs("console", "serve")
     import secrets
 
     import uvicorn
@@ -777,6 +816,9 @@ def bridge_cmd(
     ),
 ) -> None:
     """Run the tracker core on a live vehicle: its ROS topics in, waypoints out, the log written as it goes."""
+    _needs("ros", "bridge")
+    if console_port is not None:
+        _needs("console", "bridge --console")
     from .outputs import check_output_dir
     from .ros.bridge import run_bridge
     from .ros.transport import RosbridgeTransport, ZenohTransport
@@ -879,6 +921,7 @@ def vehicle_sim_cmd(
     ),
 ) -> None:
     """A simulated vehicle on the middleware (the bridge's partner): its topics from the world, it follows waypoints."""
+    _needs("ros", "vehicle-sim")
     from .mission.pipeline import load_world
     from .outputs import check_output_dir
     from .ros.transport import ZenohTransport

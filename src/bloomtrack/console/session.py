@@ -328,7 +328,7 @@ class ReplaySession:
     """A finished log as telemetry (all records at once): what the replay slider moves through."""
 
     def __init__(self, name: str, logdir: Path) -> None:
-        from ..missionlog import log_events, read_log
+        from ..missionlog import log_events, log_meta, read_log
 
         self.name, self.logdir = name, Path(logdir)
         ds = read_log(self.logdir)
@@ -353,6 +353,7 @@ class ReplaySession:
             self.telemetry.alarms.append({"t": ev.get("t"), "code": name, "text": ev.get("text", "")})
         self.state = "replay"
         self.end_reason = str(ds.attrs.get("end_reason", ""))
+        self.plan = _logged_plan(log_meta(ds), self.logdir)
 
     def status(self) -> dict:
         recs = self.telemetry.records
@@ -365,7 +366,18 @@ class ReplaySession:
             "steps": len(recs),
             "t": recs[-1][1] if recs else 0.0,
             "logdir": str(self.logdir),
+            "plan": self.plan,
         }
+
+
+def _logged_plan(meta: dict, logdir: Path) -> dict | None:
+    """The plan a log was flown with (its config's, as a plan document), for the replay's map; None without one."""
+    from ..mission.config import MissionConfigError, from_log_dict, plan_document
+
+    try:
+        return plan_document(from_log_dict(meta["config"], f"{logdir}/meta.json"))
+    except (KeyError, TypeError, MissionConfigError):
+        return None
 
 
 def code_tables() -> dict:

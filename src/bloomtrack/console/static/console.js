@@ -10,6 +10,7 @@ const S = {                       // the page's state (window.bloomtrack, for te
   token: null, info: null, map: null, F: null,
   plan: { start: null, bearing_deg: 90, waypoints: [], area: [], delta_ref: null },
   planUndo: [], planBad: null, planLimits: {},   // earlier plans (for Undo); the refused point or leg; [limits]
+  reviewK: null, reviewTimer: null, reviewLayer: null, // the record under review (null: the last), playback
   mode: null, planLayer: null,
   session: null, kind: null, records: [], alarms: [], ws: null, wsWanted: null, reconnects: 0,
   link: "connecting", lastContact: null, lastUpdate: null,   // the link to the console server (pingLink)
@@ -129,6 +130,7 @@ async function initMap() {
     S.arrows[k] = L.polyline([], { color, weight: 3, dashArray: dash || null, interactive: false }).addTo(arrows);
   }
   S.planLayer = L.layerGroup().addTo(map);
+  S.reviewLayer = L.layerGroup().addTo(map);   // the plan a replayed log was flown with
   // the live bloom map: the previous days' mean conditioned on the session's samples (bloomtrack.bloommap)
   const blank = "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAQAAAC1HAwCAAAAC0lEQVR42mNkYAAAAAYAAjCB0C8AAAAASUVORK5CYII=";
   S.bloom = {
@@ -298,6 +300,9 @@ function subscribe(name, kind) {
   S.track.setLatLngs([]);
   $("alarms").innerHTML = "";
   $("slider").disabled = true;
+  leaveReview();
+  S.reviewLayer.clearLayers();
+  S.reviewPlan = null;
   connect();
 }
 
@@ -306,7 +311,10 @@ function connect() {
   const proto = location.protocol === "https:" ? "wss" : "ws";
   const ws = new WebSocket(`${proto}://${location.host}/ws?session=${encodeURIComponent(name)}&since=${S.records.length}`);
   S.ws = ws; S.wsWanted = name;
-  ws.onmessage = (ev) => { S.lastContact = S.lastUpdate = Date.now(); onBatch(JSON.parse(ev.data)); };
+  ws.onmessage = (ev) => {
+    S.lastContact = S.lastUpdate = Date.now();
+    if (S.ws === ws) onBatch(JSON.parse(ev.data));   // not a late batch of a stream already replaced
+  };
   ws.onclose = () => {
     if (S.wsWanted === name && S.session === name) {   // dropped, not replaced: resume where we were
       S.reconnects += 1;
@@ -401,7 +409,61 @@ function onBatch(msg) {
   if (S.main.length) updateFront(S.main[S.main.length - 1][S.F.t]);
   for (const a of msg.alarms) addAlarm(a);
   S.status = msg.status;
+  if (msg.status && msg.status.plan && !S.reviewPlan) drawReviewPlan(msg.status.plan);
   S.dirty = true;
+}
+
+// ------------------------------------------------------------------------------------------------ review
+// A finished mission or a replayed log is reviewed at one record: the map's arrows and cursor, the state
+// table, the plots' cursors and the alarms (those until then) all show that record; Play moves it at a
+// chosen pace; Back to live leaves the review.
+function drawReviewPlan(doc) {
+  S.reviewPlan = doc;
+  const p = doc.plan, g = S.reviewLayer;
+  g.clearLayers();
+  const route = (p.start && p.start[0] !== null ? [p.start] : []).concat(p.waypoints || []);
+  if (route.length > 1) L.polyline(route.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 2, dashArray: "2 5", className: "review-route" }).addTo(g);
+  route.forEach(([x, y], i) => L.circleMarker([y, x], { radius: 4, color: "#805ad5", weight: 2, fillOpacity: 0.3, className: "review-point" }).bindTooltip(i === 0 && p.start ? "start (the log's plan)" : `waypoint ${i - (p.start ? 1 : 0)} (the log's plan)`).addTo(g));
+  if ((p.area || []).length > 2) L.polygon(p.area.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 1, fillOpacity: 0.03, dashArray: "2 5", interactive: false, className: "review-area" }).addTo(g);
+}
+
+function reviewAt(k) {
+  const n = S.main.length;
+  if (!n) return;
+  S.reviewK = Math.max(0, Math.min(n - 1, k));
+  $("slider").value = S.reviewK;
+  S.dirty = true;
+  render();
+}
+
+function leaveReview() {
+  stopPlay();
+  S.reviewK = null;
+  if (S.cursor) S.cursor.remove();
+  $("slider-label").textContent = "";
+  for (const li of $("alarms").children) li.hidden = false;
+  S.dirty = true;
+}
+
+function stopPlay() {
+  clearInterval(S.reviewTimer);
+  S.reviewTimer = null;
+  $("replay-play").textContent = "Play";
+}
+
+function togglePlay() {
+  if (S.reviewTimer) { stopPlay(); return; }
+  const F = S.F;
+  if (S.reviewK === null || S.reviewK >= S.main.length - 1) reviewAt(0);
+  $("replay-play").textContent = "Pause";
+  const tick_s = 0.1;
+  S.reviewTimer = setInterval(() => {
+    const recs = S.main, target = recs[S.reviewK][F.t] + Number($("replay-speed").value) * tick_s;
+    let k = S.reviewK;
+    while (k < recs.length - 1 && recs[k + 1][F.t] <= target) k += 1;
+    reviewAt(k);
+    if (k >= recs.length - 1) stopPlay();
+  }, tick_s * 1000);
 }
 
 // a front that moves (info.front_step_s): the world's front at the mission's time, one fetch per step
@@ -438,6 +500,7 @@ function addAlarm(a) {
   const li = document.createElement("li");
   li.className = `sev-${sev}` + (a.final ? " final" : "") + (sev !== "info" ? " unacked" : "");
   li.dataset.severity = sev;
+  li.dataset.t = a.t;
   li.textContent = `${Number(a.t).toFixed(0)} s  ${sev.toUpperCase()}  ${a.code}: ${a.text}`;
   if (sev !== "info") {
     const ack = document.createElement("button");
@@ -518,13 +581,22 @@ function render() {
     f.line.setLatLngs(f.points);
     if (f.points.length) f.marker.setLatLng(f.points[f.points.length - 1]).addTo(S.map);
   }
+  const reviewing = S.reviewK !== null && S.reviewK < recs.length;
+  const k = reviewing ? S.reviewK : recs.length - 1;
   if (recs.length) showAt(recs.length - 1, true);
+  if (reviewing) {
+    showAt(k, false);
+    const x = recs[k][F.t];
+    for (const u of Object.values(S.plots)) u.setCursor({ left: u.valToPos(x, "x"), top: 10 });
+    $("slider-label").textContent = `t = ${x.toFixed(0)} s (record ${k} of ${recs.length})`;
+    for (const li of $("alarms").children) li.hidden = Number(li.dataset.t) > x;
+  }
   const t = recs.map((r) => r[F.t]);
   S.plots.chl.setData([t, recs.map((r) => r[F.chl_measured]), recs.map((r) => r[F.chl_filtered]), recs.map((r) => r[F.delta_ref])]);
   S.plots.grad.setData([t, recs.map(gradError)]);
   S.plots.branch.setData([t, recs.map((r) => r[F.branch])]);
   const st = S.status || {};
-  const last = recs[recs.length - 1];
+  const last = recs[k];
   const rows = [
     ["session", st.name], ["vehicle", st.kind === "replay" ? "replay of a log" : st.live ? "live (bridge)"
       : st.vehicles > 1 ? `simulated fleet of ${st.vehicles} (plots: vehicle 0)` : "simulated"],
@@ -540,6 +612,8 @@ function render() {
   const over = st.state === "ended" || st.state === "failed" || st.kind === "replay";
   $("slider").disabled = !(over && recs.length);
   $("slider").max = Math.max(recs.length - 1, 0);
+  $("replay-play").disabled = $("slider").disabled;
+  $("replay-live").disabled = S.reviewK === null;
   if (over && st.kind === "mission" && S.session) {
     const base = `/api/sessions/${encodeURIComponent(S.session)}/download`;
     $("downloads").innerHTML = (st.live ? ["trajectory.nc"] : ["trajectory.nc", "metrics.json", "report.md"]).map((f) => `<a href="${base}/${f}" download>${f}</a>`).join(" · ")
@@ -661,13 +735,13 @@ function wire() {
     say("cmd-msg", `replay of ${log}`, true);
     subscribe(r.data.session, "replay");
   };
-  $("slider").oninput = () => {
-    const k = Number($("slider").value), r = S.main[k];
-    if (!r) return;
-    showAt(k, false);
-    const x = r[S.F.t];
-    for (const u of Object.values(S.plots)) u.setCursor({ left: u.valToPos(x, "x"), top: 10 });
-    $("slider-label").textContent = `t = ${x.toFixed(0)} s (record ${k})`;
+  $("slider").oninput = () => { stopPlay(); reviewAt(Number($("slider").value)); };
+  $("replay-play").onclick = togglePlay;
+  $("replay-live").onclick = async () => {
+    leaveReview();
+    const sessions = (await api("/api/sessions")).data.sessions || [];
+    const live = sessions.find((s) => s.kind === "mission" && (s.state === "running" || s.state === "paused"));
+    if (live && live.name !== S.session) subscribe(live.name, "mission");
   };
 }
 
