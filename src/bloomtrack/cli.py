@@ -637,6 +637,8 @@ def replay_cmd(
     for w in caught:
         if not issubclass(w.category, DeprecationWarning):  # a library's deprecations are not the data's
             _say(f"warning: {w.message}")
+    from .mission.report import format_value
+
     _say(f"replayed {metrics['steps']} steps ({metrics['end_reason']})")
     _metrics_table("mission metrics (the recorded gradient, against the map)", metrics)
     estimators = {"onboard": "on board (recorded)", "gp": "GP (recomputed)", "lsq": "LSQ (recomputed)"}
@@ -647,11 +649,9 @@ def replay_cmd(
             (
                 estimators.get(kind, kind),
                 truth,
-                f"{e['median_rad']:.4g}",
-                f"{e['p95_rad']:.4g}",
-                f"{e['below_90deg']:.3f}",
-                e["samples"],
-            )  # fmt: skip
+                *(format_value(e.get(k)) for k in ("median_rad", "p95_rad", "below_90deg")),
+                e.get("samples", 0),
+            )  # fmt: skip  (None: no sample had that estimate)
             for kind, by_truth in metrics.get("gradient_errors", {}).items()
             for truth, e in by_truth.items()
         ],
