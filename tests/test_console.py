@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -300,8 +301,10 @@ def test_console_in_chromium(browser, server, console):
     page.select_option("#log-list", f"{name}/log")
     page.click("#replay-open")
     n = log.sizes["obs"]
-    page.wait_for_function(
-        f"bloomtrack.records.length === {n} && !document.querySelector('#slider').disabled", timeout=20_000
+    page.wait_for_function(  # the replay's session (the mission's has as many records)
+        f"(bloomtrack.session || '').startsWith('replay-') && bloomtrack.records.length === {n} "
+        "&& !document.querySelector('#slider').disabled",
+        timeout=20_000,
     )
     k = n // 3
     page.locator("#slider").fill(str(k))
@@ -760,7 +763,10 @@ def test_a_replay_is_reviewed_panel_by_panel_and_left_cleanly(browser, server, c
         page.wait_for_function("[...document.querySelectorAll('#log-list option')].some(o => o.value === 'review/log')")
         page.select_option("#log-list", "review/log")
         page.click("#replay-open")
-        page.wait_for_function(f"bloomtrack.records.length === {n} && !document.querySelector('#slider').disabled")
+        page.wait_for_function(
+            f"(bloomtrack.session || '').startsWith('replay-') && bloomtrack.records.length === {n} "
+            "&& !document.querySelector('#slider').disabled"
+        )
         assert page.locator("path.review-route").count() == 1 and page.locator("path.review-point").count() == 3
         k = 800  # after the NaN readings and the spike, before the GPS dropout and the end
         page.locator("#slider").fill(str(k))
@@ -768,7 +774,7 @@ def test_a_replay_is_reviewed_panel_by_panel_and_left_cleanly(browser, server, c
             page.evaluate("[...document.querySelectorAll('#state tr')].map(r => [...r.cells].map(c => c.textContent))")
         )
         assert state()["mission time"] == f"{t[k]:.0f} s"
-        est = lambda: page.evaluate("bloomtrack.arrows.truth.getLatLngs().map(p => [p.lat, p.lng])")  # noqa: E731
+        est = lambda: page.evaluate("bloomtrack.arrows.truth.getLatLngs()[0].map(p => [p.lat, p.lng])")  # noqa: E731
         assert est()[0] == pytest.approx([float(log["lat"].values[k]), float(log["lon"].values[k])], abs=1e-9)
         page.wait_for_timeout(1200)  # the stream's render keeps the reviewed record
         assert est()[0] == pytest.approx([float(log["lat"].values[k]), float(log["lon"].values[k])], abs=1e-9)
@@ -794,7 +800,7 @@ def test_a_replay_is_reviewed_panel_by_panel_and_left_cleanly(browser, server, c
         assert page.evaluate("[...document.querySelectorAll('#alarms li')].every(li => !li.hidden)")
         page.fill("#speedup", "200")
         page.click("#start")
-        wait_for(lambda: page.evaluate("bloomtrack.session.startsWith('mission-')") and records(page) > 20,
+        wait_for(lambda: page.evaluate("(bloomtrack.session || '').startsWith('mission-')") and records(page) > 20,
                  what="the new mission's records")  # fmt: skip
         assert page.locator("path.review-route").count() == 0
         assert page.evaluate("!bloomtrack.map.hasLayer(bloomtrack.cursor)")
@@ -802,3 +808,103 @@ def test_a_replay_is_reviewed_panel_by_panel_and_left_cleanly(browser, server, c
     finally:
         page.close()
         console.stop_all()
+
+
+def test_the_map_reads_at_a_glance(browser, server, console):
+    """Arrows with heads and their own styles (the truth dashed magenta, not the track's black) named in a legend;
+    the vehicle drawn turned to its heading; an operator's new delta_ref redraws the front and its label; the
+    pointer's coordinates shown; the range/bearing tool within 0.3 % / 0.2 deg of WGS84 geodesics (pyproj)."""
+    import pyproj
+
+    page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+    try:
+        legend = page.inner_text("#legend")
+        for entry in ("track", "gradient estimate", "true gradient", "seek term", "follow term", "front", "vehicle"):
+            assert entry in legend, legend
+        page.fill("#speedup", "100")
+        page.click("#start")
+        wait_for(lambda: page.evaluate("(bloomtrack.session || '').startsWith('mission-')") and records(page) > 40,
+                 what="the mission's records")  # fmt: skip
+        wait_for(lambda: page.evaluate("bloomtrack.arrows.truth.getLatLngs().length") == 2, what="the true arrow")
+        truth = page.locator("path.arrow-truth")
+        assert truth.get_attribute("stroke") == "#d53f8c" and truth.get_attribute("stroke-dasharray") == "6 4"
+        shaft, head = page.evaluate("bloomtrack.arrows.truth.getLatLngs().map(part => part.length)")
+        assert (shaft, head) == (2, 3)  # a shaft and a head of two strokes meeting at the tip
+        tip = page.evaluate("(([s, h]) => [s[1], h[1]].map(p => [p.lat, p.lng]))(bloomtrack.arrows.truth.getLatLngs())")
+        assert tip[0] == tip[1]  # the head's strokes meet at the shaft's end
+        # the vehicle turned to its heading: the last record's, as a compass bearing
+        page.click("#pause")
+        page.wait_for_timeout(600)
+        heading = page.evaluate("bloomtrack.main.at(-1)[bloomtrack.F.heading]")
+        shown = float(page.get_attribute(".vehicle-marker", "data-heading"))
+        assert shown == pytest.approx((90.0 - np.degrees(heading)) % 360.0, abs=0.1)
+        assert f"rotate({shown:.1f}deg)" in page.get_attribute(".vehicle-marker svg", "style")
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(ARTIFACTS / "console_map_reading.png"))
+        # a new delta_ref: the front is drawn again at it, and so is its label
+        before = page.evaluate("JSON.stringify(bloomtrack.frontLayer.toGeoJSON())")
+        page.fill("#delta", "5.5")
+        page.click("#set-delta")
+        page.click("#resume")
+        wait_for(lambda: "5.5" in page.inner_text("#front-label"), what="the front's label at the new delta_ref")
+        assert page.evaluate("bloomtrack.frontLayer.toGeoJSON().features[0].properties.level_mg_m3") == 5.5
+        assert page.evaluate("JSON.stringify(bloomtrack.frontLayer.toGeoJSON())") != before
+        page.click("#pause")
+        # the pointer's coordinates, and a range and bearing between two clicks
+        a, b = (20.95, 61.45), (21.05, 61.52)
+        pt = page.evaluate(
+            f"(() => {{ const p = bloomtrack.map.latLngToContainerPoint([{a[1]}, {a[0]}]); return [p.x, p.y]; }})()"
+        )
+        box = page.locator("#map").bounding_box()
+        page.mouse.move(box["x"] + pt[0], box["y"] + pt[1])
+        under = page.evaluate(f"bloomtrack.map.containerPointToLatLng([{pt[0]}, {pt[1]}])")
+        shown = re.fullmatch(r"([\d.]+)° N, ([\d.]+)° E", page.inner_text("#cursor-coords"))
+        step = page.evaluate(f"bloomtrack.map.containerPointToLatLng([{pt[0]} + 1, {pt[1]} + 1])")
+        px_lat, px_lon = abs(step["lat"] - under["lat"]), abs(step["lng"] - under["lng"])  # one pixel, in degrees
+        assert abs(float(shown[1]) - under["lat"]) <= px_lat and abs(float(shown[2]) - under["lng"]) <= px_lon
+        page.click("#measure")
+        click_lonlat(page, *a)
+        click_lonlat(page, *b)
+        ends = page.evaluate("bloomtrack.measureDone[0].getLayers().filter(l => l.getLatLng).map(l => l.getLatLng())")
+        (lat0, lon0), (lat1, lon1) = [(p["lat"], p["lng"]) for p in ends]
+        az, _, dist = pyproj.Geod(ellps="WGS84").inv(lon0, lat0, lon1, lat1)
+        text = page.inner_text("#measure-out")  # "8.92 km, bearing 37.7°"
+        km, bearing = float(text.split(" km")[0]), float(text.split("bearing ")[1].rstrip("°"))
+        assert km * 1000 == pytest.approx(dist, rel=3e-3) and bearing == pytest.approx(az % 360, abs=0.2)
+        assert page.evaluate("bloomtrack.plan.waypoints.length") == 0 or not page.evaluate("bloomtrack.mode")
+        assert not errors, errors
+    finally:
+        page.close()
+        console.stop_all()
+
+
+def test_a_laptops_1024_by_768_screen_holds_the_whole_console(browser, server):
+    """At 1024 x 768: plot titles on one line, every plot and its legend above the fold, buttons 28 px tall or
+    more, the map's legend folded (it opens on a click) and clear of the layer switch and the colour bar."""
+    page = browser.new_page(viewport={"width": 1024, "height": 768})
+    try:
+        page.goto(f"{server.url}/?token={TOKEN}", timeout=20_000)
+        page.wait_for_function("window.bloomtrack && bloomtrack.plots && bloomtrack.plots.branch", timeout=20_000)
+        page.wait_for_timeout(300)
+        box = lambda sel: page.evaluate(  # noqa: E731
+            f"[...document.querySelectorAll('{sel}')].filter(e => e.offsetParent !== null)"
+            ".map(e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; })"
+        )
+        titles = box(".u-title")
+        assert len(titles) == 3 and all(b - t <= 20 for _, t, _, b in titles), titles
+        for sel in (".u-over", ".u-legend"):
+            assert all(b <= 768 for _, _, _, b in box(sel)), (sel, box(sel))
+        heights = page.evaluate(
+            "[...document.querySelectorAll('#side button')].map(b => b.getBoundingClientRect().height)"
+        )
+        assert min(heights) >= 28, heights
+        assert page.evaluate("document.querySelector('#legend').open") is False
+        overlap = lambda a, b: a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]  # noqa: E731
+        (legend,), (layers,), (bar,) = box("#legend"), box(".leaflet-control-layers"), box("#colorbar")
+        assert not overlap(legend, layers) and not overlap(legend, bar) and not overlap(bar, layers)
+        page.click("#legend summary")
+        assert page.evaluate("document.querySelector('#legend').open") is True and "vehicle" in page.inner_text(
+            "#legend"
+        )
+    finally:
+        page.close()

@@ -337,29 +337,44 @@ async def layer_png(request: Request):
     return Response(lay.pngs[day], media_type="image/png", headers={"Cache-Control": "max-age=3600"})
 
 
-def front_of_time(world, level: float, t: float) -> dict:
-    """The front (GeoJSON) of a world that changes in time at mission time t (on a copy: the running
+def front_of_time(world, level: float, t: float | None) -> dict:
+    """The front (GeoJSON) at `level`; of a world that changes in time, at mission time t (on a copy: the running
     mission keeps its own time on the console's world)."""
     from .layers import front_geojson as to_geojson
 
-    world = world.copy()
-    world.set_time(t)
+    if t is not None and hasattr(world, "set_time"):
+        world = world.copy()
+        world.set_time(t)
     return to_geojson([line.lonlat for line in world.front(level)], level, t)
 
 
-async def front_geojson(request: Request):
-    """The front (the world's level set); ?t=SECONDS: at that mission time, for a world that changes in time."""
-    console: Console = request.app.state.console
-    t_text = request.query_params.get("t")
-    if t_text is None or not hasattr(console.world, "set_time"):
-        return JSONResponse(console.layers.front)
+def _query_number(request: Request, key: str, low: float, high: float, wants: str) -> float | None:
+    text = request.query_params.get(key)
+    if text is None:
+        return None
     try:
-        t = float(t_text)
-        if not (math.isfinite(t) and 0.0 <= t <= 10 * 86_400.0):
-            raise ValueError
+        v = float(text)
     except ValueError:
-        return _error(422, f"front.geojson: t = {t_text!r}; expected mission seconds in [0, 864000]")
-    return JSONResponse(await asyncio.to_thread(front_of_time, console.world, console.layers.level, t))
+        v = math.nan
+    if not (math.isfinite(v) and low <= v <= high):
+        raise MissionConfigError(f"front.geojson: {key} = {text!r}; expected {wants}")
+    return v
+
+
+async def front_geojson(request: Request):
+    """The front (the world's level set) at the console's delta_ref, or ?level=MG_M3 (an operator's new
+    delta_ref); ?t=SECONDS: at that mission time, for a world that changes in time."""
+    console: Console = request.app.state.console
+    try:
+        t = _query_number(request, "t", 0.0, 10 * 86_400.0, "mission seconds in [0, 864000]")
+        level = _query_number(request, "level", 1e-6, 1e4, "a chlorophyll level in mg m-3, in (0, 10000]")
+    except MissionConfigError as exc:
+        return _error(422, str(exc))
+    moving = t is not None and hasattr(console.world, "set_time")
+    if not moving and level in (None, console.layers.level):
+        return JSONResponse(console.layers.front)
+    level = console.layers.level if level is None else level
+    return JSONResponse(await asyncio.to_thread(front_of_time, console.world, level, t if moving else None))
 
 
 @_posted(token=False)

@@ -103,7 +103,7 @@ function colorbar(scale) {
   $("colorbar").innerHTML =
     `<div>chlorophyll-a (${scale.units}, log)</div><div class="bar" style="background:linear-gradient(to right, ${stops})"></div>` +
     `<div class="ticks">${logTicks(scale.vmin, scale.vmax).map(([v, f]) => `<span style="left:${(100 * f).toFixed(1)}%">${v}</span>`).join("")}</div>` +
-    `<div><span style="color:#e6194b">━</span> front δ<sub>ref</sub> = ${S.info.level}</div>`;
+    `<div id="front-label"><span style="color:#e6194b">━</span> front δ<sub>ref</sub> = ${S.frontLevel ?? S.info.level}</div>`;
 }
 
 async function initMap() {
@@ -122,12 +122,17 @@ async function initMap() {
   S.frontLayer = frontLayer;
   const grid = graticule(info.bounds).addTo(map);
   S.track = L.polyline([], { color: "#111", weight: 2 }).addTo(map);
-  S.vehicle = L.circleMarker([0, 0], { radius: 6, color: "#fff", weight: 2, fillColor: "#111", fillOpacity: 1 });
+  // the vehicle: a triangle pointing along its heading (compass degrees, rotated in renderVehicle)
+  S.vehicle = L.marker([0, 0], {
+    interactive: false, keyboard: false,
+    icon: L.divIcon({ className: "vehicle-marker", iconSize: [22, 22], iconAnchor: [11, 11],
+      html: '<svg width="22" height="22" viewBox="-11 -11 22 22"><polygon points="0,-10 6,8 0,4 -6,8" fill="#111" stroke="#fff" stroke-width="1.5"/></svg>' }),
+  });
   S.cursor = L.circleMarker([0, 0], { radius: 7, color: "#d69e2e", weight: 3, fill: false });
-  const arrowStyle = { est: ["#2b6cb0", ""], truth: ["#000", "4 3"], seek: ["#dd6b20", ""], follow: ["#38a169", ""] };
+  // arrows with heads; the estimate drawn last (on top of the truth it is judged against)
   const arrows = L.layerGroup().addTo(map);
-  for (const [k, [color, dash]] of Object.entries(arrowStyle)) {
-    S.arrows[k] = L.polyline([], { color, weight: 3, dashArray: dash || null, interactive: false }).addTo(arrows);
+  for (const [k, { color, dash, weight }] of Object.entries(ARROW_STYLE)) {
+    S.arrows[k] = L.polyline([], { color, weight, dashArray: dash, interactive: false, className: `arrow-${k}` }).addTo(arrows);
   }
   S.planLayer = L.layerGroup().addTo(map);
   S.reviewLayer = L.layerGroup().addTo(map);   // the plan a replayed log was flown with
@@ -142,15 +147,90 @@ async function initMap() {
   for (const k of ["mean", "std"]) S.bloom[k].on("load", () => { S.bloom.loaded[k] += 1; });
   L.control.layers(days, {
     "front (δref)": frontLayer, "lon/lat grid": grid, "track": S.track,
-    "arrows: gradient est (blue), true: world's derivative (black), seek (orange), follow (green)": arrows,
+    "arrows: gradient estimate, true gradient, seek, follow (see the legend)": arrows,
     "bloom map: prior + samples (posterior mean)": S.bloom.mean,
     "bloom map: uncertainty (dark: known)": S.bloom.std,
     "bloom map: front of the posterior (gold, dashed)": S.bloom.front,
   }, { collapsed: true }).addTo(map);
   map.on("overlayadd", () => refreshBloom());
   L.control.scale({ imperial: false, maxWidth: 160 }).addTo(map);
+  legend().addTo(map);
+  cursorReadout().addTo(map);
   map.on("click", onMapClick);
   colorbar(info.scale);
+}
+
+const ARROW_STYLE = {
+  truth: { color: "#d53f8c", dash: "6 4", weight: 3, label: "true gradient (the world's derivative; simulation only)" },
+  seek: { color: "#dd6b20", dash: null, weight: 3, label: "seek term" },
+  follow: { color: "#38a169", dash: null, weight: 3, label: "follow term" },
+  est: { color: "#2b6cb0", dash: null, weight: 4, label: "gradient estimate" },
+};
+
+// what each line and mark on the map is
+function legend() {
+  const c = L.control({ position: "bottomright" });
+  c.onAdd = () => {
+    const d = L.DomUtil.create("details", "legend");
+    d.id = "legend";
+    d.open = window.innerWidth >= 1280;   // folded on a small screen: it would cover the map
+    const line = (color, dash, w, text) => `<div><svg width="26" height="8"><line x1="1" y1="4" x2="25" y2="4" stroke="${color}" stroke-width="${w}" ${dash ? `stroke-dasharray="${dash}"` : ""}/></svg> ${text}</div>`;
+    d.innerHTML = "<summary>legend</summary>" + line("#111", null, 2, "track") + ["est", "truth", "seek", "follow"].map((k) => line(ARROW_STYLE[k].color, ARROW_STYLE[k].dash, ARROW_STYLE[k].weight, ARROW_STYLE[k].label)).join("")
+      + line("#e6194b", null, 2.5, "front (δ<sub>ref</sub>)") + line("#2b6cb0", "6 4", 2, "plan") + line("#805ad5", "2 5", 2, "a replayed log's plan")
+      + '<div><svg width="26" height="12" viewBox="-13 -6 26 12"><polygon points="7,0 -5,-4 -3,0 -5,4" fill="#111"/></svg> vehicle (heading)</div>';
+    L.DomEvent.disableClickPropagation(d);
+    return d;
+  };
+  return c;
+}
+
+// the pointer's latitude and longitude, and the range/bearing tool (Measure: two clicks)
+function cursorReadout() {
+  const c = L.control({ position: "topright" });   // under the layer switch: clear of the sea off the start
+  c.onAdd = (map) => {
+    const d = L.DomUtil.create("div", "readout");
+    d.innerHTML = '<span id="cursor-coords">move the pointer over the map</span> <button id="measure" title="range and bearing between two clicks">Measure</button> <span id="measure-out"></span>';
+    L.DomEvent.disableClickPropagation(d);
+    map.on("mousemove", (e) => { $("cursor-coords").textContent = formatLatLon(e.latlng.lat, e.latlng.lng); });
+    setTimeout(() => { $("measure").onclick = toggleMeasure; }, 0);
+    return d;
+  };
+  return c;
+}
+
+function formatLatLon(lat, lon) {
+  return `${Math.abs(lat).toFixed(5)}° ${lat >= 0 ? "N" : "S"}, ${Math.abs(lon).toFixed(5)}° ${lon >= 0 ? "E" : "W"}`;
+}
+
+// range (great circle, the mean Earth radius) and initial bearing (compass degrees) from a to b, lat/lon degrees
+function rangeBearing(a, b) {
+  const R = 6371008.8, p1 = a.lat * DEG, p2 = b.lat * DEG, dl = (b.lng - a.lng) * DEG;
+  const h = Math.sin((p2 - p1) / 2) ** 2 + Math.cos(p1) * Math.cos(p2) * Math.sin(dl / 2) ** 2;
+  const range = 2 * R * Math.asin(Math.min(1, Math.sqrt(h)));
+  const y = Math.sin(dl) * Math.cos(p2), x = Math.cos(p1) * Math.sin(p2) - Math.sin(p1) * Math.cos(p2) * Math.cos(dl);
+  return [range, ((Math.atan2(y, x) / DEG) % 360 + 360) % 360];
+}
+
+function toggleMeasure() {
+  S.measure = S.measure ? null : { points: [], layer: L.layerGroup().addTo(S.map) };
+  $("measure").classList.toggle("active", !!S.measure);
+  $("measure-out").textContent = S.measure ? "click the first point" : "";
+  for (const l of S.measureDone || []) l.remove();
+  S.measureDone = [];
+}
+
+function measureClick(latlng) {
+  const m = S.measure;
+  m.points.push(latlng);
+  L.circleMarker(latlng, { radius: 4, color: "#000", weight: 2, className: "measure-point" }).addTo(m.layer);
+  if (m.points.length < 2) { $("measure-out").textContent = "click the second point"; return; }
+  const [a, b] = m.points;
+  const [range, bearing] = rangeBearing(a, b);
+  L.polyline([a, b], { color: "#000", weight: 2, dashArray: "3 3", className: "measure-line" }).addTo(m.layer);
+  $("measure-out").textContent = `${range >= 1000 ? `${(range / 1000).toFixed(2)} km` : `${range.toFixed(0)} m`}, bearing ${bearing.toFixed(1)}°`;
+  S.measureDone = [m.layer];
+  S.measure = null;
+  $("measure").classList.remove("active");
 }
 
 // ------------------------------------------------------------------------------------------------ plan
@@ -202,6 +282,7 @@ function addPoint(pt) {
 }
 
 function onMapClick(e) {
+  if (S.measure) { measureClick(e.latlng); return; }
   if (!S.mode) return;
   addPoint([Number(e.latlng.lng.toFixed(6)), Number(e.latlng.lat.toFixed(6))]);
 }
@@ -406,7 +487,10 @@ function onBatch(msg) {
     S.fleet[v].points.push([rec[S.F.lat], rec[S.F.lon]]);
   });
   if (msg.records.length && S.onReceive) S.onReceive(msg, now);
-  if (S.main.length) updateFront(S.main[S.main.length - 1][S.F.t]);
+  if (S.main.length) {
+    const last = S.main[S.main.length - 1];
+    updateFront(last[S.F.t], last[S.F.delta_ref] ?? undefined);
+  }
   for (const a of msg.alarms) addAlarm(a);
   S.status = msg.status;
   if (msg.status && msg.status.plan && !S.reviewPlan) drawReviewPlan(msg.status.plan);
@@ -466,19 +550,24 @@ function togglePlay() {
   }, tick_s * 1000);
 }
 
-// a front that moves (info.front_step_s): the world's front at the mission's time, one fetch per step
-async function updateFront(t) {
+// the front drawn: the world's level set at the delta_ref being tracked (an operator's new delta_ref redraws
+// it, and its label), and for a front that moves (info.front_step_s) at the mission's time, one fetch per step
+async function updateFront(t, level) {
   const fs = S.info.front_step_s;
-  if (!fs || !S.frontLayer) return;
-  const step = Math.floor(t / fs);
-  if (step === S.frontStep) return;
-  S.frontStep = step;
-  const r = await fetch(`/api/front.geojson?t=${step * fs}`);
-  if (!r.ok || S.frontStep !== step) return;
+  if (!S.frontLayer) return;
+  const step = fs ? Math.floor(t / fs) : null;
+  const lvl = level ?? S.info.level;
+  if (step === S.frontStep && lvl === (S.frontLevel ?? S.info.level)) return;
+  S.frontStep = step; S.frontLevel = lvl;
+  const q = new URLSearchParams({ level: lvl });
+  if (fs) q.set("t", step * fs);
+  const r = await fetch(`/api/front.geojson?${q}`);
+  if (!r.ok || S.frontStep !== step || S.frontLevel !== lvl) return;
   const geo = await r.json();
   S.frontLayer.clearLayers();
   S.frontLayer.addData(geo);
-  S.frontT = step * fs;
+  S.frontT = fs ? step * fs : null;
+  colorbar(S.info.scale);
 }
 
 // an event's severity: a fault ends the mission or breaks a part of it, a warning needs the operator's eye,
@@ -548,7 +637,22 @@ function arrowEnd(lat, lon, ux, uy, lengthM) {
 
 function setArrow(key, lat, lon, ux, uy, lengthM) {
   const end = ux === null || uy === null ? null : arrowEnd(lat, lon, ux, uy, lengthM);
-  S.arrows[key].setLatLngs(end ? [[lat, lon], end] : []);
+  if (!end) { S.arrows[key].setLatLngs([]); return; }
+  // the head: two strokes a quarter of the length back from the tip, 25 degrees either side
+  const n = Math.hypot(ux, uy), a = Math.atan2(uy / n, ux / n), head = 0.25 * lengthM;
+  const side = (d) => arrowEnd(end[0], end[1], Math.cos(a + Math.PI + d), Math.sin(a + Math.PI + d), head);
+  S.arrows[key].setLatLngs([[[lat, lon], end], [side(25 * DEG), end, side(-25 * DEG)]]);
+}
+
+// the vehicle marker at a record, turned to its heading (the log's is mathematical: radians from east)
+function renderVehicle(r) {
+  const F = S.F;
+  S.vehicle.setLatLng([r[F.lat], r[F.lon]]).addTo(S.map);
+  const el = S.vehicle.getElement();
+  if (!el || r[F.heading] === null) return;
+  const compass = ((90 - r[F.heading] / DEG) % 360 + 360) % 360;
+  el.firstChild.style.transform = `rotate(${compass.toFixed(1)}deg)`;
+  el.dataset.heading = compass.toFixed(1);
 }
 
 function showAt(k, moveVehicle) {
@@ -561,7 +665,7 @@ function showAt(k, moveVehicle) {
   setArrow("truth", lat, lon, r[F.grad_true_x], r[F.grad_true_y], len);
   setArrow("seek", lat, lon, r[F.seek_x], r[F.seek_y], len * 0.8);
   setArrow("follow", lat, lon, r[F.follow_x], r[F.follow_y], len * 0.8);
-  if (moveVehicle) { S.vehicle.setLatLng([lat, lon]).addTo(S.map); }
+  if (moveVehicle) { renderVehicle(r); }
   else { S.cursor.setLatLng([lat, lon]).addTo(S.map); }
 }
 
@@ -642,19 +746,25 @@ async function refreshBloom() {
 
 function makePlots() {
   const w = (id) => Math.max($(id).clientWidth, 200);
-  const common = (id, title) => ({ title, width: w(id), height: 170, scales: { x: { time: false } }, legend: { show: true }, cursor: { drag: { x: false, y: false } } });
+  const h = window.innerHeight < 850 ? 125 : 170;   // a laptop's 768 px: the plots and their legends above the fold
+  const common = (id, title) => ({ title, width: w(id), height: h, scales: { x: { time: false } }, legend: { show: true }, cursor: { drag: { x: false, y: false } } });
   S.plots.chl = new uPlot(Object.assign(common("plot-chl", "chlorophyll (mg m-3) vs δref"), {
     series: [{ label: "t (s)" }, { label: "measured", stroke: "#a0aec0" }, { label: "filtered", stroke: "#2f855a", width: 1.5 }, { label: "δref", stroke: "#e6194b", dash: [6, 4] }],
   }), [[], [], [], []], $("plot-chl"));
-  S.plots.grad = new uPlot(Object.assign(common("plot-grad", "gradient error vs the world's derivative (rad)"), {
+  S.plots.grad = new uPlot(Object.assign(common("plot-grad", "gradient error (rad) vs the world's derivative"), {
     series: [{ label: "t (s)" }, { label: "|est − true|", stroke: "#2b6cb0" }],
   }), [[], []], $("plot-grad"));
   const branches = S.info.codes.branches;
   S.plots.branch = new uPlot(Object.assign(common("plot-branch", "behaviour-tree branch"), {
+    legend: { show: false },   // one series, named by the title; its value is the y axis' label
     series: [{ label: "t (s)" }, { label: "branch", stroke: "#805ad5", paths: uPlot.paths.stepped({ align: 1 }), value: (u, v) => (v === null ? "—" : branches[v]) }],
     axes: [{}, { size: 80, splits: () => branches.map((_, i) => i), values: (u, vals) => vals.map((v) => branches[v] || "") }],
     scales: { x: { time: false }, y: { range: [-0.5, branches.length - 0.5] } },
   }), [[], []], $("plot-branch"));
+  for (const u of Object.values(S.plots)) {   // a title cut to one line keeps its whole text as a tooltip
+    const t = u.root.querySelector(".u-title");
+    if (t) t.title = t.textContent;
+  }
 }
 
 // ------------------------------------------------------------------------------------------------ controls
@@ -759,6 +869,8 @@ async function main() {
   $("day").textContent = S.info.mission_day;
   await initMap();
   makePlots();
+  S.map.invalidateSize();   // the plots took their height below the map: fit the map to what is left
+  S.map.fitBounds(S.info.bounds);
   wire();
   setPlanFromDoc(S.info.plan);
   $("delta").value = S.info.level;
