@@ -97,7 +97,7 @@ run export-rostopics trial/log ros
 run replay ros -o rep
 run export-bag trial/log trial.mcap
 run replay trial.mcap -o rep_bag
-run mission "$ROOT/configs/paper_mission.toml" -o paper --no-figures --set limits.max_time_s=1800 --set data.kernel=pori_2021-04-17_olci300m
+run mission "$ROOT/configs/paper_mission.toml" -o paper --no-figures --set limits.max_time_s=1800
 run bloom-map paper/log
 test -s paper/bloom_map.nc || { echo "bloom-map wrote no paper/bloom_map.nc"; exit 1; }
 # fetch without credentials: one line saying what to do, exit 2 (never a traceback)

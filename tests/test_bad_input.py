@@ -14,6 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from bloomtrack.cli import app
+from conftest import SYNTHETIC_KERNEL
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -49,7 +50,7 @@ def test_a_truncated_netcdf_is_damaged_for_every_command_that_reads_one(truncate
         ["data", "plot", str(truncated), "--time", "2021-04-17", "-o", str(tmp_path / "p.png")],
         ["train", "--data", str(truncated), "--day", "2021-04-17", "-o", str(tmp_path / "k.json")],
         ["mission", str(ROOT / "configs/paper_mission.toml"), "--data-dir", str(d), "-o", str(tmp_path / "m")],
-        # the world fine, the training file damaged
+        # the world fine, the training file damaged (read when the kernel is trained)
         [
             "mission",
             str(ROOT / "configs/paper_mission.toml"),
@@ -57,6 +58,8 @@ def test_a_truncated_netcdf_is_damaged_for_every_command_that_reads_one(truncate
             str(model.parent),
             "--set",
             f"data.training={truncated}",
+            "--set",
+            "data.kernel=none",  # trained again (the config names the shipped kernel)
             "-o",
             str(tmp_path / "m2"),
         ],
@@ -97,7 +100,9 @@ def test_non_finite_values_are_refused(value, tmp_path):
 @pytest.mark.slow
 def test_metrics_json_is_strict_json_with_null_for_missing_numbers(tmp_path):
     """A mission that never reaches the front has no tracking numbers: null, which JavaScript parses."""
-    r = runner.invoke(app, ["mission", "--set", "limits.max_time_s=30", "-o", str(tmp_path / "m")])
+    SYNTHETIC_KERNEL.save(tmp_path / "kernel.json")  # no training: the scenario's kernel
+    kernel = f'data.kernel="{tmp_path / "kernel.json"}"'
+    r = runner.invoke(app, ["mission", "--set", "limits.max_time_s=30", "--set", kernel, "-o", str(tmp_path / "m")])
     assert r.exit_code == 0, r.output
 
     def refuse(name):

@@ -126,7 +126,7 @@ def test_a_field_trial_log_is_refused_by_name(tmp_path):
         app,
         [
             "mission", str(ROOT / "configs" / "field_trial.toml"), "-o", str(out), "--data-dir", str(REAL_DATA_DIR),
-            "--set", "limits.max_time_s=60",
+            "--set", "limits.max_time_s=60", "--set", "data.kernel=pori_2021-04-17_olci300m",  # no training
         ],
     )  # fmt: skip
     assert r.exit_code == 0, r.output

@@ -32,7 +32,7 @@ def readme_commands() -> list[str]:
 def header(plan: Path) -> tuple[str, str]:
     """A plan's command (its `#   bloomtrack ...` line and continuations) and its `# ends:` line."""
     text = plan.read_text()
-    command = re.search(r"^#\s+(bloomtrack .*?)$(?:\n#\s+(--.*?)$)?", text, flags=re.M)
+    command = re.search(r"^#\s+(bloomtrack .*?)$(?:\n#\s+(-.*?)$)?", text, flags=re.M)
     ends = re.search(r"^# ends: (.*)$", text, flags=re.M)
     assert command and ends, f"{plan.name}: its first lines name the command and how it ends"
     return " ".join(p.rstrip(" \\") for p in command.groups() if p), ends.group(1)

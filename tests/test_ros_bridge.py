@@ -301,13 +301,13 @@ def test_zenoh_liveliness_tokens_are_rmw_zenohs():
 
 @pytest.mark.slow
 def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(real_files, tmp_path):
-    """From a start near the front (engaged in about 7 minutes) the bridge tracks, and publishes the
-    gradient topic: unit length, per degree of lon and lat, at the virtual position."""
+    """From a start on the front (engaged once the estimator has a gradient, at 199 s) the bridge tracks, and
+    publishes the gradient topic: unit length, per degree of lon and lat, at the virtual position."""
     from bloomtrack.geo import metres_per_degree_at
 
     cfg = load_config(
         ROOT / "configs" / "paper_mission.toml",
-        ["limits.max_time_s=700.0", "start.lon=21.11157", "start.lat=61.51412"],
+        ["limits.max_time_s=400.0", "start.lon=21.1190", "start.lat=61.51412"],
     )
     live, link, vehicle = fly(cfg, "zenoh", tmp_path / "bridge")
     log = read_log(tmp_path / "bridge" / "log")
