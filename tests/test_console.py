@@ -908,3 +908,39 @@ def test_a_laptops_1024_by_768_screen_holds_the_whole_console(browser, server):
         )
     finally:
         page.close()
+
+
+def test_a_second_tab_draws_the_running_missions_route(browser, server, console):
+    """The route the operator started is drawn by a viewer that opens later without the token, and again when
+    the operator sends a new plan under way."""
+    page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+    viewer = None
+    try:
+        page.click("#plan-clear")
+        page.click("#mode-waypoints")
+        for lon, lat in WATER:
+            page.fill("#plan-coords", f"{lon}, {lat}")
+            page.press("#plan-coords", "Enter")
+        wait_for(lambda: page.inner_text("#plan-msg").startswith("plan accepted: 2 leg(s)"), what="the plan")
+        page.fill("#speedup", "20")
+        page.click("#start")
+        wait_for(lambda: records(page) > 5, what="the mission's records")
+        viewer, viewer_errors = open_page(browser, server.url + "/")
+        wait_for(lambda: viewer.locator("path.review-point").count() == 3, what="the route in the second tab")
+        assert viewer.locator("path.review-route").count() == 1
+        name = page.evaluate("bloomtrack.session")
+        ok = page.evaluate(
+            """(token) => fetch('/api/sessions/' + bloomtrack.session + '/command', {method: 'POST',
+                headers: {'Content-Type': 'application/json', 'X-Bloomtrack-Token': token},
+                body: JSON.stringify({kind: 'set_plan', value: [[20.95, 61.495]]})}).then(r => r.status)""",
+            TOKEN,
+        )
+        assert ok == 200
+        wait_for(lambda: viewer.locator("path.review-point").count() == 2, what="the new route in the second tab")
+        assert console.sessions[name].status()["plan"]["plan"]["waypoints"] == [[20.95, 61.495]]
+        assert not errors and not viewer_errors, (errors, viewer_errors)
+    finally:
+        page.close()
+        if viewer is not None:
+            viewer.close()
+        console.stop_all()

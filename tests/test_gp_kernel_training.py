@@ -151,3 +151,47 @@ def test_flush_to_zero_block_flushes_subnormals_and_restores_the_environment():
         assert (tiny * 1e-10)[0] == 0.0
     assert not _fpenv.flush_to_zero_active()
     assert (tiny * 1e-10)[0] > 0.0
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_training_at_once_and_writes_nothing(tmp_path):
+    """SIGINT to `bloomtrack train` alone (kill -INT; a terminal's Ctrl-C also reaches the workers) while two
+    starts of about a minute each run in worker processes: it ends within 3 s, exit 130, one line says so, no
+    kernel file, no worker left running."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import REAL_DATA_DIR
+
+    out = tmp_path / "k.json"
+    cmd = [sys.executable, "-c", "from bloomtrack.cli import app; app()", "train", "--data",
+           str(REAL_DATA_DIR / "finland_ocean_color_14_04_17_04.nc"), "--day", "2021-04-17", "--points", "3000",
+           "--starts", "2", "--workers", "2", "-o", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        first = proc.stdout.readline()  # "training on ...": the starts are under way
+        assert first.startswith("training on"), first
+        time.sleep(2.0)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)  # to the command only (kill -INT, a supervisor): its workers must be ended
+        rest, _ = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, first + rest
+    assert "start 1/2" not in rest, rest  # it was stopped, not finished
+    assert took < 3.0, f"{took:.1f} s after Ctrl-C"
+    assert "interrupted: training stopped, nothing written to" in rest and not out.exists()
+    for _ in range(40):  # the workers end with it: its process group empties (within 2 s)
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise AssertionError("worker processes outlived the interrupted training")

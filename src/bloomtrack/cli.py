@@ -301,7 +301,13 @@ def train(
             + ("" if r.success else f" (not converged: {r.message})")
         )
 
-    fit = train_kernel(days, noise_std, n_starts=starts, seed=seed, workers=n_workers, frame=frame, progress=progress)
+    try:
+        fit = train_kernel(
+            days, noise_std, n_starts=starts, seed=seed, workers=n_workers, frame=frame, progress=progress
+        )
+    except KeyboardInterrupt:
+        _say(f"interrupted: training stopped, nothing written to {out}")
+        raise typer.Exit(code=130) from None
     if time_scale_cells:
         from .gp.training import fit_time_scale
         from .gp.training import time_scale_cells as cells_of

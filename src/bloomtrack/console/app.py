@@ -179,6 +179,9 @@ class Console:
             return self._begin(session, loop, self.cfg, Path(logdir).parent / "mission.mcap")
 
     def _begin(self, session: MissionSession, loop, cfg: MissionConfig, mcap: Path) -> MissionSession:
+        from .session import route_document
+
+        session.route = route_document(cfg)
         if self.foxglove is not None:  # the same records on the Foxglove server, and to the mission's MCAP
             mcap.parent.mkdir(parents=True, exist_ok=True)
             from .foxglove_stream import plan_geojson

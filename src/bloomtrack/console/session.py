@@ -130,6 +130,7 @@ class MissionSession:
         self._thread = threading.Thread(target=self._main, name=f"mission-{name}", daemon=True)
         self.result = None
         self.on_end: list[Callable[[], None]] = []  # called once the mission's thread is done
+        self.route: dict | None = None  # the route flown (route_document), for every viewer's map
 
     # ------------------------------------------------------------------ the thread
     def start(self) -> None:
@@ -191,6 +192,8 @@ class MissionSession:
                 ok, text = core.command(Command(t, kind, value))
             if ok and kind in ("pause", "resume"):
                 self.state = "paused" if kind == "pause" else "running"
+            if ok and kind == "set_plan" and self.route is not None:  # every viewer draws the new route
+                self.route = {"plan": {**self.route["plan"], "waypoints": [list(map(float, w)) for w in value]}}
             self.events.append({"t": t, "command": kind, "value": value, "accepted": ok, "text": text})
             reply.put((ok, text))
 
@@ -309,7 +312,19 @@ class MissionSession:
             "steps": len(recs),
             "t": recs[-1][1] if recs else 0.0,
             "logdir": str(self.logdir),
+            "plan": self.route,
         }
+
+
+def route_document(cfg) -> dict:
+    """The route of a config as viewers draw it: {plan: {start, waypoints, area}} (lon, lat)."""
+    return {
+        "plan": {
+            "start": [cfg.start.lon, cfg.start.lat],
+            "waypoints": [list(map(float, w)) for w in cfg.plan.waypoints],
+            "area": [list(map(float, a)) for a in cfg.plan.area],
+        }
+    }
 
 
 @dataclass
@@ -371,11 +386,11 @@ class ReplaySession:
 
 
 def _logged_plan(meta: dict, logdir: Path) -> dict | None:
-    """The plan a log was flown with (its config's, as a plan document), for the replay's map; None without one."""
-    from ..mission.config import MissionConfigError, from_log_dict, plan_document
+    """The route a log was flown with (its config's, route_document), for the replay's map; None without one."""
+    from ..mission.config import MissionConfigError, from_log_dict
 
     try:
-        return plan_document(from_log_dict(meta["config"], f"{logdir}/meta.json"))
+        return route_document(from_log_dict(meta["config"], f"{logdir}/meta.json"))
     except (KeyError, TypeError, MissionConfigError):
         return None
 

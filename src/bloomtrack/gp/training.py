@@ -181,6 +181,17 @@ def _bounds_and_box(days):
     return list(zip(lo, hi)), box_lo, box_hi
 
 
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """End a pool's worker processes at once (ProcessPoolExecutor.terminate_workers from Python 3.14; before it,
+    the pool's own process table) and the pool without waiting for them."""
+    if hasattr(pool, "terminate_workers"):
+        pool.terminate_workers()
+        return
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _init_worker() -> None:
     """Worker initialiser: one BLAS thread per process, so parallel starts do not oversubscribe the
     cores (BLAS then runs in this thread), and subnormals flushed to zero (see _fpenv)."""
@@ -240,11 +251,16 @@ def train_kernel(
     jobs = [(x0, days, noise_var, bounds, analytic_gradient) for x0 in starts]
     results: list[StartResult] = []
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker)
+        try:
             for k, res in enumerate(pool.map(_run_start, jobs)):
                 results.append(res)
                 if progress:
                     progress(k + 1, n_starts, res)
+        except BaseException:  # Ctrl-C (or a failed start): stop now, not after the starts under way
+            _stop_workers(pool)
+            raise
+        pool.shutdown()
     else:
         from threadpoolctl import threadpool_limits
 

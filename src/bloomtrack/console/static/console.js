@@ -176,7 +176,7 @@ function legend() {
     d.open = window.innerWidth >= 1280;   // folded on a small screen: it would cover the map
     const line = (color, dash, w, text) => `<div><svg width="26" height="8"><line x1="1" y1="4" x2="25" y2="4" stroke="${color}" stroke-width="${w}" ${dash ? `stroke-dasharray="${dash}"` : ""}/></svg> ${text}</div>`;
     d.innerHTML = "<summary>legend</summary>" + line("#111", null, 2, "track") + ["est", "truth", "seek", "follow"].map((k) => line(ARROW_STYLE[k].color, ARROW_STYLE[k].dash, ARROW_STYLE[k].weight, ARROW_STYLE[k].label)).join("")
-      + line("#e6194b", null, 2.5, "front (δ<sub>ref</sub>)") + line("#2b6cb0", "6 4", 2, "plan") + line("#805ad5", "2 5", 2, "a replayed log's plan")
+      + line("#e6194b", null, 2.5, "front (δ<sub>ref</sub>)") + line("#2b6cb0", "6 4", 2, "plan") + line("#805ad5", "2 5", 2, "the session's route (as flown)")
       + '<div><svg width="26" height="12" viewBox="-13 -6 26 12"><polygon points="7,0 -5,-4 -3,0 -5,4" fill="#111"/></svg> vehicle (heading)</div>';
     L.DomEvent.disableClickPropagation(d);
     return d;
@@ -493,7 +493,7 @@ function onBatch(msg) {
   }
   for (const a of msg.alarms) addAlarm(a);
   S.status = msg.status;
-  if (msg.status && msg.status.plan && !S.reviewPlan) drawReviewPlan(msg.status.plan);
+  if (msg.status && msg.status.plan && JSON.stringify(msg.status.plan) !== S.reviewPlan) drawReviewPlan(msg.status.plan);
   S.dirty = true;
 }
 
@@ -501,13 +501,14 @@ function onBatch(msg) {
 // A finished mission or a replayed log is reviewed at one record: the map's arrows and cursor, the state
 // table, the plots' cursors and the alarms (those until then) all show that record; Play moves it at a
 // chosen pace; Back to live leaves the review.
+// the session's route (a replayed log's, or the running mission's as flown: every viewer draws it)
 function drawReviewPlan(doc) {
-  S.reviewPlan = doc;
+  S.reviewPlan = JSON.stringify(doc);
   const p = doc.plan, g = S.reviewLayer;
   g.clearLayers();
   const route = (p.start && p.start[0] !== null ? [p.start] : []).concat(p.waypoints || []);
   if (route.length > 1) L.polyline(route.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 2, dashArray: "2 5", className: "review-route" }).addTo(g);
-  route.forEach(([x, y], i) => L.circleMarker([y, x], { radius: 4, color: "#805ad5", weight: 2, fillOpacity: 0.3, className: "review-point" }).bindTooltip(i === 0 && p.start ? "start (the log's plan)" : `waypoint ${i - (p.start ? 1 : 0)} (the log's plan)`).addTo(g));
+  route.forEach(([x, y], i) => L.circleMarker([y, x], { radius: 4, color: "#805ad5", weight: 2, fillOpacity: 0.3, className: "review-point" }).bindTooltip(i === 0 && p.start ? "start (the session's route)" : `waypoint ${i - (p.start ? 1 : 0)} (the session's route)`).addTo(g));
   if ((p.area || []).length > 2) L.polygon(p.area.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 1, fillOpacity: 0.03, dashArray: "2 5", interactive: false, className: "review-area" }).addTo(g);
 }
 
