@@ -486,3 +486,25 @@ def test_ctrl_c_ends_a_mission_with_the_metrics_and_report_of_what_was_flown(tmp
     assert (out / "report.md").exists() and (out / "log" / "trajectory.nc").exists()
     events = [json.loads(x) for x in (out / "log" / "events.jsonl").read_text().splitlines()]
     assert events[-1]["code"] == REASONS.index("interrupted")
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_a_mission_trains_its_kernel_stops_at_once_and_leaves_no_folder(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "m"
+    cfg = str(ROOT / "configs" / "paper_mission.toml")
+    cmd = [sys.executable, "-c", "from bloomtrack.cli import app; app()", "mission", cfg,
+           "--set", "data.kernel=none", "--set", "data.training_points=3000", "-o", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    first = proc.stdout.readline()
+    assert first.startswith("kernel: training on"), first
+    time.sleep(1.5)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and time.monotonic() - t0 < 3.0, first + rest
+    assert "interrupted: `bloomtrack mission` stopped (nothing was written" in rest and not out.exists()

@@ -132,20 +132,27 @@ def command(typer_app: typer.Typer, name: str):
     def wrap(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
+            import shutil
+
             from . import outputs
 
             outputs.CREATED.clear()
             try:
                 return fn(*args, **kwargs)
             except (*INPUT_ERRORS, ModuleNotFoundError) as exc:
-                import shutil
-
                 why = missing_extra(exc, name) if isinstance(exc, ModuleNotFoundError) else str(exc)
                 if why is None:
                     raise
                 for made in reversed(outputs.CREATED):  # what this failed run made: no empty folder left
                     shutil.rmtree(made, ignore_errors=True)
                 _fail(why)
+            except KeyboardInterrupt:  # Ctrl-C outside a mission loop (training, loading): no empty folder left
+                empty = [d for d in outputs.CREATED if d.is_dir() and not any(p.is_file() for p in d.rglob("*"))]
+                for made in reversed(empty):
+                    shutil.rmtree(made, ignore_errors=True)
+                gone = f" (nothing was written: {', '.join(map(str, empty))} removed)" if empty else ""
+                _say(f"interrupted: `bloomtrack {name}` stopped{gone}")
+                raise typer.Exit(code=130) from None
 
         return typer_app.command(name)(run)
 
