@@ -944,3 +944,42 @@ def test_a_second_tab_draws_the_running_missions_route(browser, server, console)
         if viewer is not None:
             viewer.close()
         console.stop_all()
+
+
+def test_the_track_coloured_by_measured_against_the_satellite_prior(browser, server, console):
+    """Each record carries the previous days' mean where the vehicle is (the prior the bloom map starts from);
+    the layer colours the track by measured / prior, each run of one class drawn in that class's colour."""
+    page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+    try:
+        page.fill("#speedup", "200")
+        page.click("#start")
+        wait_for(lambda: (page.evaluate("bloomtrack.session") or "").startswith("mission-") and records(page) > 300,
+                 what="the mission's records")  # fmt: skip
+        page.click("#pause")
+        page.hover(".leaflet-control-layers")
+        page.locator(".leaflet-control-layers-overlays label", has_text="measured vs the previous").locator(
+            "input"
+        ).check()
+        page.wait_for_timeout(500)
+        # the records drawn so far and their runs, read at once (the stream may still be delivering)
+        recs, runs, colors = page.evaluate(
+            "[bloomtrack.main.slice(0, bloomtrack.dev.upto), bloomtrack.dev.runs,"
+            " bloomtrack.dev.layer.getLayers().map(l => l.options.color)]"
+        )
+        assert len(recs) > 300
+        F = {name: k for k, name in enumerate(RECORD_FIELDS)}
+        for r in recs[:: max(len(recs) // 20, 1)]:  # the prior at the vehicle: the console's, as the bloom map's
+            want = console.prior.value_lonlat([r[F["lon"]]], [r[F["lat"]]])[0]
+            assert r[F["chl_prior"]] == pytest.approx(float(want), rel=1e-9)
+        ratio = np.log10([r[F["chl_measured"]] / r[F["chl_prior"]] for r in recs])
+        cls = np.searchsorted([-0.3, -0.1, -0.03, 0.03, 0.1, 0.3], ratio, side="right")
+        assert runs and sum(run["k1"] - run["k0"] + 1 for run in runs) == len(recs)
+        for run in runs:
+            assert set(cls[run["k0"] : run["k1"] + 1]) == {run["cls"]}, run
+        palette = ["#2166ac", "#67a9cf", "#d1e5f0", "#bdbdbd", "#fddbc7", "#ef8a62", "#b2182b"]
+        assert colors == [palette[run["cls"]] for run in runs]
+        assert page.evaluate("bloomtrack.map.hasLayer(bloomtrack.dev.layer)")
+        assert not errors, errors
+    finally:
+        page.close()
+        console.stop_all()

@@ -86,6 +86,11 @@ class Console:
             )
         return cfg, validate_route(cfg, self.world.chart(), source)
 
+    def prior_value(self):
+        """(lon, lat) -> the previous days' mean there (NaN off it), for the track coloured by measured vs prior."""
+        prior = self.prior
+        return None if prior is None else (lambda lon, lat: prior.value_at(*prior.frame.to_xy_scalar(lon, lat)))
+
     def plans_dir(self) -> Path:
         d = self.out / "plans"
         d.mkdir(parents=True, exist_ok=True)
@@ -166,6 +171,7 @@ class Console:
                 logdir,
                 speedup=speedup,
                 vehicles=cfg.fleet.vehicles,
+                prior_value=self.prior_value(),
             )
             return self._begin(session, loop, cfg, out / "mission.mcap")
 
@@ -175,7 +181,9 @@ class Console:
         with self._lock:
             if self.active_mission() is not None:
                 raise MissionConfigError("a mission is already running: abort it or wait for its end")
-            session = MissionSession(name, run, self.world.frame, None, logdir, speedup=None, live=True)
+            session = MissionSession(
+                name, run, self.world.frame, None, logdir, speedup=None, live=True, prior_value=self.prior_value()
+            )
             return self._begin(session, loop, self.cfg, Path(logdir).parent / "mission.mcap")
 
     def _begin(self, session: MissionSession, loop, cfg: MissionConfig, mcap: Path) -> MissionSession:

@@ -32,6 +32,7 @@ RECORD_FIELDS = (
     "chl_measured",
     "chl_filtered",
     "chl_true",
+    "chl_prior",  # the previous days' mean (what the satellite said before the mission) where the vehicle is
     "delta_ref",
     "grad_est_x",
     "grad_est_y",
@@ -112,8 +113,10 @@ class MissionSession:
         clock: Callable[[], float] = time.monotonic,
         live: bool = False,
         vehicles: int = 1,
+        prior_value: Callable[[float, float], float] | None = None,
     ) -> None:
         self.name, self.logdir, self.frame = name, Path(logdir), frame
+        self._prior_value = prior_value  # (lon, lat) -> the previous days' mean there (None: no prior)
         self.live = live  # a live vehicle (a bridge): it sets the pace; no truth
         self._run, self._truth_gradient = run, truth_gradient
         self.speedup = speedup
@@ -203,6 +206,7 @@ class MissionSession:
         gx = gy = math.nan
         if self._truth_gradient is not None:
             gx, gy = self._truth_gradient(x, y)
+        prior = self._prior_value(lon, lat) if self._prior_value is not None else math.nan
         rec = [
             len(self.telemetry.records),
             t,
@@ -212,6 +216,7 @@ class MissionSession:
             _num(row[COL.chl_measured]),
             _num(d.chl_filtered),
             _num(row[COL.chl_true]),
+            _num(prior),
             _num(d.delta_ref),
             _num(d.grad_est_x),
             _num(d.grad_est_y),

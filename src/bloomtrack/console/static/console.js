@@ -134,6 +134,8 @@ async function initMap() {
   for (const [k, { color, dash, weight }] of Object.entries(ARROW_STYLE)) {
     S.arrows[k] = L.polyline([], { color, weight, dashArray: dash, interactive: false, className: `arrow-${k}` }).addTo(arrows);
   }
+  // the track coloured by what the vehicle measured against what the satellite said before (the prior)
+  S.dev = { layer: L.layerGroup(), renderer: L.canvas(), upto: 0, runs: [], line: null };
   S.planLayer = L.layerGroup().addTo(map);
   S.reviewLayer = L.layerGroup().addTo(map);   // the plan a replayed log was flown with
   // the live bloom map: the previous days' mean conditioned on the session's samples (bloomtrack.bloommap)
@@ -151,6 +153,7 @@ async function initMap() {
     "bloom map: prior + samples (posterior mean)": S.bloom.mean,
     "bloom map: uncertainty (dark: known)": S.bloom.std,
     "bloom map: front of the posterior (gold, dashed)": S.bloom.front,
+    "track: measured vs the previous days' satellite mean (blue: less, red: more)": S.dev.layer,
   }, { collapsed: true }).addTo(map);
   map.on("overlayadd", () => refreshBloom());
   L.control.scale({ imperial: false, maxWidth: 160 }).addTo(map);
@@ -177,7 +180,8 @@ function legend() {
     const line = (color, dash, w, text) => `<div><svg width="26" height="8"><line x1="1" y1="4" x2="25" y2="4" stroke="${color}" stroke-width="${w}" ${dash ? `stroke-dasharray="${dash}"` : ""}/></svg> ${text}</div>`;
     d.innerHTML = "<summary>legend</summary>" + line("#111", null, 2, "track") + ["est", "truth", "seek", "follow"].map((k) => line(ARROW_STYLE[k].color, ARROW_STYLE[k].dash, ARROW_STYLE[k].weight, ARROW_STYLE[k].label)).join("")
       + line("#e6194b", null, 2.5, "front (δ<sub>ref</sub>)") + line("#2b6cb0", "6 4", 2, "plan") + line("#805ad5", "2 5", 2, "the session's route (as flown)")
-      + '<div><svg width="26" height="12" viewBox="-13 -6 26 12"><polygon points="7,0 -5,-4 -3,0 -5,4" fill="#111"/></svg> vehicle (heading)</div>';
+      + '<div><svg width="26" height="12" viewBox="-13 -6 26 12"><polygon points="7,0 -5,-4 -3,0 -5,4" fill="#111"/></svg> vehicle (heading)</div>'
+      + `<div>track coloured (a layer): measured ÷ the previous days' mean <span class="devkey">${DEV_COLORS.map((c, i) => `<i style="background:${c}" title="${i === 0 ? "< ×0.5" : i === 6 ? "> ×2" : `10^${DEV_EDGES[i - 1]} to 10^${DEV_EDGES[i]}`}"></i>`).join("")}</span> ×0.5 … ×2</div>`;
     L.DomEvent.disableClickPropagation(d);
     return d;
   };
@@ -379,6 +383,7 @@ function subscribe(name, kind) {
   for (const f of Object.values(S.fleet)) { f.line.remove(); f.marker.remove(); }
   S.fleet = {};
   S.track.setLatLngs([]);
+  if (S.dev) { S.dev.layer.clearLayers(); S.dev.upto = 0; S.dev.runs = []; S.dev.line = null; }
   $("alarms").innerHTML = "";
   $("slider").disabled = true;
   leaveReview();
@@ -645,6 +650,35 @@ function setArrow(key, lat, lon, ux, uy, lengthM) {
   S.arrows[key].setLatLngs([[[lat, lon], end], [side(25 * DEG), end, side(-25 * DEG)]]);
 }
 
+// measured / prior on a log scale, in seven classes: blue where the water holds less chlorophyll than the
+// previous days' satellite mean said, red where it holds more (the edges: factors 10^±0.03, ±0.1, ±0.3)
+const DEV_EDGES = [-0.3, -0.1, -0.03, 0.03, 0.1, 0.3];
+const DEV_COLORS = ["#2166ac", "#67a9cf", "#d1e5f0", "#bdbdbd", "#fddbc7", "#ef8a62", "#b2182b"];
+
+function devClass(r) {
+  const m = r[S.F.chl_measured], p = r[S.F.chl_prior];
+  if (m === null || p === null || !(m > 0) || !(p > 0)) return null;
+  const d = Math.log10(m / p);
+  let k = 0;
+  while (k < DEV_EDGES.length && d >= DEV_EDGES[k]) k += 1;
+  return k;
+}
+
+// the new records onto the coloured track: a polyline per run of one class (a canvas, so runs are cheap)
+function extendDevTrack() {
+  const D = S.dev, F = S.F, recs = S.main;
+  for (let k = D.upto; k < recs.length; k++) {
+    const cls = devClass(recs[k]), pt = [recs[k][F.lat], recs[k][F.lon]];
+    const run = D.runs[D.runs.length - 1];
+    if (cls === null) { D.line = null; continue; }
+    if (D.line && run.cls === cls) { D.line.addLatLng(pt); run.k1 = k; continue; }
+    const start = D.line ? [D.line.getLatLngs().at(-1), pt] : [pt];   // joined to the run before
+    D.line = L.polyline(start, { color: DEV_COLORS[cls], weight: 4, renderer: D.renderer, interactive: false }).addTo(D.layer);
+    D.runs.push({ k0: k, k1: k, cls });
+  }
+  D.upto = recs.length;
+}
+
 // the vehicle marker at a record, turned to its heading (the log's is mathematical: radians from east)
 function renderVehicle(r) {
   const F = S.F;
@@ -682,6 +716,7 @@ function render() {
   S.dirty = false;
   const F = S.F, recs = S.main;
   S.track.setLatLngs(recs.map((r) => [r[F.lat], r[F.lon]]));
+  if (S.F.chl_prior !== undefined) extendDevTrack();
   for (const f of Object.values(S.fleet)) {
     f.line.setLatLngs(f.points);
     if (f.points.length) f.marker.setLatLng(f.points[f.points.length - 1]).addTo(S.map);
