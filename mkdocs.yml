@@ -7,6 +7,17 @@ theme:
   name: material
 exclude_docs: |
   gen_reference.py
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
+            docstring_style: sphinx
 validation:
   links:
     absolute_links: warn
@@ -27,6 +38,7 @@ nav:
   - Reference:
       - Commands: reference/cli.md
       - Config keys: reference/config.md
+      - Python API: reference/api.md
       - Commands in short: commands.md
       - Bad input: bad-input.md
       - Data: data.md

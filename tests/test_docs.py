@@ -61,3 +61,14 @@ def test_every_commands_help_shows_a_flag_as_a_flag():
     assert (
         "  --show-tree  " in mission and "--set SECTION.KEY=VALUE" in mission and "--figures / --no-figures" in mission
     )
+
+
+def test_the_api_pages_example_runs_as_written(tmp_path, monkeypatch):
+    """The Python block of docs/reference/api.md, run in a folder holding the clone's configs."""
+    block = re.search(r"```python\n(.*?)```", (ROOT / "docs" / "reference" / "api.md").read_text(), re.S).group(1)
+    (tmp_path / "configs").symlink_to(ROOT / "configs")
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(block, "docs/reference/api.md", "exec"), scope)  # noqa: S102 - our own documentation's code
+    assert scope["result"].mission.end_reason.startswith("time limit reached (limits.max_time_s = 3600)")
+    assert (tmp_path / "out" / "api" / "report.md").exists()
