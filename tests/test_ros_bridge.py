@@ -404,6 +404,54 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
 
 
 @pytest.mark.slow
+def test_the_console_says_when_the_bridged_vehicle_falls_silent(pure, browser, tmp_path):
+    """The vehicle sends nothing for 40 s of mission time (the bridge ticks on): the console's vehicle-link
+    banner turns to VEHICLE SILENT with the abort limit, and back to receiving when the samples come again."""
+    import threading
+
+    from bloomtrack.console.app import ServerThread, build_console, create_app
+    from bloomtrack.ros.bridge import run_bridge
+    from bloomtrack.ros.vehicle_sim import VehicleSim, loopback_pair
+
+    cfg, _ = pure
+    cfg = cfg.set({"limits.max_time_s": 110.0, "data.kernel": str(OLCI_KERNEL_FILE)})
+    token = "test-token-0123456789abcdef"
+    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=token)
+    vehicle_side, bridge_side = loopback_pair("zenoh")
+    bridge_t = bridge_side()
+    sim = VehicleSim(cfg, con.world, vehicle_side, speedup=SPEEDUP, silences=[(30.0, 70.0)])
+    vehicle = threading.Thread(target=sim.run, name="vehicle-sim", daemon=True)
+
+    def fly(hooks):
+        return run_bridge(
+            cfg, bridge_t, tmp_path / "bridge", data_dir=REAL_DATA_DIR, kernel=con.kernel, clock_rate=SPEEDUP,
+            max_wall_s=60.0, hooks=hooks, on_ready=lambda _: vehicle.start(),
+        )  # fmt: skip
+
+    banner = lambda: page.inner_text("#vehicle-link")  # noqa: E731
+    try:
+        with ServerThread(create_app(con)) as srv:
+            session = con.attach_live("bridge", fly, tmp_path / "bridge" / "log")
+            page, errors = open_page(browser, f"{srv.url}/?token={token}")
+            wait_for(lambda: "vehicle link: receiving" in banner(), what="the vehicle link receiving")
+            wait_for(lambda: "VEHICLE SILENT" in banner(), timeout_s=20.0, what="the silence on screen")
+            assert "aborts at 120 s (limits.max_sample_gap_s)" in banner()
+            assert "err" in page.get_attribute("#vehicle-link", "class")
+            wait_for(lambda: "vehicle link: receiving" in banner(), timeout_s=20.0, what="the samples back")
+            session.join(60.0)
+            assert session.end_reason == "time limit reached (limits.max_time_s = 110)"
+            assert not errors, errors
+            page.close()
+    finally:
+        sim.stop()
+        if vehicle.ident is not None:
+            vehicle.join(30)
+        bridge_t.close()
+        vehicle_side.close()
+        con.stop_all()
+
+
+@pytest.mark.slow
 def test_bridge_command_with_console_flies_and_reports(pure, tmp_path):
     """`bloomtrack bridge --console 0` against a vehicle simulator on loopback: the mission flies, the
     console's URL is printed, the log is written; the console closes after the mission (--console-linger 0)."""

@@ -335,7 +335,11 @@ async def info(request: Request):
             # a front that moves (a drift, a tide, interpolated images): the page fetches it this often
             "front_step_s": console.cfg.environment.field_front_step_s if hasattr(console.world, "set_time") else None,
             # the vehicle's health limits: the battery budget (Wh; none: no budget) and the fix age that aborts
-            "health": {"energy_wh": console.cfg.limits.energy_wh, "max_fix_age_s": console.cfg.limits.max_fix_age_s},
+            "health": {
+                "energy_wh": console.cfg.limits.energy_wh,
+                "max_fix_age_s": console.cfg.limits.max_fix_age_s,
+                "max_sample_gap_s": console.cfg.limits.max_sample_gap_s,
+            },
         }
     )
 

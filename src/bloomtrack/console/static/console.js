@@ -380,6 +380,7 @@ function subscribe(name, kind) {
   S.session = name; S.kind = kind; S.records = []; S.alarms = []; S.reconnects = 0; S.listed = false; S.frontStep = null;
   S.healthRaised = {};
   S.main = [];
+  S.lastSampleT = null;
   for (const f of Object.values(S.fleet)) { f.line.remove(); f.marker.remove(); }
   S.fleet = {};
   S.track.setLatLngs([]);
@@ -481,7 +482,11 @@ function onBatch(msg) {
     if (msg.from + i !== S.records.length) return;
     S.records.push(rec);
     const v = rec[S.F.vehicle] || 0;
-    if (v === 0) { S.main.push(rec); return; }
+    if (v === 0) {
+      S.main.push(rec);
+      if (rec[S.F.chl_measured] !== null) S.lastSampleT = rec[S.F.t];   // the vehicle's last sample (live link)
+      return;
+    }
     if (!S.fleet[v]) {                // another vehicle of a fleet: its own track and marker
       const color = FLEET_COLORS[(v - 1) % FLEET_COLORS.length];
       S.fleet[v] = {
@@ -627,6 +632,26 @@ function healthRows(last) {
   ];
 }
 
+// the vehicle's link, when the console rides on a bridge: the bridge ticks on through a silence (records
+// without a sample), so the link's state is the mission time since the vehicle's last sample
+const VEHICLE_SILENT_S = 10;
+function renderVehicleLink(st, last) {
+  const el = $("vehicle-link");
+  el.hidden = !(st.live && last);
+  if (el.hidden) return;
+  const gap = S.lastSampleT === null ? last[S.F.t] : last[S.F.t] - S.lastSampleT;
+  const limit = (S.info.health || {}).max_sample_gap_s;
+  if (st.state === "ended") { el.className = "link ok"; el.textContent = "vehicle link: the mission has ended"; return; }
+  if (gap > VEHICLE_SILENT_S) {
+    el.className = "link err";
+    el.textContent = `VEHICLE SILENT: no sample for ${gap.toFixed(0)} s of mission time; the bridge ticks on` +
+      (limit ? ` and aborts at ${limit} s (limits.max_sample_gap_s)` : "");
+  } else {
+    el.className = "link ok";
+    el.textContent = `vehicle link: receiving · last sample at t = ${S.lastSampleT === null ? "—" : S.lastSampleT.toFixed(0)} s`;
+  }
+}
+
 function healthAlarm(kind, last, text) {
   S.healthRaised = S.healthRaised || {};
   if (S.healthRaised[kind]) return;
@@ -748,6 +773,7 @@ function render() {
     ...healthRows(last),
   ];
   if (S.info.control) $("set-speedup").disabled = !!st.live;  // a live vehicle sets its own pace
+  renderVehicleLink(st, last);
   $("state").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${escapeHtml(v ?? "")}</td></tr>`).join("");
   const over = st.state === "ended" || st.state === "failed" || st.kind === "replay";
   $("slider").disabled = !(over && recs.length);
