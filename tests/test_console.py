@@ -73,6 +73,13 @@ def test_info_and_layers(client, console):
     x, y = console.world.frame.to_xy(coords[::50, 0], coords[::50, 1])
     values = console.world.value(np.column_stack([x, y]))
     assert np.nanmedian(np.abs(values - 7.45)) < 0.05
+    # the coastline: the land mask's edge, between land and water cells (within one 300 m cell of land)
+    coast = client.get("/api/coastline.geojson").json()
+    pts = np.array([c for f in coast["features"] for c in f["geometry"]["coordinates"]])
+    assert len(coast["features"]) > 10 and len(pts) > 500
+    chart = console.world.chart()
+    near = [chart.distance_to_land(lon, lat) for lon, lat in pts[::20]]
+    assert max(near) <= 450.0 and sum(chart.land_at_lonlat(lon, lat) == "water" for lon, lat in pts[::20]) > 5
 
 
 def test_plan_rules_are_the_plan_files(client, console, tmp_path):
@@ -819,8 +826,11 @@ def test_the_map_reads_at_a_glance(browser, server, console):
     page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
     try:
         legend = page.inner_text("#legend")
-        for entry in ("track", "gradient estimate", "true gradient", "seek term", "follow term", "front", "vehicle"):
+        for entry in ("track", "gradient estimate", "true gradient", "seek term", "follow term", "front", "vehicle",
+                      "coastline"):  # fmt: skip
             assert entry in legend, legend
+        assert page.evaluate("bloomtrack.map.hasLayer(bloomtrack.coastline)")
+        assert page.evaluate("bloomtrack.coastline.getLayers().length") > 10
         page.fill("#speedup", "100")
         page.click("#start")
         wait_for(lambda: page.evaluate("(bloomtrack.session || '').startsWith('mission-')") and records(page) > 40,

@@ -376,6 +376,11 @@ def _query_number(request: Request, key: str, low: float, high: float, wants: st
     return v
 
 
+async def coastline_geojson(request: Request):
+    """The coastline: the edge of the data's land mask (console.layers.coastline_geojson)."""
+    return JSONResponse(request.app.state.console.layers.coastline)
+
+
 async def front_geojson(request: Request):
     """The front (the world's level set) at the console's delta_ref, or ?level=MG_M3 (an operator's new
     delta_ref); ?t=SECONDS: at that mission time, for a world that changes in time."""
@@ -609,6 +614,7 @@ def create_app(console: Console, host: str = "127.0.0.1") -> Starlette:
         Route("/api/info", info),
         Route("/api/layer/{day}.png", layer_png),
         Route("/api/front.geojson", front_geojson),
+        Route("/api/coastline.geojson", coastline_geojson),
         Route("/api/plan/validate", plan_validate, methods=["POST"]),
         Route("/api/plans", plans_list),
         Route("/api/plans", plan_save, methods=["POST"]),

@@ -1,6 +1,7 @@
 """The console's map layers, made once per world: each day's chlorophyll as a PNG in its lon/lat
 bounds (cmocean algae on a log scale, as the report's figures; land grey, clouds transparent), the
-front as GeoJSON (the world's own level set, the one the vehicle follows), and the colour scale."""
+front as GeoJSON (the world's own level set, the one the vehicle follows), the coastline (the edge of the
+data's land mask, as GeoJSON) and the colour scale."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ class MapLayers:
     pngs: dict[str, bytes]  # day -> PNG
     bounds: list[list[float]]  # [[south, west], [north, east]] (cell edges)
     front: dict  # GeoJSON FeatureCollection of the mission day's front
+    coastline: dict  # GeoJSON FeatureCollection: the edge of the data's land mask (cells NaN on every day)
     scale: dict  # {"vmin", "vmax", "units", "stops": [[fraction, "#rrggbb"], ...], "log": true}
     level: float
     mission_day: str
@@ -39,19 +41,33 @@ def _png(values: np.ndarray, land: np.ndarray, norm: LogNorm) -> bytes:
     return buf.getvalue()
 
 
-def front_geojson(front_lines: list[np.ndarray], level: float, t_s: float | None = None) -> dict:
-    """The front's polylines (lon/lat) as a GeoJSON FeatureCollection (t_s: the mission time it is of)."""
-    props = {"level_mg_m3": level} | ({} if t_s is None else {"t_s": t_s})
+def lines_geojson(lines: list[np.ndarray], props: dict) -> dict:
+    """Polylines (lon/lat) as a GeoJSON FeatureCollection, each feature with `props`."""
     features = [
         {
             "type": "Feature",
             "properties": props,
             "geometry": {"type": "LineString", "coordinates": np.round(line, 6).tolist()},
         }
-        for line in front_lines
+        for line in lines
         if len(line) > 1
     ]
     return {"type": "FeatureCollection", "features": features}
+
+
+def front_geojson(front_lines: list[np.ndarray], level: float, t_s: float | None = None) -> dict:
+    """The front's polylines (lon/lat) as a GeoJSON FeatureCollection (t_s: the mission time it is of)."""
+    return lines_geojson(front_lines, {"level_mg_m3": level} | ({} if t_s is None else {"t_s": t_s}))
+
+
+def coastline_geojson(lon: np.ndarray, lat: np.ndarray, land: np.ndarray) -> dict:
+    """The land mask's edge (the 0.5 contour of land = 1 between cell centres, contourpy) as GeoJSON."""
+    import contourpy
+
+    if not land.any() or land.all():
+        return lines_geojson([], {})
+    gen = contourpy.contour_generator(lon, lat, land.astype(float), line_type=contourpy.LineType.Separate)
+    return lines_geojson(list(gen.lines(0.5)), {"what": "coastline (the data's land mask)"})
 
 
 def build_layers(da: xr.DataArray, mission_day: str, front_lines: list[np.ndarray], level: float) -> MapLayers:
@@ -79,6 +95,7 @@ def build_layers(da: xr.DataArray, mission_day: str, front_lines: list[np.ndarra
         pngs={d: _png(img, land, norm) for d, img in images.items()},
         bounds=bounds,
         front=front_geojson(front_lines, level),
+        coastline=coastline_geojson(lon, lat, land),
         scale={"vmin": norm.vmin, "vmax": norm.vmax, "units": "mg m-3", "stops": stops, "log": True},
         level=level,
         mission_day=mission_day,

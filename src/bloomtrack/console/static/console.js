@@ -120,6 +120,8 @@ async function initMap() {
   const front = await (await fetch("/api/front.geojson")).json();
   const frontLayer = L.geoJSON(front, { style: { color: "#e6194b", weight: 2.5 }, interactive: false }).addTo(map);
   S.frontLayer = frontLayer;
+  const coast = await (await fetch("/api/coastline.geojson")).json();
+  S.coastline = L.geoJSON(coast, { style: { color: "#2d3748", weight: 1.2 }, interactive: false }).addTo(map);
   const grid = graticule(info.bounds).addTo(map);
   S.track = L.polyline([], { color: "#111", weight: 2 }).addTo(map);
   // the vehicle: a triangle pointing along its heading (compass degrees, rotated in renderVehicle)
@@ -148,7 +150,7 @@ async function initMap() {
   };
   for (const k of ["mean", "std"]) S.bloom[k].on("load", () => { S.bloom.loaded[k] += 1; });
   L.control.layers(days, {
-    "front (δref)": frontLayer, "lon/lat grid": grid, "track": S.track,
+    "front (δref)": frontLayer, "coastline (the data's land mask)": S.coastline, "lon/lat grid": grid, "track": S.track,
     "arrows: gradient estimate, true gradient, seek, follow (see the legend)": arrows,
     "bloom map: prior + samples (posterior mean)": S.bloom.mean,
     "bloom map: uncertainty (dark: known)": S.bloom.std,
@@ -179,7 +181,7 @@ function legend() {
     d.open = window.innerWidth >= 1280;   // folded on a small screen: it would cover the map
     const line = (color, dash, w, text) => `<div><svg width="26" height="8"><line x1="1" y1="4" x2="25" y2="4" stroke="${color}" stroke-width="${w}" ${dash ? `stroke-dasharray="${dash}"` : ""}/></svg> ${text}</div>`;
     d.innerHTML = "<summary>legend</summary>" + line("#111", null, 2, "track") + ["est", "truth", "seek", "follow"].map((k) => line(ARROW_STYLE[k].color, ARROW_STYLE[k].dash, ARROW_STYLE[k].weight, ARROW_STYLE[k].label)).join("")
-      + line("#e6194b", null, 2.5, "front (δ<sub>ref</sub>)") + line("#2b6cb0", "6 4", 2, "plan") + line("#805ad5", "2 5", 2, "the session's route (as flown)")
+      + line("#e6194b", null, 2.5, "front (δ<sub>ref</sub>)") + line("#2d3748", null, 1.2, "coastline (the data's land mask)") + line("#2b6cb0", "6 4", 2, "plan") + line("#805ad5", "2 5", 2, "the session's route (as flown)")
       + '<div><svg width="26" height="12" viewBox="-13 -6 26 12"><polygon points="7,0 -5,-4 -3,0 -5,4" fill="#111"/></svg> vehicle (heading)</div>'
       + `<div>track coloured (a layer): measured ÷ the previous days' mean <span class="devkey">${DEV_COLORS.map((c, i) => `<i style="background:${c}" title="${i === 0 ? "< ×0.5" : i === 6 ? "> ×2" : `10^${DEV_EDGES[i - 1]} to 10^${DEV_EDGES[i]}`}"></i>`).join("")}</span> ×0.5 … ×2</div>`;
     L.DomEvent.disableClickPropagation(d);
