@@ -200,7 +200,14 @@ def click_lonlat(page, lon: float, lat: float) -> None:
         f"(() => {{ const p = bloomtrack.map.latLngToContainerPoint([{lat}, {lon}]); return [p.x, p.y]; }})()"
     )
     box = page.locator("#map").bounding_box()
-    page.mouse.click(box["x"] + pt[0], box["y"] + pt[1])
+    x, y = box["x"] + pt[0], box["y"] + pt[1]
+    under = page.evaluate(  # the class of a map control at that point ('' where the map itself is)
+        "([x, y]) => { const c = document.elementFromPoint(x, y)?.closest('.leaflet-control'); "
+        "return c ? c.className : ''; }",
+        [x, y],
+    )
+    assert not under, f"[{lon}, {lat}] is under a map control ({under}), not on the map"
+    page.mouse.click(x, y)
 
 
 @pytest.mark.slow
@@ -825,6 +832,8 @@ def test_the_map_reads_at_a_glance(browser, server, console):
 
     page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
     try:
+        assert page.evaluate("document.querySelector('#legend').open") is False  # folded: it would cover the map
+        page.click("#legend summary")
         legend = page.inner_text("#legend")
         for entry in ("track", "gradient estimate", "true gradient", "seek term", "follow term", "front", "vehicle",
                       "coastline"):  # fmt: skip

@@ -178,7 +178,7 @@ function legend() {
   c.onAdd = () => {
     const d = L.DomUtil.create("details", "legend");
     d.id = "legend";
-    d.open = window.innerWidth >= 1280;   // folded on a small screen: it would cover the map
+    d.open = false;   // folded: open, it covers a corner of the map (a click on its title opens it)
     const line = (color, dash, w, text) => `<div><svg width="26" height="8"><line x1="1" y1="4" x2="25" y2="4" stroke="${color}" stroke-width="${w}" ${dash ? `stroke-dasharray="${dash}"` : ""}/></svg> ${text}</div>`;
     d.innerHTML = "<summary>legend</summary>" + line("#111", null, 2, "track") + ["est", "truth", "seek", "follow"].map((k) => line(ARROW_STYLE[k].color, ARROW_STYLE[k].dash, ARROW_STYLE[k].weight, ARROW_STYLE[k].label)).join("")
       + line("#e6194b", null, 2.5, "front (δ<sub>ref</sub>)") + line("#2d3748", null, 1.2, "coastline (the data's land mask)") + line("#2b6cb0", "6 4", 2, "plan") + line("#805ad5", "2 5", 2, "the session's route (as flown)")
