@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import socket
 from pathlib import Path
 
@@ -434,10 +435,16 @@ def test_the_console_says_when_the_bridged_vehicle_falls_silent(pure, browser, t
             session = con.attach_live("bridge", fly, tmp_path / "bridge" / "log")
             page, errors = open_page(browser, f"{srv.url}/?token={token}")
             wait_for(lambda: "vehicle link: receiving" in banner(), what="the vehicle link receiving")
+            state = lambda: page.inner_text("#state")  # noqa: E731 - the link's counters, counting up
+            wait_for(lambda: "link in" in state() and "link outages" in state(), what="the link's counters")
+            counted = lambda: int(re.search(r"chlorophyll_sampling (\d+)", state())[1])  # noqa: E731
+            n0 = counted()
+            wait_for(lambda: counted() > n0 + 5, what="the samples counted")
             wait_for(lambda: "VEHICLE SILENT" in banner(), timeout_s=20.0, what="the silence on screen")
             assert "aborts at 120 s (limits.max_sample_gap_s)" in banner()
             assert "err" in page.get_attribute("#vehicle-link", "class")
             wait_for(lambda: "vehicle link: receiving" in banner(), timeout_s=20.0, what="the samples back")
+            wait_for(lambda: re.search(r"link outages\s+1", state()), timeout_s=20.0, what="the outage counted")
             session.join(60.0)
             assert session.end_reason == "time limit reached (limits.max_time_s = 110)"
             assert not errors, errors

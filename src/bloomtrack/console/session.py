@@ -134,6 +134,7 @@ class MissionSession:
         self.result = None
         self.on_end: list[Callable[[], None]] = []  # called once the mission's thread is done
         self.route: dict | None = None  # the route flown (route_document), for every viewer's map
+        self._link_stats = None  # a live vehicle's link counters (ros.bridge.LinkStats; watch_link)
 
     # ------------------------------------------------------------------ the thread
     def start(self) -> None:
@@ -199,6 +200,10 @@ class MissionSession:
                 self.route = {"plan": {**self.route["plan"], "waypoints": [list(map(float, w)) for w in value]}}
             self.events.append({"t": t, "command": kind, "value": value, "accepted": ok, "text": text})
             reply.put((ok, text))
+
+    def watch_link(self, stats) -> None:
+        """A live driver's link counters (ros.bridge.LinkStats), shown in the status while the mission flies."""
+        self._link_stats = stats
 
     def after_step(self, t: float, row: tuple, d: Decision, vehicle: int = 0) -> None:
         x, y = row[COL.x], row[COL.y]
@@ -318,7 +323,20 @@ class MissionSession:
             "t": recs[-1][1] if recs else 0.0,
             "logdir": str(self.logdir),
             "plan": self.route,
+            "link": link_counters(self._link_stats),
         }
+
+
+def link_counters(stats) -> dict | None:
+    """A live link's counters for the page: messages in by topic, waypoints out, gradients out, outages."""
+    if stats is None:
+        return None
+    return {
+        "received": dict(stats.received),
+        "waypoints_sent": stats.sent,
+        "gradients_sent": stats.gradients,
+        "outages": len(stats.outages or []),
+    }
 
 
 def route_document(cfg) -> dict:

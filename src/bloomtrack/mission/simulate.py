@@ -159,6 +159,8 @@ class StepHooks(Protocol):
     # optional: before_log_write() -> None, called just before the log writes its buffered rows to disk; a
     # driver's own record of the same steps (a fleet link's journal) goes to disk there, so a crash leaves
     # both at the same row
+    # optional: watch_link(stats) -> None, called by a live driver (ros.bridge.run_bridge) with its link's counters
+    # (ros.bridge.LinkStats), which the hooks may show (the console's session, in its status)
 
 
 def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, meta_extra, core, prior, hooks):

@@ -312,6 +312,9 @@ def run_bridge(
             REASON.link_has_no_acknowledgement,
             f"the vehicle's profile ({profile.name}) has no waypoint feedback topic: waypoints are not acknowledged",
         )
+    watch = getattr(hooks, "watch_link", None)  # optional (StepHooks): the console shows the link's counters
+    if watch is not None:
+        watch(link.stats)
     if on_ready is not None:
         on_ready(link)
     try:

@@ -634,6 +634,14 @@ function healthRows(last) {
   ];
 }
 
+// a live link's counters (a bridge): messages in by topic, waypoints and gradients out, outages
+function linkRows(link) {
+  if (!link) return [];
+  const inn = Object.entries(link.received).map(([k, n]) => `${k} ${n}`).join(", ");
+  return [["link in", inn], ["link out", `${link.waypoints_sent} waypoints, ${link.gradients_sent} gradients`],
+    ["link outages", String(link.outages)]];
+}
+
 // the vehicle's link, when the console rides on a bridge: the bridge ticks on through a silence (records
 // without a sample), so the link's state is the mission time since the vehicle's last sample
 const VEHICLE_SILENT_S = 10;
@@ -773,6 +781,7 @@ function render() {
     ["chlorophyll", last && last[F.chl_measured] !== null ? `${last[F.chl_measured].toFixed(3)} mg m-3` : "—"],
     ["δref", last && last[F.delta_ref] !== null ? last[F.delta_ref] : "—"],
     ...healthRows(last),
+    ...linkRows(st.link),
   ];
   if (S.info.control) $("set-speedup").disabled = !!st.live;  // a live vehicle sets its own pace
   renderVehicleLink(st, last);
