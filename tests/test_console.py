@@ -734,6 +734,8 @@ def test_a_plan_is_checked_whole_in_the_page(browser, server):
         page.evaluate(f"bloomtrack.map.setView([{ACROSS[0][1]}, {(ACROSS[0][0] + ACROSS[1][0]) / 2}], 11)")
         page.wait_for_timeout(300)
         page.screenshot(path=str(ARTIFACTS / "console_plan_check.png"))
+        if os.environ.get("BLOOMTRACK_UPDATE_DOCS"):
+            shutil.copy(ARTIFACTS / "console_plan_check.png", ROOT / "docs" / "console_plan_check.png")
         assert page.evaluate("bloomtrack.plan.waypoints.length") == 2
         page.locator('.leaflet-marker-icon[title="waypoint 1"]').click(button="right")  # delete it
         wait_for(lambda: msg().startswith("plan accepted: 1 leg(s)"), what="accepted without it")
@@ -860,6 +862,8 @@ def test_the_map_reads_at_a_glance(browser, server, console):
         assert f"rotate({shown:.1f}deg)" in page.get_attribute(".vehicle-marker svg", "style")
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(ARTIFACTS / "console_map_reading.png"))
+        if os.environ.get("BLOOMTRACK_UPDATE_DOCS"):
+            shutil.copy(ARTIFACTS / "console_map_reading.png", ROOT / "docs" / "console_map_reading.png")
         # a new delta_ref: the front is drawn again at it, and so is its label
         before = page.evaluate("JSON.stringify(bloomtrack.frontLayer.toGeoJSON())")
         page.fill("#delta", "5.5")
