@@ -34,7 +34,8 @@ import numpy as np
 from scipy import stats
 
 from bloomtrack.mission.config import load_config
-from bloomtrack.mission.fleet import fleet_metrics, fleet_parallelism, fleet_starts, run_fleet
+from bloomtrack.mission.fleet import fleet_parallelism, fleet_starts, run_fleet
+from bloomtrack.mission.fleet_metrics import fleet_metrics
 from bloomtrack.mission.pipeline import load_world, run_pipeline
 from common import DEFAULT_DATA, OLCI_KERNEL, ROOT
 

@@ -30,7 +30,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from bloomtrack.analysis.sweep import Cluster, collect, grid, run_sweep, study_kernel, summarise
+from bloomtrack.analysis.sweep import Cluster, collect, grid, run_sweep, study_kernel
+from bloomtrack.analysis.sweep_report import summarise
 from bloomtrack.mission import load_config
 from bloomtrack.mission.pipeline import load_world
 

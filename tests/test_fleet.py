@@ -155,7 +155,7 @@ def test_front_coverage_is_taken_in_the_water_frame_of_a_drifting_world(world):
     """A vehicle that stays on a front drifting at 0.5 m/s east covers it as one on the frozen front does;
     compared with the front of t = 0 (what the metric did before), the same track, 1.8-3.6 km off it, covers
     a quarter of that."""
-    from bloomtrack.mission.fleet import front_coverage
+    from bloomtrack.mission.fleet_metrics import front_coverage
     from bloomtrack.moving import MovingWorld
 
     moving = MovingWorld(world, (0.5, 0.0))
@@ -175,7 +175,7 @@ def test_a_neighbour_is_carried_forward_over_the_link_delay():
     """Spacing and separation act on where a neighbour is now: its last fix carried forward at the velocity
     of its last batch (30 s of delay at 1 m/s is 30 m), for at most PREDICT_MAX_S; one sample: no velocity."""
     from bloomtrack.mission.core import PREDICT_MAX_S, carried_forward
-    from bloomtrack.mission.fleet import known_in_order, last_fix_and_velocity
+    from bloomtrack.mission.fleet_link import known_in_order, last_fix_and_velocity
 
     batch = [(float(t), 10.0 + 0.6 * t, 20.0 - 0.8 * t, 7.0) for t in range(100, 110)]
     known = last_fix_and_velocity(batch)
@@ -194,7 +194,7 @@ def test_before_any_message_a_vehicle_knows_where_the_others_start():
     """The deployment plan: until a batch arrives, a vehicle's core has the others at their starts (for
     spacing and separation), their age counting from t = 0; a batch replaces that with the sender's track."""
     from bloomtrack.mission.core import carried_forward
-    from bloomtrack.mission.fleet import _VehicleLink
+    from bloomtrack.mission.fleet_link import FleetLink
     from bloomtrack.mission.messages import Neighbours
 
     class Core:
@@ -207,7 +207,7 @@ def test_before_any_message_a_vehicle_knows_where_the_others_start():
 
     cfg = load_config(PAPER, ["fleet.vehicles=3", "fleet.link_delay_s=0.0"])
     starts = [(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)]
-    link = _VehicleLink(cfg, 1, starts, channel=None)
+    link = FleetLink(cfg, 1, starts, channel=None)
     core = Core()
     link.before_step(5.0, core)  # not a link boundary: nothing exchanged
     assert core.told == [(5.0, ((0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 120.0, 0.0, 0.0, 0.0)))]
@@ -228,7 +228,7 @@ def test_a_fleet_vehicles_log_replays_with_what_its_link_gave_it(world, tmp_path
     others' positions as the link knew them), so `bloomtrack replay` of one vehicle of a sharing,
     re-fitting, lossy formation reproduces every decision; without the journal it does not."""
     from bloomtrack.analysis.replay import replay
-    from bloomtrack.mission.fleet import LINK_JOURNAL, read_link_journal
+    from bloomtrack.mission.fleet_link import LINK_JOURNAL, read_link_journal
 
     tight = ["fleet.vehicles=3", "fleet.start_spacing_m=60.0", "fleet.delta_ref_offsets=[0.0, -0.15, 0.15]",
              "fleet.spacing_gain=0.0", "estimator.refit_kernel_s=60.0", "estimator.window=400",
@@ -248,7 +248,7 @@ def test_a_fleet_vehicles_log_replays_with_what_its_link_gave_it(world, tmp_path
 
 
 def test_a_link_journal_cut_short_by_a_crash_reads_up_to_its_last_whole_line(tmp_path):
-    from bloomtrack.mission.fleet import read_link_journal
+    from bloomtrack.mission.fleet_link import read_link_journal
     from bloomtrack.mission.messages import Shared
 
     lines = ['{"t": 0.0, "known": {"1": [0.0, 60.0, 0.0, 0.0, 0.0]}}', '{"t": 41.0, "shared": [[30.0, 1.5, 2.5, 7.2]]}']
@@ -267,13 +267,13 @@ def test_a_vehicles_link_journal_is_on_disk_whenever_its_log_writes_rows(world, 
     import importlib
     from functools import partial
 
-    from bloomtrack.mission import fleet
+    from bloomtrack.mission import fleet_link
     from bloomtrack.missionlog import MissionLogWriter, StepLog
 
     sim = importlib.import_module("bloomtrack.mission.simulate")  # the module; the package has a function of that name
 
     written: dict = {}  # journal path -> lines its link has written so far
-    write_line, write_rows = fleet._VehicleLink._write, MissionLogWriter.write
+    write_line, write_rows = fleet_link.FleetLink._write, MissionLogWriter.write
 
     def counting(self, t, **record):
         write_line(self, t, **record)
@@ -282,11 +282,11 @@ def test_a_vehicles_link_journal_is_on_disk_whenever_its_log_writes_rows(world, 
     checks = []  # (journal lines on disk, lines written) at each block of log rows
 
     def checking(self, rows):
-        path = self.dir / fleet.LINK_JOURNAL
+        path = self.dir / fleet_link.LINK_JOURNAL
         checks.append((len(path.read_text().splitlines()) if path.exists() else 0, written.get(path, 0)))
         write_rows(self, rows)
 
-    monkeypatch.setattr(fleet._VehicleLink, "_write", counting)
+    monkeypatch.setattr(fleet_link.FleetLink, "_write", counting)
     monkeypatch.setattr(MissionLogWriter, "write", checking)
     monkeypatch.setattr(sim, "StepLog", partial(StepLog, min_wall_s=0.0))  # a block every flush_every_s
     fly(world, tmp_path, ["fleet.vehicles=2", "fleet.start_spacing_m=200.0", "run.flush_every_s=30"])

@@ -12,7 +12,8 @@ import pytest
 from typer.testing import CliRunner
 
 from bloomtrack.analysis import sweep as sweep_mod
-from bloomtrack.analysis.sweep import collect, compare_gp_lsq, grid, kernel_payload, run_sweep, summarise
+from bloomtrack.analysis.sweep import collect, grid, kernel_payload, run_sweep
+from bloomtrack.analysis.sweep_report import compare_gp_lsq, summarise
 from bloomtrack.cli import app
 from bloomtrack.mission.scenario import synthetic_config
 from conftest import SYNTHETIC_KERNEL

@@ -265,7 +265,7 @@ def sweep(
 @command(app, "sweep-report")
 def sweep_report(results: Path = typer.Argument(..., help="a sweep output directory")) -> None:
     """Mean and 95 % interval per noise level and estimator, the GP-vs-LSQ test, and the two figures."""
-    from ..analysis.sweep import write_study_report
+    from ..analysis.sweep_report import write_study_report
 
     rep = write_study_report(results)
     for title, header, rows in rep["tables"]:

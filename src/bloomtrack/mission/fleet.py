@@ -1,5 +1,5 @@
 """Several vehicles in one mission: each vehicle is the one simulation loop (simulate) with its own
-tracker core, sensors, vehicle and log; a `_VehicleLink` in its StepHooks keeps the loops in lock step
+tracker core, sensors, vehicle and log; a `FleetLink` (mission.fleet_link) in its StepHooks keeps the loops in lock step
 and carries their messages over a simulated acoustic/radio link: every `fleet.link_period_s` a vehicle
 broadcasts the samples it took since its last batch (where its navigation put each one, and the value);
 a receiver in range (`fleet.link_range_m`, true distance at sending) gets the batch at the next period
@@ -18,267 +18,15 @@ metrics and the fleet's: front length covered, its share, minimum separation), `
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, replace
-from operator import itemgetter
 from pathlib import Path
 
-import numpy as np
-
-from ..logschema import COL
 from .config import MissionConfig, MissionConfigError
-from .messages import Neighbours, Shared
+from .fleet_link import LINK_JOURNAL, FleetChannel, FleetHub, FleetLink
+from .fleet_metrics import fleet_metrics, plot_fleet
 from .plan import with_route
-
-COVER_M = 500.0  # a front point within this of some vehicle's track is covered
-LINK_JOURNAL = "link.jsonl"  # in a vehicle's log directory: the samples and positions its link gave its core
-_SAMPLE_OF_ROW = itemgetter(COL.nav_x, COL.nav_y, COL.chl_measured)  # what a vehicle shares of a step's log row
-
-
-class FleetHub:
-    """The link's exchange and the lock step among the vehicles of one process (they take turns: _fly_turns):
-    each boundary's batch of a member goes to the other members' queues; a member goes past boundary b once
-    every other active member has sent its batch of b."""
-
-    def __init__(self, members: list[int]) -> None:
-        self.done_steps = dict.fromkeys(members, 0)
-        self.active = dict.fromkeys(members, True)
-        self.queues: dict[int, list] = {k: [] for k in members}
-        self.changes = 0  # counts every submit and finish: a round of turns that changes nothing is a deadlock
-
-    def submit(self, k: int, step: int, message: tuple | None) -> None:
-        if message is not None:
-            for j, active in self.active.items():
-                if j != k and active:
-                    self.queues[j].append(message)
-        self.done_steps[k] = max(self.done_steps[k], step)
-        self.changes += 1
-
-    def ready(self, k: int, step: int) -> bool:
-        return all(not self.active[j] or self.done_steps[j] >= step for j in self.active if j != k)
-
-    def take(self, k: int) -> list:
-        out, self.queues[k] = self.queues[k], []
-        return out
-
-    def finish(self, k: int) -> None:
-        self.active[k] = False
-        self.changes += 1
-
-
-class _Channel:
-    """Vehicle k's link to the others, for its _VehicleLink: the members of its own process through the
-    hub (waiting for them is a turn given up: scheduler.switch()), the vehicles of other processes through
-    a one-way pipe to and from each.  At each boundary it sends every other active vehicle one item (this
-    boundary's batch, or None) and, once the members have sent theirs, reads one from each pipe (every
-    member's items of this boundary are out by then, so no process waits on one that waits on it); a
-    vehicle that ends sends "end" (its last batch first)."""
-
-    def __init__(self, k: int, hub: FleetHub, scheduler, outgoing: dict, incoming: dict) -> None:
-        self.k, self.hub, self.scheduler = k, hub, scheduler
-        self.outgoing, self.incoming = outgoing, incoming
-
-    def _send(self, item) -> None:
-        for j, conn in list(self.outgoing.items()):
-            try:
-                conn.send(item)
-            except (BrokenPipeError, OSError):  # that vehicle's process is gone
-                del self.outgoing[j]
-
-    def submit(self, step: int, message: tuple) -> None:
-        self.hub.submit(self.k, step, message)
-        self._send(message)
-
-    def exchange(self, step: int, message: tuple | None) -> list:
-        """At boundary step: this vehicle's batch of it (if any) out, then, once every other active vehicle
-        has sent its own, what they sent."""
-        self.submit(step, message)
-        while not self.hub.ready(self.k, step):
-            self.scheduler.switch()  # the other members' turns, up to this boundary
-        got = self.hub.take(self.k)
-        for j, conn in list(self.incoming.items()):
-            if not conn.poll(FLEET_STALL_S):
-                raise RuntimeError(f"fleet vehicle {self.k}: no word from vehicle {j} for {FLEET_STALL_S:g} s")
-            try:
-                item = conn.recv()
-            except EOFError:
-                item = "end"
-            if item == "end":
-                del self.incoming[j]
-                self.outgoing.pop(j, None)
-            elif item is not None:
-                got.append(item)
-        return got
-
-    def close(self) -> None:
-        self.hub.finish(self.k)
-        self._send("end")
-        for conn in [*self.outgoing.values(), *self.incoming.values()]:
-            conn.close()
-
-
-class _VehicleLink:
-    """One vehicle's end of the link, as StepHooks of its simulation loop.  After each step its sample
-    (where its navigation put it, and the value) goes into the batch; every `fleet.link_period_s` the
-    batch is sent with the vehicle's true position.  A message from boundary b is due at b + the link's
-    delay; whether it arrives is decided then (_routed): in range (both vehicles' true positions at b)
-    and not lost (a draw of its own per seed, sender, receiver and boundary), so a fleet mission does
-    not hang on the order in which its vehicles run.  Due messages are taken in (time, sender) order."""
-
-    def __init__(
-        self,
-        cfg: MissionConfig,
-        k: int,
-        starts_xy: list[tuple[float, float]],
-        channel,
-        journal: Path | None = None,
-    ) -> None:
-        self.cfg, self.fl, self.k, self.channel = cfg, cfg.fleet, k, channel
-        self.journal_path, self._journal = journal, None  # what the link gave the core (LINK_JOURNAL), for replay
-        start_xy = starts_xy[k]
-        self.dt = cfg.dt_s
-        self.period = max(1, int(round(self.fl.link_period_s / self.dt)))  # steps per batch
-        self.outbox: list = []  # the samples of the batch being filled
-        self.unsent: tuple | None = None  # the batch of the boundary ahead
-        self.inbox: list = []  # (deliver at, sender, boundary step, sender's true xy, batch)
-        self.next_due = math.inf  # the earliest "deliver at" in the inbox
-        # sender -> (t, x, y, vx, vy) of its last batch; before any, its start at t = 0 (the deployment plan)
-        self.known: dict = {j: (0.0, *xy, 0.0, 0.0) for j, xy in enumerate(starts_xy) if j != k}
-        self._told = False  # whether the core has been given what the link knows now (a Neighbours message)
-        self.boundary_xy: dict[int, tuple[float, float]] = {0: start_xy}  # this vehicle's true position
-        self.counts = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0}
-
-    def before_step(self, t: float, core) -> None:
-        step = int(round(t / self.dt))
-        if step % self.period == 0:  # lock step: this boundary's batch out, every other one's in
-            message, self.unsent = self.unsent, None
-            self.receive(self.channel.exchange(step, message))
-        if self.journal_path is not None and self._journal is None:  # the log's directory exists by now
-            # a line per delivery, to disk whenever the log writes its rows (before_log_write): after a crash
-            # the journal holds every step's messages up to the log's last row (replay needs them); a new
-            # mission in the same directory starts it anew
-            self._journal = open(self.journal_path, "w")
-            self._write(0.0, known=self.known)
-        if self.next_due <= t + 1e-9:
-            self._deliver(t, core)
-        if not self._told and self.known:  # the core carries the others forward itself between deliveries
-            core.feed(Neighbours(t, known_in_order(self.known)))
-            self._told = True
-
-    def receive(self, messages: list) -> None:
-        """Messages from the others (inbox items), each to be delivered when due."""
-        if messages:
-            self.inbox += messages
-            self.next_due = min(self.next_due, *(m[0] for m in messages))
-
-    def after_step(self, t: float, row: tuple, decision) -> None:
-        self.outbox.append((t, *_SAMPLE_OF_ROW(row)))
-        step = int(round(t / self.dt)) + 1
-        if step % self.period == 0:
-            self._send(t, (row[COL.x], row[COL.y]), step)
-
-    def before_log_write(self) -> None:
-        """The log is about to write its rows: the journal's lines of the same steps go to disk first."""
-        if self._journal is not None:
-            self._journal.flush()
-
-    def _send(self, t: float, xy: tuple[float, float], step: int) -> None:
-        batch, self.outbox = self.outbox, []
-        deliver_at = t + self.dt + self.fl.link_delay_s  # the next step after the boundary, plus the delay
-        self.boundary_xy[step] = xy
-        keep = step - self.period * (2 + int(self.fl.link_delay_s / (self.period * self.dt)))
-        for old in [s_ for s_ in self.boundary_xy if 0 < s_ < keep]:  # no message can still be due from these
-            del self.boundary_xy[old]
-        self.unsent = (deliver_at, self.k, step, xy, batch)  # goes out at the boundary (before_step)
-
-    def flush(self) -> None:
-        """At the mission's end: the batch of the boundary it ended on, if not yet out; the journal closed."""
-        if self.unsent is not None:
-            self.channel.submit(self.unsent[2], self.unsent)
-            self.unsent = None
-        if self._journal is not None:
-            self._journal.close()
-            self._journal = None
-
-    def _write(self, t: float, **record) -> None:
-        if self._journal is not None:
-            self._journal.write(json.dumps({"t": t, **record}) + "\n")
-
-    def _deliver(self, t: float, core) -> None:
-        due = sorted((m for m in self.inbox if m[0] <= t + 1e-9), key=lambda m: (m[0], m[1]))
-        self.inbox = [m for m in self.inbox if m[0] > t + 1e-9]
-        self.next_due = min((m[0] for m in self.inbox), default=math.inf)
-        hx, hy = core.nav.x, core.nav.y
-        r = self.fl.share_radius_m
-        shared: list = []  # what this step's deliveries gave the core: one journal line
-        known: dict = {}
-        for _, sender, step, sender_xy, batch in due:
-            if not self._routed(sender, step, sender_xy):
-                continue
-            self.counts["delivered"] += 1
-            for ts, x, y, value in batch if self.fl.share_samples else ():
-                if math.isfinite(value) and math.hypot(x - hx, y - hy) <= r:
-                    core.feed(Shared(t, ts, x, y, value))
-                    shared.append((ts, x, y, value))
-            if batch:
-                self.known[sender] = known[sender] = last_fix_and_velocity(batch)
-        if known:
-            self._told = False
-        record = {name: v for name, v in (("shared", shared), ("known", known)) if v}
-        if record:
-            self._write(t, **record)
-
-    def _routed(self, sender: int, step: int, a: tuple[float, float]) -> bool:
-        b = self.boundary_xy.get(step, self.boundary_xy[0])
-        self.counts["sent"] += 1
-        if math.hypot(a[0] - b[0], a[1] - b[1]) > self.fl.link_range_m:
-            self.counts["out_of_range"] += 1
-            return False
-        if self.fl.link_loss > 0:
-            draw = np.random.default_rng([self.cfg.run.seed, 7919, sender, self.k, step]).random()
-            if draw < self.fl.link_loss:
-                self.counts["lost"] += 1
-                return False
-        return True
-
-
-def known_in_order(known: dict) -> tuple:
-    """What a link knows of the others (vehicle -> (t, x, y, vx, vy) of its last batch), in vehicle order: a
-    Neighbours message's `last`."""
-    return tuple(known[j] for j in sorted(known))
-
-
-def read_link_journal(path: Path) -> tuple[dict[float, list], dict[float, dict]]:
-    """A fleet vehicle's link journal (LINK_JOURNAL): the Shared messages delivered at each step's time, and
-    the link's knowledge of the others where it changed ({t: {vehicle: (t, x, y, vx, vy)}}: what the core was
-    told then, in a Neighbours message).  A last line cut short by a crash is dropped; any other line that is
-    not JSON is an error."""
-    shared: dict[float, list] = {}
-    known: dict[float, dict] = {}
-    lines = Path(path).read_text().splitlines()
-    for n, line in enumerate(lines, start=1):
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            if n == len(lines):
-                break
-            raise ValueError(f"{path}: line {n} is not JSON") from None
-        t = float(rec["t"])
-        if "shared" in rec:
-            shared.setdefault(t, []).extend(Shared(t, *sample) for sample in rec["shared"])
-        if "known" in rec:
-            known.setdefault(t, {}).update({int(j): tuple(v) for j, v in rec["known"].items()})
-    return shared, known
-
-
-def last_fix_and_velocity(batch: list) -> tuple[float, float, float, float, float]:
-    """(t, x, y, vx, vy): a batch's last position and the velocity over the batch (0 from one sample)."""
-    t0, x0, y0, _ = batch[0]
-    t1, x1, y1, _ = batch[-1]
-    dt = t1 - t0
-    return (t1, x1, y1, (x1 - x0) / dt, (y1 - y0) / dt) if dt > 0 else (t1, x1, y1, 0.0, 0.0)
 
 
 @dataclass
@@ -409,7 +157,7 @@ def run_fleet(
         """Vehicle k's mission: (MissionResult, its link's counts)."""
         w = world.copy() if hasattr(world, "set_time") else world  # a moving world keeps a time: a view each
         logdir = out / f"vehicle_{k}" / "log"
-        link = _VehicleLink(cfg, k, start_xy, channel, logdir / LINK_JOURNAL)  # the fleet's seed draws the losses
+        link = FleetLink(cfg, k, start_xy, channel, logdir / LINK_JOURNAL)  # the fleet's seed draws the losses
         hooks = (link, _StopTogether(stopped)) + ((vehicle_hooks(k),) if vehicle_hooks is not None else ())
         try:
             result = simulate(
@@ -455,9 +203,6 @@ def run_fleet(
 
     write_fleet_report(out, metrics, [r.end_reason for r in results], figure)
     return FleetResult(out, logdirs, [r.end_reason for r in results], metrics, time.perf_counter() - t0)
-
-
-FLEET_STALL_S = 600.0  # no word from any vehicle's process for this long: the fleet mission is stopped
 
 
 def usable_cores() -> int:
@@ -509,7 +254,7 @@ def _fly_turns(
     hub, scheduler, runs = FleetHub(members), getcurrent(), {}
 
     def one(k: int) -> None:
-        channel = _Channel(k, hub, scheduler, (outgoing or {}).get(k, {}), (incoming or {}).get(k, {}))
+        channel = FleetChannel(k, hub, scheduler, (outgoing or {}).get(k, {}), (incoming or {}).get(k, {}))
         try:
             runs[k] = fly(k, channel)
         except Exception as exc:
@@ -621,122 +366,3 @@ def _fly_processes(fly, n: int, processes: int) -> list:
                 p.kill()
                 p.join()
     return runs
-
-
-def front_coverage(xy: np.ndarray, t: np.ndarray, world, level: float) -> tuple[float, float]:
-    """(front length within COVER_M of some track point, front length within the tracks' bounding box + 2 km),
-    in metres.  The front is the level set of the world's field, densified to 25 m.  In a drifting world
-    (one with `lagrangian`: a steady drift, a tide, a current) the track points are taken into the water's
-    frame of t = 0 and compared with that front, so a vehicle that stays on a moving front covers it; a
-    world whose images change in time (and no drift) gives the front of the tracks' middle time."""
-    from scipy.spatial import cKDTree
-
-    from ..field import densified
-
-    xy, t = np.asarray(xy, dtype=float), np.asarray(t, dtype=float)
-    if hasattr(world, "lagrangian"):
-        xy, front_world = world.lagrangian(xy, t), world.base
-    elif hasattr(world, "set_time"):
-        front_world = world.copy()
-        front_world.set_time(0.5 * (float(t.min()) + float(t.max())))
-    else:
-        front_world = world
-    dense = [densified(line.xy, 25.0) for line in front_world.front(level) if len(line.xy) >= 2]
-    if not dense:
-        return 0.0, 0.0
-    pts = np.vstack([0.5 * (d[1:] + d[:-1]) for d in dense])  # the 25-m pieces' midpoints and lengths
-    seg = np.concatenate([np.hypot(*np.diff(d, axis=0).T) for d in dense])
-    lo, hi = xy.min(axis=0) - 2000.0, xy.max(axis=0) + 2000.0
-    region = np.all((pts >= lo) & (pts <= hi), axis=1)
-    covered = cKDTree(xy).query(pts[region], distance_upper_bound=COVER_M)[0] <= COVER_M
-    return float(seg[region][covered].sum()), float(seg[region].sum())
-
-
-def fleet_metrics(logdirs: list[Path], world, level: float) -> dict:
-    """Per-vehicle metrics; the front length within COVER_M of some track (front_coverage: in the water's
-    frame for a drifting world), per hour and as a share of the front within the tracks' region (their
-    bounding box + 2 km); the smallest distance between two vehicles at the same time."""
-    from ..metrics import compute_metrics
-    from ..missionlog import read_log
-
-    logs = [read_log(d) for d in logdirs]
-    per = [compute_metrics(ds) for ds in logs]
-    tracks = np.vstack([np.column_stack([ds["x"].values, ds["y"].values]) for ds in logs])
-    times = np.concatenate([ds["time"].values for ds in logs])
-    hours = max(float(ds["time"].values[-1]) for ds in logs) / 3600.0
-    covered_m, region_m = front_coverage(tracks, times, world, level)
-    sep = math.inf
-    for a in range(len(logs)):
-        for b in range(a + 1, len(logs)):
-            n = min(logs[a].sizes["obs"], logs[b].sizes["obs"])
-            d = np.hypot(
-                logs[a]["x"].values[:n] - logs[b]["x"].values[:n], logs[a]["y"].values[:n] - logs[b]["y"].values[:n]
-            )
-            sep = min(sep, float(d.min()))
-    grad = np.concatenate([_grad_errors(ds) for ds in logs])
-    n_track = np.array([m.get("tracking_steps") or 0 for m in per], dtype=float)
-    rms = np.array([m.get("tracking_rms") if m.get("tracking_rms") is not None else np.nan for m in per], dtype=float)
-    ok = (n_track > 0) & np.isfinite(rms)
-    return {
-        "vehicles": len(logs),
-        "vehicle_hours": float(sum(float(ds["time"].values[-1]) for ds in logs) / 3600.0),
-        "front_covered_m": covered_m,
-        "front_covered_m_per_h": covered_m / hours if hours > 0 else math.nan,
-        "front_share_covered": covered_m / region_m if region_m > 0 else math.nan,
-        "min_separation_m": sep if len(logs) > 1 else None,
-        "gradient_median_rad": float(np.median(grad)) if grad.size else None,
-        # every vehicle's tracking steps together (the RMS of all of them)
-        "tracking_rms": float(np.sqrt(np.sum(n_track[ok] * rms[ok] ** 2) / n_track[ok].sum())) if ok.any() else None,
-        "tracking_steps": int(n_track.sum()),
-        "reached_front": [bool(m.get("reached_front")) for m in per],
-        "per_vehicle": per,
-    }
-
-
-def _grad_errors(ds) -> np.ndarray:
-    from ..logschema import PHASE
-    from ..metrics import angle_between
-
-    track = ds["phase"].values == PHASE.track
-    est = np.column_stack([ds["grad_est_x"].values, ds["grad_est_y"].values])[track]
-    true = np.column_stack([ds["grad_true_x"].values, ds["grad_true_y"].values])[track]
-    e = angle_between(est, true)
-    return e[np.isfinite(e)]
-
-
-def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Path:
-    """The mission day's field and front with every vehicle's track (and, for a front that moves, the front
-    at the mission's end, dashed)."""
-    import matplotlib.pyplot as plt
-
-    from ..data.loader import day_slice, open_chlorophyll
-    from ..missionlog import read_log
-    from ..plots import draw_chlorophyll_map, draw_front_at_end, mission_bbox, save_figure
-
-    base = getattr(world, "base", world)
-    logs = [read_log(d) for d in logdirs]
-    lon = np.concatenate([ds["lon"].values for ds in logs])
-    lat = np.concatenate([ds["lat"].values for ds in logs])
-    w, s, e, n = mission_bbox(lon, lat)
-    da = open_chlorophyll(base.attrs.get("source_file")) if base.attrs.get("source_file") else None
-    fig, ax = plt.subplots(figsize=(8, 7), constrained_layout=True)
-    if da is not None:
-        image = day_slice(da, cfg.data.day) if cfg.data.day else da.isel(time=-1)
-        image = image.sel(lon=slice(w, e), lat=slice(s, n))
-        lines = [line.lonlat for line in base.front(cfg.control.delta_ref)]
-        mesh = draw_chlorophyll_map(ax, image, level=cfg.control.delta_ref, front_lines=lines)
-        fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
-        ax.set_xlim(w, e)
-        ax.set_ylim(s, n)
-    if hasattr(world, "set_time"):  # a front that moves: where it is at the mission's end (dashed)
-        end = world.copy()
-        end.set_time(max(float(ds["time"].values[-1]) for ds in logs if ds.sizes["obs"]))
-        draw_front_at_end(ax, [line.lonlat for line in end.front(cfg.control.delta_ref)])
-    colours = plt.cm.tab10.colors
-    for k, ds in enumerate(logs):
-        c = colours[k % len(colours)]
-        ax.plot(ds["lon"].values, ds["lat"].values, color=c, lw=1.2, label=f"vehicle {k}")
-        ax.plot(ds["lon"].values[0], ds["lat"].values[0], marker="*", ms=12, color=c, mec="black", ls="none")
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(f"fleet of {len(logs)}: tracks (start: star)")
-    return save_figure(fig, out)

@@ -18,7 +18,7 @@ import xarray as xr
 
 from ..logschema import REASON
 from .core import Decision, TrackerCore, one_blas_thread
-from .fleet import known_in_order, read_link_journal
+from .fleet_link import known_in_order, read_link_journal
 from .messages import Attitude, Fix, Neighbours, Sample, Tick
 
 
