@@ -784,6 +784,11 @@ def test_a_replay_is_reviewed_panel_by_panel_and_left_cleanly(browser, server, c
             "&& !document.querySelector('#slider').disabled"
         )
         assert page.locator("path.review-route").count() == 1 and page.locator("path.review-point").count() == 3
+        # a log of the console's world and day: each record has the prior there (the coloured track's)
+        F = {name: i for i, name in enumerate(RECORD_FIELDS)}
+        first = page.evaluate("bloomtrack.main[100]")
+        want = console.prior.value_lonlat([first[F["lon"]]], [first[F["lat"]]])[0]
+        assert first[F["chl_prior"]] == pytest.approx(float(want), rel=1e-9)
         k = 800  # after the NaN readings and the spike, before the GPS dropout and the end
         page.locator("#slider").fill(str(k))
         state = lambda: dict(  # noqa: E731

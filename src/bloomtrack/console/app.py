@@ -214,7 +214,8 @@ class Console:
             raise MissionConfigError(f"replay: no log {key!r}; known: {', '.join(sorted(logs)) or 'none'}")
         name = "replay-" + key.replace("/", "_")
         if name not in self.sessions:
-            self.sessions[name] = ReplaySession(name, logs[key])
+            prior = None if self.prior is None else (self.cfg.data.world, self.cfg.data.day, self.prior)
+            self.sessions[name] = ReplaySession(name, logs[key], prior=prior)
         return self.sessions[name]
 
     def logs(self) -> dict[str, Path]:

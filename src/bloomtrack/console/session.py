@@ -365,7 +365,9 @@ class _FleetVehicleHooks:
 class ReplaySession:
     """A finished log as telemetry (all records at once): what the replay slider moves through."""
 
-    def __init__(self, name: str, logdir: Path) -> None:
+    def __init__(self, name: str, logdir: Path, prior=None) -> None:
+        """prior: (world file name, day, Field) of the console: a log flown on that world and day gets the prior
+        at each record (chl_prior, for the track coloured by measured vs prior); any other log none."""
         from ..missionlog import log_events, log_meta, read_log
 
         self.name, self.logdir = name, Path(logdir)
@@ -377,6 +379,9 @@ class ReplaySession:
             for c in RECORD_FIELDS
             if c not in ("step", "t", "wall", "vehicle")
         }
+        data = log_meta(ds).get("config", {}).get("data", {})
+        if prior is not None and (data.get("world"), data.get("day")) == prior[:2]:
+            cols["chl_prior"] = prior[2].value_lonlat(cols["lon"], cols["lat"])
         t = ds["time"].values
         for k in range(n):
             rec = [k, float(t[k])]

@@ -499,7 +499,7 @@ function onBatch(msg) {
     S.fleet[v].points.push([rec[S.F.lat], rec[S.F.lon]]);
   });
   if (msg.records.length && S.onReceive) S.onReceive(msg, now);
-  if (S.main.length) {
+  if (S.main.length && S.reviewK === null) {   // under review, the front is the reviewed record's
     const last = S.main[S.main.length - 1];
     updateFront(last[S.F.t], last[S.F.delta_ref] ?? undefined);
   }
@@ -536,6 +536,8 @@ function reviewAt(k) {
 function leaveReview() {
   stopPlay();
   S.reviewK = null;
+  const last = S.main[S.main.length - 1];
+  if (last) updateFront(last[S.F.t], last[S.F.delta_ref] ?? undefined);
   if (S.cursor) S.cursor.remove();
   $("slider-label").textContent = "";
   for (const li of $("alarms").children) li.hidden = false;
@@ -764,6 +766,7 @@ function render() {
     const x = recs[k][F.t];
     for (const u of Object.values(S.plots)) u.setCursor({ left: u.valToPos(x, "x"), top: 10 });
     $("slider-label").textContent = `t = ${x.toFixed(0)} s (record ${k} of ${recs.length})`;
+    updateFront(x, recs[k][F.delta_ref] ?? undefined);   // the front at that record's time and delta_ref
     for (const li of $("alarms").children) li.hidden = Number(li.dataset.t) > x;
   }
   const t = recs.map((r) => r[F.t]);
