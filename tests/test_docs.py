@@ -72,3 +72,30 @@ def test_the_api_pages_example_runs_as_written(tmp_path, monkeypatch):
     exec(compile(block, "docs/reference/api.md", "exec"), scope)  # noqa: S102 - our own documentation's code
     assert scope["result"].mission.end_reason.startswith("time limit reached (limits.max_time_s = 3600)")
     assert (tmp_path / "out" / "api" / "report.md").exists()
+
+
+def test_every_command_the_docs_show_is_a_command_with_those_options():
+    """Each `bloomtrack ...` line of a bash block in the README, the examples and the docs pages: its command
+    and options exist (parsed up to an eager --help, which click refuses on an unknown option or command), and
+    the configs and examples it names are in the repository.  The tutorials' long runs are not run here; the
+    README's commands and the examples are run by .ci/plain_install_smoke.sh and tests/test_examples.py."""
+    import shlex
+
+    from typer.testing import CliRunner
+
+    from bloomtrack.cli import app
+
+    pages = [ROOT / "README.md", ROOT / "examples" / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    commands = []
+    for page in pages:
+        for block in re.findall(r"```bash\n(.*?)```", page.read_text(), flags=re.S):
+            for line in block.replace("\\\n", " ").splitlines():
+                line = line.split(" #", 1)[0].strip()
+                if line.startswith("bloomtrack "):
+                    commands.append((page.relative_to(ROOT), shlex.split(line)[1:]))
+    assert len(commands) >= 30
+    for page, args in commands:
+        r = CliRunner().invoke(app, [*args, "--help"])
+        assert r.exit_code == 0, (str(page), args, r.output[-300:])
+        named = [a for a in args if a.startswith(("configs/", "examples/"))]
+        assert all((ROOT / a).exists() for a in named), (str(page), named)
