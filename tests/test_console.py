@@ -538,7 +538,7 @@ def test_missions_stream_to_foxglove_and_record_to_mcap(tmp_path):
                 _json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": topics["/vehicle"]["id"]}]})
             )
             with TestClient(create_app(con), headers={"X-Bloomtrack-Token": TOKEN}) as client:
-                r = client.post("/api/mission/start", json={"plan": plan(), "speedup": 100})
+                r = client.post("/api/mission/start", json={"plan": plan(), "speedup": 300})
                 name = r.json()["session"]
                 live = 0
                 while live < 5:  # binary messageData frames of the subscribed channel
@@ -663,7 +663,7 @@ def test_the_live_bloom_map_follows_the_samples_in_the_page(browser, console):
     with ServerThread(app) as srv:
         page, errors = open_page(browser, srv.url + f"/?token={TOKEN}")
         try:
-            page.fill("#speedup", "200")
+            page.fill("#speedup", "1000")
             page.click("#start")
             wait_for(lambda: records(page) > 300, what="the mission's records")
             page.hover(".leaflet-control-layers")  # the layer switch opens under the pointer
