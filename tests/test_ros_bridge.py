@@ -4,6 +4,7 @@ paper's mission on the real 17 April 2021 map, shortened to 5 minutes of mission
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -324,26 +325,23 @@ def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(re
     assert math.atan2(g["y"] / my, g["x"] / mx) == pytest.approx(math.atan2(north, east), abs=1e-9)
 
 
-@pytest.mark.slow
-def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_path):
-    """The bridge as the console's live session, in Chromium: the page follows it (no truth, the vehicle's
-    pace); the operator's delta_ref reaches the tracker core over the vehicle's link and is logged."""
+BRIDGE_TOKEN = "test-token-0123456789abcdef"
+
+
+@contextlib.contextmanager
+def bridged_console(cfg, tmp_path, log_dirs=(), **vehicle_kw):
+    """A bridged mission as a console's live session on loopback: the console served, the bridge (Zenoh) to a
+    simulated vehicle (vehicle_kw: its faults) at x SPEEDUP; yields (console, server url, session); all stopped."""
     import threading
 
-    import httpx
-
     from bloomtrack.console.app import ServerThread, build_console, create_app
-    from bloomtrack.console.session import RECORD_FIELDS
     from bloomtrack.ros.bridge import run_bridge
     from bloomtrack.ros.vehicle_sim import VehicleSim, loopback_pair
 
-    cfg, _ = pure
-    cfg = cfg.set({"limits.max_time_s": 120.0, "data.kernel": str(OLCI_KERNEL_FILE)})
-    token = "test-token-0123456789abcdef"
-    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=token, log_dirs=[tmp_path])
+    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=BRIDGE_TOKEN, log_dirs=list(log_dirs))
     vehicle_side, bridge_side = loopback_pair("zenoh")
     bridge_t = bridge_side()
-    sim = VehicleSim(cfg, con.world, vehicle_side, speedup=SPEEDUP)
+    sim = VehicleSim(cfg, con.world, vehicle_side, speedup=SPEEDUP, **vehicle_kw)
     vehicle = threading.Thread(target=sim.run, name="vehicle-sim", daemon=True)
 
     def fly(hooks):
@@ -354,30 +352,7 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
 
     try:
         with ServerThread(create_app(con)) as srv:
-            session = con.attach_live("bridge", fly, tmp_path / "bridge" / "log")
-            page, errors = open_page(browser, f"{srv.url}/?token={token}")  # it follows the running mission
-            wait_for(lambda: records(page) > 20, what="the bridged mission's steps in the page")
-            # the state panel follows the session's status, which may come after the first records
-            wait_for(lambda: "live (bridge)" in page.locator("#state").inner_text(), what="the live state in the page")
-            assert "the vehicle's pace" in page.locator("#state").inner_text()
-            assert page.locator("#set-speedup").is_disabled()
-            api = httpx.Client(base_url=srv.url, headers={"X-Bloomtrack-Token": token}, timeout=10.0)
-            status = next(s for s in api.get("/api/sessions").json()["sessions"] if s["name"] == "bridge")
-            assert status["live"] is True and status["speedup"] is None
-            url = "/api/sessions/bridge/command"
-            refused = api.post(url, json={"kind": "speedup", "value": 50})
-            assert refused.status_code == 409 and "own pace" in refused.json()["text"]
-            ok = api.post(url, json={"kind": "set_delta_ref", "value": 7.2})
-            assert ok.status_code == 200 and ok.json()["text"] == "operator: delta_ref = 7.2"
-            session.join(60.0)
-            assert session.state == "ended" and session.end_reason == "time limit reached (limits.max_time_s = 120)"
-            page.wait_for_function("bloomtrack.status && bloomtrack.status.state === 'ended'", timeout=20_000)
-            wait_for(lambda: records(page) == len(session.telemetry.records), what="every step in the page")
-            assert page.evaluate("bloomtrack.track.getLatLngs().length") == records(page)
-            recs = api.get("/api/sessions/bridge/records").json()["records"]
-            api.close()
-            assert errors == [], errors
-            page.close()
+            yield con, srv.url, con.attach_live("bridge", fly, tmp_path / "bridge" / "log")
     finally:
         sim.stop()
         if vehicle.ident is not None:
@@ -385,6 +360,43 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
         bridge_t.close()
         vehicle_side.close()
         con.stop_all()
+
+
+@pytest.mark.slow
+def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_path):
+    """The bridge as the console's live session, in Chromium: the page follows it (no truth, the vehicle's
+    pace); the operator's delta_ref reaches the tracker core over the vehicle's link and is logged."""
+    import httpx
+
+    from bloomtrack.console.session import RECORD_FIELDS
+
+    cfg, _ = pure
+    cfg = cfg.set({"limits.max_time_s": 120.0, "data.kernel": str(OLCI_KERNEL_FILE)})
+    token = BRIDGE_TOKEN
+    with bridged_console(cfg, tmp_path, log_dirs=[tmp_path]) as (con, base, session):
+        page, errors = open_page(browser, f"{base}/?token={token}")  # it follows the running mission
+        wait_for(lambda: records(page) > 20, what="the bridged mission's steps in the page")
+        # the state panel follows the session's status, which may come after the first records
+        wait_for(lambda: "live (bridge)" in page.locator("#state").inner_text(), what="the live state in the page")
+        assert "the vehicle's pace" in page.locator("#state").inner_text()
+        assert page.locator("#set-speedup").is_disabled()
+        api = httpx.Client(base_url=base, headers={"X-Bloomtrack-Token": token}, timeout=10.0)
+        status = next(s for s in api.get("/api/sessions").json()["sessions"] if s["name"] == "bridge")
+        assert status["live"] is True and status["speedup"] is None
+        url = "/api/sessions/bridge/command"
+        refused = api.post(url, json={"kind": "speedup", "value": 50})
+        assert refused.status_code == 409 and "own pace" in refused.json()["text"]
+        ok = api.post(url, json={"kind": "set_delta_ref", "value": 7.2})
+        assert ok.status_code == 200 and ok.json()["text"] == "operator: delta_ref = 7.2"
+        session.join(60.0)
+        assert session.state == "ended" and session.end_reason == "time limit reached (limits.max_time_s = 120)"
+        page.wait_for_function("bloomtrack.status && bloomtrack.status.state === 'ended'", timeout=20_000)
+        wait_for(lambda: records(page) == len(session.telemetry.records), what="every step in the page")
+        assert page.evaluate("bloomtrack.track.getLatLngs().length") == records(page)
+        recs = api.get("/api/sessions/bridge/records").json()["records"]
+        api.close()
+        assert errors == [], errors
+        page.close()
     log = read_log(tmp_path / "bridge" / "log")
     assert len(recs) == log.sizes["obs"]  # every step in the page and in the log
     # one per sample of the 120 s, and any silence tick of a loaded machine (a CI run had one: 122 steps); ticks
@@ -408,54 +420,26 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
 def test_the_console_says_when_the_bridged_vehicle_falls_silent(pure, browser, tmp_path):
     """The vehicle sends nothing for 40 s of mission time (the bridge ticks on): the console's vehicle-link
     banner turns to VEHICLE SILENT with the abort limit, and back to receiving when the samples come again."""
-    import threading
-
-    from bloomtrack.console.app import ServerThread, build_console, create_app
-    from bloomtrack.ros.bridge import run_bridge
-    from bloomtrack.ros.vehicle_sim import VehicleSim, loopback_pair
-
     cfg, _ = pure
     cfg = cfg.set({"limits.max_time_s": 110.0, "data.kernel": str(OLCI_KERNEL_FILE)})
-    token = "test-token-0123456789abcdef"
-    con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=token)
-    vehicle_side, bridge_side = loopback_pair("zenoh")
-    bridge_t = bridge_side()
-    sim = VehicleSim(cfg, con.world, vehicle_side, speedup=SPEEDUP, silences=[(30.0, 70.0)])
-    vehicle = threading.Thread(target=sim.run, name="vehicle-sim", daemon=True)
-
-    def fly(hooks):
-        return run_bridge(
-            cfg, bridge_t, tmp_path / "bridge", data_dir=REAL_DATA_DIR, kernel=con.kernel, clock_rate=SPEEDUP,
-            max_wall_s=60.0, hooks=hooks, on_ready=lambda _: vehicle.start(),
-        )  # fmt: skip
-
     banner = lambda: page.inner_text("#vehicle-link")  # noqa: E731
-    try:
-        with ServerThread(create_app(con)) as srv:
-            session = con.attach_live("bridge", fly, tmp_path / "bridge" / "log")
-            page, errors = open_page(browser, f"{srv.url}/?token={token}")
-            wait_for(lambda: "vehicle link: receiving" in banner(), what="the vehicle link receiving")
-            state = lambda: page.inner_text("#state")  # noqa: E731 - the link's counters, counting up
-            wait_for(lambda: "link in" in state() and "link outages" in state(), what="the link's counters")
-            counted = lambda: int(re.search(r"chlorophyll_sampling (\d+)", state())[1])  # noqa: E731
-            n0 = counted()
-            wait_for(lambda: counted() > n0 + 5, what="the samples counted")
-            wait_for(lambda: "VEHICLE SILENT" in banner(), timeout_s=20.0, what="the silence on screen")
-            assert "aborts at 120 s (limits.max_sample_gap_s)" in banner()
-            assert "err" in page.get_attribute("#vehicle-link", "class")
-            wait_for(lambda: "vehicle link: receiving" in banner(), timeout_s=20.0, what="the samples back")
-            wait_for(lambda: re.search(r"link outages\s+1", state()), timeout_s=20.0, what="the outage counted")
-            session.join(60.0)
-            assert session.end_reason == "time limit reached (limits.max_time_s = 110)"
-            assert not errors, errors
-            page.close()
-    finally:
-        sim.stop()
-        if vehicle.ident is not None:
-            vehicle.join(30)
-        bridge_t.close()
-        vehicle_side.close()
-        con.stop_all()
+    with bridged_console(cfg, tmp_path, silences=[(30.0, 70.0)]) as (con, base, session):
+        page, errors = open_page(browser, f"{base}/?token={BRIDGE_TOKEN}")
+        wait_for(lambda: "vehicle link: receiving" in banner(), what="the vehicle link receiving")
+        state = lambda: page.inner_text("#state")  # noqa: E731 - the link's counters, counting up
+        wait_for(lambda: "link in" in state() and "link outages" in state(), what="the link's counters")
+        counted = lambda: int(re.search(r"chlorophyll_sampling (\d+)", state())[1])  # noqa: E731
+        n0 = counted()
+        wait_for(lambda: counted() > n0 + 5, what="the samples counted")
+        wait_for(lambda: "VEHICLE SILENT" in banner(), timeout_s=20.0, what="the silence on screen")
+        assert "aborts at 120 s (limits.max_sample_gap_s)" in banner()
+        assert "err" in page.get_attribute("#vehicle-link", "class")
+        wait_for(lambda: "vehicle link: receiving" in banner(), timeout_s=20.0, what="the samples back")
+        wait_for(lambda: re.search(r"link outages\s+1", state()), timeout_s=20.0, what="the outage counted")
+        session.join(60.0)
+        assert session.end_reason == "time limit reached (limits.max_time_s = 110)"
+        assert not errors, errors
+        page.close()
 
 
 @pytest.mark.slow

@@ -87,9 +87,14 @@ class Console:
         return cfg, validate_route(cfg, self.world.chart(), source)
 
     def prior_value(self):
-        """(lon, lat) -> the previous days' mean there (NaN off it), for the track coloured by measured vs prior."""
-        prior = self.prior
-        return None if prior is None else (lambda lon, lat: prior.value_at(*prior.frame.to_xy_scalar(lon, lat)))
+        """(x, y) in the world's frame -> the previous days' mean there (NaN off it), for the track coloured by
+        measured vs prior; a prior in another frame is read through lon/lat."""
+        prior, frame = self.prior, self.world.frame
+        if prior is None:
+            return None
+        if prior.frame == frame:
+            return prior.value_at
+        return lambda x, y: prior.value_at(*prior.frame.to_xy_scalar(*frame.to_lonlat_scalar(x, y)))
 
     def plans_dir(self) -> Path:
         d = self.out / "plans"

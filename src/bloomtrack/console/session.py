@@ -116,7 +116,7 @@ class MissionSession:
         prior_value: Callable[[float, float], float] | None = None,
     ) -> None:
         self.name, self.logdir, self.frame = name, Path(logdir), frame
-        self._prior_value = prior_value  # (lon, lat) -> the previous days' mean there (None: no prior)
+        self._prior_value = prior_value  # (x, y) -> the previous days' mean there (None: no prior)
         self.live = live  # a live vehicle (a bridge): it sets the pace; no truth
         self._run, self._truth_gradient = run, truth_gradient
         self.speedup = speedup
@@ -211,7 +211,7 @@ class MissionSession:
         gx = gy = math.nan
         if self._truth_gradient is not None:
             gx, gy = self._truth_gradient(x, y)
-        prior = self._prior_value(lon, lat) if self._prior_value is not None else math.nan
+        prior = self._prior_value(x, y) if self._prior_value is not None else math.nan
         rec = [
             len(self.telemetry.records),
             t,

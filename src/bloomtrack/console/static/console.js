@@ -309,10 +309,9 @@ function dragMarker(lonlat, opts, onMove, onDelete) {
   return m;
 }
 
-// the route as the server checks it: the start, the waypoints (and the start again with return_to_start)
-function routePoints() {
-  const p = S.plan;
-  return (p.start ? [p.start] : []).concat(p.waypoints);
+// a plan's route as the server checks it: the start (when set), then the waypoints
+function routePoints(p = S.plan) {
+  return (p.start && p.start[0] !== null ? [p.start] : []).concat(p.waypoints || []);
 }
 
 function drawPlan() {
@@ -518,7 +517,7 @@ function drawReviewPlan(doc) {
   S.reviewPlan = JSON.stringify(doc);
   const p = doc.plan, g = S.reviewLayer;
   g.clearLayers();
-  const route = (p.start && p.start[0] !== null ? [p.start] : []).concat(p.waypoints || []);
+  const route = routePoints(p);
   if (route.length > 1) L.polyline(route.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 2, dashArray: "2 5", className: "review-route" }).addTo(g);
   route.forEach(([x, y], i) => L.circleMarker([y, x], { radius: 4, color: "#805ad5", weight: 2, fillOpacity: 0.3, className: "review-point" }).bindTooltip(i === 0 && p.start ? "start (the session's route)" : `waypoint ${i - (p.start ? 1 : 0)} (the session's route)`).addTo(g));
   if ((p.area || []).length > 2) L.polygon(p.area.map(([x, y]) => [y, x]), { color: "#805ad5", weight: 1, fillOpacity: 0.03, dashArray: "2 5", interactive: false, className: "review-area" }).addTo(g);
