@@ -16,6 +16,7 @@ import pytest
 
 from bloomtrack.console.session import RECORD_FIELDS
 from bloomtrack.mission.config import load_config
+from bloomtrack.netcdf import NETCDF_LOCK
 from conftest import OLCI_KERNEL, REAL_DATA_DIR, open_page, records, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -692,7 +693,7 @@ def test_the_live_bloom_map_follows_the_samples_in_the_page(browser, console):
             with TestClient(app) as c:
                 r = c.get(f"/api/sessions/{name}/bloom/bloom_map.nc")
                 assert r.status_code == 200 and r.headers["content-type"] == "application/x-netcdf"
-                with netCDF4.Dataset("bloom_map.nc", memory=r.content) as nc:
+                with NETCDF_LOCK, netCDF4.Dataset("bloom_map.nc", memory=r.content) as nc:  # the mission may be writing
                     assert nc.Conventions == "CF-1.8" and nc["chl_posterior"].units == "mg m-3"
                     assert 0 < nc.n_samples <= len(console.sessions[name].telemetry.records)
                     std = nc["chl_posterior_std"][:]

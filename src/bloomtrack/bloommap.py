@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 from .field import Field
 from .gp.kernels import Matern32
 from .gp.regression import GPRegressor
+from .netcdf import NETCDF_LOCK
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,9 @@ class BloomMap:
             v: {"zlib": True, "complevel": 4, "_FillValue": np.nan}
             for v in ("chl_posterior", "chl_posterior_std", "chl_prior")
         }
-        self.to_dataset(level).to_netcdf(path, encoding=encoding)
+        ds = self.to_dataset(level)
+        with NETCDF_LOCK:
+            ds.to_netcdf(path, encoding=encoding)
         return path
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import threading
 import warnings
 from itertools import chain
 from pathlib import Path
@@ -32,9 +31,9 @@ import numpy as np
 import xarray as xr
 
 from .logschema import N_COLUMNS, NAMES, column_attrs, tables
+from .netcdf import NETCDF_LOCK
 
 STREAM = "log.f64"
-NETCDF_LOCK = threading.Lock()
 EVENTS = "events.jsonl"
 
 
@@ -232,7 +231,7 @@ def read_log(logdir: str | Path) -> xr.Dataset:
     d = Path(logdir)
     nc = d / "trajectory.nc"
     if nc.exists():
-        with xr.open_dataset(nc, decode_times=False) as ds:  # time stays seconds since the start
+        with NETCDF_LOCK, xr.open_dataset(nc, decode_times=False) as ds:  # time stays seconds since the start
             return ds.load()
     meta_path, stream = d / "meta.json", d / STREAM
     if not meta_path.exists() or not stream.exists():

@@ -15,6 +15,7 @@ import numpy as np
 import pyproj
 import xarray as xr
 
+from ..netcdf import NETCDF_LOCK
 from .loader import DEPTH_NAMES, LAT_NAMES, LON_NAMES, DataError, DataFileNotFoundError, find_dim
 
 EAST_NAMES = ("eastward_sea_water_velocity", "surface_eastward_sea_water_velocity")
@@ -56,7 +57,7 @@ def area_mean_current(
     if not path.exists():
         raise DataFileNotFoundError(f"{path}: no such current file")
     try:
-        with xr.open_dataset(path) as ds:
+        with NETCDF_LOCK, xr.open_dataset(path) as ds:
             u = _surface_grid(_variable(ds, EAST_NAMES, path), path).load()
             v = _surface_grid(_variable(ds, NORTH_NAMES, path), path).load()
     except DataError:

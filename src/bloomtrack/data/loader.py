@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ..netcdf import NETCDF_LOCK
+
 CHL_STANDARD_NAME = "mass_concentration_of_chlorophyll_a_in_sea_water"
 KNOWN_CHL_NAMES = ("chl", "CHL", "chla", "CHLA", "chlor_a", "Chl", "chl_a")
 LAT_NAMES = ("lat", "latitude", "nav_lat", "y")
@@ -270,7 +272,7 @@ def open_chlorophyll(
         if not path.exists():
             raise DataFileNotFoundError(f"{path}: no such data file")
         try:
-            with xr.open_dataset(path) as ds:
+            with NETCDF_LOCK, xr.open_dataset(path) as ds:
                 arrays.append(_canonicalise(ds, path))
         except DataError:
             raise

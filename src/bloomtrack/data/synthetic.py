@@ -23,6 +23,7 @@ import xarray as xr
 from scipy.ndimage import gaussian_filter
 
 from ..geo import LocalFrame
+from ..netcdf import NETCDF_LOCK
 from .loader import CHL_STANDARD_NAME
 
 ORIGIN_LAT, ORIGIN_LON = 61.45, 20.95  # centre of the synthetic scene
@@ -97,7 +98,8 @@ def _atomic_to_netcdf(ds: xr.Dataset, path: Path, encoding: dict) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     os.close(fd)
     try:
-        ds.to_netcdf(tmp, encoding=encoding, engine="netcdf4")
+        with NETCDF_LOCK:
+            ds.to_netcdf(tmp, encoding=encoding, engine="netcdf4")
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
