@@ -1,24 +1,33 @@
 """Benchmark of the live bridges (prints its figures; not a test).
 
 The paper's mission (17 April 2021, shortened to --mission-s of mission time) flown by the bridge and
-the vehicle simulator on loopback, once per transport (Zenoh, rosbridge), at x--speedup real time; and,
+the vehicle simulator on loopback, once per transport (Zenoh, rosbridge, rclpy), at x--speedup real time; and,
 side by side, the same mission in the pure simulation (no middleware).  Per transport: steps, steps
 whose waypoint came too late for the vehicle, the largest distance between the bridge's track and the
 simulation's, the latency from a sample's arrival at the bridge to its waypoint leaving (p50, p99), and
 that latency over the tracker core's own step time (the log's compute_s), i.e. what the middleware
 and the conversions add.
 
-Run:  python benchmarks/bench_bridge.py [--mission-s 900] [--speedup 10] [--data-dir DIR]
+rclpy runs `bloomtrack bridge` and `bloomtrack vehicle-sim` as two processes of the ROS 2 environment over
+Fast DDS (on 127.0.0.1): BLOOMTRACK_ROS2_PYTHON names that environment's Python (bloomtrack installed there)
+and BLOOMTRACK_ROS2_INTERFACES the prefix `bloomtrack ros2-interfaces --profile smarc2` built; the other
+transports fly profile smarc-2022 in this process.
+
+Run:  python benchmarks/bench_bridge.py [--mission-s 900] [--speedup 10] [--data-dir DIR] [--transports zenoh,rclpy]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import re
+import subprocess
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from bloomtrack.mission.config import load_config
 from bloomtrack.mission.pipeline import run_pipeline
@@ -46,20 +55,21 @@ def main() -> None:
         rows = []
         for kind in args.transports.split(","):
             t0 = time.perf_counter()
-            live, link, vehicle = rehearse(
-                cfg, kind, tmp / kind, data_dir=args.data_dir, kernel=OLCI_KERNEL, speedup=args.speedup
-            )
+            if kind == "rclpy":
+                end, steps, track, p50, p99 = fly_rclpy(args, tmp / kind)
+            else:
+                live, link, vehicle = rehearse(
+                    cfg, kind, tmp / kind, data_dir=args.data_dir, kernel=OLCI_KERNEL, speedup=args.speedup
+                )
+                end, steps, track = live.end_reason, live.steps, vehicle.track
+                p50, p99 = np.percentile(1e3 * np.asarray(link.stats.latency_s), [50, 99])
             wall = time.perf_counter() - t0
-            n = min(len(vehicle.track), sim.sizes["obs"])
-            diff = np.hypot(
-                vehicle.track["x"].values[:n] - sim["x"].values[:n], vehicle.track["y"].values[:n] - sim["y"].values[:n]
-            )
-            lat = 1e3 * np.asarray(link.stats.latency_s)
+            n = min(len(track), sim.sizes["obs"])
+            diff = np.hypot(track["x"].values[:n] - sim["x"].values[:n], track["y"].values[:n] - sim["y"].values[:n])
             compute = 1e3 * np.nanmedian(read_log(tmp / kind / "log")["compute_s"].values)
-            rows.append(
-                (kind, live.steps, vehicle.waited_steps, diff.max(), *np.percentile(lat, [50, 99]), compute, wall)
-            )
-            print(f"{kind}: {live.end_reason} ({wall:.0f} s)", flush=True)
+            late = int((track["unanswered"] > 0).sum())
+            rows.append((kind, steps, late, diff.max(), p50, p99, compute, wall))
+            print(f"{kind}: {end} ({wall:.0f} s)", flush=True)
     print()
     print(
         f"{'transport':<10} {'steps':>6} {'late':>5} {'max track diff m':>17} {'p50 ms':>7} {'p99 ms':>7} "
@@ -70,6 +80,45 @@ def main() -> None:
             f"{kind:<10} {steps:>6} {late:>5} {diff:>17.3f} {p50:>7.2f} {p99:>7.2f} {compute:>13.3f} "
             f"{p50 / compute:>10.1f}x"
         )
+
+
+def fly_rclpy(args, out: Path):
+    """The bridge and the vehicle simulator as two ROS 2 processes (rclpy, Fast DDS on loopback): (end reason,
+    steps, the vehicle's track, p50 ms, p99 ms) as the bridge printed them."""
+    python, prefix = os.environ.get("BLOOMTRACK_ROS2_PYTHON"), os.environ.get("BLOOMTRACK_ROS2_INTERFACES")
+    if not python or not prefix:
+        raise SystemExit("rclpy: set BLOOMTRACK_ROS2_PYTHON and BLOOMTRACK_ROS2_INTERFACES (see this file's docstring)")
+    bloomtrack = str(Path(python).absolute().parent / "bloomtrack")
+    env = os.environ | {
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "ros2" / "fastdds_loopback.xml"),
+    }
+    common = [str(ROOT / "configs" / "paper_mission.toml"), "--transport", "rclpy", "--data-dir", str(args.data_dir)]
+    common += ["--set", f"limits.max_time_s={args.mission_s}", "--set", "link.profile=smarc2"]
+    sourced = ["bash", "-c", f'source "{prefix}/setup.sh" && exec "$0" "$@"', bloomtrack]
+    wall_s = args.mission_s / args.speedup + 120
+    bridge = subprocess.Popen(
+        [*sourced, "bridge", *common, "--clock-rate", str(args.speedup), "--max-wall", str(wall_s), "-o", str(out)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        for line in bridge.stdout:  # until the core listens (the bridge ends the loop if it fails)
+            if "listening" in line:
+                break
+        subprocess.run(
+            [*sourced, "vehicle-sim", *common, "--speedup", str(args.speedup), "-o", str(out / "vehicle")],
+            env=env, check=True, capture_output=True, timeout=wall_s,
+        )  # fmt: skip
+        text, _ = bridge.communicate(timeout=120)
+    finally:
+        if bridge.poll() is None:
+            bridge.kill()
+    m = re.search(r"p50 ([\d.]+) ms, p99 ([\d.]+) ms over (\d+) steps", text)
+    end = re.search(r"mission ended after (\d+) steps: (.*); the log", text)
+    if m is None or end is None:
+        raise SystemExit(f"rclpy: the bridge printed no figures:\n{text}")
+    track = pd.read_csv(out / "vehicle" / "vehicle_track.csv")
+    return end.group(2), int(end.group(1)), track, float(m.group(1)), float(m.group(2))
 
 
 if __name__ == "__main__":

@@ -218,3 +218,23 @@ def test_a_command_without_its_extra_says_which_to_install(argv, blocked, extra,
     r = runner.invoke(app, [*argv, "-o", str(out)])
     _one_line_error(r, f"needs {blocked}, of the [{extra}] extra", f"pip install 'bloomtrack[{extra}]'")
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["bridge", "--transport", "dds"], "--transport 'dds': expected one of zenoh, rosbridge, rclpy"),
+        (["bridge", "--transport", "zenoh"], "--endpoint: zenoh needs one"),
+        (["vehicle-sim", "--transport", "rclpy", "--endpoint", "127.0.0.1:1"], "--endpoint: rclpy takes none"),
+        (["bridge", "--transport", "rclpy"], "the rclpy transport needs ROS 2's rclpy"),
+        (["ros2-interfaces", "--profile", "nonesuch"], "vehicle profile 'nonesuch': not a built-in profile"),
+    ],
+)
+def test_a_link_that_cannot_be_opened_is_one_line(argv, expected, tmp_path, monkeypatch):
+    """Transports and their endpoints are checked before any work; rclpy missing (bloomtrack run outside a ROS 2
+    environment) is named with where to get it; no folder is left."""
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # as outside a ROS 2 environment, whatever this machine has
+    out = tmp_path / "out"
+    r = runner.invoke(app, [*argv, *(["-o", str(out)] if argv[0] != "ros2-interfaces" else [])])
+    _one_line_error(r, expected)
+    assert not out.exists()

@@ -12,14 +12,18 @@ own, from the ROS 2 Jazzy wheels' venv (.ci/run makes it; BLOOMTRACK_ROS2_PYTHON
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
 import socket
+import subprocess
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from bloomtrack.mission.config import load_config
@@ -39,11 +43,16 @@ STANDARD = {  # what the SMaRC types and the vehicle's other topics use, from RO
 }
 
 
-def ros2_share() -> Path:
+def ros2_python() -> Path:
+    """The Python of the ROS 2 Jazzy wheels' venv (.ci/run makes it, with bloomtrack installed there too)."""
     python = os.environ.get("BLOOMTRACK_ROS2_PYTHON", "")
     if not python or not Path(python).exists():
-        pytest.skip("needs the ROS 2 Jazzy wheels' venv (the standard .msg texts): set BLOOMTRACK_ROS2_PYTHON")
-    return Path(python).absolute().parents[1] / "share"  # the venv (its python is a symlink)
+        pytest.skip("needs the ROS 2 Jazzy wheels' venv (rclpy, the standard .msg texts): set BLOOMTRACK_ROS2_PYTHON")
+    return Path(python).absolute()
+
+
+def ros2_share() -> Path:
+    return ros2_python().parents[1] / "share"  # the venv (its python is a symlink)
 
 
 def free_port() -> int:
@@ -135,16 +144,30 @@ class SdkTransport:
             s.close()
 
 
+@pytest.fixture(scope="module")
+def pure_300s(tmp_path_factory):
+    """The first 300 s of the paper mission (profile smarc2) as the pure simulation flies it, and its config."""
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0", "link.profile=smarc2"])
+    out = tmp_path_factory.mktemp("pure")
+    return cfg, read_log(run_pipeline(cfg, out, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL).mission.logdir)
+
+
+def track_difference_m(track, pure) -> tuple[int, float]:
+    """(steps compared, the largest distance in m) between a vehicle's track and the pure simulation's."""
+    n = min(len(track), pure.sizes["obs"])
+    d = np.hypot(track["x"].values[:n] - pure["x"].values[:n], track["y"].values[:n] - pure["y"].values[:n])
+    return n, float(d.max())
+
+
 @pytest.mark.slow
-def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messages, tmp_path):
+def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messages, pure_300s, tmp_path):
     """The SDK computes its own RIHS01 hashes from the .msg texts: were bloomtrack's keys (rosbags' hashes) not
     the same, no message would pass either way.  The vehicle's tree takes every waypoint (lat/lon, smarc2)."""
     from bloomtrack.ros.bridge import run_bridge
     from bloomtrack.ros.transport import ZenohTransport
     from bloomtrack.ros.vehicle_sim import VehicleSim
 
-    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0", "link.profile=smarc2"])
-    pure = read_log(run_pipeline(cfg, tmp_path / "pure", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL).mission.logdir)
+    cfg, pure = pure_300s
     port = free_port()
     bridge_t = ZenohTransport(f"tcp/127.0.0.1:{port}", listen=True, profile="smarc2")
     vehicle_t = SdkTransport(port, BUILT_IN["smarc2"], sdk_messages)
@@ -153,8 +176,6 @@ def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messa
     runs: dict = {}
     thread = threading.Thread(target=lambda: runs.update(vehicle=sim.run()), daemon=True)
     try:
-        import time
-
         time.sleep(1.0)  # the SDK's subscriptions and the bridge's find each other (discovery over one link)
         live, link = run_bridge(
             cfg,
@@ -176,12 +197,89 @@ def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messa
     assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
     assert vehicle.rejected == 0 and link.stats.sent >= live.steps - 3
     assert link.stats.received["chlorophyll_sampling"] == len(vehicle.track)
-    n = min(len(vehicle.track), pure.sizes["obs"])
-    d = np.hypot(vehicle.track["x"][:n] - pure["x"].values[:n], vehicle.track["y"][:n] - pure["y"].values[:n])
-    assert n >= 300 and d.max() < 0.15, f"track differs by up to {d.max():.3f} m"
+    n, d_max = track_difference_m(vehicle.track, pure)
+    assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m"
     # the SDK's own type hashes are rosbags' (both from the .msg texts)
     assert {p.msg_type: p.type_hash for p in vehicle_t.pubs.values()}["smarc_msgs/msg/ChlorophyllSample"] == (
         bridge_t.type_hash("smarc_msgs/msg/ChlorophyllSample")
+    )
+
+
+@pytest.fixture(scope="module")
+def smarc2_types(tmp_path_factory) -> Path:
+    """SMaRC's ROS 2 types (profile smarc2) built by `bloomtrack ros2-interfaces` in the ROS 2 venv: the prefix
+    (.ci/run builds them once and names it in BLOOMTRACK_ROS2_INTERFACES)."""
+    python = ros2_python()
+    given = os.environ.get("BLOOMTRACK_ROS2_INTERFACES")
+    if given:
+        return Path(given)
+    prefix = tmp_path_factory.mktemp("ros2_interfaces")
+    cmd = [str(python.parent / "bloomtrack"), "ros2-interfaces", "--profile", "smarc2", "--prefix", str(prefix)]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    return prefix
+
+
+def in_ros2(prefix: Path, *argv) -> list[str]:
+    """argv run after sourcing the built types' setup.sh, as a user would."""
+    return ["bash", "-c", f'source "{prefix}/setup.sh" && exec "$0" "$@"', *map(str, argv)]
+
+
+@pytest.mark.slow
+def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(smarc2_types, pure_300s, tmp_path):
+    """`bloomtrack bridge --transport rclpy` and a vehicle written as an rclpy node (tests/ros2/rclpy_vehicle.py),
+    two processes on Fast DDS (loopback only), with SMaRC's own types as ROS 2's generators build them from the
+    profile's .msg texts: the track is the pure simulation's, and every waypoint, read off the wire as rclpy's
+    message object, is one smarc_bt takes (frame latlon, a unit quaternion)."""
+    cfg, pure = pure_300s
+    python = ros2_python()
+    sets = ["limits.max_time_s=300.0", "link.profile=smarc2"]
+    env = os.environ | {
+        "ROS_DOMAIN_ID": str(int.from_bytes(os.urandom(1)) % 100 + 100),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "ros2" / "fastdds_loopback.xml"),
+    }
+    config = ROOT / "configs" / "paper_mission.toml"
+    bridge_argv = [python.parent / "bloomtrack", "bridge", config, "--transport", "rclpy", "--data-dir", REAL_DATA_DIR]
+    bridge_argv += ["--clock-rate", SPEEDUP, "--max-wall", 90, "-o", tmp_path / "bridge"]
+    bridge_argv += [a for kv in sets for a in ("--set", kv)]
+    bridge = subprocess.Popen(
+        in_ros2(smarc2_types, *bridge_argv), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(bridge.stdout), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 60.0
+        while not any("listening" in line for line in lines) and bridge.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert any("listening" in line for line in lines), "".join(lines)
+        vehicle_argv = [python, ROOT / "tests" / "ros2" / "rclpy_vehicle.py", config, REAL_DATA_DIR, tmp_path, SPEEDUP]
+        vehicle = subprocess.run(
+            in_ros2(smarc2_types, *vehicle_argv, *sets), env=env, capture_output=True, text=True, timeout=120
+        )
+        assert vehicle.returncode == 0, vehicle.stdout + vehicle.stderr
+        bridge.wait(timeout=60)
+    finally:
+        if bridge.poll() is None:
+            bridge.kill()
+            bridge.wait()
+        reader.join(5)
+    assert bridge.returncode == 0, "".join(lines)
+    live = read_log(tmp_path / "bridge" / "log")
+    assert live.attrs["end_reason"] == "time limit reached (limits.max_time_s = 300)"
+    seen = json.loads((tmp_path / "vehicle.json").read_text())
+    assert seen["end_reason"] == "the tracker ended the mission (enable = false)" and seen["rejected"] == 0
+    n, d_max = track_difference_m(pd.read_csv(tmp_path / "vehicle_track.csv"), pure)
+    assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m"
+    wps = seen["waypoints"]
+    assert len(wps) >= live.sizes["obs"] - 3, (len(wps), live.sizes["obs"])
+    assert {w["frame_id"] for w in wps} == {"latlon"}
+    assert all(abs(w["quaternion_norm"] - 1.0) < 1e-9 and 61 < w["lat"] < 62 and 20 < w["lon"] < 22 for w in wps)
+    # the hash ROS 2's own generator gave the built type is the one bloomtrack's Zenoh keys carry
+    description = json.loads((smarc2_types / "share" / "smarc_msgs" / "msg" / "ChlorophyllSample.json").read_text())
+    assert description["type_hashes"][0]["hash_string"] == (
+        BUILT_IN["smarc2"].typestore().hash_rihs01("smarc_msgs/msg/ChlorophyllSample")
     )
 
 

@@ -160,3 +160,25 @@ def test_waypoints_are_filled_as_each_vehicles_tree_reads_them():
     assert (utm["x"], utm["y"]) == pytest.approx((x, y), abs=1e-3)
     # a waypoint a tree reads in the wrong zone is not where it was sent: the pose must be in the vehicle's zone
     assert math.dist(read(fill(BUILT_IN["smarc-2022"], lon, lat, 0.0, 0.5, header, "x"), (33, True)), (lon, lat)) > 1
+
+
+def test_a_profiles_types_are_built_package_by_package_in_dependency_order(tmp_path):
+    """ros2-interfaces' plan, before any cmake: the smarc2 profile's types by package, each package's
+    dependencies from its .msg texts (a bare Header is std_msgs'), a package using another built first, and
+    two packages using each other refused by name."""
+    from bloomtrack.ros.interfaces import InterfaceBuildError, build_order, dependencies, packages_of
+
+    packages = packages_of(BUILT_IN["smarc2"])
+    assert {p: sorted(m) for p, m in packages.items()} == {
+        "geographic_msgs": ["GeoPoint", "GeoPointStamped"],
+        "smarc_msgs": ["AlgaeFrontGradient", "ChlorophyllSample"],
+        "smarc_mission_msgs": ["GotoWaypoint"],
+    }
+    assert dependencies(packages["smarc_mission_msgs"], "smarc_mission_msgs") == ["geometry_msgs"]
+    assert dependencies(packages["geographic_msgs"], "geographic_msgs") == ["std_msgs"]
+    assert dependencies({"A": "Header header\nfloat64 x\n"}, "my_msgs") == ["std_msgs"]
+    mine = {"my_msgs": {"Chl": "smarc_msgs/ChlorophyllSample sample\n"}, "smarc_msgs": packages["smarc_msgs"]}
+    assert build_order(mine) == ["smarc_msgs", "my_msgs"]
+    circle = {"a_msgs": {"A": "b_msgs/B b\n"}, "b_msgs": {"B": "a_msgs/A a\n"}}
+    with pytest.raises(InterfaceBuildError, match="a_msgs -> b_msgs -> a_msgs"):
+        build_order(circle)

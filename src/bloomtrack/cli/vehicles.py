@@ -21,9 +21,19 @@ from .common import (
     say,
 )
 
-TRANSPORT = typer.Option(..., "--transport", help="zenoh (ROS 2, rmw_zenoh layout) or rosbridge (ROS 1 or 2)")
+TRANSPORTS = ("zenoh", "rosbridge", "rclpy")
+PEER_WAIT_S = 60.0  # how long vehicle-sim on rclpy waits for the bridge to appear on the ROS 2 domain
+TRANSPORT = typer.Option(
+    ...,
+    "--transport",
+    help="zenoh (ROS 2, rmw_zenoh layout), rosbridge (ROS 1 or 2) or rclpy (a ROS 2 node over DDS: run in the "
+    "vehicle's ROS 2 environment)",
+)
 ENDPOINT = typer.Option(
-    ..., "--endpoint", help="zenoh: tcp/HOST:PORT of the vehicle's Zenoh router; rosbridge: HOST:PORT of rosbridge"
+    None,
+    "--endpoint",
+    help="zenoh: tcp/HOST:PORT of the vehicle's Zenoh router; rosbridge: HOST:PORT of rosbridge; rclpy: none "
+    "(ROS_DOMAIN_ID picks the domain)",
 )
 
 
@@ -51,9 +61,44 @@ def _host_port(endpoint: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def _check_transport(transport: str) -> None:
-    if transport not in ("zenoh", "rosbridge"):
-        raise ValueError(f"--transport {transport!r}: expected zenoh or rosbridge")
+def _check_transport(transport: str, endpoint: str | None, command_name: str) -> None:
+    """The transport known, its endpoint given where it needs one, and its extra installed."""
+    if transport not in TRANSPORTS:
+        raise ValueError(f"--transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
+    if transport == "rclpy":
+        if endpoint is not None:
+            raise ValueError("--endpoint: rclpy takes none (the ROS 2 domain is ROS_DOMAIN_ID's)")
+        return
+    if endpoint is None:
+        raise ValueError(f"--endpoint: {transport} needs one (zenoh: tcp/HOST:PORT, rosbridge: HOST:PORT)")
+    require_extra("ros", command_name)
+
+
+def _open_link(
+    transport: str, endpoint: str | None, vehicle, namespace: str | None, distro: str, *, vehicle_side: bool
+):
+    """The link on the chosen middleware: the bridge's side, or (vehicle_side) the simulated vehicle's (Zenoh: it
+    listens; rosbridge: it is the server).  A link that cannot be opened is one line of error."""
+    from ..ros.transport import LinkError, RosbridgeTransport, ZenohTransport
+
+    node = "bloomtrack_vehicle_sim" if vehicle_side else "bloomtrack"
+    try:
+        if transport == "zenoh":
+            return ZenohTransport(
+                endpoint, listen=vehicle_side, namespace=namespace, profile=vehicle, node_name=node, distro=distro
+            )
+        if transport == "rclpy":
+            from ..ros.rclpy_link import RclpyTransport
+
+            return RclpyTransport(namespace=namespace, profile=vehicle, node_name=node)
+        host, port = _host_port(endpoint)
+        if vehicle_side:
+            from ..ros.vehicle_sim import RosbridgeServer, RosbridgeServerTransport
+
+            return RosbridgeServerTransport(RosbridgeServer(host, port), vehicle)
+        return RosbridgeTransport(host, port, namespace=namespace, profile=vehicle)
+    except LinkError as exc:
+        raise ValueError(str(exc)) from None
 
 
 @command(app, "bridge")
@@ -80,14 +125,12 @@ def bridge_cmd(
     ),
 ) -> None:
     """Run the tracker core on a live vehicle: its ROS topics in, waypoints out, the log written as it goes."""
-    require_extra("ros", "bridge")
+    _check_transport(transport, endpoint, "bridge")
     if console_port is not None:
         require_extra("console", "bridge --console")
     from ..outputs import check_output_dir
     from ..ros.bridge import run_bridge
-    from ..ros.transport import RosbridgeTransport, ZenohTransport
 
-    _check_transport(transport)
     if token is not None and len(token) < 16:
         raise ValueError("--token: at least 16 characters")
     check_output_dir(out)
@@ -103,14 +146,10 @@ def bridge_cmd(
         con = build_console(
             cfg, out / "console", data_dir=data_dir, token=token or secrets.token_urlsafe(24), log_dirs=[out]
         )
-    if transport == "zenoh":
-        link = ZenohTransport(endpoint, namespace=namespace, profile=vehicle, distro=cfg.link.distro)
-    else:
-        host, port = _host_port(endpoint)
-        link = RosbridgeTransport(host, port, namespace=namespace, profile=vehicle)
+    link = _open_link(transport, endpoint, vehicle, namespace, cfg.link.distro, vehicle_side=False)
     say(
-        f"bridge: {transport} at {endpoint}, vehicle profile {vehicle.name} ({vehicle.description or 'a file'}), "
-        f"namespace {link.namespace}; waiting for the vehicle's topics"
+        f"bridge: {transport} at {endpoint or 'the ROS 2 domain'}, vehicle profile {vehicle.name} "
+        f"({vehicle.description or 'a file'}), namespace {link.namespace}; waiting for the vehicle's topics"
     )
 
     def fly(hooks=None):
@@ -185,13 +224,11 @@ def vehicle_sim_cmd(
     ),
 ) -> None:
     """A simulated vehicle on the middleware (the bridge's partner): its topics from the world, it follows waypoints."""
-    require_extra("ros", "vehicle-sim")
+    _check_transport(transport, endpoint, "vehicle-sim")
     from ..mission.pipeline import load_world
     from ..outputs import check_output_dir
-    from ..ros.transport import ZenohTransport
-    from ..ros.vehicle_sim import RosbridgeServer, RosbridgeServerTransport, VehicleSim, write_track
+    from ..ros.vehicle_sim import VehicleSim, write_track
 
-    _check_transport(transport)
     silences, deafness = _intervals("--silence", silence), _intervals("--deaf", deaf)
     check_output_dir(out)
     cfg = mission_config(config, out, overrides, plan)
@@ -199,16 +236,18 @@ def vehicle_sim_cmd(
     if namespace is not None:
         vehicle = replace(vehicle, namespace=namespace)
     world = load_world(cfg, data_dir)
-    if transport == "zenoh":
-        link = ZenohTransport(
-            endpoint, listen=True, profile=vehicle, node_name="bloomtrack_vehicle_sim", distro=cfg.link.distro
-        )
-    else:
-        host, port = _host_port(endpoint)
-        link = RosbridgeServerTransport(RosbridgeServer(host, port), vehicle)
-    say(f"vehicle-sim: {transport} on {endpoint}, x{speedup:g} real time")
+    link = _open_link(transport, endpoint, vehicle, None, cfg.link.distro, vehicle_side=True)
+    say(f"vehicle-sim: {transport} on {endpoint or 'the ROS 2 domain'}, x{speedup:g} real time")
     try:
-        run = VehicleSim(cfg, world, link, speedup=speedup, silences=silences, deaf=deafness).run()
+        sim = VehicleSim(cfg, world, link, speedup=speedup, silences=silences, deaf=deafness)
+        if transport == "rclpy":  # DDS discovery: the bridge found before the first sample, not after it
+            from ..ros.profiles import KINDS_IN
+
+            say(f"vehicle-sim: waiting up to {PEER_WAIT_S:g} s for the bridge on the ROS 2 domain")
+            sent = [k for k in KINDS_IN if k in vehicle.topics]
+            if not link.wait_for_peer(sent, ["wp", "wp_enable"], PEER_WAIT_S):
+                raise ValueError(f"no bridge on the ROS 2 domain within {PEER_WAIT_S:g} s (ROS_DOMAIN_ID?)")
+        run = sim.run()
     finally:
         link.close()
     path = write_track(run, out / "vehicle_track.csv")
@@ -228,3 +267,21 @@ def _intervals(option: str, texts: list[str]) -> list[tuple[float, float]]:
             raise ValueError(f"{option} {text!r}: expected T0 < T1")
         out.append((t0, t1))
     return out
+
+
+@command(app, "ros2-interfaces")
+def ros2_interfaces_cmd(
+    profile: str = typer.Option("smarc2", "--profile", help="the vehicle profile whose message types to build"),
+    prefix: Path = typer.Option(Path("install/bloomtrack_interfaces"), "--prefix", help="where they are installed"),
+    rebuild: bool = typer.Option(False, "--rebuild", help="build every package, even those already installed"),
+) -> None:
+    """Build a profile's SMaRC message types for ROS 2 (cmake, in the ROS 2 environment), for --transport rclpy."""
+    from ..ros.interfaces import InterfaceBuildError, build_interfaces
+    from ..ros.profiles import load_profile
+
+    try:
+        built = build_interfaces(load_profile(profile), prefix, rebuild=rebuild, say=say)
+    except InterfaceBuildError as exc:
+        raise ValueError(str(exc)) from None
+    what = ", ".join(built.packages) or "nothing (every package is in this environment already)"
+    say(f"ros2-interfaces: built {what} in {built.prefix}; before a ROS 2 process uses them: source {prefix}/setup.sh")
