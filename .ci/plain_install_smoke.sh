@@ -16,7 +16,7 @@ python -m pip install --quiet --upgrade pip
 python -m pip install --quiet "$ROOT" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
 cd "$WORK"
 run() { echo "+ bloomtrack $*"; bloomtrack "$@" > "$WORK/last.txt" 2>&1 || { cat "$WORK/last.txt"; exit 1; }; }
-for cmd in synth fetch train fit mission report bloom-map export sweep sweep-report export-rostopics export-bag replay serve bridge vehicle-sim data; do
+for cmd in synth fetch train fit mission report bloom-map export sweep sweep-report export-rostopics export-bag replay serve bridge vehicle-sim ros2-interfaces data; do
   run "$cmd" --help
 done
 run synth scen

@@ -44,10 +44,11 @@ def pure(real_files, tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind,profile", [("zenoh", "smarc2"), ("rosbridge", "smarc-2022")])
+@pytest.mark.parametrize("kind,profile", [("rosbridge", "smarc-2022")])
 def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, profile, tmp_path):
-    """ROS 2 on Zenoh with SMaRC's ROS 2 types (waypoints in lat/lon), ROS 1 through rosbridge with the 2022
-    trial's (waypoints in UTM): the vehicle's tree takes every waypoint, and the track is the simulation's."""
+    """ROS 1 through rosbridge with the 2022 trial's types (waypoints in UTM): the vehicle's tree takes every
+    waypoint, and the track is the simulation's.  (ROS 2 on Zenoh with SMaRC's ROS 2 types, lat/lon waypoints:
+    tests/test_ros_peers.py, the vehicle on zenoh-ros2-sdk.)"""
     from bloomtrack.ros.waypoints import smarc_bt_accepts, utm_zone
 
     cfg, sim_log = pure
@@ -309,7 +310,7 @@ def test_tracking_over_the_bridge_publishes_the_gradient_in_the_vehicles_axes(re
 
     cfg = load_config(
         ROOT / "configs" / "paper_mission.toml",
-        ["limits.max_time_s=400.0", "start.lon=21.1190", "start.lat=61.51412"],
+        ["limits.max_time_s=330.0", "start.lon=21.1190", "start.lat=61.51412"],
     )
     live, link, vehicle = fly(cfg, "zenoh", tmp_path / "bridge")
     log = read_log(tmp_path / "bridge" / "log")

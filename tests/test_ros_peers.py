@@ -4,6 +4,10 @@
   expressions, RIHS01 type hashes, attachments and liveliness tokens; only its message classes and CDR come
   from rosbags) flies the paper mission against `bloomtrack bridge`'s ZenohTransport, both directions, with
   SMaRC's ROS 2 types (profile smarc2); the track is the pure simulation's.
+- DDS: a vehicle written as an rclpy node (tests/ros2/rclpy_vehicle.py, in the ROS 2 Jazzy wheels' venv) flies
+  the mission with `bloomtrack bridge --transport rclpy`, two processes on Fast DDS, with SMaRC's types built
+  by `bloomtrack ros2-interfaces`; and with bloomtrack's RosbridgeTransport through rosbridge-server-rs (a
+  rosbridge server in Rust) in front of it, as on SAM.
 - Bags: ROS 1's own rosbag library (rosbag-standalone) and Foxglove's mcap-ros2-support read bloomtrack's
   bags, and their definitions embedded.
 The standard messages' .msg texts the SDK needs (std_msgs/Header, sensor_msgs/NavSatFix, ...) are ROS 2's
@@ -20,6 +24,7 @@ import socket
 import subprocess
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -166,6 +171,7 @@ def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messa
     from bloomtrack.ros.bridge import run_bridge
     from bloomtrack.ros.transport import ZenohTransport
     from bloomtrack.ros.vehicle_sim import VehicleSim
+    from bloomtrack.ros.waypoints import smarc_bt_accepts, utm_zone
 
     cfg, pure = pure_300s
     port = free_port()
@@ -199,6 +205,18 @@ def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messa
     assert link.stats.received["chlorophyll_sampling"] == len(vehicle.track)
     n, d_max = track_difference_m(vehicle.track, pure)
     assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m"
+    # the live log: a step per sample, and a silence tick where a sample came over 2 s of mission time late (0.1 s
+    # of wall at x20: a loaded machine's hiccup); time never runs back (a sample after its tick is stepped at the
+    # tick's time); every step had its fix; the last waypoint is one smarc_bt takes, in the profile's frame
+    log = read_log(tmp_path / "bridge" / "log")
+    ticks = int(np.isnan(log["chl_measured"].values).sum())
+    assert ticks <= 3 and live.steps - ticks == len(vehicle.track) == log.sizes["obs"] - ticks
+    steps_dt = np.diff(log["time"].values)
+    assert np.all(steps_dt >= 0) and np.sum(steps_dt == 0) <= ticks
+    assert np.isfinite(log["fix_x"].values).mean() > 0.99
+    wp = link.stats.last_waypoint
+    assert smarc_bt_accepts(wp, utm_zone(wp["lon"], wp["lat"])) == (True, "")
+    assert wp["pose"]["header"]["frame_id"] == "latlon"
     # the SDK's own type hashes are rosbags' (both from the .msg texts)
     assert {p.msg_type: p.type_hash for p in vehicle_t.pubs.values()}["smarc_msgs/msg/ChlorophyllSample"] == (
         bridge_t.type_hash("smarc_msgs/msg/ChlorophyllSample")
@@ -225,26 +243,54 @@ def in_ros2(prefix: Path, *argv) -> list[str]:
     return ["bash", "-c", f'source "{prefix}/setup.sh" && exec "$0" "$@"', *map(str, argv)]
 
 
-@pytest.mark.slow
-def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(smarc2_types, pure_300s, tmp_path):
-    """`bloomtrack bridge --transport rclpy` and a vehicle written as an rclpy node (tests/ros2/rclpy_vehicle.py),
-    two processes on Fast DDS (loopback only), with SMaRC's own types as ROS 2's generators build them from the
-    profile's .msg texts: the track is the pure simulation's, and every waypoint, read off the wire as rclpy's
-    message object, is one smarc_bt takes (frame latlon, a unit quaternion)."""
-    cfg, pure = pure_300s
-    python = ros2_python()
-    sets = ["limits.max_time_s=300.0", "link.profile=smarc2"]
-    env = os.environ | {
+@pytest.fixture
+def dds_env() -> dict:
+    """A ROS 2 domain of this test's own, on this machine only (discovery and Fast DDS's transport: 127.0.0.1)."""
+    return os.environ | {
         "ROS_DOMAIN_ID": str(int.from_bytes(os.urandom(1)) % 100 + 100),
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
         "FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "ros2" / "fastdds_loopback.xml"),
     }
+
+
+PAPER_300S = ["limits.max_time_s=300.0", "link.profile=smarc2"]
+
+
+def rclpy_vehicle_argv(out: Path) -> list:
+    """tests/ros2/rclpy_vehicle.py in the ROS 2 venv, flying the first 300 s of the paper mission (smarc2)."""
+    script = ROOT / "tests" / "ros2" / "rclpy_vehicle.py"
+    return [ros2_python(), script, ROOT / "configs" / "paper_mission.toml", REAL_DATA_DIR, out, SPEEDUP, *PAPER_300S]
+
+
+def check_the_rclpy_vehicles_flight(out: Path, live, pure) -> None:
+    """What the rclpy vehicle saw and flew (its vehicle.json and track): the pure simulation's track within
+    0.15 m, no waypoint dropped by smarc_bt's rule, and every waypoint as rclpy read it off the wire with frame
+    latlon, a unit quaternion and a position in the mission area."""
+    seen = json.loads((out / "vehicle.json").read_text())
+    assert seen["end_reason"] == "the tracker ended the mission (enable = false)" and seen["rejected"] == 0
+    n, d_max = track_difference_m(pd.read_csv(out / "vehicle_track.csv"), pure)
+    assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m ({seen['waited']} steps late)"
+    wps = seen["waypoints"]
+    assert len(wps) >= live.sizes["obs"] - 3, (len(wps), live.sizes["obs"])
+    assert {w["frame_id"] for w in wps} == {"latlon"}
+    assert all(abs(w["quaternion_norm"] - 1.0) < 1e-9 and 61 < w["lat"] < 62 and 20 < w["lon"] < 22 for w in wps)
+
+
+@pytest.mark.slow
+def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(
+    smarc2_types, pure_300s, dds_env, tmp_path
+):
+    """`bloomtrack bridge --transport rclpy` and a vehicle written as an rclpy node (tests/ros2/rclpy_vehicle.py),
+    two processes on Fast DDS (loopback only), with SMaRC's own types as ROS 2's generators build them from the
+    profile's .msg texts: the track is the pure simulation's, and every waypoint, read off the wire as rclpy's
+    message object, is one smarc_bt takes (frame latlon, a unit quaternion)."""
+    _, pure = pure_300s
     config = ROOT / "configs" / "paper_mission.toml"
-    bridge_argv = [python.parent / "bloomtrack", "bridge", config, "--transport", "rclpy", "--data-dir", REAL_DATA_DIR]
-    bridge_argv += ["--clock-rate", SPEEDUP, "--max-wall", 90, "-o", tmp_path / "bridge"]
-    bridge_argv += [a for kv in sets for a in ("--set", kv)]
+    bridge_argv = [ros2_python().parent / "bloomtrack", "bridge", config, "--transport", "rclpy"]
+    bridge_argv += ["--data-dir", REAL_DATA_DIR, "--clock-rate", SPEEDUP, "--max-wall", 90, "-o", tmp_path / "bridge"]
+    bridge_argv += [a for kv in PAPER_300S for a in ("--set", kv)]
     bridge = subprocess.Popen(
-        in_ros2(smarc2_types, *bridge_argv), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        in_ros2(smarc2_types, *bridge_argv), env=dds_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(bridge.stdout), daemon=True)
@@ -254,10 +300,10 @@ def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(s
         while not any("listening" in line for line in lines) and bridge.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
         assert any("listening" in line for line in lines), "".join(lines)
-        vehicle_argv = [python, ROOT / "tests" / "ros2" / "rclpy_vehicle.py", config, REAL_DATA_DIR, tmp_path, SPEEDUP]
         vehicle = subprocess.run(
-            in_ros2(smarc2_types, *vehicle_argv, *sets), env=env, capture_output=True, text=True, timeout=120
-        )
+            in_ros2(smarc2_types, *rclpy_vehicle_argv(tmp_path)), env=dds_env, capture_output=True, text=True,
+            timeout=120,
+        )  # fmt: skip
         assert vehicle.returncode == 0, vehicle.stdout + vehicle.stderr
         bridge.wait(timeout=60)
     finally:
@@ -268,19 +314,101 @@ def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(s
     assert bridge.returncode == 0, "".join(lines)
     live = read_log(tmp_path / "bridge" / "log")
     assert live.attrs["end_reason"] == "time limit reached (limits.max_time_s = 300)"
-    seen = json.loads((tmp_path / "vehicle.json").read_text())
-    assert seen["end_reason"] == "the tracker ended the mission (enable = false)" and seen["rejected"] == 0
-    n, d_max = track_difference_m(pd.read_csv(tmp_path / "vehicle_track.csv"), pure)
-    assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m"
-    wps = seen["waypoints"]
-    assert len(wps) >= live.sizes["obs"] - 3, (len(wps), live.sizes["obs"])
-    assert {w["frame_id"] for w in wps} == {"latlon"}
-    assert all(abs(w["quaternion_norm"] - 1.0) < 1e-9 and 61 < w["lat"] < 62 and 20 < w["lon"] < 22 for w in wps)
+    check_the_rclpy_vehicles_flight(tmp_path, live, pure)
     # the hash ROS 2's own generator gave the built type is the one bloomtrack's Zenoh keys carry
     description = json.loads((smarc2_types / "share" / "smarc_msgs" / "msg" / "ChlorophyllSample.json").read_text())
     assert description["type_hashes"][0]["hash_string"] == (
         BUILT_IN["smarc2"].typestore().hash_rihs01("smarc_msgs/msg/ChlorophyllSample")
     )
+
+
+@pytest.fixture
+def rosbridge_server_rs(smarc2_types, dds_env, tmp_path):
+    """rosbridge-server-rs (a rosbridge server in Rust, from the package index) on 127.0.0.1, in the ROS 2 venv
+    on this test's DDS domain, serving the built SMaRC types: (port, its log).  The wheels have no
+    librmw_implementation, so a link to their Fast DDS RMW stands in for it, and the server's embedded Python
+    needs libpython preloaded; its own rosapi services are off (their types do not come as wheels)."""
+    python = ros2_python()
+    venv = python.parents[1]
+    if not (venv / "bin" / "rosbridge-server-rs").exists():
+        pytest.fail(f"rosbridge-server-rs is not installed in {venv} (.ci/run installs it)")
+    shim = tmp_path / "rmw"
+    shim.mkdir()
+    (shim / "librmw_implementation.so").symlink_to(venv / "lib" / "librmw_fastrtps_cpp.so")
+    where = "import sysconfig as s; print(s.get_config_var('LIBDIR') + '/' + s.get_config_var('LDLIBRARY'))"
+    libpython = subprocess.run([python, "-c", where], capture_output=True, text=True, check=True).stdout.strip()
+    port = free_port()
+    env = dds_env | {"ROS_DISTRO": "jazzy", "LD_PRELOAD": libpython}
+    env["LD_LIBRARY_PATH"] = f"{smarc2_types / 'lib'}:{shim}"
+    env["AMENT_PREFIX_PATH"] = f"{smarc2_types}:{venv}"
+    log = tmp_path / "rosbridge_server_rs.log"
+    argv = [venv / "bin" / "rosbridge-server-rs", "--bind", f"127.0.0.1:{port}", "--no-rosapi", "--log-ansi", "false"]
+    with open(log, "w") as sink:
+        server = subprocess.Popen(list(map(str, argv)), env=env, stdout=sink, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 30.0
+        while "listening" not in log.read_text() and server.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert "listening" in log.read_text(), log.read_text()
+        yield port, log
+    finally:
+        server.terminate()
+        try:
+            server.wait(10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+
+
+@pytest.mark.slow
+def test_the_bridge_flies_the_mission_through_rosbridge_server_rs_to_an_rclpy_vehicle(
+    smarc2_types, pure_300s, dds_env, rosbridge_server_rs, tmp_path
+):
+    """SAM's layout: the vehicle's ROS 2 (an rclpy node on Fast DDS), a rosbridge server on it that this project
+    did not write (rosbridge-server-rs), and bloomtrack's RosbridgeTransport (roslibpy) over its WebSocket.  The
+    track is the pure simulation's; then a type the server cannot load ends the link in one line, the server's."""
+    from bloomtrack.ros.bridge import run_bridge
+    from bloomtrack.ros.transport import LinkError, RosbridgeTransport
+
+    cfg, pure = pure_300s
+    port, log = rosbridge_server_rs
+    link = RosbridgeTransport("127.0.0.1", port, profile="smarc2")
+    started: list = []
+
+    def start_vehicle(_) -> None:
+        argv = in_ros2(smarc2_types, *rclpy_vehicle_argv(tmp_path))
+        started.append(subprocess.Popen(argv, env=dds_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT))
+
+    try:
+        live, bridged = run_bridge(
+            cfg, link, tmp_path / "bridge", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, clock_rate=SPEEDUP,
+            max_wall_s=cfg.limits.max_time_s / SPEEDUP + 60, on_ready=start_vehicle,
+        )  # fmt: skip
+        out, _ = started[0].communicate(timeout=60)
+    finally:
+        link.close()
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert started[0].returncode == 0, out.decode()
+    assert live.end_reason == "time limit reached (limits.max_time_s = 300)", live.end_reason
+    assert bridged.stats.received["chlorophyll_sampling"] >= 299
+    check_the_rclpy_vehicles_flight(tmp_path, read_log(tmp_path / "bridge" / "log"), pure)
+    # a type the server cannot load: its status error, which roslibpy itself drops, is the link's one line
+    topics = dict(BUILT_IN["smarc2"].topics) | {"wp": ("smarc_bt/live_wp/wp", "nonexistent_msgs/msg/Nope")}
+    wrong = replace(BUILT_IN["smarc2"], topics=topics)
+    bad = RosbridgeTransport("127.0.0.1", port, profile=wrong)
+    try:
+        bad.advertise("wp")
+        bad.publish("wp", {"name": "a waypoint the server cannot type"})
+        deadline = time.monotonic() + 10.0
+        while not bad.errors and time.monotonic() < deadline:
+            time.sleep(0.05)
+        with pytest.raises(LinkError, match="nonexistent_msgs/msg/Nope"):
+            bad.check()
+    finally:
+        bad.close()
 
 
 def test_ros1s_rosbag_and_foxglove_mcap_read_bloomtracks_bags(real_files, tmp_path):

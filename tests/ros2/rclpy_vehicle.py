@@ -93,16 +93,16 @@ def main() -> None:
     out = Path(out)
     vehicle = RclpyVehicle(load_profile(cfg.link.profile))
     try:
-        deadline = time.monotonic() + 30.0  # the bridge found over DDS discovery, both ways, bounded
+        sim = VehicleSim(cfg, load_world(cfg, Path(data_dir)), vehicle, speedup=float(speedup))  # its topics
+        deadline = time.monotonic() + 30.0  # the bridge matched by DDS discovery, both ways, bounded
         ours = [k for k in KINDS_IN if k in vehicle.profile.topics]
-        theirs = [vehicle.profile.topic(k) for k in ("wp", "wp_enable")]
         while time.monotonic() < deadline and not (
-            all(vehicle.matched(k) for k in ours) and all(vehicle.node.count_publishers(t) for t in theirs)
+            all(vehicle.matched(k) for k in ours) and all(s.get_publisher_count() for s in vehicle.subs)
         ):
-            time.sleep(0.1)
-        time.sleep(0.5)  # and the bridge's writer has matched this reader (what this side cannot see)
+            time.sleep(0.05)
         found_s = 30.0 - (deadline - time.monotonic())
-        run = VehicleSim(cfg, load_world(cfg, Path(data_dir)), vehicle, speedup=float(speedup)).run()
+        time.sleep(1.0)  # the other side's readers match this side's writers too (what this side cannot see)
+        run = sim.run()
     finally:
         vehicle.close()
     write_track(run, out / "vehicle_track.csv")

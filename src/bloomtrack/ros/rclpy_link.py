@@ -113,7 +113,7 @@ class RclpyTransport:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._publishers: dict = {}
-        self._subscriptions: list = []
+        self._subscriptions: dict[str, list] = {}
         self._closed = False
         self._thread = threading.Thread(target=self._spin, name="rclpy-link", daemon=True)
         self._thread.start()
@@ -127,7 +127,7 @@ class RclpyTransport:
             pass
 
     def subscribe(self, kind: str, callback: Callback) -> None:
-        self._subscriptions.append(
+        self._subscriptions.setdefault(kind, []).append(
             self.node.create_subscription(
                 self._classes[kind],
                 self.profile.topic(kind, self.namespace),
@@ -147,9 +147,9 @@ class RclpyTransport:
         self._publishers[kind].publish(to_message(self._classes[kind], message))
 
     def wait_for_peer(self, send: list[str], receive: list[str], timeout_s: float) -> bool:
-        """Wait (at most timeout_s) until DDS discovery has matched a reader to each kind this node sends and
-        found a writer of each kind it receives; then half a second more, for the other side's own matching
-        (which this side cannot see).  True if the peer was found."""
+        """Wait (at most timeout_s) until DDS discovery has matched a reader to each kind this node sends and a
+        writer to each kind it has subscribed to (receive): DDS drops what a writer sends before it is matched.
+        True if the peer was found."""
         import time
 
         for kind in send:
@@ -157,9 +157,8 @@ class RclpyTransport:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if all(self._publishers[k].get_subscription_count() for k in send) and all(
-                self.node.count_publishers(self.profile.topic(k, self.namespace)) for k in receive
+                s.get_publisher_count() for k in receive for s in self._subscriptions.get(k, [])
             ):
-                time.sleep(0.5)
                 return True
             time.sleep(0.05)
         return False

@@ -226,7 +226,7 @@ class VehicleSim:
         at_nav = senses_at_navigation(cfg)
         dt = cfg.dt_s
         n_max = max_steps if max_steps is not None else int(cfg.limits.max_time_s / dt) + 2
-        wall0 = time.monotonic()
+        wall0 = None  # the clock starts at the first step's messages: the simulator's own warm-up is not the link's
         rows, waited, end = [], 0, "max steps"
         course = veh.heading
         self._t_now = 0.0
@@ -276,6 +276,7 @@ class VehicleSim:
                         "sample": measured,
                     },
                 )
+            wall0 = time.monotonic() if wall0 is None else wall0
             due = wall0 + (k + 1) * dt / self.speedup
             answered = False
             while not silent and not self._muted("chlorophyll_sampling", t):
