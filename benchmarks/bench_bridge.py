@@ -9,11 +9,14 @@ that latency over the tracker core's own step time (the log's compute_s), i.e. w
 and the conversions add.
 
 rclpy runs `bloomtrack bridge` and `bloomtrack vehicle-sim` as two processes of the ROS 2 environment over
-Fast DDS (on 127.0.0.1): BLOOMTRACK_ROS2_PYTHON names that environment's Python (bloomtrack installed there)
-and BLOOMTRACK_ROS2_INTERFACES the prefix `bloomtrack ros2-interfaces --profile smarc2` built; the other
-transports fly profile smarc-2022 in this process.
+Fast DDS (on 127.0.0.1); rosbridge-rs puts rosbridge-server-rs (a rosbridge server in Rust) in front of that
+vehicle and flies the bridge here, through it.  BLOOMTRACK_ROS2_PYTHON names the ROS 2 environment's Python
+(bloomtrack and rosbridge-server-rs installed there) and BLOOMTRACK_ROS2_INTERFACES the prefix
+`bloomtrack ros2-interfaces --profile smarc2` built; both fly profile smarc2, the others smarc-2022 in this
+process.
 
-Run:  python benchmarks/bench_bridge.py [--mission-s 900] [--speedup 10] [--data-dir DIR] [--transports zenoh,rclpy]
+Run:  python benchmarks/bench_bridge.py [--mission-s 900] [--speedup 10] [--data-dir DIR]
+          [--transports zenoh,rosbridge,rclpy,rosbridge-rs]
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import argparse
 import os
 import re
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -57,6 +61,8 @@ def main() -> None:
             t0 = time.perf_counter()
             if kind == "rclpy":
                 end, steps, track, p50, p99 = fly_rclpy(args, tmp / kind)
+            elif kind == "rosbridge-rs":
+                end, steps, track, p50, p99 = fly_rosbridge_rs(args, tmp / kind)
             else:
                 live, link, vehicle = rehearse(
                     cfg, kind, tmp / kind, data_dir=args.data_dir, kernel=OLCI_KERNEL, speedup=args.speedup
@@ -72,43 +78,93 @@ def main() -> None:
             print(f"{kind}: {end} ({wall:.0f} s)", flush=True)
     print()
     print(
-        f"{'transport':<10} {'steps':>6} {'late':>5} {'max track diff m':>17} {'p50 ms':>7} {'p99 ms':>7} "
+        f"{'transport':<12} {'steps':>6} {'late':>5} {'max track diff m':>17} {'p50 ms':>7} {'p99 ms':>7} "
         f"{'core step ms':>13} {'p50 / core':>11}"
     )
     for kind, steps, late, diff, p50, p99, compute, _ in rows:
         print(
-            f"{kind:<10} {steps:>6} {late:>5} {diff:>17.3f} {p50:>7.2f} {p99:>7.2f} {compute:>13.3f} "
+            f"{kind:<12} {steps:>6} {late:>5} {diff:>17.3f} {p50:>7.2f} {p99:>7.2f} {compute:>13.3f} "
             f"{p50 / compute:>10.1f}x"
         )
+
+
+def ros2_environment():
+    """(the ROS 2 venv's Python, the built types' prefix, the environment on this machine's DDS only, the argv
+    prefix that runs that venv's bloomtrack with the types sourced)."""
+    python, prefix = os.environ.get("BLOOMTRACK_ROS2_PYTHON"), os.environ.get("BLOOMTRACK_ROS2_INTERFACES")
+    if not python or not prefix:
+        raise SystemExit("set BLOOMTRACK_ROS2_PYTHON and BLOOMTRACK_ROS2_INTERFACES (see this file's docstring)")
+    env = os.environ | {
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "ros2" / "fastdds_loopback.xml"),
+    }
+    bloomtrack = str(Path(python).absolute().parent / "bloomtrack")
+    sourced = ["bash", "-c", f'source "{prefix}/setup.sh" && exec "$0" "$@"', bloomtrack]
+    return Path(python), Path(prefix), env, sourced
+
+
+def vehicle_argv(args, out: Path) -> list[str]:
+    """`bloomtrack vehicle-sim --transport rclpy` on the paper mission (profile smarc2), writing to out."""
+    argv = ["vehicle-sim", str(ROOT / "configs" / "paper_mission.toml"), "--transport", "rclpy"]
+    argv += ["--data-dir", str(args.data_dir), "--speedup", str(args.speedup), "-o", str(out)]
+    return argv + ["--set", f"limits.max_time_s={args.mission_s}", "--set", "link.profile=smarc2"]
+
+
+def fly_rosbridge_rs(args, out: Path):
+    """The bridge here, through rosbridge-server-rs, to vehicle-sim as an rclpy node (SAM's layout): (end reason,
+    steps, the vehicle's track, p50 ms, p99 ms)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from bloomtrack.ros.bridge import run_bridge
+    from bloomtrack.ros.transport import RosbridgeTransport
+    from ros2.rosbridge_server_rs import serving
+
+    python, prefix, env, sourced = ros2_environment()
+    cfg = load_config(
+        ROOT / "configs" / "paper_mission.toml", [f"limits.max_time_s={args.mission_s}", "link.profile=smarc2"]
+    )
+    wall_s = args.mission_s / args.speedup + 120
+    vehicles: list = []
+    out.mkdir(parents=True)
+    with serving(python, prefix, env, out) as (port, _):
+        link = RosbridgeTransport("127.0.0.1", port, profile="smarc2")
+
+        def start_vehicle(_) -> None:
+            vehicles.append(subprocess.Popen([*sourced, *vehicle_argv(args, out / "vehicle")], env=env))
+
+        try:
+            live, bridged = run_bridge(
+                cfg, link, out, data_dir=args.data_dir, kernel=OLCI_KERNEL, clock_rate=args.speedup,
+                max_wall_s=wall_s, on_ready=start_vehicle,
+            )  # fmt: skip
+            vehicles[0].wait(timeout=120)
+        finally:
+            link.close()
+            for v in vehicles:
+                if v.poll() is None:
+                    v.kill()
+    track = pd.read_csv(out / "vehicle" / "vehicle_track.csv")
+    p50, p99 = np.percentile(1e3 * np.asarray(bridged.stats.latency_s), [50, 99])
+    return live.end_reason, live.steps, track, p50, p99
 
 
 def fly_rclpy(args, out: Path):
     """The bridge and the vehicle simulator as two ROS 2 processes (rclpy, Fast DDS on loopback): (end reason,
     steps, the vehicle's track, p50 ms, p99 ms) as the bridge printed them."""
-    python, prefix = os.environ.get("BLOOMTRACK_ROS2_PYTHON"), os.environ.get("BLOOMTRACK_ROS2_INTERFACES")
-    if not python or not prefix:
-        raise SystemExit("rclpy: set BLOOMTRACK_ROS2_PYTHON and BLOOMTRACK_ROS2_INTERFACES (see this file's docstring)")
-    bloomtrack = str(Path(python).absolute().parent / "bloomtrack")
-    env = os.environ | {
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-        "FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "ros2" / "fastdds_loopback.xml"),
-    }
-    common = [str(ROOT / "configs" / "paper_mission.toml"), "--transport", "rclpy", "--data-dir", str(args.data_dir)]
-    common += ["--set", f"limits.max_time_s={args.mission_s}", "--set", "link.profile=smarc2"]
-    sourced = ["bash", "-c", f'source "{prefix}/setup.sh" && exec "$0" "$@"', bloomtrack]
+    _, _, env, sourced = ros2_environment()
     wall_s = args.mission_s / args.speedup + 120
+    argv = ["bridge", str(ROOT / "configs" / "paper_mission.toml"), "--transport", "rclpy", "-o", str(out)]
+    argv += ["--data-dir", str(args.data_dir), "--clock-rate", str(args.speedup), "--max-wall", str(wall_s)]
+    argv += ["--set", f"limits.max_time_s={args.mission_s}", "--set", "link.profile=smarc2"]
     bridge = subprocess.Popen(
-        [*sourced, "bridge", *common, "--clock-rate", str(args.speedup), "--max-wall", str(wall_s), "-o", str(out)],
+        [*sourced, *argv],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
         for line in bridge.stdout:  # until the core listens (the bridge ends the loop if it fails)
             if "listening" in line:
                 break
-        subprocess.run(
-            [*sourced, "vehicle-sim", *common, "--speedup", str(args.speedup), "-o", str(out / "vehicle")],
-            env=env, check=True, capture_output=True, timeout=wall_s,
-        )  # fmt: skip
+        subprocess.run([*sourced, *vehicle_argv(args, out / "vehicle")], env=env, check=True, capture_output=True,
+                       timeout=wall_s)  # fmt: skip
         text, _ = bridge.communicate(timeout=120)
     finally:
         if bridge.poll() is None:

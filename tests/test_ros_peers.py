@@ -20,7 +20,6 @@ import json
 import math
 import os
 import shutil
-import socket
 import subprocess
 import threading
 import time
@@ -37,6 +36,7 @@ from bloomtrack.missionlog import read_log
 from bloomtrack.ros.msgs import from_plain, to_plain
 from bloomtrack.ros.profiles import BUILT_IN
 from conftest import OLCI_KERNEL, REAL_DATA_DIR
+from ros2.rosbridge_server_rs import free_port, serving
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDUP = 20.0
@@ -58,12 +58,6 @@ def ros2_python() -> Path:
 
 def ros2_share() -> Path:
     return ros2_python().parents[1] / "share"  # the venv (its python is a symlink)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -324,40 +318,10 @@ def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(
 
 @pytest.fixture
 def rosbridge_server_rs(smarc2_types, dds_env, tmp_path):
-    """rosbridge-server-rs (a rosbridge server in Rust, from the package index) on 127.0.0.1, in the ROS 2 venv
-    on this test's DDS domain, serving the built SMaRC types: (port, its log).  The wheels have no
-    librmw_implementation, so a link to their Fast DDS RMW stands in for it, and the server's embedded Python
-    needs libpython preloaded; its own rosapi services are off (their types do not come as wheels)."""
-    python = ros2_python()
-    venv = python.parents[1]
-    if not (venv / "bin" / "rosbridge-server-rs").exists():
-        pytest.fail(f"rosbridge-server-rs is not installed in {venv} (.ci/run installs it)")
-    shim = tmp_path / "rmw"
-    shim.mkdir()
-    (shim / "librmw_implementation.so").symlink_to(venv / "lib" / "librmw_fastrtps_cpp.so")
-    where = "import sysconfig as s; print(s.get_config_var('LIBDIR') + '/' + s.get_config_var('LDLIBRARY'))"
-    libpython = subprocess.run([python, "-c", where], capture_output=True, text=True, check=True).stdout.strip()
-    port = free_port()
-    env = dds_env | {"ROS_DISTRO": "jazzy", "LD_PRELOAD": libpython}
-    env["LD_LIBRARY_PATH"] = f"{smarc2_types / 'lib'}:{shim}"
-    env["AMENT_PREFIX_PATH"] = f"{smarc2_types}:{venv}"
-    log = tmp_path / "rosbridge_server_rs.log"
-    argv = [venv / "bin" / "rosbridge-server-rs", "--bind", f"127.0.0.1:{port}", "--no-rosapi", "--log-ansi", "false"]
-    with open(log, "w") as sink:
-        server = subprocess.Popen(list(map(str, argv)), env=env, stdout=sink, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 30.0
-        while "listening" not in log.read_text() and server.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert "listening" in log.read_text(), log.read_text()
+    """rosbridge-server-rs on 127.0.0.1 serving the built SMaRC types on this test's DDS domain (tests/ros2/
+    rosbridge_server_rs.py says how it is started): (port, its log)."""
+    with serving(ros2_python(), smarc2_types, dds_env, tmp_path) as (port, log):
         yield port, log
-    finally:
-        server.terminate()
-        try:
-            server.wait(10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
 
 
 @pytest.mark.slow

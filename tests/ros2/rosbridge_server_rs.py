@@ -1,0 +1,59 @@
+"""rosbridge-server-rs (a rosbridge server in Rust, from the package index) on 127.0.0.1, in the ROS 2 Jazzy
+wheels' venv, for tests/test_ros_peers.py and benchmarks/bench_bridge.py.
+
+The wheels have no librmw_implementation, so a link to their Fast DDS RMW stands in for it; the server's
+embedded Python needs libpython preloaded; its own rosapi services are off (their types do not come as
+wheels); it serves the types built by `bloomtrack ros2-interfaces` under `prefix`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def serving(ros2_python: Path, prefix: Path, env: dict, workdir: Path, start_timeout_s: float = 30.0):
+    """The server running on a free port of 127.0.0.1 (env: the DDS domain's variables); yields (port, log)."""
+    venv = Path(ros2_python).absolute().parents[1]
+    server_bin = venv / "bin" / "rosbridge-server-rs"
+    if not server_bin.exists():
+        raise FileNotFoundError(f"rosbridge-server-rs is not installed in {venv} (.ci/run installs it)")
+    shim = workdir / "rmw"
+    shim.mkdir(parents=True, exist_ok=True)
+    link = shim / "librmw_implementation.so"
+    if not link.exists():
+        link.symlink_to(venv / "lib" / "librmw_fastrtps_cpp.so")
+    where = "import sysconfig as s; print(s.get_config_var('LIBDIR') + '/' + s.get_config_var('LDLIBRARY'))"
+    libpython = subprocess.run([str(ros2_python), "-c", where], capture_output=True, text=True, check=True)
+    port = free_port()
+    env = env | {"ROS_DISTRO": "jazzy", "LD_PRELOAD": libpython.stdout.strip()}
+    env["LD_LIBRARY_PATH"] = f"{prefix / 'lib'}:{shim}"  # the venv's own libraries: its site hook adds them
+    env["AMENT_PREFIX_PATH"] = f"{prefix}:{venv}"
+    log = workdir / "rosbridge_server_rs.log"
+    argv = [server_bin, "--bind", f"127.0.0.1:{port}", "--no-rosapi", "--log-ansi", "false"]
+    with open(log, "w") as sink:
+        server = subprocess.Popen([str(a) for a in argv], env=env, stdout=sink, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + start_timeout_s
+        while "listening" not in log.read_text() and server.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        if "listening" not in log.read_text():
+            raise RuntimeError(f"rosbridge-server-rs did not start:\n{log.read_text()}")
+        yield port, log
+    finally:
+        server.terminate()
+        try:
+            server.wait(10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
