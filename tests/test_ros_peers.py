@@ -410,3 +410,69 @@ def test_ros1s_rosbag_and_foxglove_mcap_read_bloomtracks_bags(real_files, tmp_pa
     assert got["theta"] and np.abs(got["theta"]).max() < 1e-12
     (qos,) = got["qos"]
     assert "reliability: 1" in qos and "depth: 10" in qos and "durability: 2" in qos
+
+
+# what a client sends a rosbridge server, one after another, from two clients (a and b); None: a pause for the
+# server's own discovery of the topics advertised and subscribed (rosbridge-server-rs goes through DDS)
+PROBES = [
+    ("a", "{not json"),
+    ("a", {"op": "frobnicate", "id": "p2"}),
+    ("a", {"op": "publish", "topic": "/nobody", "msg": {"data": True}, "id": "p3"}),
+    ("a", {"op": "advertise", "topic": "/x", "type": "no_msgs/msg/None", "id": "p4"}),
+    ("a", {"op": "call_service", "service": "/nope", "args": {}, "id": "p5"}),
+    ("b", {"op": "subscribe", "topic": "/unknown_topic", "id": "p6"}),
+    ("b", {"op": "subscribe", "topic": "/relay", "type": "std_msgs/msg/Bool", "id": "s1"}),
+    ("a", {"op": "advertise", "topic": "/relay", "type": "std_msgs/msg/Bool", "id": "a1"}),
+    None,
+    ("a", {"op": "publish", "topic": "/relay", "msg": {"data": True}}),  # to b, not back to a
+    ("a", {"op": "advertise", "topic": "/relay", "type": "std_msgs/msg/String", "id": "a2"}),
+    ("b", {"op": "subscribe", "topic": "/relay", "type": "std_msgs/msg/String", "id": "s2"}),
+    ("a", {"op": "publish", "topic": "/relay", "msg": {"nonfield": 3}, "id": "p9"}),
+]
+
+
+def probe_answers(port: int) -> list[set]:
+    """Per probe, what came back to either client within a bounded wait, as (client, op, level or result, id)."""
+    from websockets.sync.client import connect
+
+    with connect(f"ws://127.0.0.1:{port}") as a, connect(f"ws://127.0.0.1:{port}") as b:
+        clients = {"a": a, "b": b}
+        out = []
+        for probe in PROBES:
+            if probe is None:
+                time.sleep(1.5)
+                continue
+            who, msg = probe
+            clients[who].send(msg if isinstance(msg, str) else json.dumps(msg))
+            got: set = set()
+            relay = isinstance(msg, dict) and msg.get("op") == "publish" and "id" not in msg
+            deadline = time.monotonic() + (2.0 if relay else 0.3)
+            while time.monotonic() < deadline:  # both clients, in turns of 20 ms; 0.1 s more after an answer
+                for name, ws in clients.items():
+                    try:
+                        answer = json.loads(ws.recv(timeout=0.02))
+                    except TimeoutError:
+                        continue
+                    got.add((name, answer["op"], answer.get("level", answer.get("result")), answer.get("id")))
+                    deadline = min(deadline, time.monotonic() + 0.1)
+            out.append(got)
+        return out
+
+
+def test_vehicle_sims_rosbridge_server_answers_as_rosbridge_server_rs_does(smarc2_types, dds_env, tmp_path):
+    """The same probes (bad JSON, an unknown op, an unknown topic or type, a type mismatch, an unknown field, a
+    service call, a publish relayed between two clients) to rosbridge-server-rs and to the vehicle simulator's own
+    server: the same kinds of answer, to the same client, for each."""
+    from bloomtrack.ros.rosbridge_server import RosbridgeServer
+
+    with serving(ros2_python(), smarc2_types, dds_env, tmp_path) as (port, log):
+        theirs = probe_answers(port)
+    ours_server = RosbridgeServer("127.0.0.1", 0, store=BUILT_IN["smarc2"].typestore())
+    try:
+        ours = probe_answers(ours_server.port)
+    finally:
+        ours_server.close()
+    assert theirs[8] == {("b", "publish", None, None)}  # the relay, as the reference gives it
+    steps = [p for p in PROBES if p is not None]
+    for probe, t, o in zip(steps, theirs, ours, strict=True):
+        assert o == t, (probe, "rosbridge-server-rs:", t, "ours:", o)

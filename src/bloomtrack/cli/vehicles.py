@@ -93,7 +93,8 @@ def _open_link(
             return RclpyTransport(namespace=namespace, profile=vehicle, node_name=node)
         host, port = _host_port(endpoint)
         if vehicle_side:
-            from ..ros.vehicle_sim import RosbridgeServer, RosbridgeServerTransport
+            from ..ros.rosbridge_server import RosbridgeServer
+            from ..ros.vehicle_sim import RosbridgeServerTransport
 
             return RosbridgeServerTransport(RosbridgeServer(host, port), vehicle)
         return RosbridgeTransport(host, port, namespace=namespace, profile=vehicle)

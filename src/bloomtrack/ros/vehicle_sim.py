@@ -14,13 +14,12 @@ makes the vehicle carry on to its last waypoint, as at sea.
 acknowledges them: a stalled behaviour tree).  Where the profile has a feedback topic (`wp_ack`; no SMaRC
 version has one), each waypoint taken is echoed on it.
 
-For rosbridge the vehicle side is the server (as SAM runs rosbridge_server): `RosbridgeServer` speaks
-the rosbridge v2 protocol (advertise, publish, subscribe, unsubscribe) on a WebSocket.
+For rosbridge the vehicle side is the server (as SAM runs rosbridge_server): `RosbridgeServer`
+(ros/rosbridge_server.py) on a WebSocket.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 import time
@@ -33,65 +32,10 @@ import pandas as pd
 from . import waypoints
 from .msgs import stamp, stamp_s
 from .profiles import DEFAULT_PROFILE, VehicleProfile, load_profile
+from .rosbridge_server import RosbridgeServer
 
 
 # ------------------------------------------------------------------------------------------------ rosbridge
-class RosbridgeServer:
-    """The rosbridge v2 protocol's server side on ws://host:port (the vehicle's rosbridge_server)."""
-
-    def __init__(self, host: str = "127.0.0.1", port: int = 0) -> None:
-        from websockets.sync.server import serve
-
-        self._subs: dict[str, set] = {}  # topic -> client connections subscribed
-        self._local: dict[str, list] = {}  # topic -> callbacks for what clients publish
-        self._lock = threading.Lock()
-        self.server = serve(self._handle, host, port)
-        self.port = self.server.socket.getsockname()[1]
-        self.thread = threading.Thread(target=self.server.serve_forever, name="rosbridge-server", daemon=True)
-        self.thread.start()
-
-    def _handle(self, ws) -> None:
-        try:
-            for text in ws:
-                try:
-                    op = json.loads(text)
-                except json.JSONDecodeError:
-                    continue  # a client that misbehaves does not stop the server
-                kind, topic = op.get("op"), op.get("topic", "")
-                if kind == "subscribe":
-                    with self._lock:
-                        self._subs.setdefault(topic, set()).add(ws)
-                elif kind == "unsubscribe":
-                    with self._lock:
-                        self._subs.get(topic, set()).discard(ws)
-                elif kind == "publish":
-                    for cb in list(self._local.get(topic, [])):
-                        cb(op.get("msg", {}))
-        except Exception:  # a dropped connection
-            pass
-        finally:
-            with self._lock:
-                for clients in self._subs.values():
-                    clients.discard(ws)
-
-    def on_publish(self, topic: str, callback) -> None:
-        self._local.setdefault(topic, []).append(callback)
-
-    def publish(self, topic: str, msg: dict) -> None:
-        text = json.dumps({"op": "publish", "topic": topic, "msg": msg})
-        with self._lock:
-            clients = list(self._subs.get(topic, ()))
-        for ws in clients:
-            try:
-                ws.send(text)
-            except Exception:
-                pass
-
-    def close(self) -> None:
-        self.server.shutdown()
-        self.thread.join(10.0)
-
-
 class RosbridgeServerTransport:
     """The Transport interface on the server side of rosbridge (the vehicle's end)."""
 
@@ -99,15 +43,19 @@ class RosbridgeServerTransport:
         self.server = server
         self.profile = load_profile(profile) if isinstance(profile, str) else profile
         self.ros1 = self.profile.ros == 1
+        if server.store is None:  # the types the vehicle's ROS knows: its profile's and the standard ones
+            server.store = self.profile.typestore()
 
     def subscribe(self, kind: str, callback) -> None:
+        self.advertise(kind)
         self.server.on_publish(self.profile.topic(kind), callback)
 
     def publish(self, kind: str, message: dict) -> None:
+        self.advertise(kind)
         self.server.publish(self.profile.topic(kind), message)
 
     def advertise(self, kind: str) -> None:
-        pass  # the server sends to whoever subscribed
+        self.server.declare(self.profile.topic(kind), self.profile.msgtype(kind))  # in the ROS graph
 
     def check(self) -> None:
         pass
