@@ -25,7 +25,7 @@ import numpy as np
 
 from bloomtrack.data import open_chlorophyll
 from bloomtrack.field import Field
-from bloomtrack.gp import Matern32, SlidingWindowGP, train_kernel, training_days
+from bloomtrack.gp import Matern, SlidingWindowGP, train_kernel, training_days
 from common import DEFAULT_DATA
 
 
@@ -51,7 +51,7 @@ def vehicle_track(world: Field, n_steps: int, rng) -> tuple[np.ndarray, np.ndarr
     return P, v
 
 
-def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_steps: int) -> None:
+def bench_online(kernel: Matern, P: np.ndarray, v: np.ndarray, n: int, ref_steps: int) -> None:
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
@@ -89,7 +89,7 @@ def bench_online(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int, ref_ste
     )
 
 
-def bench_noise_model(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
+def bench_noise_model(kernel: Matern, P: np.ndarray, v: np.ndarray, n: int) -> None:
     """The estimator a mission steps, per sample: the fixed-noise GP (push + gradient, the cost before
     the noise model) against the default (noise learned from the samples, position noise 1 m with the
     noisy-input correction, and the gradient's posterior covariance read every step, as the Kalman
@@ -119,7 +119,7 @@ def bench_noise_model(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) ->
     )
 
 
-def bench_received(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
+def bench_received(kernel: Matern, P: np.ndarray, v: np.ndarray, n: int) -> None:
     """Another vehicle's sample into the window: add (the kernel column alone) against push (the fused solve
     with the gradient), each over the same samples, alternating, best of 5 passes each."""
     best = {"push": np.inf, "add": np.inf}
@@ -142,7 +142,7 @@ def bench_received(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> No
     )
 
 
-def bench_rebuild_period(kernel: Matern32, P: np.ndarray, v: np.ndarray, n: int) -> None:
+def bench_rebuild_period(kernel: Matern, P: np.ndarray, v: np.ndarray, n: int) -> None:
     """Time per push + gradient for several rebuild periods (best of 3 passes each)."""
     cells = []
     for period in sorted({16, 32, 50, 75, 100, 150, 200, SlidingWindowGP(kernel, 1e-3, window=n).rebuild_every}):
@@ -195,7 +195,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     world = Field.from_dataarray(high, day=day)
     P, v = vehicle_track(world, 1200 if args.quick else 3000, rng)
-    kernel = Matern32(54.0, (12_700.0, 12_200.0))  # about what training finds on the low-res set
+    kernel = Matern(54.0, (12_700.0, 12_200.0))  # about what training finds on the low-res set
     print("online gradient (push + gradient per step, steady state):")
     for n in (150, 200):
         bench_online(kernel, P, v, n, ref_steps=100 if args.quick else 300)

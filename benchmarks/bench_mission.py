@@ -34,11 +34,11 @@ class SklearnRefitEstimator:
     there updated with the new sample, as the library's GP gives it."""
 
     def __init__(self, kernel, noise_std: float, window: int, nu: float = 1.5) -> None:
+        from dataclasses import replace
+
         from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
-        from bloomtrack.gp.kernels import Matern52
-
-        self.kernel = kernel if nu == 1.5 else Matern52(kernel.variance, kernel.lengthscales)
+        self.kernel = replace(kernel, nu=nu)
         self.noise_var, self.window = noise_std**2, window
         self.sk = ConstantKernel(kernel.variance, "fixed") * Matern(
             list(kernel.lengthscales), nu=nu, length_scale_bounds="fixed"

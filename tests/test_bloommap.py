@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from bloomtrack.bloommap import BloomMapper, track_bounds
 from bloomtrack.cli import app
 from bloomtrack.field import Field
-from bloomtrack.gp.kernels import Matern32
+from bloomtrack.gp.kernels import Matern
 from conftest import OLCI_FILE, REAL_DATA_DIR, ROOT
 
 LON = np.linspace(20.0, 20.4, 41)
@@ -38,7 +38,7 @@ def _scene():
 
 def test_samples_pull_the_prior_to_the_truth_near_the_track_and_nowhere_else():
     prior, truth = _scene()
-    kernel = Matern32(4.0, (2000.0, 2000.0))
+    kernel = Matern(4.0, (2000.0, 2000.0))
     track_lon = np.linspace(20.1, 20.3, 3000)
     track_lat = np.full_like(track_lon, 61.1)
     chl = truth.value_lonlat(track_lon, track_lat) + np.random.default_rng(0).normal(0, 0.01, track_lon.size)
@@ -61,7 +61,7 @@ def test_samples_pull_the_prior_to_the_truth_near_the_track_and_nowhere_else():
 
 def test_a_drifting_field_moves_the_samples_and_the_prior_with_it():
     prior, truth = _scene()
-    kernel = Matern32(4.0, (2000.0, 2000.0))
+    kernel = Matern(4.0, (2000.0, 2000.0))
     shift = (0.0, 2000.0)  # the water has moved 2 km north since the prior's images and the samples
     mapper = BloomMapper(prior, kernel, 0.01, (20.0, 20.4, 61.0, 61.2), spacing_m=200.0, prior_shift_m=shift)
     lon, lat = np.full(200, 20.2), np.linspace(61.05, 61.07, 200)
@@ -78,9 +78,9 @@ def test_a_drifting_field_moves_the_samples_and_the_prior_with_it():
 def test_bad_bounds_and_spacing_are_refused():
     prior, _ = _scene()
     with pytest.raises(ValueError, match="spacing_m"):
-        BloomMapper(prior, Matern32(1.0, (1e3, 1e3)), 0.01, (20.0, 20.4, 61.0, 61.2), spacing_m=0.0)
+        BloomMapper(prior, Matern(1.0, (1e3, 1e3)), 0.01, (20.0, 20.4, 61.0, 61.2), spacing_m=0.0)
     with pytest.raises(ValueError, match="lon_min < lon_max"):
-        BloomMapper(prior, Matern32(1.0, (1e3, 1e3)), 0.01, (20.4, 20.0, 61.0, 61.2))
+        BloomMapper(prior, Matern(1.0, (1e3, 1e3)), 0.01, (20.4, 20.0, 61.0, 61.2))
     with pytest.raises(ValueError, match="finite position"):
         track_bounds([np.nan], [np.nan], 100.0, prior.frame)
 

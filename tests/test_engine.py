@@ -273,12 +273,10 @@ def test_the_law_reads_the_estimators_value_once_it_gives_a_gradient_with_measur
 
 
 def test_estimator_kernel_nu_builds_a_matern_52_gp_with_the_trained_hyperparameters(scenario, tmp_path):
-    from bloomtrack.gp import Matern32, Matern52
-
     cfg, world = scenario
     est = build_estimator(cfg, SYNTHETIC_KERNEL, world)  # the default, 2.5
     plain = build_estimator(cfg.set({"estimator.kernel_nu": 1.5}), SYNTHETIC_KERNEL, world)
-    assert type(est.gp.kernel) is Matern52 and type(plain.gp.kernel) is Matern32 is type(SYNTHETIC_KERNEL.kernel)
+    assert est.gp.kernel.nu == 2.5 and plain.gp.kernel.nu == 1.5 == SYNTHETIC_KERNEL.kernel.nu
     assert (est.gp.kernel.variance, est.gp.kernel.lengthscales) == (
         plain.gp.kernel.variance,
         plain.gp.kernel.lengthscales,

@@ -1,17 +1,18 @@
 import numpy as np
 import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import ConstantKernel, Matern
+from sklearn.gaussian_process.kernels import ConstantKernel
+from sklearn.gaussian_process.kernels import Matern as SkMatern
 
-from bloomtrack.gp import KernelFit, Matern32, Matern52, _fpenv, train_kernel, training_days
+from bloomtrack.gp import KernelFit, Matern, _fpenv, train_kernel, training_days
 from bloomtrack.gp.training import day_nll_and_grad, summed_nll, summed_nll_and_grad
 
 RNG = np.random.default_rng(42)
-KERNEL = Matern32(3.5, (800.0, 1300.0))
+KERNEL = Matern(3.5, (800.0, 1300.0))
 
 
-def sk_kernel(k: Matern32):
-    return ConstantKernel(k.variance, "fixed") * Matern(
+def sk_kernel(k: Matern):
+    return ConstantKernel(k.variance, "fixed") * SkMatern(
         length_scale=list(k.lengthscales), nu=1.5, length_scale_bounds="fixed"
     )
 
@@ -35,9 +36,9 @@ def test_gradient_wrt_first_argument_matches_finite_differences():
         np.testing.assert_allclose(G[..., d], fd, rtol=1e-6, atol=1e-12)
 
 
-@pytest.mark.parametrize("family", [Matern32, Matern52], ids=["matern-3/2", "matern-5/2"])
-def test_gradient_wrt_log_hyperparameters_matches_finite_differences(family):
-    kernel = family(KERNEL.variance, KERNEL.lengthscales)
+@pytest.mark.parametrize("nu", [1.5, 2.5], ids=["matern-3/2", "matern-5/2"])
+def test_gradient_wrt_log_hyperparameters_matches_finite_differences(nu):
+    kernel = Matern(KERNEL.variance, KERNEL.lengthscales, nu=nu)
     A = RNG.uniform(0, 3000, (12, 2))
     K, dK = kernel.grad_theta(A)
     np.testing.assert_allclose(K, kernel(A), rtol=1e-12)
@@ -45,19 +46,19 @@ def test_gradient_wrt_log_hyperparameters_matches_finite_differences(family):
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        fd = (family.from_theta(kernel.theta + e)(A) - family.from_theta(kernel.theta - e)(A)) / (2 * h)
+        fd = (kernel.with_theta(kernel.theta + e)(A) - kernel.with_theta(kernel.theta - e)(A)) / (2 * h)
         np.testing.assert_allclose(dK[j], fd, rtol=1e-6, atol=1e-8)  # FD round-off ~1e-10 x variance / h
 
 
 def test_the_matern_52_likelihood_and_its_gradient_equal_sklearn():
-    """day_nll_and_grad with family=Matern52: sklearn's log marginal likelihood of Matern(nu=2.5) and its
+    """day_nll_and_grad with a Matern 5/2 template: sklearn's log marginal likelihood of Matern(nu=2.5) and its
     gradient in log-hyperparameters (the online re-fit of a 5/2 GP maximises it)."""
     noise = 0.05
-    kernel = Matern52(KERNEL.variance, KERNEL.lengthscales)
+    kernel = Matern(KERNEL.variance, KERNEL.lengthscales, nu=2.5)
     X = RNG.uniform(0, 6000, (80, 2))
     y = np.linalg.cholesky(kernel(X) + 1e-8 * np.eye(80)) @ RNG.standard_normal(80) + RNG.normal(0, noise, 80)
-    nll, grad = day_nll_and_grad(kernel.theta, X, y, noise**2, family=Matern52)
-    sk = ConstantKernel(kernel.variance, (1e-5, 1e5)) * Matern(list(kernel.lengthscales), (1e-5, 1e7), nu=2.5)
+    nll, grad = day_nll_and_grad(kernel.theta, X, y, noise**2, template=kernel)
+    sk = ConstantKernel(kernel.variance, (1e-5, 1e5)) * SkMatern(list(kernel.lengthscales), (1e-5, 1e7), nu=2.5)
     gpr = GaussianProcessRegressor(sk, alpha=noise**2, optimizer=None, normalize_y=False).fit(X, y)
     lml, lml_grad = gpr.log_marginal_likelihood(gpr.kernel_.theta, eval_gradient=True)
     assert nll == pytest.approx(-lml, rel=1e-10)
@@ -79,7 +80,7 @@ def test_summed_nll_and_gradient_equal_sklearn():
     theta = np.log([2.0, 1000.0, 700.0])
     ours, grad = summed_nll_and_grad(theta, days, noise**2)
     ref, ref_grad = 0.0, np.zeros(3)
-    free = ConstantKernel(1.0) * Matern(length_scale=[1.0, 1.0], nu=1.5)
+    free = ConstantKernel(1.0) * SkMatern(length_scale=[1.0, 1.0], nu=1.5)
     for X, y in days:
         gpr = GaussianProcessRegressor(free, alpha=noise**2, optimizer=None).fit(X, y)
         lml, g = gpr.log_marginal_likelihood(theta, eval_gradient=True)
@@ -195,3 +196,14 @@ def test_ctrl_c_stops_training_at_once_and_writes_nothing(tmp_path):
     else:
         os.killpg(proc.pid, signal.SIGKILL)
         raise AssertionError("worker processes outlived the interrupted training")
+
+
+def test_one_matern_kernel_of_either_smoothness_and_its_parameters():
+    """Matern(nu) as scikit-learn's: 3/2 and 5/2 (closed forms), any other nu refused by name; the optimiser's
+    view (theta, with_theta) keeps the kernel's nu."""
+    k52 = Matern(2.0, (100.0, 300.0), nu=2.5)
+    assert k52.with_theta(k52.theta + 0.1).nu == 2.5 and KERNEL.with_theta(KERNEL.theta).nu == 1.5
+    r = np.sqrt(5.0)  # one length scale apart along the first axis
+    assert k52([[0.0, 0.0]], [[100.0, 0.0]])[0, 0] == pytest.approx(2.0 * (1 + r + r * r / 3) * np.exp(-r), rel=1e-12)
+    with pytest.raises(ValueError, match="nu = 0.5"):
+        Matern(1.0, (1.0, 1.0), nu=0.5)

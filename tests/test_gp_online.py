@@ -1,16 +1,17 @@
 import numpy as np
 import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import ConstantKernel, Matern
+from sklearn.gaussian_process.kernels import ConstantKernel
+from sklearn.gaussian_process.kernels import Matern as SkMatern
 
 from bloomtrack.estimators import GPGradientEstimator, LSQGradientEstimator
-from bloomtrack.gp import GPRegressor, Matern32, Matern52, SlidingWindowGP
+from bloomtrack.gp import GPRegressor, Matern, SlidingWindowGP
 
 NOISE = 1e-3
 
 
 def sk_fit(kernel, X, y):
-    k = ConstantKernel(kernel.variance, "fixed") * Matern(
+    k = ConstantKernel(kernel.variance, "fixed") * SkMatern(
         list(kernel.lengthscales), nu=kernel.nu, length_scale_bounds="fixed"
     )
     return GaussianProcessRegressor(k, alpha=NOISE**2, optimizer=None).fit(X, y)
@@ -34,17 +35,17 @@ def field(p):
 
 
 @pytest.mark.parametrize(
-    "window, rebuild_every, angle_tol, kernel_class",
-    [(50, None, 1e-6, Matern32), (40, 39, 1e-6, Matern32), (40, 10**9, 1e-5, Matern32), (50, None, 1e-6, Matern52)],
+    "window, rebuild_every, angle_tol, nu",
+    [(50, None, 1e-6, 1.5), (40, 39, 1e-6, 1.5), (40, 10**9, 1e-5, 1.5), (50, None, 1e-6, 2.5)],
     ids=["default-rebuilds", "longest-period", "never-rebuilt", "matern-5/2"],
 )
-def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuild_every, angle_tol, kernel_class):
+def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuild_every, angle_tol, nu):
     """Default: drops from a short N segment between rebuilds; longest period: N grows to the whole
     window.  Never rebuilt: every drop is a rank-one update of all the rows after the oldest, so the
     round-off drift that rebuilds exist to bound shows (about 1e-6 rad after 2000 pushes).  Matern 5/2: the
     same window with the smoother kernel (estimator.kernel_nu = 2.5) against sklearn's Matern(nu=2.5)."""
     rng = np.random.default_rng(1)
-    kernel = kernel_class(4.0, (300.0, 500.0))
+    kernel = Matern(4.0, (300.0, 500.0), nu=nu)
     gp = SlidingWindowGP(kernel, NOISE, window=window, rebuild_every=rebuild_every)
     P = track(2000, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))
@@ -88,7 +89,7 @@ def test_sliding_window_equals_fresh_sklearn_fit_after_every_push(window, rebuil
 
 
 def test_stationary_vehicle_never_raises():
-    gp = SlidingWindowGP(Matern32(44.0, (29_000.0, 32_000.0)), 1e-6, window=200)
+    gp = SlidingWindowGP(Matern(44.0, (29_000.0, 32_000.0)), 1e-6, window=200)
     for _ in range(600):
         gp.push([10.0, 20.0], 7.45)
         g = gp.gradient([10.0, 20.0])
@@ -100,7 +101,7 @@ def test_stationary_vehicle_never_raises():
 def test_gp_gradient_on_a_noisy_plane_points_along_the_plane():
     rng = np.random.default_rng(2)
     a = np.array([2e-3, -1e-3])
-    est = GPGradientEstimator(Matern32(44.0, (12_000.0, 12_000.0)), noise_std=1e-3, window=200)
+    est = GPGradientEstimator(Matern(44.0, (12_000.0, 12_000.0)), noise_std=1e-3, window=200)
     P = track(400, rng)
     out = None
     for p in P:
@@ -111,7 +112,7 @@ def test_gp_gradient_on_a_noisy_plane_points_along_the_plane():
 
 
 def test_estimators_return_none_while_filling():
-    gp = GPGradientEstimator(Matern32(1.0, (100.0, 100.0)), 1e-3, window=5)
+    gp = GPGradientEstimator(Matern(1.0, (100.0, 100.0)), 1e-3, window=5)
     lsq = LSQGradientEstimator(window=4)
     outs_gp = [gp.update([i, 0.1 * i * i], float(i)) for i in range(6)]
     outs_lsq = [lsq.update([i, 0.1 * i * i], float(i)) for i in range(6)]
@@ -134,7 +135,7 @@ def test_the_value_at_the_last_push_is_the_posterior_mean_and_variance_there_wit
     noise level at a rebuild (the push before it holds the old one); the estimators' value() is that mean (the
     GP) and the plane's value at the last position (LSQ)."""
     rng = np.random.default_rng(4)
-    kernel = Matern32(4.0, (300.0, 500.0))
+    kernel = Matern(4.0, (300.0, 500.0))
     window = 30
     gp = SlidingWindowGP(kernel, NOISE, window=window, rebuild_every=7)
     P = track(220, rng)
@@ -146,7 +147,7 @@ def test_the_value_at_the_last_push_is_the_posterior_mean_and_variance_there_wit
         noise = gp.noise_std  # the factor's noise when the push comes (a deferred one only after the rebuild)
         gp.push_gradient(P[i, 0], P[i, 1], y[i])
         lo = max(0, i + 1 - window)
-        k = ConstantKernel(kernel.variance, "fixed") * Matern(list(kernel.lengthscales), nu=1.5,
+        k = ConstantKernel(kernel.variance, "fixed") * SkMatern(list(kernel.lengthscales), nu=1.5,
                                                                 length_scale_bounds="fixed")  # fmt: skip
         sk = GaussianProcessRegressor(k, alpha=noise**2, optimizer=None).fit(P[lo : i + 1], y[lo : i + 1])
         mean, std = sk.predict(P[i : i + 1], return_std=True)
@@ -170,7 +171,7 @@ def test_the_value_at_the_last_push_is_the_posterior_mean_and_variance_there_wit
 
 def test_batch_regressor_matches_sklearn_in_chunks():
     rng = np.random.default_rng(4)
-    kernel = Matern32(4.0, (400.0, 600.0))
+    kernel = Matern(4.0, (400.0, 600.0))
     X = rng.uniform(0, 3000, (300, 2))
     y = field(X)
     Xs = rng.uniform(0, 3000, (5000, 2))
@@ -184,7 +185,7 @@ def test_gradient_posterior_covariance_and_a_new_noise_level():
     """The gradient's posterior covariance at the pushed position (from the samples before it) against the
     batch formula d2k(x, x) - G (K + s^2 I)^-1 G^T; and set_noise gives the GP of the new noise level."""
     rng = np.random.default_rng(3)
-    kernel = Matern32(4.0, (300.0, 500.0))
+    kernel = Matern(4.0, (300.0, 500.0))
     gp = SlidingWindowGP(kernel, NOISE, window=60)
     P = track(300, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))
@@ -210,7 +211,7 @@ def test_gradient_posterior_covariance_and_a_new_noise_level():
 
 def test_a_deferred_noise_level_takes_effect_at_the_next_scheduled_rebuild():
     rng = np.random.default_rng(4)
-    kernel = Matern32(4.0, (300.0, 500.0))
+    kernel = Matern(4.0, (300.0, 500.0))
     gp = SlidingWindowGP(kernel, NOISE, window=60, rebuild_every=20)
     P = track(200, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))
@@ -234,7 +235,7 @@ def test_a_deferred_noise_level_is_taken_within_50_pushes_where_the_window_rebui
     """A 600-sample window (a formation's, own and received samples) rebuilds every 150 pushes by default;
     a learned noise level still takes effect at most 50 pushes after it came, and the period is then back."""
     rng = np.random.default_rng(4)
-    kernel = Matern32(4.0, (300.0, 500.0))
+    kernel = Matern(4.0, (300.0, 500.0))
     assert SlidingWindowGP(kernel, NOISE, window=200).rebuild_every == 50  # the single vehicle's: as before
     gp = SlidingWindowGP(kernel, NOISE, window=600)
     assert gp.rebuild_every == 150
@@ -263,7 +264,7 @@ def test_a_sample_added_without_its_gradient_gives_the_window_a_push_gives():
     """add (another vehicle's sample: the kernel column alone) against push: the same window and factor up to
     round-off, the same gradients of the own samples pushed between, and no stale gradient left cached."""
     rng = np.random.default_rng(5)
-    kernel = Matern32(4.0, (300.0, 500.0))
+    kernel = Matern(4.0, (300.0, 500.0))
     pushed, added = SlidingWindowGP(kernel, NOISE, window=90), SlidingWindowGP(kernel, NOISE, window=90)
     P = track(600, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))
@@ -298,7 +299,7 @@ def test_a_new_kernel_and_mean_give_the_fresh_fit_of_the_shifted_window_and_late
     rng = np.random.default_rng(3)
     P = track(160, rng)
     y = field(P) + rng.normal(0, NOISE, len(P))
-    old, new, mean = Matern32(60.0, (900.0, 700.0)), Matern32(2.5, (180.0, 90.0)), 5.2
+    old, new, mean = Matern(60.0, (900.0, 700.0)), Matern(2.5, (180.0, 90.0)), 5.2
     gp = SlidingWindowGP(old, NOISE, window=40)
     for p, v in zip(P[:100], y[:100]):
         gp.push(p, v)
@@ -311,27 +312,27 @@ def test_a_new_kernel_and_mean_give_the_fresh_fit_of_the_shifted_window_and_late
     assert gp.kernel == new
 
 
-@pytest.mark.parametrize("family", [Matern32, Matern52], ids=["matern-3/2", "matern-5/2"])
-def test_the_local_kernel_fit_recovers_length_scales_and_refuses_a_line(family):
-    """The fit is of the start's family: a 5/2 GP's re-fit gives a 5/2 (the field drawn from one)."""
+@pytest.mark.parametrize("nu", [1.5, 2.5], ids=["matern-3/2", "matern-5/2"])
+def test_the_local_kernel_fit_recovers_length_scales_and_refuses_a_line(nu):
+    """The fit is of the start's kind: a 5/2 GP's re-fit gives a 5/2 (the field drawn from one)."""
     from bloomtrack.gp.training import fit_local_kernel
 
     rng = np.random.default_rng(0)
-    truth = family(2.0, (150.0, 60.0))
+    truth = Matern(2.0, (150.0, 60.0), nu=nu)
     X = rng.uniform(0, 400, (300, 2))
     f = np.linalg.cholesky(truth(X) + 1e-9 * np.eye(300)) @ rng.standard_normal(300)
     y = 7.0 + f + rng.normal(0, 0.01, 300)
-    kernel, mean = fit_local_kernel(X, y, 0.01, family(10.0, (1000.0, 1000.0)))
-    assert type(kernel) is family and abs(mean - y.mean()) < 1e-12
+    kernel, mean = fit_local_kernel(X, y, 0.01, Matern(10.0, (1000.0, 1000.0), nu=nu))
+    assert kernel.nu == nu and abs(mean - y.mean()) < 1e-12
     ratio = np.asarray(kernel.lengthscales) / truth.lengthscales
     assert np.all((ratio > 0.6) & (ratio < 1.6)), kernel
     line = np.column_stack([np.arange(300.0), 0.5 * np.arange(300.0) + rng.normal(0, 2.0, 300)])
-    assert fit_local_kernel(line, y, 0.01, family(10.0, (1000.0, 1000.0))) is None
+    assert fit_local_kernel(line, y, 0.01, Matern(10.0, (1000.0, 1000.0), nu=nu)) is None
 
 
 def test_the_gp_estimator_refits_only_on_pooled_samples_that_spread_across():
     rng = np.random.default_rng(1)
-    kernel = Matern32(60.0, (900.0, 700.0))
+    kernel = Matern(60.0, (900.0, 700.0))
     alone = GPGradientEstimator(kernel, 0.01, window=50, refit_every=100, refit_samples=300)
     fleet = GPGradientEstimator(kernel, 0.01, window=50, refit_every=100, refit_samples=300)
     for k in range(400):  # along x at 1 m/s; the peers 40 m and 80 m to the side, sending theirs
@@ -352,7 +353,7 @@ def test_a_refit_takes_at_most_refit_points_of_the_pool_as_the_config_says(monke
     from bloomtrack.mission.pipeline import estimator_for
 
     cfg = MissionConfig().set({"estimator.refit_kernel_s": 60.0, "estimator.refit_points": 40})
-    est = estimator_for(cfg, type("K", (), {"kernel": Matern32(60.0, (900.0, 700.0))})())
+    est = estimator_for(cfg, type("K", (), {"kernel": Matern(60.0, (900.0, 700.0))})())
     assert est.refit_points == 40
     sizes = []
     monkeypatch.setattr(estimators, "fit_local_kernel", lambda X, y, *a: sizes.append(len(y)))

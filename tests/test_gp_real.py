@@ -97,10 +97,10 @@ def test_train_and_fit_cli_on_the_synthetic_scenario(synthetic_scenario, tmp_pat
 
 def test_the_space_time_kernel_finds_its_time_scale():
     """On samples of a known separable space-time GP the ML time scale is the true one (within 20 %)."""
-    from bloomtrack.gp.kernels import Matern32
+    from bloomtrack.gp.kernels import Matern
     from bloomtrack.gp.training import fit_time_scale, matern32_time
 
-    k = Matern32(4.0, (2000.0, 1500.0))
+    k = Matern(4.0, (2000.0, 1500.0))
     rng = np.random.default_rng(0)
     X = rng.uniform(0, 10_000, (150, 2))
     t = np.arange(6) * 86_400.0

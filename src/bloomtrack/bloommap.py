@@ -19,7 +19,7 @@ import xarray as xr
 from scipy.spatial import cKDTree
 
 from .field import Field
-from .gp.kernels import Matern32
+from .gp.kernels import Matern
 from .gp.regression import GPRegressor
 from .netcdf import NETCDF_LOCK
 
@@ -97,7 +97,7 @@ class BloomMapper:
     def __init__(
         self,
         prior: Field,
-        kernel: Matern32,
+        kernel: Matern,
         noise_std: float,
         bounds_lonlat: tuple[float, float, float, float],
         spacing_m: float = 100.0,

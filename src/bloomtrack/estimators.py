@@ -16,7 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .gp.kernels import Matern32
+from .gp.kernels import Matern
 from .gp.online import SlidingWindowGP
 from .gp.training import fit_local_kernel
 
@@ -94,7 +94,7 @@ class GPGradientEstimator:
 
     def __init__(
         self,
-        kernel: Matern32,
+        kernel: Matern,
         noise_std: float | None,
         window: int = 200,
         position_noise_m: float = 0.0,

@@ -1,6 +1,6 @@
-"""Gaussian-process engine: the Matern 3/2 kernel, training, batch regression, the online window GP."""
+"""Gaussian-process engine: the Matern kernel (3/2, 5/2), training, batch regression, the online window GP."""
 
-from .kernels import Matern32, Matern52
+from .kernels import Matern
 from .online import SlidingWindowGP
 from .regression import GPRegressor
 from .training import KernelFit, StartResult, train_kernel, training_days
@@ -8,8 +8,7 @@ from .training import KernelFit, StartResult, train_kernel, training_days
 __all__ = [
     "GPRegressor",
     "KernelFit",
-    "Matern32",
-    "Matern52",
+    "Matern",
     "SlidingWindowGP",
     "StartResult",
     "train_kernel",

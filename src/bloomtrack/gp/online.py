@@ -29,7 +29,7 @@ import numpy as np
 from scipy.linalg import blas, lapack
 
 from . import _online_kernels as _k
-from .kernels import SQRT3, SQRT5, Matern32
+from .kernels import SQRT3, SQRT5, Matern
 
 
 def nearest_psd_2x2(c00: float, c01: float, c11: float) -> tuple[float, float, float]:
@@ -53,7 +53,7 @@ class SlidingWindowGP:
 
     def __init__(
         self,
-        kernel: Matern32,
+        kernel: Matern,
         noise_std: float,
         window: int = 200,
         rebuild_every: int | None = None,
@@ -185,7 +185,7 @@ class SlidingWindowGP:
         self._apply_noise(float(noise_std))
         self.rebuild()
 
-    def _load_kernel(self, kernel: Matern32) -> None:
+    def _load_kernel(self, kernel: Matern) -> None:
         """The kernel's parameters into fp: sqrt(3) / l, the variance and M's diagonal 3 / l^2 (eq. 2)."""
         self.kernel = kernel
         ls = np.asarray(kernel.lengthscales, dtype=float)
@@ -199,7 +199,7 @@ class SlidingWindowGP:
         fp[_k.SMOOTH] = 1.0 if smooth else 0.0
         self._m_diag = (float(m_diag[0]), float(m_diag[1]))
 
-    def set_kernel(self, kernel: Matern32, value_shift: float = 0.0) -> None:
+    def set_kernel(self, kernel: Matern, value_shift: float = 0.0) -> None:
         """A new kernel for the window (re-fitted online), the held values shifted by value_shift (a new
         constant mean): the kernel matrix of the held samples is recomputed and the factor rebuilt now."""
         self._load_kernel(kernel)

@@ -15,7 +15,7 @@ import numpy as np
 import xarray as xr
 
 from ..geo import LocalFrame
-from .kernels import Matern32
+from .kernels import Matern
 from .regression import GPRegressor
 
 
@@ -40,7 +40,7 @@ class Reconstruction:
 
 def reconstruct_day(
     image: xr.DataArray,
-    kernel: Matern32,
+    kernel: Matern,
     frame: LocalFrame,
     *,
     fraction: float = 0.1,

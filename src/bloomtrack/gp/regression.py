@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import cho_solve, lapack
 
-from .kernels import Matern32
+from .kernels import Matern
 
 
 class GPRegressor:
     """Exact GP regression with a fixed kernel; predictions in chunks so a 60 000-point grid fits in memory."""
 
-    def __init__(self, kernel: Matern32, noise_std: float, chunk_size: int = 4096) -> None:
+    def __init__(self, kernel: Matern, noise_std: float, chunk_size: int = 4096) -> None:
         self.kernel = kernel
         self.noise_std = float(noise_std)
         self.chunk_size = int(chunk_size)

@@ -22,7 +22,7 @@ from scipy.stats import qmc
 
 from ..geo import LocalFrame
 from ._fpenv import flush_to_zero, set_flush_to_zero
-from .kernels import Matern32
+from .kernels import Matern
 
 LOG_2PI = np.log(2.0 * np.pi)
 _FAILED_NLL = 1e25  # returned where K + noise I is not positive definite: the line search backs off
@@ -44,59 +44,64 @@ class _Day:
         return cls(X, y, sq0 * sq0, sq1 * sq1)
 
 
+# the paper's kernel (Matern 3/2) as the optimiser's template: what is trained is its parameters, theta
+PAPER_KERNEL = Matern(1.0, (1.0, 1.0), nu=1.5)
+
+
 def day_nll_and_grad(
-    theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var: float, _day: _Day | None = None, family=Matern32
-) -> tuple[float, np.ndarray]:
-    """-log p(y | X, theta) of one day and its gradient w.r.t. theta = log(variance, l_0, l_1) (eq. 3).
+    theta: np.ndarray, X: np.ndarray, y: np.ndarray, noise_var: float, _day: _Day | None = None,
+    template: Matern = PAPER_KERNEL,
+) -> tuple[float, np.ndarray]:  # fmt: skip
+    """-log p(y | X, theta) of one day and its gradient w.r.t. the kernel's parameters theta (eq. 3; the
+    template's kind of kernel, `template.with_theta(theta)`: for the Matern, log(variance, l_0, l_1)).
 
     nll = 1/2 y^T (K + s^2 I)^-1 y + 1/2 log|K + s^2 I| + n/2 log 2 pi
     d nll / d theta_j = 1/2 tr((K + s^2 I)^-1 dK_j) - 1/2 alpha^T dK_j alpha,  alpha = (K + s^2 I)^-1 y
-    with dK_0 = K, dK_d = variance e^-r 3 (a_d - b_d)^2 / l_d^2 (the kernel's grad_theta; family: Matern32 or
-    Matern52).
+    with dK_j the kernel's grad_theta (for the Matern 3/2: dK_0 = K, dK_d = variance e^-r 3 (a_d - b_d)^2 / l_d^2).
     """
-    kernel = family.from_theta(theta)
+    kernel = template.with_theta(theta)
     if _day is not None:
-        K, (_, dK1, dK2) = kernel.grad_theta_from_squares(_day.sq0, _day.sq1)
+        K, dKs = kernel.grad_theta_from_squares(_day.sq0, _day.sq1)
     else:
-        K, (_, dK1, dK2) = kernel.grad_theta(X)
+        K, dKs = kernel.grad_theta(X)
     A = K.copy().T  # symmetric: the transpose is the Fortran-ordered copy LAPACK wants
     A[np.diag_indices_from(A)] += noise_var
     L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=1)
     if info != 0:
-        return _FAILED_NLL, np.zeros(3)
+        return _FAILED_NLL, np.zeros(len(dKs))
     alpha, _ = lapack.dpotrs(L, y, lower=1)
     nll = 0.5 * float(y @ alpha) + float(np.sum(np.log(np.diag(L)))) + 0.5 * len(y) * LOG_2PI
     # lower triangle of (K + s^2 I)^-1; the upper stays the zeros dpotrf(clean=1) left there
     Kinv, info = lapack.dpotri(L, lower=1, overwrite_c=1)
     if info != 0:
-        return _FAILED_NLL, np.zeros(3)
+        return _FAILED_NLL, np.zeros(len(dKs))
     inv_diag = np.diag(Kinv).copy()
     KinvT = Kinv.T  # C-contiguous view: vdot without a copy (dK is symmetric)
-    grad = np.empty(3)
-    for j, dK in enumerate((K, dK1, dK2)):
+    grad = np.empty(len(dKs))
+    for j, dK in enumerate(dKs):
         # tr(Kinv dK) from one triangle: twice its sum minus the diagonal counted once
         trace = 2.0 * float(np.vdot(KinvT, dK)) - float(inv_diag @ np.diag(dK))
         grad[j] = 0.5 * trace - 0.5 * float(alpha @ (dK @ alpha))
     return nll, grad
 
 
-def summed_nll_and_grad(theta, days: Sequence, noise_var: float):
+def summed_nll_and_grad(theta, days: Sequence, noise_var: float, template: Matern = PAPER_KERNEL):
     """The objective: the sum over days of day_nll_and_grad.  days: (X, y) pairs or prepared _Day."""
-    total, grad = 0.0, np.zeros(3)
     theta = np.asarray(theta, dtype=float)
+    total, grad = 0.0, np.zeros(len(theta))
     for day in days:
         if isinstance(day, _Day):
-            nll, g = day_nll_and_grad(theta, day.X, day.y, noise_var, _day=day)
+            nll, g = day_nll_and_grad(theta, day.X, day.y, noise_var, _day=day, template=template)
         else:
-            nll, g = day_nll_and_grad(theta, day[0], day[1], noise_var)
+            nll, g = day_nll_and_grad(theta, day[0], day[1], noise_var, template=template)
         total += nll
         grad += g
     return total, grad
 
 
-def summed_nll(theta, days, noise_var: float) -> float:
+def summed_nll(theta, days, noise_var: float, template: Matern = PAPER_KERNEL) -> float:
     """The objective alone: Cholesky and one solve per day, no inverse (for the finite-difference optimiser)."""
-    kernel = Matern32.from_theta(np.asarray(theta, dtype=float))
+    kernel = template.with_theta(np.asarray(theta, dtype=float))
     total = 0.0
     for day in days:
         X, y = (day.X, day.y) if isinstance(day, _Day) else day
@@ -138,8 +143,8 @@ class KernelFit:
     time_scale_s: float | None = None  # the separable space-time kernel's tau (fit_time_scale), when fitted
 
     @property
-    def kernel(self) -> Matern32:
-        return Matern32(self.variance, self.lengthscales_m)
+    def kernel(self) -> Matern:
+        return Matern(self.variance, self.lengthscales_m)
 
     def to_json(self) -> str:
         d = asdict(self)
@@ -271,7 +276,7 @@ def train_kernel(
                 if progress:
                     progress(k + 1, n_starts, results[-1])
     best = min(results, key=lambda r: r.nll)
-    kernel = Matern32.from_theta(best.theta)
+    kernel = PAPER_KERNEL.with_theta(best.theta)
     ls_deg = None
     if frame is not None:
         m_lon, m_lat = frame.metres_per_degree()
@@ -293,10 +298,10 @@ LOCAL_LENGTHSCALE_BOUNDS_M = (20.0, 50_000.0)
 
 
 def fit_local_kernel(
-    X: np.ndarray, y: np.ndarray, noise_std: float, start: Matern32, min_spread_m: float = 20.0
-) -> tuple[Matern32, float] | None:  # start: a Matern32 or its subclass Matern52
-    """(kernel, mean): the kernel of maximum likelihood (eq. 3) for samples y - mean at X, of start's Matern
-    family (3/2 or 5/2), the mean their average, from `start` (warm: the last fit), at a fixed noise std; the
+    X: np.ndarray, y: np.ndarray, noise_std: float, start: Matern, min_spread_m: float = 20.0
+) -> tuple[Matern, float] | None:
+    """(kernel, mean): the kernel of maximum likelihood (eq. 3) for samples y - mean at X, of start's kind
+    (its nu), the mean their average, from `start` (warm: the last fit), at a fixed noise std; the
     online re-fit of a fleet's pooled samples.  None when the samples cannot tell the two length scales apart: positions
     spread less than `min_spread_m` (std) across their main axis (one vehicle's track is a line), or a
     length scale at its lower bound (20 m: the fit explains noise).  At the upper bound (50 km) the field is
@@ -313,14 +318,13 @@ def fit_local_kernel(
     v = max(float(np.var(y)), 1e-12)
     bounds = [(np.log(1e-4 * v), np.log(1e4 * v)), (lo, hi), (lo, hi)]
     x0 = np.clip(start.theta, [b[0] for b in bounds], [b[1] for b in bounds])
-    family = type(start)
-    res = minimize(day_nll_and_grad, x0, args=(Xc, y - mean, float(noise_std) ** 2, None, family), jac=True,
+    res = minimize(day_nll_and_grad, x0, args=(Xc, y - mean, float(noise_std) ** 2, None, start), jac=True,
                    method="L-BFGS-B", bounds=bounds, options={"maxiter": 60})  # fmt: skip
     if not np.all(np.isfinite(res.x)) or res.fun >= _FAILED_NLL:
         return None
     if np.any(res.x[1:] <= lo + 1e-3):  # the shortest length scale allowed: fitting the noise
         return None
-    return family.from_theta(res.x), mean
+    return start.with_theta(res.x), mean
 
 
 def training_days(
@@ -402,7 +406,7 @@ def _space_time_nll(Ks: np.ndarray, Kt: np.ndarray, y: np.ndarray, noise_var: fl
 
 
 def fit_time_scale(
-    X: np.ndarray, Y: np.ndarray, day_times_s, kernel: Matern32, noise_std: float, bounds_s=(600.0, 1e8)
+    X: np.ndarray, Y: np.ndarray, day_times_s, kernel: Matern, noise_std: float, bounds_s=(600.0, 1e8)
 ) -> TimeScaleFit:
     """tau of k_t by maximum likelihood: X (n, 2) cells (metres) seen on every day, Y (days, n) their
     values, day_times_s the days' times.  The spatial kernel is the one trained per day (train_kernel)."""

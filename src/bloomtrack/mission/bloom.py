@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..bloommap import BloomMap, BloomMapper, track_bounds
-from ..gp.kernels import Matern32
+from ..gp.kernels import Matern
 from ..missionlog import log_meta, read_log
 from ..moving import drift_of
 from .config import MissionConfigError, from_log_dict
@@ -42,7 +42,7 @@ def mapper_for_log(
         raise MissionConfigError(
             f"{logdir}: meta.json kernel: a bloom map needs the mission's kernel (variance, lengthscales_m)"
         )
-    kernel = Matern32(float(k["variance"]), tuple(k["lengthscales_m"]))
+    kernel = Matern(float(k["variance"]), tuple(k["lengthscales_m"]))
     world = load_world(cfg, data_dir)
     prior = prior_mean(cfg, data_dir, world)
     if prior is None:

@@ -13,7 +13,6 @@ from pathlib import Path
 
 from ..data.loader import open_chlorophyll
 from ..estimators import GPGradientEstimator, LSQGradientEstimator
-from ..gp.kernels import Matern52
 from ..gp.training import KernelFit, train_kernel, training_days
 from .config import MissionConfig, MissionConfigError
 from .simulate import MissionResult, simulate
@@ -71,7 +70,7 @@ def estimator_for(cfg: MissionConfig, kernel: KernelFit | None):
         est = cfg.estimator
         pos = est.position_noise_m if est.position_noise_m is not None else cfg.sensor.gps_noise_m
         refit_every = max(1, round(est.refit_kernel_s * cfg.sensor.rate_hz)) if est.refit_kernel_s else 0
-        k = kernel.kernel if est.kernel_nu == 1.5 else Matern52(kernel.kernel.variance, kernel.kernel.lengthscales)
+        k = replace(kernel.kernel, nu=est.kernel_nu)  # the images' fit (a 3/2's) as the estimator's Matern
         return GPGradientEstimator(k, est.noise_std, window=est.window, position_noise_m=pos,
                                    refit_every=refit_every, refit_samples=est.refit_samples,
                                    refit_points=est.refit_points)  # fmt: skip
