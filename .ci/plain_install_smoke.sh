@@ -100,6 +100,41 @@ run replay trial.mcap -o rep_bag
 run mission "$ROOT/configs/paper_mission.toml" -o paper --no-figures --set limits.max_time_s=1800
 run bloom-map paper/log
 test -s paper/bloom_map.nc || { echo "bloom-map wrote no paper/bloom_map.nc"; exit 1; }
+# the docs pages' commands, as written and in page order (a page's later commands read what its earlier ones
+# wrote), beside the clone's configs, examples and shipped data; those that cannot run here are named with why
+mkdir -p docs_run && ln -s "$ROOT/configs" docs_run/configs && ln -s "$ROOT/examples" docs_run/examples \
+  && ln -s "$ROOT/src" docs_run/src
+python - "$ROOT/docs" "$ROOT/mkdocs.yml" > docs_run/commands.txt <<'PY'
+import pathlib, re, sys
+SKIP = {  # what a docs line holds -> why it does not run here (and what runs it instead)
+    "VEHICLE": "a vehicle's address",
+    "--transport rclpy": "the ROS 2 environment's (tests/test_ros_peers.py runs it there)",
+    "ros2-interfaces": "the ROS 2 environment's (.ci/run runs it there)",
+    "vehicle-sim": "waits for a bridge (tests/test_ros_bridge.py pairs them)",
+    "bloomtrack serve": "a server until Ctrl-C (this script's serve block, the console tests)",
+    "--duration 6h": "hours of sweeping (this script's 10-minute sweep)",
+    "sweep-report results/": "the 6 h sweep's report (this script's sweep-report)",
+    "PLAN.toml": "a placeholder for the user's plan (tests/test_examples.py flies the shipped plans)",
+    "...": "elided options",
+}
+docs = pathlib.Path(sys.argv[1])
+nav = re.findall(r":\s*(\S+\.md)\s*$", open(sys.argv[2]).read(), flags=re.M)  # the site's order, a reader's
+pages = [docs / name for name in nav] + sorted(p for p in docs.rglob("*.md") if str(p.relative_to(docs)) not in nav)
+for page in pages:
+    for block in re.findall(r"```bash\n(.*?)```", page.read_text(), flags=re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            line = re.sub(r"\s+", " ", line).strip()
+            if not re.match(r"(\w+=\S+ )*bloomtrack ", line):
+                continue
+            why = next((w for key, w in SKIP.items() if key in line), None)
+            print(f"{page.name}\x1f{why or ''}\x1f{line}")  # a separator no command holds (and not blank)
+PY
+test -s docs_run/commands.txt || { echo "no bloomtrack command in the docs' bash blocks"; exit 1; }
+while IFS=$'\x1f' read -r page why line; do
+  if [ -n "$why" ]; then echo "- ($page) not run here: $line  [$why]"; continue; fi
+  echo "+ ($page) $line"
+  (cd docs_run && eval "$line" > "$WORK/last.txt" 2>&1) || { cat "$WORK/last.txt"; exit 1; }
+done < docs_run/commands.txt
 # fetch without credentials: one line saying what to do, exit 2 (never a traceback)
 set +e
 HOME="$WORK/nohome" bloomtrack fetch --help > /dev/null

@@ -130,7 +130,7 @@ def run_fleet(
     import time
 
     from ..outputs import check_output_dir
-    from .pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_knowledge
+    from .pipeline import build_estimator, kernel_for, load_world, mission_kernel, prior_knowledge
     from .plan import PlanError, validate_route
     from .simulate import simulate
 
@@ -145,9 +145,7 @@ def run_fleet(
         except PlanError as exc:
             raise PlanError(f"fleet vehicle {k} (fleet.starts[{k}]): {exc}") from None
     prior = prior_knowledge(cfg, data_dir, world)
-    if kernel is None and cfg.needs_kernel():
-        kernel = prepare_kernel(cfg, data_dir, world)
-        kernel.save(out / "kernel.json")
+    kernel = kernel_for(cfg, data_dir, world, kernel, save_to=out / "kernel.json")
     n = len(cfgs)
     start_xy = [world.frame.to_xy_scalar(*s) for s in starts]
 

@@ -51,6 +51,36 @@ def prepare_kernel(cfg: MissionConfig, data_dir: Path | None, world, progress: C
     )
 
 
+def kernel_for(
+    cfg: MissionConfig,
+    data_dir: Path | None,
+    world,
+    kernel: KernelFit | None = None,
+    *,
+    estimator_given: bool = False,
+    save_to: Path | None = None,
+    on_kernel: Callable | None = None,
+) -> KernelFit | None:
+    """The kernel a mission of cfg flies with, decided here for every driver: the one given; else, when the
+    mission needs one (a GP, or the Kalman gradient filter's increments; with its own estimator given, only
+    the filter's), cfg.data.kernel or one trained on the days before (prepare_kernel), saved to save_to;
+    else None.  on_kernel(stage, payload): ("start", None), ("fit", (k, n, StartResult)), ("done", KernelFit)."""
+    if kernel is not None:
+        return kernel
+    needed = cfg.control.gradient_filter == "kalman" if estimator_given else cfg.needs_kernel()
+    if not needed:
+        return None
+    if on_kernel:
+        on_kernel("start", None)
+    progress = (lambda k, n, r: on_kernel("fit", (k, n, r))) if on_kernel else None
+    kernel = prepare_kernel(cfg, data_dir, world, progress=progress)
+    if save_to is not None:
+        kernel.save(save_to)
+    if on_kernel:
+        on_kernel("done", kernel)
+    return kernel
+
+
 def scaled_kernel(kernel: KernelFit, ratio: tuple[float, float]) -> KernelFit:
     """The kernel with its length scales times (east, north) ratios."""
     return replace(kernel, lengthscales_m=(kernel.lengthscales_m[0] * ratio[0], kernel.lengthscales_m[1] * ratio[1]))
@@ -120,16 +150,10 @@ def run_pipeline(
     validate_route(cfg, world.chart(), "start and plan")
     # the prior front before training: a world file without the days before fails in the first second
     prior = prior_knowledge(cfg, data_dir, world)
-    # a given estimator needs no kernel, but the Kalman filter needs its increments whatever the estimator
-    if kernel is None and cfg.needs_kernel() and (estimator is None or cfg.control.gradient_filter == "kalman"):
-        if on_kernel:
-            on_kernel("start", None)
-        kernel = prepare_kernel(
-            cfg, data_dir, world, progress=(lambda k, n, r: on_kernel("fit", (k, n, r))) if on_kernel else None
-        )
-        kernel.save(out / "kernel.json")
-        if on_kernel:
-            on_kernel("done", kernel)
+    kernel = kernel_for(
+        cfg, data_dir, world, kernel, estimator_given=estimator is not None, save_to=out / "kernel.json",
+        on_kernel=on_kernel,
+    )  # fmt: skip
     estimator = estimator if estimator is not None else build_estimator(cfg, kernel, world)
     result = simulate(
         cfg,

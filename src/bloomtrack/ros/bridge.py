@@ -283,15 +283,14 @@ def run_bridge(
     listens (start the vehicle then).  Returns (LiveResult, BridgeLink)."""
     from ..mission.core import TrackerCore
     from ..mission.live import run_live
-    from ..mission.pipeline import build_estimator, load_world, mission_kernel, prepare_kernel, prior_knowledge
+    from ..mission.pipeline import build_estimator, kernel_for, load_world, mission_kernel, prior_knowledge
     from ..mission.simulate import mission_meta
     from ..missionlog import MissionLogWriter
     from ..outputs import check_output_dir
 
     out = check_output_dir(out)
     world = load_world(cfg, data_dir)
-    if kernel is None and cfg.needs_kernel():
-        kernel = prepare_kernel(cfg, data_dir, world)
+    kernel = kernel_for(cfg, data_dir, world, kernel)
     prior = prior_knowledge(cfg, data_dir, world)
     mk = mission_kernel(cfg, kernel, world) if kernel is not None else None
     core = TrackerCore(
