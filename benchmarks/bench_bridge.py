@@ -114,34 +114,23 @@ def fly_rosbridge_rs(args, out: Path):
     """The bridge here, through rosbridge-server-rs, to vehicle-sim as an rclpy node (SAM's layout): (end reason,
     steps, the vehicle's track, p50 ms, p99 ms)."""
     sys.path.insert(0, str(ROOT / "tests"))
-    from bloomtrack.ros.bridge import run_bridge
     from bloomtrack.ros.transport import RosbridgeTransport
-    from ros2.rosbridge_server_rs import serving
+    from ros2.rosbridge_server_rs import bridge_with_a_vehicle, serving
 
     python, prefix, env, sourced = ros2_environment()
     cfg = load_config(
         ROOT / "configs" / "paper_mission.toml", [f"limits.max_time_s={args.mission_s}", "link.profile=smarc2"]
     )
-    wall_s = args.mission_s / args.speedup + 120
-    vehicles: list = []
     out.mkdir(parents=True)
     with serving(python, prefix, env, out) as (port, _):
-        link = RosbridgeTransport("127.0.0.1", port, profile="smarc2")
-
-        def start_vehicle(_) -> None:
-            vehicles.append(subprocess.Popen([*sourced, *vehicle_argv(args, out / "vehicle")], env=env))
-
-        try:
-            live, bridged = run_bridge(
-                cfg, link, out, data_dir=args.data_dir, kernel=OLCI_KERNEL, clock_rate=args.speedup,
-                max_wall_s=wall_s, on_ready=start_vehicle,
-            )  # fmt: skip
-            vehicles[0].wait(timeout=120)
-        finally:
-            link.close()
-            for v in vehicles:
-                if v.poll() is None:
-                    v.kill()
+        live, bridged, code, output = bridge_with_a_vehicle(
+            cfg, RosbridgeTransport("127.0.0.1", port, profile="smarc2"), out,
+            [*sourced, *vehicle_argv(args, out / "vehicle")], env,
+            data_dir=args.data_dir, kernel=OLCI_KERNEL, clock_rate=args.speedup,
+            max_wall_s=args.mission_s / args.speedup + 120,
+        )  # fmt: skip
+    if code != 0:
+        raise RuntimeError(f"vehicle-sim exited {code}: {output[-2000:]}")
     track = pd.read_csv(out / "vehicle" / "vehicle_track.csv")
     p50, p99 = np.percentile(1e3 * np.asarray(bridged.stats.latency_s), [50, 99])
     return live.end_reason, live.steps, track, p50, p99

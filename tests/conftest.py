@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import time
 from pathlib import Path
 
@@ -32,6 +33,13 @@ SYNTHETIC_KERNEL = KernelFit(
     noise_std=1e-3,
     n_points_per_day=[],
 )
+
+
+def free_port() -> int:
+    """A TCP port of 127.0.0.1 free at this moment (for a server a test starts)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def central_difference_gradient(value, pts: np.ndarray, h_m: float) -> np.ndarray:

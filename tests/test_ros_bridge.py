@@ -8,7 +8,6 @@ import contextlib
 import json
 import math
 import re
-import socket
 from pathlib import Path
 
 import numpy as np
@@ -20,16 +19,10 @@ from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.transport import ZenohTransport, dds_type_name
 from bloomtrack.ros.vehicle_sim import rehearse
-from conftest import OLCI_KERNEL, OLCI_KERNEL_FILE, REAL_DATA_DIR, open_page, records, wait_for
+from conftest import OLCI_KERNEL, OLCI_KERNEL_FILE, REAL_DATA_DIR, free_port, open_page, records, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDUP = 20.0
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def fly(cfg, kind: str, out: Path, **vehicle_kw):

@@ -35,8 +35,8 @@ from bloomtrack.mission.pipeline import load_world, run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.msgs import from_plain, to_plain
 from bloomtrack.ros.profiles import BUILT_IN
-from conftest import OLCI_KERNEL, REAL_DATA_DIR
-from ros2.rosbridge_server_rs import free_port, serving
+from conftest import OLCI_KERNEL, REAL_DATA_DIR, free_port
+from ros2.rosbridge_server_rs import bridge_with_a_vehicle, serving
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDUP = 20.0
@@ -331,31 +331,16 @@ def test_the_bridge_flies_the_mission_through_rosbridge_server_rs_to_an_rclpy_ve
     """SAM's layout: the vehicle's ROS 2 (an rclpy node on Fast DDS), a rosbridge server on it that this project
     did not write (rosbridge-server-rs), and bloomtrack's RosbridgeTransport (roslibpy) over its WebSocket.  The
     track is the pure simulation's; then a type the server cannot load ends the link in one line, the server's."""
-    from bloomtrack.ros.bridge import run_bridge
     from bloomtrack.ros.transport import LinkError, RosbridgeTransport
 
     cfg, pure = pure_300s
     port, log = rosbridge_server_rs
-    link = RosbridgeTransport("127.0.0.1", port, profile="smarc2")
-    started: list = []
-
-    def start_vehicle(_) -> None:
-        argv = in_ros2(smarc2_types, *rclpy_vehicle_argv(tmp_path))
-        started.append(subprocess.Popen(argv, env=dds_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT))
-
-    try:
-        live, bridged = run_bridge(
-            cfg, link, tmp_path / "bridge", data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, clock_rate=SPEEDUP,
-            max_wall_s=cfg.limits.max_time_s / SPEEDUP + 60, on_ready=start_vehicle,
-        )  # fmt: skip
-        out, _ = started[0].communicate(timeout=60)
-    finally:
-        link.close()
-        for proc in started:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-    assert started[0].returncode == 0, out.decode()
+    live, bridged, code, out = bridge_with_a_vehicle(
+        cfg, RosbridgeTransport("127.0.0.1", port, profile="smarc2"), tmp_path / "bridge",
+        in_ros2(smarc2_types, *rclpy_vehicle_argv(tmp_path)), dds_env, vehicle_timeout_s=60,
+        data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, clock_rate=SPEEDUP, max_wall_s=cfg.limits.max_time_s / SPEEDUP + 60,
+    )  # fmt: skip
+    assert code == 0, out
     assert live.end_reason == "time limit reached (limits.max_time_s = 300)", live.end_reason
     assert bridged.stats.received["chlorophyll_sampling"] >= 299
     check_the_rclpy_vehicles_flight(tmp_path, read_log(tmp_path / "bridge" / "log"), pure)

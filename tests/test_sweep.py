@@ -1,6 +1,5 @@
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -16,7 +15,7 @@ from bloomtrack.analysis.sweep import collect, grid, kernel_payload, run_sweep
 from bloomtrack.analysis.sweep_report import compare_gp_lsq, summarise
 from bloomtrack.cli import app
 from bloomtrack.mission.scenario import synthetic_config
-from conftest import SYNTHETIC_KERNEL
+from conftest import SYNTHETIC_KERNEL, free_port
 
 KERNEL = kernel_payload(SYNTHETIC_KERNEL)
 
@@ -284,15 +283,9 @@ def test_kill_and_resume_does_every_run_once(tmp_path):
     assert sorted(record["runs"]) == sorted(df["run_id"]) and record["config"]["limits"]["max_time_s"] == 2000.0
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.slow
 def test_remote_scheduler_on_localhost(tmp_path):
-    port = _free_port()
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     sched = subprocess.Popen(
         [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],

@@ -11,16 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import shutil
-import socket
 import subprocess
 import time
 from pathlib import Path
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from conftest import free_port
 
 
 @contextlib.contextmanager
@@ -63,3 +58,27 @@ def serving(ros2_python: Path, prefix: Path, env: dict, workdir: Path, start_tim
         except subprocess.TimeoutExpired:
             server.kill()
             server.wait()
+
+
+def bridge_with_a_vehicle(
+    cfg, link, out: Path, vehicle_argv: list, env: dict, vehicle_timeout_s: float = 120, **bridge_kw
+):
+    """`run_bridge(cfg, link, out, **bridge_kw)`, the vehicle's process (vehicle_argv, env) started once the bridge
+    listens, waited for and killed if it outlives the bridge: (live, bridged, the vehicle's exit code, its output)."""
+    from bloomtrack.ros.bridge import run_bridge
+
+    started: list[subprocess.Popen] = []
+
+    def start_vehicle(_) -> None:
+        started.append(subprocess.Popen(vehicle_argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT))
+
+    try:
+        live, bridged = run_bridge(cfg, link, out, on_ready=start_vehicle, **bridge_kw)
+        output, _ = started[0].communicate(timeout=vehicle_timeout_s)
+    finally:
+        link.close()
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return live, bridged, started[0].returncode, output.decode(errors="replace")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import threading
+import time
 
 from .profiles import DEFAULT_PROFILE, VehicleProfile, load_profile
 from .transport import Callback, LinkError
@@ -150,8 +151,6 @@ class RclpyTransport:
         """Wait (at most timeout_s) until DDS discovery has matched a reader to each kind this node sends and a
         writer to each kind it has subscribed to (receive): DDS drops what a writer sends before it is matched.
         True if the peer was found."""
-        import time
-
         for kind in send:
             self.advertise(kind)
         deadline = time.monotonic() + timeout_s
