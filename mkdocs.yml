@@ -38,6 +38,7 @@ nav:
   - Reference:
       - Commands: reference/cli.md
       - Config keys: reference/config.md
+      - Mission log: reference/log.md
       - Python API: reference/api.md
       - Commands in short: commands.md
       - Bad input: bad-input.md

@@ -104,9 +104,8 @@ def main() -> None:
             cfg = base.set(overrides, name) if overrides else base
             out = folder(a.out, name)
             out.mkdir(parents=True, exist_ok=True)
-            needs_kernel = est == "gp" or cfg.control.gradient_filter == "kalman"
             say = lambda s, name=name: print(f"{name}: {s}", flush=True)  # noqa: E731
-            kernel = study_kernel(cfg, out, a.data_dir, world, say) if needs_kernel else None
+            kernel = study_kernel(cfg, [est], out, a.data_dir, world, say)
             specs = grid(noise, [est], seeds)
             t = time.perf_counter()
 

@@ -1,6 +1,7 @@
 """Write the reference pages from the code, so that they cannot drift from it: every config key (its section,
-default and what it accepts, from bloomtrack.mission.config) and every CLI command with its options (Typer's
-own help text).  Run:  python docs/gen_reference.py   (a test checks the pages are up to date)."""
+default and what it accepts, from bloomtrack.mission.config), every CLI command with its options and example
+(Typer's own help text), and the mission log's columns and codes (bloomtrack.logschema).
+Run:  python docs/gen_reference.py   (a test checks the pages are up to date)."""
 
 from __future__ import annotations
 
@@ -60,6 +61,9 @@ def cli_page() -> str:
     ]
     for name, cmd in sorted(_commands(root).items()):
         lines += [f"## bloomtrack {name}", "", (cmd.help or "").strip().split("\n\n")[0], ""]
+        example = (cmd.epilog or "").split("Example:", 1)[-1].strip()
+        if example:
+            lines += ["```", example, "```", ""]
         lines += ["| option | default | what |", "|---|---|---|"]
         for p in cmd.params:
             opts = ", ".join(getattr(p, "opts", [])) or p.name
@@ -82,7 +86,29 @@ def _commands(group, prefix: str = "") -> dict:
     return out
 
 
-PAGES = {"reference/config.md": config_page, "reference/cli.md": cli_page}
+def log_page() -> str:
+    from bloomtrack.logschema import COLUMNS, FLAGS
+
+    lines = [
+        "# Mission log reference",
+        "",
+        "The one log schema every driver writes (a simulation, a replay, a live vehicle): one row a step, in "
+        "`log/trajectory.nc` (CF-1.8 trajectory; the journal `log.f64` as it flies) and in `bloomtrack export`'s "
+        "CSV, Parquet and Arrow files. What a driver cannot know is NaN (a live vehicle has no true field). "
+        "Generated from `bloomtrack.logschema` by `docs/gen_reference.py`.",
+        "",
+        "| column | units | what |",
+        "|---|---|---|",
+    ]
+    lines += [f"| `{name}` | {units} | {what.replace('|', '/')} |" for name, (units, what) in COLUMNS.items()]
+    for column, names in FLAGS.items():
+        lines += ["", f"## `{column}` codes", "", "| code | meaning |", "|---|---|"]
+        lines += [f"| {code} | `{name}` |" for code, name in enumerate(names)]
+    lines += ["", "The text of each event (the step's reason, and what came with it) is in `log/events.jsonl`."]
+    return "\n".join(lines)
+
+
+PAGES = {"reference/config.md": config_page, "reference/cli.md": cli_page, "reference/log.md": log_page}
 
 
 def main() -> None:

@@ -57,19 +57,23 @@ OLCI_FILE = REAL_DATA_DIR / "finland_ocean_color_14_04_17_04.nc"
 
 def return_courses_checked(ds, delta_ref: float, band: float, ahead_m: float, drift_m_s=(0.0, 0.0)) -> int:
     """From a log alone: every tracking step off control.return_band steers to the point ahead_m along the
-    law's follow direction from the last step within the band, carried by the field's drift (u, v) since.
-    Returns the number of such steps checked."""
-    from bloomtrack.logschema import PHASE
+    law's follow direction from the last step within the band, carried by the field's drift (u, v) since; a
+    closed contour left (the `leave` branch) forgets the point (the loop's).  Returns the number of such steps
+    checked."""
+    from bloomtrack.logschema import BRANCH, PHASE
 
     off = np.abs(ds["chl_filtered"].values - delta_ref) > band
     tracking = ds["phase"].values == PHASE.track
+    leaving = ds["branch"].values == BRANCH.leave
     t, x, y, course = (ds[c].values for c in ("time", "nav_x", "nav_y", "course"))
     fx, fy = ds["follow_x"].values, ds["follow_y"].values
     u, v = drift_m_s
     point, checked = None, 0  # in the field's own frame: the position minus the drift since the start
     for k in range(len(x)):
         n = np.hypot(fx[k], fy[k])
-        if tracking[k] and not off[k] and n > 0:
+        if leaving[k]:
+            point = None
+        elif tracking[k] and not off[k] and n > 0:
             point = (x[k] + ahead_m * fx[k] / n - u * t[k], y[k] + ahead_m * fy[k] / n - v * t[k])
         elif tracking[k] and off[k] and point is not None and np.isfinite(course[k]):
             want = np.arctan2(point[1] + v * t[k] - y[k], point[0] + u * t[k] - x[k])

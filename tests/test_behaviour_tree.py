@@ -374,3 +374,67 @@ def test_a_steps_events_keep_the_first_reason_and_the_rest_beside_it():
     f = StepEvents()
     f.add(9, "back")
     assert (f.code, f.also) == (9, [])
+
+
+def test_a_closed_contour_is_left_twice_then_the_third_loop_aborts(scenario):
+    """Circling while tracking (core.Progress on a 600 m loop, the no-progress check): with
+    limits.loop_escapes = 2 the tree selects LeaveLoop, which holds the course away from the loop's centre for
+    control.leave_loop_m and hands back to TrackFront; the third loop is the no-progress abort, saying so."""
+    import math
+
+    from bloomtrack.mission.core import TrackerCore
+
+    cfg, world = scenario
+    cfg = apply_plan({"plan": {"waypoints": [START, EAST]}, "limits": {"max_time_s": 20000.0, "loop_escapes": 2}}, cfg)
+    cfg = cfg.set({"estimator.kind": "lsq", "control.gradient_filter": "lowpass", "sensor.gps_noise_m": 0.0})
+    core = TrackerCore(cfg, build_estimator(cfg, None, world), world.chart(), world.frame)
+    x0, y0 = core.start_xy
+    r = 600.0 / (2 * math.pi)  # 1 m/s round a loop of 600 m, centred on (cx, cy)
+    chl = lambda x, y: cfg.control.delta_ref + 0.002 * (x - x0)  # noqa: E731 - a front through the loop
+    t, cx, cy, branches, texts = 0.0, x0, y0, [], []
+    try:
+        for loop in range(3):
+            for k in range(3000):  # round the loop until the check catches it
+                a = k / r
+                x, y = cx + r * math.cos(a), cy + r * math.sin(a)
+                d = core.step(t, chl(x, y), (x, y), a + math.pi / 2, 1.0)
+                t += 1.0
+                branches.append(BRANCHES[d.branch])
+                texts += [d.detail] + [text for _, text in d.also]
+                if BRANCHES[d.branch] in ("leave", "abort"):
+                    break
+            if loop < 2:
+                assert BRANCHES[d.branch] == "leave" and branches[-2] == "track"
+                assert abs(math.remainder(d.course - math.atan2(y - cy, x - cx), math.tau)) < 0.05  # away from it
+                lx, ly, course = x, y, d.course
+                for s in range(1, 2000):  # along the leave course until the tree hands back to the front
+                    x, y = lx + s * math.cos(course), ly + s * math.sin(course)
+                    d = core.step(t, chl(x, y), (x, y), course, 1.0)
+                    t += 1.0
+                    if BRANCHES[d.branch] != "leave":
+                        break
+                    assert d.course == course
+                assert BRANCHES[d.branch] == "track" and s == pytest.approx(cfg.control.leave_loop_m, abs=1.0)
+                cx, cy = x - r, y  # the next loop starts here
+    finally:
+        core.close()
+    assert BRANCHES[d.branch] == "abort"
+    leaves = [s for s in texts if s.startswith("closed contour")]
+    said = "closed contour (circling while tracking): leaving it away from its centre for 500 m"
+    assert leaves == [f"{said} (1 of 2)", f"{said} (2 of 2)"]
+    assert d.detail.startswith("abort: no progress") and d.detail.endswith("(after leaving 2 closed contours)")
+
+
+def test_the_course_off_a_closed_contour():
+    """behaviours.leave_course: away from the loop's centre; along the prior front's tangent in the direction the
+    law followed (the bearing's when it has none); the plan's bearing; away where the prior front is missing."""
+    import math
+
+    from bloomtrack.mission.behaviours import leave_course
+
+    front = [np.array([[0.0, -1000.0], [0.0, 0.0], [0.0, 1000.0]])]  # a prior front due north-south
+    assert leave_course("away", 10.0, 0.0, (0.0, 0.0), (math.nan, math.nan), front, 1.0) == pytest.approx(0.0)
+    assert leave_course("prior_front", 50.0, 0.0, (0.0, 0.0), (0.1, -1.0), front, 0.0) == pytest.approx(-math.pi / 2)
+    assert leave_course("prior_front", 50.0, 0.0, (0.0, 0.0), (math.nan,) * 2, front, 1.5) == pytest.approx(math.pi / 2)
+    assert leave_course("plan", 10.0, 0.0, (0.0, 0.0), (1.0, 0.0), front, 0.7) == 0.7
+    assert leave_course("prior_front", 0.0, 10.0, (0.0, 0.0), (1.0, 0.0), None, 0.7) == pytest.approx(math.pi / 2)

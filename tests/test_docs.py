@@ -41,9 +41,12 @@ def test_the_readme_is_short_and_its_links_lead_somewhere():
             assert (ROOT / target).exists(), target
 
 
-def test_every_commands_help_shows_a_flag_as_a_flag():
+def test_every_commands_help_shows_a_flag_as_a_flag_and_an_example():
     """`--help` of every command: flags without a value type (no "<bool>"), repeatable options with what one
-    value looks like (no "<list[str]>"), and every option with its text."""
+    value looks like (no "<list[str]>"), every option with its text, and an example of the command itself whose
+    options exist and whose configs and examples are in the repository."""
+    import shlex
+
     import typer.main
     from typer.testing import CliRunner
 
@@ -57,6 +60,12 @@ def test_every_commands_help_shows_a_flag_as_a_flag():
         assert r.exit_code == 0, (path, r.output)
         options = r.output.split("Options:", 1)[1]
         assert "<bool>" not in options and "<list[" not in options, (path, r.output)
+        example = r.output.split("Example:\n", 1)[1].strip().split("   (", 1)[0]  # "   (...)": what it says
+        args = shlex.split(example)
+        assert args[: 1 + len(path)] == ["bloomtrack", *path], (path, example)
+        parsed = CliRunner().invoke(app, [*args[1:], "--help"])
+        assert parsed.exit_code == 0, (path, example, parsed.output[-300:])
+        assert all((ROOT / a).exists() for a in args if a.startswith(("configs/", "examples/"))), example
     mission = CliRunner().invoke(app, ["mission", "--help"], env={"COLUMNS": "160"}).output
     assert (
         "  --show-tree  " in mission and "--set SECTION.KEY=VALUE" in mission and "--figures / --no-figures" in mission

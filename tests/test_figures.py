@@ -57,6 +57,9 @@ def test_overview_and_zooms_of_a_tracking_mission(real_files, tmp_path, captured
     panels = [ax for ax in zooms.axes if ax.get_label() != "<colorbar>"]
     assert len(panels) == 2 and all(" h)" in ax.get_title() and "t = " in ax.get_title() for ax in panels)
     assert len([lab for lab in _colourbar_labels(zooms) if "mg m" in lab]) == 2
+    for bar in (ax for ax in zooms.axes if ax.get_label() == "<colorbar>"):  # a zoom's narrow range: 3+ plain ticks
+        labels = [tick.get_text() for tick in bar.get_yticklabels()]
+        assert len(labels) >= 3 and all(lab.replace(".", "").isdigit() for lab in labels), labels
     for ax in panels:  # a map, not a strip: neither side under half the other (in metres)
         (w, e), (s, n) = ax.get_xlim(), ax.get_ylim()
         ratio = (e - w) * 0.477 / (n - s)  # cos(61.5 deg)

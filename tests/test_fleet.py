@@ -110,7 +110,7 @@ def test_a_vehicle_that_fails_does_not_stop_the_others(world, tmp_path, monkeypa
 
     from bloomtrack.mission import fleet
 
-    sim = importlib.import_module("bloomtrack.mission.simulate")
+    sim = importlib.import_module("bloomtrack.mission.assembly")  # the assembly runs each vehicle's simulation
     real = sim.simulate
 
     def flaky(cfg, w, estimator, logdir, **kw):

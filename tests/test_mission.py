@@ -17,7 +17,7 @@ from bloomtrack.logschema import COL, N_COLUMNS, NAMES, REASONS
 from bloomtrack.metrics import compute_metrics
 from bloomtrack.mission import MissionConfigError, load_config, run_pipeline
 from bloomtrack.mission.report import write_report
-from bloomtrack.missionlog import MissionLogWriter, export_log, read_log
+from bloomtrack.missionlog import MissionLogWriter, export_log, log_events, read_log
 from conftest import LOW_RES_KERNEL, REAL_DATA_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -508,3 +508,32 @@ def test_ctrl_c_while_a_mission_trains_its_kernel_stops_at_once_and_leaves_no_fo
     rest, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130 and time.monotonic() - t0 < 3.0, first + rest
     assert "interrupted: `bloomtrack mission` stopped (nothing was written" in rest and not out.exists()
+
+
+@pytest.mark.slow
+def test_the_paper_mission_at_noise_0_05_leaves_the_islands_it_circled(tmp_path):
+    """The paper's mission at sensor noise 0.05 (inside its sensitivity range), seed 0: tracking, the vehicle
+    closes on an island of the 7.45 level set 10.5 h in, and without limits.loop_escapes the no-progress check
+    aborts there.  With them (the default) it leaves each loop away from its centre and reaches the stop
+    latitude; each leave is an event, a `leave` stretch of control.leave_loop_m, and TrackFront after it."""
+    from bloomtrack.logschema import BRANCH
+
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["sensor.noise_std=0.05", "run.seed=0"])
+    before = run_mission(cfg.set({"limits.loop_escapes": 0}), tmp_path / "before")
+    assert before.end_reason.startswith("abort: no progress") and "(circling)" in before.end_reason
+    assert 9 * 3600 < before.steps < 12 * 3600
+    now = run_mission(cfg, tmp_path / "now")
+    assert now.end_reason == "reached limits.max_lat = 61.64"
+    ds = read_log(now.logdir)
+    leave = ds["branch"].values == BRANCH.leave
+    began = np.flatnonzero(leave & ~np.r_[False, leave[:-1]])
+    ended = np.flatnonzero(leave & ~np.r_[leave[1:], False])
+    events = [e for e in log_events(ds) if e["code"] == REASONS.index("leave_loop")]
+    assert 1 <= len(events) <= cfg.limits.loop_escapes and len(began) == len(events)
+    assert [e["t"] for e in events] == list(ds["time"].values[began])
+    x, y = ds["x"].values, ds["y"].values
+    flown = np.hypot(x[ended] - x[began], y[ended] - y[began])
+    assert np.all((flown > 0.8 * cfg.control.leave_loop_m) & (flown < cfg.control.leave_loop_m + 5))
+    assert np.all(ds["branch"].values[ended + 1] == BRANCH.track)  # back on the front at once (still engaged)
+    write_report(now.logdir, tmp_path / "report")
+    assert imread(tmp_path / "report" / "overview.png").shape[0] > 0

@@ -285,7 +285,7 @@ def olci_16_17(real_files):
 
 
 def test_the_image_series_world_is_linear_in_time_between_the_images(olci_16_17):
-    from bloomtrack.moving import ImageSeriesWorld, front_distance_at, gradient_at
+    from bloomtrack.moving import ImageSeriesWorld
 
     f16, f17 = olci_16_17
     world = ImageSeriesWorld([f16, f17], [0.0, 86_400.0], front_step_s=900.0)
@@ -308,7 +308,7 @@ def test_the_image_series_world_is_linear_in_time_between_the_images(olci_16_17)
     assert np.mean(np.abs(fd[ok] - g[ok]).max(axis=1) < 1e-3 * np.abs(g[ok]).max()) > 0.95
     # rows at their own times: the truth of each is the world's at that time
     times = np.linspace(0.0, 40_000.0, len(pts))
-    got = gradient_at(world, pts, times)
+    got = world.gradient_at_times(pts, times)
     for k in (0, 77, len(pts) - 1):
         world.set_time(times[k])
         np.testing.assert_allclose(got[k], world.gradient(pts[k]), rtol=1e-12)
@@ -320,8 +320,8 @@ def test_the_image_series_world_is_linear_in_time_between_the_images(olci_16_17)
     blend = world.field_at(9_000.0)
     np.testing.assert_allclose(world.distance_to_front(near, 7.45), blend.distance_to_front(near, 7.45))
     fine = ImageSeriesWorld([f16, f17], [0.0, 86_400.0], front_step_s=60.0)  # 9 420 s is one of its steps
-    coarse = front_distance_at(world, near, np.full(len(near), 9_420.0), 7.45)
-    exact = front_distance_at(fine, near, np.full(len(near), 9_420.0), 7.45)
+    coarse = world.distance_to_front_at_times(near, np.full(len(near), 9_420.0), 7.45)
+    exact = fine.distance_to_front_at_times(near, np.full(len(near), 9_420.0), 7.45)
     # m, against a front that moves 3.5 m (median; p95 18 m) in a front step of 900 s
     assert np.median(np.abs(coarse - exact)) < 0.1
     assert np.percentile(np.abs(coarse - exact), 95) < 2.0
@@ -355,14 +355,15 @@ def test_a_mission_on_the_interpolated_images(real_files, tmp_path):
     assert isinstance(world, ImageSeriesWorld)
     np.testing.assert_allclose(world.t_s, np.array([-2, -1, 0, 1]) * 86_400.0 - 6 * 3600.0)
     # the report draws the front at the mission's end too: the blend at its last time
+    from bloomtrack.mission.config import from_log_dict
     from bloomtrack.mission.report import front_at_end
 
-    end = front_at_end(json.loads(ds.attrs["meta"])["config"], REAL_DATA_DIR, ds, 7.45)
+    end = front_at_end(from_log_dict(json.loads(ds.attrs["meta"])["config"]), REAL_DATA_DIR, ds, 7.45)
     world.set_time(float(ds["time"].values[-1]))
     expect = [line.lonlat for line in world.front(7.45)]
     assert len(end) == len(expect) and all(np.array_equal(a, b) for a, b in zip(end, expect))
     assert sum(map(len, end)) != sum(len(line.lonlat) for line in f16.front(7.45))
-    assert front_at_end(load_config(ROOT / "configs" / "paper_mission.toml").to_dict(), REAL_DATA_DIR, ds, 7.45) is None
+    assert front_at_end(load_config(ROOT / "configs" / "paper_mission.toml"), REAL_DATA_DIR, ds, 7.45) is None
     # a mission after the file's last image is that image, frozen, and says so
     late = load_config(ROOT / "configs" / "paper_mission.toml", ["environment.field_images=interpolated"])
     with pytest.warns(UserWarning, match="last image .* is not after the mission start"):

@@ -22,6 +22,7 @@ from scipy.spatial import cKDTree
 from . import interp
 from .chart import LandChart
 from .geo import JacobianGrid, LocalFrame, as_points
+from .world import StaticWorld
 
 _EDGE_TOLERANCE_DEG = 1e-9
 
@@ -88,7 +89,7 @@ class PaperTruth:
         return res
 
 
-class Field:
+class Field(StaticWorld):
     """Chlorophyll (mg m-3) on a regular lon/lat grid, evaluated at points of a LocalFrame."""
 
     def __init__(

@@ -11,7 +11,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 PHASES = ("seek", "track")
-BRANCHES = ("plan", "track", "abort", "end", "hold", "idle")
+BRANCHES = ("plan", "track", "abort", "end", "hold", "idle", "leave")
 # One code per step: the most important thing that happened in it (see core.TrackerCore.step).
 REASONS = (
     "none",
@@ -69,6 +69,8 @@ REASONS = (
     "link_has_no_acknowledgement",
     # the operator stopped the run (Ctrl-C): the log, metrics and report hold what was flown
     "interrupted",
+    # tracking (limits.loop_escapes): circling a closed contour, leaving it (control.leave_loop)
+    "leave_loop",
 )
 PHASE = SimpleNamespace(**{n: i for i, n in enumerate(PHASES)})
 BRANCH = SimpleNamespace(**{n: i for i, n in enumerate(BRANCHES)})

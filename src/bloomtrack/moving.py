@@ -13,8 +13,8 @@ A world whose chlorophyll changes between the daily images (`ImageSeriesWorld`):
 linear in time between the two images bracketing t (held before the first and after the last), its
 gradient the same blend of the images' exact gradients; a drift can move it too (MovingWorld over it).
 
-Worlds that change in time answer the truth of rows at their own times: `gradient_at(world, xy, t)`
-and `front_distance_at(world, xy, t, level)` (a frozen world ignores t).
+Worlds that change in time answer the truth of rows at their own times (world.World's `*_at_times`:
+`gradient_at_times(xy, t)`, `distance_to_front_at_times(xy, t, level)`; a frozen world ignores t).
 """
 
 from __future__ import annotations
@@ -176,6 +176,9 @@ class MovingWorld:
     """A World (world.py) whose field drifts: `drift` has displacement(t) -> (..., 2) m (SteadyDrift,
     TidalDrift, CurrentSeriesDrift, SumDrift), or is a steady (east, north) velocity in m/s; land is the base's."""
 
+    changes_in_time = True
+    drifts = True
+
     def __init__(self, base, drift) -> None:
         self.base = base
         self.drift = drift if hasattr(drift, "displacement") else SteadyDrift(*map(float, drift))
@@ -188,25 +191,24 @@ class MovingWorld:
 
     def copy(self) -> MovingWorld:
         """Another view of the same moving field with its own time (one per vehicle of a fleet)."""
-        return MovingWorld(self.base.copy() if hasattr(self.base, "set_time") else self.base, self.drift)
+        return MovingWorld(self.base.copy(), self.drift)
 
     def set_time(self, t: float) -> None:
         self.t = float(t)
         dx, dy = self.drift.displacement(self.t)
         self._d = (float(dx), float(dy))
-        if hasattr(self.base, "set_time"):  # an image series under the drift
-            self.base.set_time(t)
+        self.base.set_time(t)  # an image series under the drift moves too
 
-    def gradient_at_times(self, xy, t) -> np.ndarray:
+    def gradient_at_times(self, xy, t, lonlat=None) -> np.ndarray:
         """The true gradient at points (N, 2), each at its own time (N,)."""
-        return gradient_at(self.base, self.lagrangian(xy, t), t)
+        return self.base.gradient_at_times(self.lagrangian(xy, t), t)
 
     def value_at_times(self, xy, t) -> np.ndarray:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        return np.where(self.base.is_water(xy), value_at(self.base, self.lagrangian(xy, t), t), np.nan)
+        return np.where(self.base.is_water(xy), self.base.value_at_times(self.lagrangian(xy, t), t), np.nan)
 
     def distance_to_front_at_times(self, xy, t, level: float) -> np.ndarray:
-        return front_distance_at(self.base, self.lagrangian(xy, t), t, level)
+        return self.base.distance_to_front_at_times(self.lagrangian(xy, t), t, level)
 
     def lagrangian(self, xy, t) -> np.ndarray:
         """Points (N, 2) at times t (N,) in the field's own (drifting) frame."""
@@ -236,9 +238,9 @@ class MovingWorld:
         g = self.base.paper_gradient(pts)
         return g[0] if single else g
 
-    def paper_gradient_at_times(self, xy, t) -> np.ndarray:
+    def paper_gradient_at_times(self, xy, t, lonlat=None) -> np.ndarray:
         """The paper's truth (field.PaperTruth) at points (N, 2), each at its own time (N,)."""
-        return paper_gradient_at(self.base, self.lagrangian(xy, t), t)
+        return self.base.paper_gradient_at_times(self.lagrangian(xy, t), t)
 
     def is_water(self, xy) -> np.ndarray:
         return self.base.is_water(xy)
@@ -267,36 +269,6 @@ class MovingWorld:
         return lines
 
 
-def value_at(world, xy, t) -> np.ndarray:
-    """The world's chlorophyll at points (N, 2) at times t (N,) (see gradient_at)."""
-    if hasattr(world, "value_at_times"):
-        return world.value_at_times(xy, t)
-    return world.value(xy)
-
-
-def gradient_at(world, xy, t, lonlat=None) -> np.ndarray:
-    """The world's true gradient at points (N, 2) at times t (N,): each row's own time for a world that
-    changes in time, the (static) gradient otherwise."""
-    if hasattr(world, "gradient_at_times"):
-        return world.gradient_at_times(xy, t)
-    return world.gradient(xy, lonlat=lonlat)
-
-
-def paper_gradient_at(world, xy, t, lonlat=None) -> np.ndarray:
-    """The world's true gradient direction as the paper's figures take it (field.PaperTruth) at points (N, 2)
-    at times t (N,), as gradient_at."""
-    if hasattr(world, "paper_gradient_at_times"):
-        return world.paper_gradient_at_times(xy, t)
-    return world.paper_gradient(xy, lonlat=lonlat)
-
-
-def front_distance_at(world, xy, t, level: float) -> np.ndarray:
-    """The distance from points (N, 2) to the world's front at times t (N,) (see gradient_at)."""
-    if hasattr(world, "distance_to_front_at_times"):
-        return world.distance_to_front_at_times(xy, t, level)
-    return world.distance_to_front(xy, level)
-
-
 class ImageSeriesWorld:
     """A World (world.py) whose chlorophyll is linear in time between images: `fields` (Field, one grid
     and land) at times `t_s` (s of mission time, ascending), held before the first and after the last.
@@ -305,6 +277,10 @@ class ImageSeriesWorld:
     times `front_step_s` apart (cached); the distance to it at a time between two of them is the linear
     interpolation of the two signed distances (negative on the low side), which is exact for a front
     moving at constant velocity and keeps a crossing at zero."""
+
+    field_trial = False
+    changes_in_time = True
+    drifts = False
 
     def __init__(self, fields: list, t_s, front_step_s: float = 900.0, _shared: tuple | None = None) -> None:
         t_s = np.asarray(t_s, dtype=float)
@@ -323,6 +299,20 @@ class ImageSeriesWorld:
         if name == "fields":
             raise AttributeError(name)
         return getattr(self.fields[0], name)
+
+    @property
+    def base(self) -> ImageSeriesWorld:  # no drift: at rest, it is itself
+        return self
+
+    @property
+    def source_map(self) -> ImageSeriesWorld:
+        return self
+
+    def at_sea(self, map_lines: list) -> list:
+        return map_lines
+
+    def lagrangian(self, xy, t) -> np.ndarray:
+        return np.asarray(xy, dtype=float)
 
     def copy(self) -> ImageSeriesWorld:
         """Another view with its own time (one per vehicle of a fleet); the front cache is shared."""
@@ -377,13 +367,13 @@ class ImageSeriesWorld:
             out[sel] = self._blend(fa, fb, w[sel][:, None] if width > 1 else w[sel])
         return out
 
-    def gradient_at_times(self, xy, t) -> np.ndarray:
+    def gradient_at_times(self, xy, t, lonlat=None) -> np.ndarray:
         return self._at_times(xy, t, "gradient", 2)
 
     def paper_gradient(self, xy, lonlat=None) -> np.ndarray:
         return self._blend(self._a.paper_gradient(xy, lonlat), self._b.paper_gradient(xy, lonlat), self._w)
 
-    def paper_gradient_at_times(self, xy, t) -> np.ndarray:
+    def paper_gradient_at_times(self, xy, t, lonlat=None) -> np.ndarray:
         return self._at_times(xy, t, "paper_gradient", 2)
 
     def value_at_times(self, xy, t) -> np.ndarray:

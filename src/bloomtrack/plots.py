@@ -15,6 +15,8 @@ from matplotlib.colors import ListedColormap, LogNorm  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from .logschema import BRANCH  # noqa: E402
+
 LAND_GREY = "#8c8c8c"
 CLOUD_COLOUR = "#f2f2f2"
 
@@ -95,12 +97,16 @@ def plot_chlorophyll_map(
 
 # ---------------------------------------------------------------------------------------- missions
 def chlorophyll_colorbar(fig, mesh, ax, shrink: float):
-    """The chlorophyll colour bar of a log-scaled map, ticked at plain values (0.5, 1, 2, 5, 10, ... mg m-3)."""
+    """The chlorophyll colour bar of a log-scaled map, ticked at plain values (0.5, 1, 2, 5, 10, ... mg m-3; on a
+    narrow range, a zoom's, every 1-9 of its decades, so that it has at least three ticks)."""
     from matplotlib.ticker import FixedLocator, NullLocator
 
     bar = fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=shrink)
     lo, hi = mesh.norm.vmin, mesh.norm.vmax
-    ticks = [v * 10.0**e for e in range(-3, 4) for v in (1, 2, 5) if lo <= v * 10.0**e <= hi]
+    for ladder in ((1, 2, 5), (1, 2, 3, 4, 5, 6, 7, 8, 9)):
+        ticks = [v * 10.0**e for e in range(-3, 4) for v in ladder if lo <= v * 10.0**e <= hi]
+        if len(ticks) >= 3:
+            break
     bar.ax.yaxis.set_major_locator(FixedLocator(ticks))
     bar.ax.yaxis.set_minor_locator(NullLocator())
     bar.ax.set_yticklabels([f"{t:g}" for t in ticks])
@@ -146,12 +152,26 @@ def plot_mission_overview(
         chlorophyll_colorbar(fig, mesh, ax, shrink=0.8)
     draw_front_at_end(ax, end_front_lines or [])
     ax.plot(lon, lat, color="red", lw=1.2, label="AUV trajectory")
+    draw_loops_left(ax, ds, lon, lat)
     ax.plot(lon[0], lat[0], marker="*", ms=14, color="red", mec="black", ls="none", label="start")
     ax.plot(lon[-1], lat[-1], marker="s", ms=9, color="red", mec="black", ls="none", label="end")
     _one_legend(ax, loc="upper left")
     t_h = float(ds["time"].values[-1]) / 3600.0 if ds.sizes["obs"] else 0.0
     ax.set_title(f"mission overview: {t_h:.2f} h")
     return save_figure(fig, out)
+
+
+def draw_loops_left(ax, ds: xr.Dataset, lon: np.ndarray, lat: np.ndarray) -> None:
+    """The stretches flown leaving a closed contour (the tree's "leave" branch): orange, a dot where each began."""
+    if "branch" not in ds:
+        return
+    leave = ds["branch"].values == BRANCH.leave
+    if not leave.any():
+        return
+    ax.plot(np.where(leave, lon, np.nan), np.where(leave, lat, np.nan), color="orange", lw=2.4,
+            label="leaving a closed contour")  # fmt: skip
+    began = np.flatnonzero(leave & ~np.r_[False, leave[:-1]])
+    ax.plot(lon[began], lat[began], marker="o", ms=7, color="orange", mec="black", ls="none")
 
 
 def draw_front_at_end(ax, lines: list[np.ndarray]) -> None:
@@ -307,7 +327,7 @@ def plot_branch_timeline(ds: xr.Dataset, branches: dict, events: list[dict], out
     t_h = ds["time"].values / 3600.0
     br = ds["branch"].values
     fig, ax = plt.subplots(figsize=(11, 3.2), constrained_layout=True)
-    colours = {"plan": "tab:blue", "track": "tab:green", "abort": "tab:red", "end": "0.3"}
+    colours = {"plan": "tab:blue", "track": "tab:green", "leave": "tab:orange", "abort": "tab:red", "end": "0.3"}
     for name, code in branches.items():
         sel = br == code
         if sel.any():

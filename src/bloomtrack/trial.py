@@ -17,9 +17,18 @@ import numpy as np
 from .chart import LandChart
 from .field import Field, FrontLine, PaperTruth, SegmentIndex
 from .geo import LocalFrame, as_points, lonlat_jacobian
+from .world import StaticWorld
 
 
-class ScaledMapWorld:
+class ScaledMapWorld(StaticWorld):
+    """A field trial's world: the map's field scaled and placed at sea (trial.py's coordinate chain)."""
+
+    field_trial = True
+
+    @property
+    def source_map(self) -> Field:
+        return self.map
+
     def __init__(self, field: Field, scale: float, origin_lonlat, anchor_lonlat, start_lonlat) -> None:
         if scale <= 0:
             raise ValueError(f"scale must be > 0; got {scale}")

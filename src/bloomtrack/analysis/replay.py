@@ -187,8 +187,7 @@ def replay(
 def _recompute(cfg, messages, kernel, frame, prior=None) -> dict:
     """This project's tracker (GP with the mission-scale kernel, and LSQ) fed the recorded messages, with
     no chart (it recomputes; it does not fly): its decisions per step, as decisions_table arrays."""
-    from ..mission.core import TrackerCore
-    from ..mission.pipeline import estimator_for
+    from ..mission.assembly import recomputing
     from ..mission.replay import decisions_table, replay_messages
 
     out = {}
@@ -198,9 +197,7 @@ def _recompute(cfg, messages, kernel, frame, prior=None) -> dict:
         c = cfg.set({"estimator.kind": kind}, "replay")
         if kernel is None and c.needs_kernel():  # the Kalman filter's increments come from the kernel
             c = c.set({"control.gradient_filter": "lowpass"}, "replay (no kernel: the low-pass filter)")
-        core = TrackerCore(
-            c, estimator_for(c, kernel), None, frame, kernel=kernel.kernel if kernel else None, prior=prior
-        )
+        core = recomputing(c, frame, kernel, prior).core()
         try:
             out[kind] = decisions_table(replay_messages(core, messages))
         finally:
@@ -288,7 +285,6 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     from ..mission.pipeline import Prior, load_world, mission_kernel, prior_knowledge
     from ..mission.replay import messages_from_log
     from ..mission.simulate import senses_at_navigation, truth_block
-    from ..moving import value_at
 
     ds = read_log(logdir)
     meta = log_meta(ds)
@@ -298,7 +294,7 @@ def _replay_own(logdir: Path, outdir: Path, *, data_dir, kernel_path) -> dict:
     rows = logged.copy()
     at_nav = senses_at_navigation(cfg)  # where the sensor read: the vehicle, or a trial's navigation position
     sensed = rows[:, [COL.nav_x, COL.nav_y]] if at_nav else rows[:, [COL.x, COL.y]]
-    rows[:, COL.chl_true] = value_at(world, sensed, rows[:, COL.time])  # each row at its time
+    rows[:, COL.chl_true] = world.value_at_times(sensed, rows[:, COL.time])  # each row at its time
     truth_block(world, rows, at_nav)
     kernel = None  # at the mission's scale: the log's own, or --kernel (map scale) shrunk for a trial
     if kernel_path:

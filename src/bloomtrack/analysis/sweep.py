@@ -154,8 +154,8 @@ def run_one(
     """One mission; returns its result row (never raises: failures are rows with status 'error')."""
     from ..gp.training import KernelFit
     from ..metrics import compute_metrics
-    from ..mission.pipeline import build_estimator, world_settings
-    from ..mission.simulate import simulate
+    from ..mission.assembly import assemble
+    from ..mission.worlds import world_settings
     from ..missionlog import read_log
 
     row = {
@@ -172,11 +172,8 @@ def run_one(
     try:
         key = json.dumps(world_settings(cfg), sort_keys=True)  # a drift or interpolated images included
         world = _world(key, data_dir)
-        if hasattr(world, "set_time"):  # a world with a time: this run's own view of the cached one
-            world = world.copy()
+        world = world.copy()  # a world with a time: this run's own view of the cached one
         fit = KernelFit(**kernel) if kernel is not None else None
-        from ..mission.pipeline import mission_kernel
-
         if cfg.fleet.vehicles > 1:  # a fleet run: its metrics over all vehicles, each vehicle's beside them
             from ..mission.fleet import run_fleet
             from ..mission.fleet_metrics import fleet_metrics
@@ -188,15 +185,7 @@ def run_one(
             row["reached_front"] = all(fm["reached_front"])
             ends = fr.end_reasons
         else:
-            prior = _prior(key, data_dir)
-            res = simulate(
-                cfg,
-                world,
-                build_estimator(cfg, fit, world),
-                logdir,
-                kernel=mission_kernel(cfg, fit, world) if fit is not None else None,
-                prior=prior,
-            )
+            res = assemble(cfg, world=world, kernel=fit, prior=_prior(key, data_dir), needed=False).simulate(logdir)
             row.update(compute_metrics(read_log(logdir)))
             ends = [res.end_reason]
         left = [e for e in ends if e.startswith("left the data")]
@@ -419,19 +408,23 @@ def already_done(
     return len(done_run_ids(out) & {run_id(study, s, kernel, gp_noise) for s in specs})
 
 
-def study_kernel(cfg: MissionConfig, out: Path, data_dir: Path | None, world, say: Callable[[str], None]) -> dict:
-    """The study's kernel: out/kernel.json from an earlier start, else the config's kernel or one trained once."""
+def study_kernel(
+    cfg: MissionConfig, estimators: list[str], out: Path, data_dir: Path | None, world, say: Callable[[str], None]
+) -> dict | None:
+    """The study's kernel, if any of its estimators needs one (mission.assembly.kernel_for): out/kernel.json
+    from an earlier start, else the config's kernel or one trained once (saved there); else None."""
     from ..gp.training import KernelFit
-    from ..mission.pipeline import prepare_kernel
+    from ..mission.assembly import kernel_for
 
+    needed = any(cfg.needs_kernel(k) for k in estimators)
     kernel_file = out / "kernel.json"
-    if kernel_file.exists():
+    if needed and kernel_file.exists():
         say(f"kernel: {kernel_file} (from an earlier start of this sweep)")
         return kernel_payload(KernelFit.load(kernel_file))
-    say("kernel: " + (cfg.data.kernel or "training on the days before the mission day, once for the whole sweep"))
-    fit = prepare_kernel(cfg, data_dir, world)
-    fit.save(kernel_file)
-    return kernel_payload(fit)
+    if needed:
+        say("kernel: " + (cfg.data.kernel or "training on the days before the mission day, once for the whole sweep"))
+    fit = kernel_for(cfg, data_dir, world, needed=needed, save_to=kernel_file)
+    return kernel_payload(fit) if fit is not None else None
 
 
 class Cluster:

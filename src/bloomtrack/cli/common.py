@@ -120,8 +120,9 @@ def missing_extra(exc: ModuleNotFoundError, command_name: str) -> str | None:
     return _install_line(command_name, module, extras[0]) if extras else None
 
 
-def command(typer_app: typer.Typer, name: str):
-    """A CLI command whose bad input (INPUT_ERRORS) ends as one line of error, as does a missing extra."""
+def command(typer_app: typer.Typer, name: str, example: str):
+    """A CLI command whose bad input (INPUT_ERRORS) ends as one line of error, as does a missing extra; its
+    `--help` ends with the example (a command line that runs from a clone of the repository)."""
 
     def wrap(fn):
         @functools.wraps(fn)
@@ -148,7 +149,7 @@ def command(typer_app: typer.Typer, name: str):
                 say(f"interrupted: `bloomtrack {name}` stopped{gone}")
                 raise typer.Exit(code=130) from None
 
-        return typer_app.command(name)(run)
+        return typer_app.command(name, epilog=f"\b\nExample:\n  {example}")(run)
 
     return wrap
 

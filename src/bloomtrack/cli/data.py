@@ -15,19 +15,30 @@ from .common import (
 )
 
 
-@command(data_app, "info")
+@command(
+    data_app,
+    "info",
+    example="bloomtrack data info finland_ocean_color_14_04_17_04.nc   (the paper's map, shipped: found by its name)",
+)
 def data_info(
-    paths: list[Path] = typer.Argument(..., metavar="FILE", help="CMEMS chlorophyll NetCDF file(s)"),
+    paths: list[Path] = typer.Argument(
+        ..., metavar="FILE", help="CMEMS chlorophyll NetCDF file(s) (or a shipped one's name)"
+    ),
 ) -> None:
     """Times, bbox, grid spacing in m, NaN fraction per day and value range of each file."""
     from ..data.loader import describe, open_chlorophyll, summary
+    from ..mission.worlds import resolve
 
     for path in paths:
-        s = summary(open_chlorophyll(path))
+        s = summary(open_chlorophyll(resolve(str(path), None)))
         table(f"{path.name}  ({s['product']})", None, describe(s))
 
 
-@command(data_app, "plot")
+@command(
+    data_app,
+    "plot",
+    example="bloomtrack data plot finland_ocean_color_14_04_17_04.nc --time 2021-04-17 -o map.png",
+)
 def data_plot(
     path: Path = typer.Argument(..., help="chlorophyll NetCDF file"),
     time_: str = typer.Option(..., "--time", help="the day to draw, e.g. 2021-04-17"),
@@ -38,15 +49,20 @@ def data_plot(
     import numpy as np
 
     from ..data.loader import day_slice, open_chlorophyll
+    from ..mission.worlds import resolve
     from ..plots import plot_chlorophyll_map
 
-    da = open_chlorophyll(path)
+    da = open_chlorophyll(resolve(str(path), None))
     image = day_slice(da, time_)
     land = np.all(np.isnan(da.values), axis=0)
     say(f"wrote {plot_chlorophyll_map(image, out, land_mask=land, level=level, title=f'{path.name}: {time_}')}")
 
 
-@command(app, "synth")
+@command(
+    app,
+    "synth",
+    example="bloomtrack synth out/synthetic",
+)
 def synth(
     outdir: Path = typer.Argument(..., help="directory for the two NetCDF files"),
     seed: int = typer.Option(0, "--seed", help="random seed; the same seed gives the same files"),
@@ -61,7 +77,12 @@ def synth(
     )
 
 
-@command(app, "fetch")
+@command(
+    app,
+    "fetch",
+    example="bloomtrack fetch cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olci-300m_P1D --bbox 21.0,61.4,21.4,61.7 "
+    "--start 2021-04-14 --end 2021-04-17",
+)
 def fetch(
     dataset_id: str = typer.Argument(
         ..., help="CMEMS dataset id, e.g. cmems_obs_oc_bal_bgc_tur-spm-chl_nrt_l3-olci-300m_P1D"
@@ -80,7 +101,11 @@ def fetch(
     say(f"cached {fetch_subset(req, cache or DEFAULT_CACHE, overwrite=overwrite)}")
 
 
-@command(app, "train")
+@command(
+    app,
+    "train",
+    example="bloomtrack train --data finland_forecast_14_04_17_04.nc --day 2021-04-17 -o kernel.json",
+)
 def train(
     data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF with the days before the mission"),
     day: str = typer.Option(..., "--day", help="the mission day; training uses the days before it"),
@@ -100,10 +125,11 @@ def train(
 
     from ..data.loader import open_chlorophyll
     from ..gp.training import train_kernel, training_days
+    from ..mission.worlds import resolve
     from ..outputs import check_output_file
 
     check_output_file(out)
-    da = open_chlorophyll(data)
+    da = open_chlorophyll(resolve(str(data), None))
     days, frame, labels = training_days(da, day, days_before=days_before, n_points=points, seed=seed)
     n_workers = workers or min(starts, os.cpu_count() or 1)
     say(f"training on {', '.join(labels)}: {points} points a day, {starts} starts, {n_workers} workers")
@@ -146,11 +172,18 @@ def train(
     say(f"summed NLL {fit.nll:.3f}; wall time {fit.wall_time_s:.1f} s; wrote {out}")
 
 
-@command(app, "fit")
+@command(
+    app,
+    "fit",
+    example="bloomtrack fit --data finland_ocean_color_14_04_17_04.nc --day 2021-04-17 "
+    "--kernel pori_2021-04-17_olci300m",
+)
 def fit_check(
     data: Path = typer.Option(..., "--data", help="chlorophyll NetCDF holding the day to reconstruct"),
     day: str = typer.Option(..., "--day", help="the day to reconstruct, e.g. 2021-04-17"),
-    kernel_path: Path = typer.Option(..., "--kernel", help="kernel JSON from 'bloomtrack train'"),
+    kernel_path: Path = typer.Option(
+        ..., "--kernel", help="kernel JSON from 'bloomtrack train' (or a shipped one's name)"
+    ),
     fraction: float = typer.Option(0.1, "--fraction", help="share of water cells used as samples"),
     noise_std: float = typer.Option(1e-3, "--noise-std", help="the GP's noise std (mg m-3)"),
     bbox: str | None = typer.Option(None, "--bbox", help="west,south,east,north: restrict to this region"),
@@ -159,7 +192,9 @@ def fit_check(
 ) -> None:
     """The paper's reconstruction check: scattered noisy samples of DAY predict the rest of it."""
     from ..gp.reconstruction import reconstruct_file
+    from ..mission.worlds import resolve
 
+    data, kernel_path = resolve(str(data), None), resolve(str(kernel_path), None)  # or a shipped one, by name
     rec = reconstruct_file(data, day, kernel_path, out, fraction=fraction, noise_std=noise_std, bbox=bbox, seed=seed)
     say(
         f"{rec.n_train} samples, {rec.n_test} held-out water cells\naverage relative error |pred - truth| / truth: "

@@ -59,7 +59,11 @@ class mission_progress:
             self.bar.__exit__(*exc)
 
 
-@command(app, "mission")
+@command(
+    app,
+    "mission",
+    example="bloomtrack mission configs/paper_mission.toml -o out/paper",
+)
 def mission(
     config: Path | None = CONFIG,
     out: Path = typer.Option(Path("out/mission"), "-o", "--out", help="output directory"),
@@ -129,7 +133,11 @@ def mission(
         raise typer.Exit(code=130)
 
 
-@command(app, "report")
+@command(
+    app,
+    "report",
+    example="bloomtrack report out/paper/log -o out/paper",
+)
 def report(
     log: Path = typer.Argument(..., help="a mission log directory"),
     out: Path | None = typer.Option(None, "-o", "--out", help="output directory (default: the log's parent)"),
@@ -143,7 +151,11 @@ def report(
         say(f"{k}: {v}")
 
 
-@command(app, "bloom-map")
+@command(
+    app,
+    "bloom-map",
+    example="bloomtrack bloom-map out/paper/log",
+)
 def bloom_map_cmd(
     log: Path = typer.Argument(..., help="a mission log directory"),
     out: Path | None = typer.Option(
@@ -170,7 +182,11 @@ def bloom_map_cmd(
     say(f"wrote {w.netcdf} and {w.figure}")
 
 
-@command(app, "export")
+@command(
+    app,
+    "export",
+    example="bloomtrack export out/paper/log out/paper/track.parquet",
+)
 def export(
     log: Path = typer.Argument(..., help="a mission log directory"),
     out: Path = typer.Argument(..., help="the file to write: .csv, .parquet or .arrow"),
@@ -181,7 +197,11 @@ def export(
     say(f"wrote {export_log(log, out)}")
 
 
-@command(app, "sweep")
+@command(
+    app,
+    "sweep",
+    example="bloomtrack sweep configs/paper_mission.toml --noise 0.001,0.01,0.1 --seeds 5 --duration 2h -o out/sweep",
+)
 def sweep(
     config: Path | None = CONFIG,
     noise: str = typer.Option("0.001,0.002,0.005,0.01,0.02,0.05,0.1", "--noise", help="sensor noise levels"),
@@ -221,8 +241,7 @@ def sweep(
         cfg = mission_config(config, out, overrides, None)
         world = load_world(cfg, data_dir)
         specs = grid(noise_levels, kinds, seeds)
-        needs = any(cfg.needs_kernel(k) for k in kinds)
-        kernel = study_kernel(cfg, out, data_dir, world, say) if needs else None
+        kernel = study_kernel(cfg, kinds, out, data_dir, world, say)
         if gp_noise not in GP_NOISE:
             raise SweepError(f"--gp-noise must be one of {', '.join(GP_NOISE)} (got {gp_noise!r})")
         already = already_done(cfg, specs, out, kernel, duration_s, gp_noise)
@@ -262,7 +281,11 @@ def sweep(
     )
 
 
-@command(app, "sweep-report")
+@command(
+    app,
+    "sweep-report",
+    example="bloomtrack sweep-report out/sweep",
+)
 def sweep_report(results: Path = typer.Argument(..., help="a sweep output directory")) -> None:
     """Mean and 95 % interval per noise level and estimator, the GP-vs-LSQ test, and the two figures."""
     from ..analysis.sweep_report import write_study_report

@@ -16,7 +16,12 @@ from .common import (
 )
 
 
-@command(app, "export-rostopics")
+@command(
+    app,
+    "export-rostopics",
+    example="bloomtrack export-rostopics out/trial/log out/trial/ros   "
+    "(after: bloomtrack mission configs/field_trial.toml -o out/trial)",
+)
 def export_rostopics_cmd(
     log: Path = typer.Argument(..., help="a field-trial mission log directory"),
     outdir: Path = typer.Argument(..., help="where to write the topic CSV files"),
@@ -29,7 +34,11 @@ def export_rostopics_cmd(
         say(f"wrote {p}")
 
 
-@command(app, "export-bag")
+@command(
+    app,
+    "export-bag",
+    example="bloomtrack export-bag examples/trial/ros out/trial.mcap",
+)
 def export_bag_cmd(
     source: Path = typer.Argument(..., help="a field-trial mission log, or a folder of ROS-topic CSV files"),
     out: Path = typer.Argument(..., help="OUT.bag (ROS 1), OUT.mcap (ROS 2, MCAP) or a new folder (ROS 2, sqlite3)"),
@@ -43,7 +52,11 @@ def export_bag_cmd(
     say(f"wrote {export_bag(source, out, profile=profile)}")
 
 
-@command(app, "replay")
+@command(
+    app,
+    "replay",
+    example="bloomtrack replay examples/trial/ros -o out/replay",
+)
 def replay_cmd(
     logdir: Path = typer.Argument(..., help="a mission log, a directory of ROS-topic CSV files, or a ROS bag"),
     out: Path = typer.Option(Path("out/replay"), "-o", "--out", help="where the replay's log and report go"),

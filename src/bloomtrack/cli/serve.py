@@ -18,7 +18,11 @@ from .common import (
 )
 
 
-@command(app, "serve")
+@command(
+    app,
+    "serve",
+    example="bloomtrack serve configs/paper_mission.toml   (then open the address it prints)",
+)
 def serve(
     config: Path | None = CONFIG,
     plan: Path | None = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) to start from"),

@@ -102,7 +102,12 @@ def _open_link(
         raise ValueError(str(exc)) from None
 
 
-@command(app, "bridge")
+@command(
+    app,
+    "bridge",
+    example="bloomtrack bridge configs/paper_mission.toml --profile smarc2 --transport zenoh "
+    "--endpoint tcp/VEHICLE:7447",
+)
 def bridge_cmd(
     config: Path | None = CONFIG,
     transport: str = TRANSPORT,
@@ -205,7 +210,12 @@ def _bridge_with_console(con, fly, logdir: Path, port: int, linger_s: float):
     return session.result
 
 
-@command(app, "vehicle-sim")
+@command(
+    app,
+    "vehicle-sim",
+    example="bloomtrack vehicle-sim configs/paper_mission.toml --profile smarc2 --transport zenoh "
+    "--endpoint tcp/127.0.0.1:7447 --speedup 10",
+)
 def vehicle_sim_cmd(
     config: Path | None = CONFIG,
     transport: str = TRANSPORT,
@@ -270,7 +280,11 @@ def _intervals(option: str, texts: list[str]) -> list[tuple[float, float]]:
     return out
 
 
-@command(app, "ros2-interfaces")
+@command(
+    app,
+    "ros2-interfaces",
+    example="bloomtrack ros2-interfaces --profile smarc2 --prefix ~/smarc_types",
+)
 def ros2_interfaces_cmd(
     profile: str = typer.Option("smarc2", "--profile", help="the vehicle profile whose message types to build"),
     prefix: Path = typer.Option(Path("install/bloomtrack_interfaces"), "--prefix", help="where they are installed"),

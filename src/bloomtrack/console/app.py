@@ -115,7 +115,7 @@ class Console:
             raise MissionConfigError("the bloom map needs a kernel: set data.kernel (this config's estimator has none)")
         with self._lock:
             if name not in self.bloom_maps:
-                base = getattr(self.world, "base", self.world)
+                base = self.world.base
                 self.bloom_maps[name] = bloom.SessionBloomMap(
                     self.prior, self.kernel.kernel, self.cfg.sensor.noise_std, self.layers.bounds, base
                 )
@@ -683,7 +683,8 @@ def build_console(
 ) -> Console:
     """Load the world, its layers and the kernel (trained once, here, when the config names none)."""
     from ..data.loader import open_chlorophyll
-    from ..mission.pipeline import load_world, prepare_kernel, resolve
+    from ..mission.assembly import kernel_for
+    from ..mission.pipeline import load_world, resolve
     from ..mission.worlds import prior_mean
     from ..outputs import check_output_dir
     from .layers import build_layers
@@ -697,9 +698,11 @@ def build_console(
     day = cfg.data.day or str(da["time"].values[-1])[:10]
     lines = [line.lonlat for line in world.front(cfg.control.delta_ref)]
     layers = build_layers(da, day, lines, cfg.control.delta_ref)
-    kernel = prepare_kernel(cfg, data_dir, world, progress=progress) if cfg.needs_kernel() or cfg.data.kernel else None
-    if kernel is not None:
-        kernel.save(out / "kernel.json")
+    # the missions' kernel, and the bloom map's: the config's whenever it names one
+    kernel = kernel_for(
+        cfg, data_dir, world, needed=cfg.needs_kernel() or bool(cfg.data.kernel), save_to=out / "kernel.json",
+        on_kernel=(lambda stage, p: progress(*p) if stage == "fit" else None) if progress else None,
+    )  # fmt: skip
     prior = prior_mean(cfg, data_dir, world)  # the live bloom map's prior (None: no earlier day in the file)
     return Console(
         cfg, world, layers, kernel, out, data_dir=data_dir, token=token, log_dirs=list(log_dirs or []), prior=prior

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..logschema import BRANCHES, COL, PHASES, REASONS
+from ..mission.config import from_log_dict
 from ..mission.core import Decision, TrackerCore
 from ..mission.messages import Command
 
@@ -379,8 +380,8 @@ class ReplaySession:
             for c in RECORD_FIELDS
             if c not in ("step", "t", "wall", "vehicle")
         }
-        data = log_meta(ds).get("config", {}).get("data", {})
-        if prior is not None and (data.get("world"), data.get("day")) == prior[:2]:
+        data = from_log_dict(log_meta(ds).get("config", {}), f"{self.logdir}/meta.json").data
+        if prior is not None and (data.world, data.day) == prior[:2]:
             cols["chl_prior"] = prior[2].value_lonlat(cols["lon"], cols["lat"])
         t = ds["time"].values
         for k in range(n):
@@ -415,7 +416,7 @@ class ReplaySession:
 
 def _logged_plan(meta: dict, logdir: Path) -> dict | None:
     """The route a log was flown with (its config's, route_document), for the replay's map; None without one."""
-    from ..mission.config import MissionConfigError, from_log_dict
+    from ..mission.config import MissionConfigError
 
     try:
         return route_document(from_log_dict(meta["config"], f"{logdir}/meta.json"))

@@ -12,6 +12,7 @@ front) are one step applied after the behaviour (`FleetRule`), not branches insi
     FollowPlan   towards the plan's current waypoint (an open leg: its bearing, or Seek with prior knowledge)
     TrackFront   the seek + follow law (paper eq. 12); beyond control.return_band, back to the front
                  return_ahead_m along it from where it was last on it; crabbing against a known drift
+    LeaveLoop    a closed contour (circling while tracking): one course for control.leave_loop_m, then the front
     Hold         before the operator's start, or paused: speed 0, here
     Surface      abort or a planned end: stop and surface
 """
@@ -20,6 +21,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from ..control import at_norm
 from ..logschema import REASON
@@ -198,6 +201,7 @@ class TrackFront:
         self.drift = drift
         self.return_xy: tuple[float, float] | None = None  # the point to return to
         self.returning = False
+        self.follow_xy = (NAN, NAN)  # the law's last follow direction (LeaveLoop's "prior_front" keeps to it)
 
     def command(self, obs: Observation, events: StepEvents) -> Steering:
         x, y, t, filtered = obs.x, obs.y, obs.t, obs.filtered
@@ -209,6 +213,7 @@ class TrackFront:
             ux, uy = obs.unit_gradient()
             ex, ey = at_norm(ux, uy, math.hypot(obs.gx, obs.gy))
             dx, dy, sx, sy, fx, fy = self.owner.law.command_xy(filtered, ux, uy)
+            self.follow_xy = (fx, fy)
             course = math.atan2(dy, dx) if self.drift is None else crab_course(dx, dy, self.speed, self.drift.at(t)[2:])
         ddx = ddy = 0.0  # the point is kept in the field's own frame: a drifting field carries it along
         if band is not None and self.drift is not None:
@@ -228,6 +233,69 @@ class TrackFront:
                 events.add(REASON.return_to_front, text)
         self.returning = back and self.return_xy is not None
         return Steering(course, NAN, NAN, NAN, ex, ey, (sx, sy), (fx, fy))
+
+
+class LeaveLoop:
+    """A closed contour left (limits.loop_escapes): the vehicle circled while tracking, on an island of the
+    level set or a loop of its own (the no-progress check).  It holds one course (leave_course) for
+    distance_m of travel; then the tree hands it back to the front (TrackFront, or the plan if the front was
+    lost meanwhile), which it re-engages further on."""
+
+    branch = "leave"
+
+    def __init__(self, how: str, distance_m: float) -> None:
+        self.how, self.distance_m = how, distance_m
+        self.course = NAN
+        self.from_xy = (NAN, NAN)
+
+    def start(self, x: float, y: float, course: float) -> None:
+        self.from_xy, self.course = (x, y), course
+
+    def left(self, x: float, y: float) -> bool:
+        """Whether distance_m has been flown from where the loop was left."""
+        return math.hypot(x - self.from_xy[0], y - self.from_xy[1]) >= self.distance_m
+
+    def command(self, obs: Observation, events: StepEvents) -> Steering:
+        return Steering(self.course, NAN)
+
+
+def leave_course(
+    how: str,
+    x: float,
+    y: float,
+    centre: tuple[float, float],
+    follow: tuple[float, float],
+    front: list | None,
+    bearing: float,
+) -> float:
+    """The course that leaves a closed contour at (x, y) (rad, counter-clockwise from east): "away" from the
+    loop's centre; along the "prior_front" (the previous days' front, its tangent at the nearest vertex, in the
+    direction of the law's last follow component, else of the bearing); or the "plan"'s bearing.  Where the
+    course is undefined (at the centre, no prior front) it is the one away from the centre, else the bearing."""
+    if how == "plan":
+        return bearing
+    if how == "prior_front" and front:
+        best = None  # (distance, line, vertex index)
+        for line in front:
+            v = np.asarray(line, dtype=float)
+            if len(v) < 2:
+                continue
+            k = int(np.argmin(np.hypot(v[:, 0] - x, v[:, 1] - y)))
+            d = math.hypot(v[k, 0] - x, v[k, 1] - y)
+            if best is None or d < best[0]:
+                best = (d, v, k)
+        if best is not None:
+            _, v, k = best
+            a, b = v[max(k - 1, 0)], v[min(k + 1, len(v) - 1)]
+            tx, ty = b[0] - a[0], b[1] - a[1]
+            known = math.isfinite(follow[0]) and math.hypot(*follow) > 0
+            rx, ry = follow if known else (math.cos(bearing), math.sin(bearing))
+            if tx * rx + ty * ry < 0:
+                tx, ty = -tx, -ty
+            if math.hypot(tx, ty) > 0:
+                return math.atan2(ty, tx)
+    dx, dy = x - centre[0], y - centre[1]
+    return math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-6 else bearing
 
 
 def crab_course(dx: float, dy: float, speed_m_s: float, drift: tuple[float, float]) -> float:

@@ -56,7 +56,7 @@ def mapper_for_log(
     drift = drift_of(cfg.estimator)
     end_s = float(t_s[-1]) if t_s.size else 0.0
     prior_shift = (0.0, 0.0) if drift is None else tuple(drift.displacement(np.array([end_s]))[0])
-    land = getattr(world, "base", world)
+    land = world.base
     mapper = BloomMapper(prior, kernel, cfg.sensor.noise_std, bounds, spacing_m, land=land, prior_shift_m=prior_shift)
     shift = None if drift is None else drift.displacement(np.full(t_s.size, end_s)) - drift.displacement(t_s)
     mapper.add(lon, lat, ds["chl_measured"].values, shift_m=shift)
@@ -77,10 +77,7 @@ def error_near_track(
     tx, ty = frame.to_xy(np.asarray(track_lon)[ok], np.asarray(track_lat)[ok])
     dist, _ = cKDTree(np.column_stack([tx, ty])).query(np.column_stack([gx, gy]), distance_upper_bound=within_m)
     xy = np.column_stack([gx, gy])
-    if hasattr(truth, "value_at_times"):  # a moving field: as it is at time_s
-        true = truth.value_at_times(xy, np.full(len(xy), float(time_s)))
-    else:
-        true = truth.value(xy)
+    true = truth.value_at_times(xy, np.full(len(xy), float(time_s)))  # a moving field: as it is at time_s
     post, prior = bmap.mean.ravel(), bmap.prior.ravel()
     use = np.isfinite(dist) & np.isfinite(true) & np.isfinite(post) & np.isfinite(prior)
     if not use.any():

@@ -99,6 +99,11 @@ class ControlConfig:
     # none: the law alone.  A field drift the estimator knows of ([estimator] field motion) carries the point.
     return_band: float | None = _spec(None, _pos, "> 0 mg m-3 (none: off)")
     return_ahead_m: float = _spec(10.0, _nonneg, ">= 0 m")
+    # a closed contour (limits.loop_escapes): leave it for leave_loop_m of travel, on a course "away" from the
+    # loop's centre, along the "prior_front" (the previous days' front, in the direction the law followed), or the
+    # "plan"'s (the start bearing), then back to the front
+    leave_loop: str = _spec("away", lambda v: v in ("away", "prior_front", "plan"), "'away', 'prior_front' or 'plan'")
+    leave_loop_m: float = _spec(500.0, _pos, "> 0 m")
 
 
 @dataclass(frozen=True)
@@ -211,6 +216,9 @@ class Limits:
     front_lost_s: float | None = _spec(300.0, _pos, "> 0 (none: never fall back to the plan)")
     no_progress_s: float | None = _spec(1800.0, _pos, "> 0 (the window of the circling check; none: off)")
     no_progress_returns: int = _spec(3, lambda v: v >= 2, ">= 2 (returns to one spot in the window that abort)")
+    # circling while tracking (a closed contour: an island of the bloom's level set): leave the loop (control.
+    # leave_loop) and re-engage the front further on, this many times; the next circling aborts (0: at once)
+    loop_escapes: int = _spec(3, lambda v: v >= 0, ">= 0 (closed contours left before the no-progress abort)")
     front_band: float = _spec(1.0, _nonneg, ">= 0 (mg m-3 around delta_ref that counts as on the front)")
     max_wp_ack_s: float | None = _spec(
         60.0,
@@ -272,12 +280,10 @@ class EnvironmentConfig(FieldMotion):
     field_front_step_s: float = _spec(900.0, lambda v: 60 <= v <= 86_400, "in [60, 86400] s (the front's time step)")
 
 
-def changing_field(env: EnvironmentConfig | dict) -> list[str]:
-    """The [environment] settings that make the world's field change in time (none: the frozen map of the
-    day); env as parsed, or a log's config section as a dict (missing keys: their defaults)."""
-    get = env.get if isinstance(env, dict) else lambda k, default=None: getattr(env, k, default)
-    names = [n for n in ("field_drift_m_s", "field_tide_m_s", "field_current_file") if get(n)]
-    return names + (["field_images"] if get("field_images", "day") != "day" else [])
+def changing_field(env: EnvironmentConfig) -> list[str]:
+    """The [environment] settings that make the world's field change in time (none: the frozen map of the day)."""
+    names = [n for n in ("field_drift_m_s", "field_tide_m_s", "field_current_file") if getattr(env, n)]
+    return names + (["field_images"] if env.field_images != "day" else [])
 
 
 @dataclass(frozen=True)
@@ -540,6 +546,7 @@ BEFORE_THE_SETTING = {
     ("plan", "seek_prior_gradient_after_s"): None,  # 14 Dec 2026: 1800 s since
     ("trial", "sensor_position"): "actual",  # 14 Dec 2026: "navigation" since
     ("trial", "sensor_interpolation"): "smooth",  # 24 Dec 2026: "linear" since
+    ("limits", "loop_escapes"): 0,  # 24 Dec 2026: 3 since (a closed contour was the no-progress abort)
 }
 
 

@@ -44,6 +44,7 @@ from ..logschema import BRANCH, PHASE, REASON
 from .behaviours import (  # noqa: F401 - crab_course: the tracker's steering, imported from here by its users
     FollowPlan,
     Hold,
+    LeaveLoop,
     Observation,
     Seek,
     Steering,
@@ -51,6 +52,7 @@ from .behaviours import (  # noqa: F401 - crab_course: the tracker's steering, i
     Surface,
     TrackFront,
     crab_course,
+    leave_course,
 )
 from .config import MissionConfig, MissionConfigError
 from .messages import Attitude, Command, Fix, Neighbours, Sample, Shared, Tick, WaypointAck
@@ -385,6 +387,7 @@ class Progress:
         self._t, self._x, self._y = np.empty(cap), np.empty(cap), np.empty(cap)
         self._lo = self._hi = 0
         self._next = -math.inf
+        self.loop_since_s = -math.inf
 
     def update(self, t: float, x: float, y: float) -> str:
         """'' or the reason text when the vehicle circles."""
@@ -405,8 +408,22 @@ class Progress:
         self._t[hi], self._x[hi], self._y[hi] = t, x, y
         self._lo, self._hi = lo, hi + 1
         if passes + 1 >= self.returns:
-            return f"no progress: back at the same spot for the {passes + 1}th time in {self.window_s:.0f} s (circling)"
+            self.loop_since_s = float(near[-1])  # the last pass before this one: the loop began there
+            n = passes + 1
+            nth = f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
+            return f"no progress: back at the same spot for the {nth} time in {self.window_s:.0f} s (circling)"
         return ""
+
+    def loop_centre(self) -> tuple[float, float]:
+        """The mean of the positions kept since the last pass before the one that closed the loop: its centre."""
+        lo, hi = self._lo, self._hi
+        lo += int(np.searchsorted(self._t[lo:hi], self.loop_since_s, side="left"))
+        return float(np.mean(self._x[lo:hi])), float(np.mean(self._y[lo:hi]))
+
+    def reset(self) -> None:
+        """Forget the positions kept (a loop left: what follows is a new track)."""
+        self._lo = self._hi = 0
+        self._next = -math.inf
 
 
 class Route:
@@ -564,6 +581,9 @@ class TrackerCore:
         )
         self.safety = Safety(cfg, chart, self.start_xy)
         self.progress_check = Progress(cfg.limits.no_progress_s, cfg.limits.no_progress_returns, cfg.vehicle.speed_m_s)
+        self.loops_left = cfg.limits.loop_escapes  # closed contours the tracker may still leave (LeaveLoop)
+        self.leaving = False
+        self._prior_front = front
         self.speed = cfg.vehicle.speed_m_s
         self.lookahead_m = cfg.vehicle.carrot_m or 10.0 * self.speed
         self.energy_wh = 0.0
@@ -581,7 +601,9 @@ class TrackerCore:
         guided = target is not None or self._prior_field is not None  # a seek with prior knowledge
         self.seek = Seek(self.route, cfg.plan, self._prior_field, self._prior_from_start, self) if guided else None
         self.track = TrackFront(self, self.speed, ctl, self._drift)
+        self.leave = LeaveLoop(ctl.leave_loop, ctl.leave_loop_m)
         self.behaviours = {
+            "leave": self.leave,
             "track": self.track,
             "plan": FollowPlan(self.route, self.seek),
             "hold": Hold("hold"),
@@ -860,7 +882,10 @@ class TrackerCore:
         eng = self.engagement.update(t, self.filtered, have_grad)
         if eng or self._late_s is not None:
             self._check_front(t, x, y, eng, have_grad, gx, gy, events)
-        self._check_limits(t, x, y)
+        if self.leaving and self.leave.left(x, y):  # the loop left: back to the front (the tree's next tick)
+            self.leaving = False
+            self.track.return_xy = None  # that was the loop's
+        self._check_limits(t, x, y, events)
         branch = self._tick(x, y)
         # decide: the active behaviour's command, then the fleet's rules on it
         sa = sc = NAN
@@ -870,7 +895,7 @@ class TrackerCore:
         cmd = self.active.command(obs, events)  # the behaviour the tree's leaf selected
         if cmd.done:
             self.done = True
-        elif branch in ("track", "plan") and self.neighbours:
+        elif branch in ("track", "plan", "leave") and self.neighbours:
             self._fleet_rule(cmd, obs, branch == "track", events)
         if branch != "track":  # a return goes on only while tracking: after a pause or a lost front, it is a new one
             self.track.returning = False
@@ -952,18 +977,25 @@ class TrackerCore:
                     f"nothing near delta_ref by {late_s:g} s: the previous days' smoothed gradient",
                 )
 
-    def _check_limits(self, t: float, x: float, y: float) -> None:
-        """The abort verdict (sanity, operator, no progress, acknowledgements, safety) and the planned end."""
+    def _check_limits(self, t: float, x: float, y: float, events: StepEvents) -> None:
+        """The abort verdict (sanity, operator, no progress, acknowledgements, safety) and the planned end;
+        circling while tracking with limits.loop_escapes left is no abort: the loop is left (_leave_loop)."""
         safety = self.safety
         lon = lat = NAN
         if safety.need_lonlat:
             lon, lat = self.frame.to_lonlat_scalar(x, y)
+        circling = self.progress_check.update(t, x, y)
+        if circling and self.branch == "track" and self.loops_left > 0:
+            self._leave_loop(x, y, events)
+            circling = ""
         if self.sanity.stuck:
             self.abort_code, self.abort_text = REASON.stuck_sensor, "stuck chlorophyll sensor"
         elif self.operator_abort:
             self.abort_code, self.abort_text = REASON.operator_abort, self.operator_abort
-        elif circling := self.progress_check.update(t, x, y):
-            self.abort_code, self.abort_text = REASON.no_progress, circling
+        elif circling:
+            n = self.cfg.limits.loop_escapes
+            left = f" (after leaving {n} closed contour{'s' * (n > 1)})" if n and self.branch == "track" else ""
+            self.abort_code, self.abort_text = REASON.no_progress, circling + left
         elif (unacked := self._unacknowledged_s(t)) > (self.cfg.limits.max_wp_ack_s or math.inf):
             self.abort_code, self.abort_text = (
                 REASON.waypoint_ack_timeout,
@@ -975,18 +1007,36 @@ class TrackerCore:
             )
         self.end_code, self.end_text = safety.end(t, lon, lat)
 
+    def _leave_loop(self, x: float, y: float, events: StepEvents) -> None:
+        """Circling while tracking: LeaveLoop on the course control.leave_loop gives, the circling check anew."""
+        ctl, n = self.cfg.control, self.cfg.limits.loop_escapes
+        course = leave_course(
+            ctl.leave_loop, x, y, self.progress_check.loop_centre(), self.track.follow_xy, self._prior_front,
+            self.route.bearing,
+        )  # fmt: skip
+        self.loops_left -= 1
+        self.leaving = True
+        self.leave.start(x, y, course)
+        self.progress_check.reset()
+        how = {"away": "away from its centre", "prior_front": "along the prior front", "plan": "on the plan's bearing"}
+        events.add(
+            REASON.leave_loop,
+            f"closed contour (circling while tracking): leaving it {how[ctl.leave_loop]} for {ctl.leave_loop_m:g} m "
+            f"({n - self.loops_left} of {n})",
+        )
+
     def _tick(self, x: float, y: float) -> str:
         """The tree, ticked when its inputs change (and at the first step): the active branch's name."""
         route = self.route
         route.advance(x, y)
-        inputs = (self.abort_text, self.end_text, self.state, self.engagement.engaged, route.left)
+        inputs = (self.abort_text, self.end_text, self.state, self.leaving, self.engagement.engaged, route.left)
         if inputs != self._inputs or self.tick_every_step:
             self._inputs = inputs
             self.bb.write(*inputs)
             self.tree.tick_once()
             self.ticks += 1
             self.branch, self.active, self._tree_code, self._tree_reason = self.bb.read()
-            inputs = (self.abort_text, self.end_text, self.state, self.engagement.engaged, route.left)
+            inputs = (self.abort_text, self.end_text, self.state, self.leaving, self.engagement.engaged, route.left)
             if inputs != self._inputs:  # the tree changed the route (return to start): tick again next step
                 self._inputs = None
         return self.branch

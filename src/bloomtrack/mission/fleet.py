@@ -130,9 +130,9 @@ def run_fleet(
     import time
 
     from ..outputs import check_output_dir
-    from .pipeline import build_estimator, kernel_for, load_world, mission_kernel, prior_knowledge
+    from .assembly import assemble
     from .plan import PlanError, validate_route
-    from .simulate import simulate
+    from .worlds import load_world
 
     t0 = time.perf_counter()
     out = check_output_dir(out)
@@ -144,8 +144,7 @@ def run_fleet(
             validate_route(c, world.chart(), f"fleet vehicle {k}")
         except PlanError as exc:
             raise PlanError(f"fleet vehicle {k} (fleet.starts[{k}]): {exc}") from None
-    prior = prior_knowledge(cfg, data_dir, world)
-    kernel = kernel_for(cfg, data_dir, world, kernel, save_to=out / "kernel.json")
+    fleet = assemble(cfg, data_dir, world=world, kernel=kernel, save_kernel_to=out / "kernel.json")
     n = len(cfgs)
     start_xy = [world.frame.to_xy_scalar(*s) for s in starts]
 
@@ -153,20 +152,13 @@ def run_fleet(
 
     def fly(k: int, channel) -> tuple:
         """Vehicle k's mission: (MissionResult, its link's counts)."""
-        w = world.copy() if hasattr(world, "set_time") else world  # a moving world keeps a time: a view each
+        w = world.copy()  # a world that changes in time keeps a time: a view each (a frozen one is its own)
         logdir = out / f"vehicle_{k}" / "log"
         link = FleetLink(cfg, k, start_xy, channel, logdir / LINK_JOURNAL)  # the fleet's seed draws the losses
         hooks = (link, _StopTogether(stopped)) + ((vehicle_hooks(k),) if vehicle_hooks is not None else ())
         try:
-            result = simulate(
-                cfgs[k],
-                w,
-                build_estimator(cfgs[k], kernel, w),
-                logdir,
-                kernel=mission_kernel(cfgs[k], kernel, w) if kernel is not None else None,
-                prior=prior,
-                hooks=_Chain(hooks),
-                meta_extra={"fleet_vehicle": k, "fleet_size": n},
+            result = fleet.for_vehicle(cfgs[k], w).simulate(
+                logdir, hooks=_Chain(hooks), meta_extra={"fleet_vehicle": k, "fleet_size": n}
             )
             if result.end_reason.startswith("interrupted"):
                 stopped.set()

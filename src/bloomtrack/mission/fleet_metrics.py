@@ -16,7 +16,7 @@ COVER_M = 500.0  # a front point within this of some vehicle's track is covered
 def front_coverage(xy: np.ndarray, t: np.ndarray, world, level: float) -> tuple[float, float]:
     """(front length within COVER_M of some track point, front length within the tracks' bounding box + 2 km),
     in metres.  The front is the level set of the world's field, densified to 25 m.  In a drifting world
-    (one with `lagrangian`: a steady drift, a tide, a current) the track points are taken into the water's
+    (`drifts`: a steady drift, a tide, a current) the track points are taken into the water's
     frame of t = 0 and compared with that front, so a vehicle that stays on a moving front covers it; a
     world whose images change in time (and no drift) gives the front of the tracks' middle time."""
     from scipy.spatial import cKDTree
@@ -24,9 +24,9 @@ def front_coverage(xy: np.ndarray, t: np.ndarray, world, level: float) -> tuple[
     from ..field import densified
 
     xy, t = np.asarray(xy, dtype=float), np.asarray(t, dtype=float)
-    if hasattr(world, "lagrangian"):
+    if world.drifts:
         xy, front_world = world.lagrangian(xy, t), world.base
-    elif hasattr(world, "set_time"):
+    elif world.changes_in_time:
         front_world = world.copy()
         front_world.set_time(0.5 * (float(t.min()) + float(t.max())))
     else:
@@ -103,7 +103,7 @@ def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Pat
     from ..missionlog import read_log
     from ..plots import draw_chlorophyll_map, draw_front_at_end, mission_bbox, save_figure
 
-    base = getattr(world, "base", world)
+    base = world.base
     logs = [read_log(d) for d in logdirs]
     lon = np.concatenate([ds["lon"].values for ds in logs])
     lat = np.concatenate([ds["lat"].values for ds in logs])
@@ -118,7 +118,7 @@ def plot_fleet(logdirs: list[Path], world, cfg: MissionConfig, out: Path) -> Pat
         fig.colorbar(mesh, ax=ax, label="chlorophyll-a (mg m$^{-3}$)", shrink=0.8)
         ax.set_xlim(w, e)
         ax.set_ylim(s, n)
-    if hasattr(world, "set_time"):  # a front that moves: where it is at the mission's end (dashed)
+    if world.changes_in_time:  # a front that moves: where it is at the mission's end (dashed)
         end = world.copy()
         end.set_time(max(float(ds["time"].values[-1]) for ds in logs if ds.sizes["obs"]))
         draw_front_at_end(ax, [line.lonlat for line in end.front(cfg.control.delta_ref)])

@@ -17,7 +17,7 @@ from ..plots import (
     plot_mission_timeseries,
     plot_mission_zooms,
 )
-from .config import from_log_dict, map_interpolation
+from .config import MissionConfig, from_log_dict, map_interpolation
 
 METRIC_LABELS = [
     ("reached_front", "front reached", ""),
@@ -52,9 +52,10 @@ def format_value(v) -> str:
 NO_FIGURES = "Figures not drawn (`--no-figures`): `bloomtrack report LOG` draws them from the log."
 
 
-def _mission_figures(ds, meta: dict, metrics: dict, level: float, outdir: Path, data_dir: Path | None) -> dict:
+def _mission_figures(
+    ds, meta: dict, cfg: MissionConfig, metrics: dict, level: float, outdir: Path, data_dir: Path | None
+) -> dict:
     """A mission log's figures, on the world's map where its file is found: {figure name: path}."""
-    cfg = meta.get("config", {})
     image, land, front_lines = None, None, None
     world = meta.get("world") or ""
     from ..examples import example_file
@@ -68,27 +69,25 @@ def _mission_figures(ds, meta: dict, metrics: dict, level: float, outdir: Path, 
         if world and path.exists():
             try:
                 da = open_chlorophyll(path)
-                image = day_slice(da, cfg["data"]["day"])
+                image = day_slice(da, cfg.data.day)
                 land = np.all(np.isnan(da.values), axis=0)
                 # the front the vehicle followed: the world's own level set (its interpolation's)
-                field = Field.from_dataarray(
-                    da, day=cfg["data"]["day"], interpolation=map_interpolation(from_log_dict(cfg, "the log"))
-                )
+                field = Field.from_dataarray(da, day=cfg.data.day, interpolation=map_interpolation(cfg))
                 front_lines = [line.lonlat for line in field.front(level)]
             except (DataError, KeyError):
                 image = None
             break
     end_front = front_at_end(cfg, data_dir, ds, level) if front_lines is not None else None
     figures = {}
-    tr = cfg.get("trial", {})
-    if tr.get("enabled") and ds.sizes["obs"] > 0 and image is not None:
+    tr = cfg.trial
+    if tr.enabled and ds.sizes["obs"] > 0 and image is not None:
         ds = ds.copy()  # draw a field trial where it ran on the map: through the coordinate chain
-        origin = np.array([tr.get("origin_lon"), tr.get("origin_lat")], dtype=float)
+        origin = np.array([tr.origin_lon, tr.origin_lat], dtype=float)
         if not np.all(np.isfinite(origin)):
             origin = np.array([float(image.lon[0]), float(image.lat[0])])
-        offset = np.array([cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"]])
-        ds["lon"] = ("obs", origin[0] + (ds["lon"].values - offset[0] - origin[0]) * tr["scale"])
-        ds["lat"] = ("obs", origin[1] + (ds["lat"].values - offset[1] - origin[1]) * tr["scale"])
+        offset = np.array([cfg.start.lon - tr.anchor_lon, cfg.start.lat - tr.anchor_lat])
+        ds["lon"] = ("obs", origin[0] + (ds["lon"].values - offset[0] - origin[0]) * tr.scale)
+        ds["lat"] = ("obs", origin[1] + (ds["lat"].values - offset[1] - origin[1]) * tr.scale)
     if ds.sizes["obs"] > 0:
         lon, lat = ds["lon"].values, ds["lat"].values
         also = None
@@ -125,12 +124,12 @@ def write_report(
     outdir.mkdir(parents=True, exist_ok=True)
     ds = read_log(logdir)
     meta = log_meta(ds)
-    cfg = meta.get("config", {})
-    level = float(ds.attrs.get("delta_ref", cfg.get("control", {}).get("delta_ref", 7.45)))
+    cfg = from_log_dict(meta.get("config", {}), f"{logdir}: the log's config")
+    level = float(ds.attrs.get("delta_ref", cfg.control.delta_ref))
     metrics = compute_metrics(ds)
     (outdir / "metrics.json").write_text(dumps(metrics, indent=2))
 
-    drawn = _mission_figures(ds, meta, metrics, level, outdir, data_dir) if figures else {}
+    drawn = _mission_figures(ds, meta, cfg, metrics, level, outdir, data_dir) if figures else {}
     bloom_line = None
     if figures and ds.sizes["obs"] > 0:
         bloom_line = _bloom_map(logdir, outdir, data_dir, drawn)
@@ -139,9 +138,8 @@ def write_report(
         "",
         f"- log: `{logdir}`",
         f"- end: {ds.attrs.get('end_reason', '')}",
-        f"- estimator: {cfg.get('estimator', {}).get('kind', '?')}, "
-        f"vehicle: {cfg.get('vehicle', {}).get('kind', '?')}, "
-        f"noise {cfg.get('sensor', {}).get('noise_std', '?')} mg m-3, seed {cfg.get('run', {}).get('seed', '?')}",
+        f"- estimator: {cfg.estimator.kind}, vehicle: {cfg.vehicle.kind}, "
+        f"noise {cfg.sensor.noise_std} mg m-3, seed {cfg.run.seed}",
         "",
         "| metric | value | units |",
         "|---|---|---|",
@@ -179,15 +177,15 @@ def _bloom_map(logdir: Path, outdir: Path, data_dir: Path | None, drawn: dict) -
     )
 
 
-def front_at_end(cfg: dict, data_dir: Path | None, ds, level: float) -> list[np.ndarray] | None:
+def front_at_end(cfg: MissionConfig, data_dir: Path | None, ds, level: float) -> list[np.ndarray] | None:
     """The front at the mission's last time when the world changed in time (a drift, a tide, a current
     file, interpolated images), as lon/lat polylines; None for a frozen map."""
-    from .config import changing_field, from_dict
+    from .config import changing_field
     from .worlds import load_world
 
-    if not changing_field(cfg.get("environment", {})) or ds.sizes["obs"] == 0:
+    if not changing_field(cfg.environment) or ds.sizes["obs"] == 0:
         return None
-    world = load_world(from_dict(cfg, "the log's config"), data_dir)
+    world = load_world(cfg, data_dir)
     world.set_time(float(ds["time"].values[-1]))
     return [line.lonlat for line in world.front(level)]
 

@@ -25,7 +25,6 @@ import numpy as np
 
 from ..logschema import COL, DECISION_COLUMNS, REASON
 from ..missionlog import MissionLogWriter, StepLog
-from ..moving import front_distance_at, gradient_at, paper_gradient_at
 from ..sensors import GPS, ChlorophyllSensor
 from ..vehicle import AUV3DOF, MODELS, KinematicVehicle
 from .config import EnvironmentConfig, MissionConfig
@@ -106,20 +105,19 @@ def truth_block(world, rows: np.ndarray, at_navigation: bool = False) -> None:
     rows[:, COL.lon] = lon
     rows[:, COL.lat] = lat
     t = rows[:, COL.time]  # a world that changes in time (moving.py): each row's truth at its own time
+    lonlat = None if at_navigation else (lon, lat)  # the points' lon/lat, when they are the vehicle's
     if at_navigation:
         xy = rows[:, [COL.nav_x, COL.nav_y]]
-        g = gradient_at(world, xy, t)
-    else:
-        g = gradient_at(world, xy, t, lonlat=(lon, lat))
+    g = world.gradient_at_times(xy, t, lonlat=lonlat)
     rows[:, COL.grad_true_x] = g[:, 0]
     rows[:, COL.grad_true_y] = g[:, 1]
-    p = paper_gradient_at(world, xy, t) if at_navigation else paper_gradient_at(world, xy, t, lonlat=(lon, lat))
+    p = world.paper_gradient_at_times(xy, t, lonlat=lonlat)
     rows[:, COL.grad_paper_x] = p[:, 0]
     rows[:, COL.grad_paper_y] = p[:, 1]
     levels = rows[:, COL.delta_ref]
     for level in np.unique(levels[np.isfinite(levels)]):
         sel = levels == level
-        rows[sel, COL.front_dist] = front_distance_at(world, xy[sel], t[sel], float(level))
+        rows[sel, COL.front_dist] = world.distance_to_front_at_times(xy[sel], t[sel], float(level))
 
 
 def simulate(
@@ -194,7 +192,7 @@ def _simulate(cfg, world, estimator, logdir, kernel, progress, record_inputs, me
     inputs: list | None = [] if record_inputs else None
     decisions: list | None = [] if record_inputs else None
     value_at, read, gps_fix = world.value_at, sensor.read, gps.fix
-    set_time = getattr(world, "set_time", None)  # a world that changes in time (moving.MovingWorld)
+    set_time = world.set_time if world.changes_in_time else None  # a world that changes in time (moving.py)
     end_reason, steps = "", 0
     log_s = 0.0  # wall time spent logging (rows, truth columns, journal, NetCDF)
     t_wall0 = time.perf_counter()

@@ -10,6 +10,9 @@
     ├── hold (Sequence)
     │   ├── waiting or paused?            before the operator's start, or paused by the operator
     │   └── Hold                          speed 0, keep the course
+    ├── leave loop (Sequence)
+    │   ├── closed contour?               circling while tracking (limits.loop_escapes left)
+    │   └── LeaveLoop                     one course off the loop for control.leave_loop_m, then the front
     ├── front tracking (Sequence)
     │   ├── engaged?                      filtered chl reached engage_fraction * delta_ref; not lost
     │   └── TrackFront                    the seek + follow law (paper eq. 12)
@@ -21,7 +24,7 @@
 Each node reads and writes only the blackboard keys it registers.  The verdicts (sanity, safety,
 limits, engagement, route) are computed every step by the tracker core (core.py), which writes them to
 the blackboard and ticks the tree whenever one of them changes.  Each action leaf holds its behaviour
-(behaviours.py: Surface, Hold, TrackFront, FollowPlan); the leaf the tree selects puts its behaviour
+(behaviours.py: Surface, Hold, LeaveLoop, TrackFront, FollowPlan); the leaf the tree selects puts its behaviour
 and the branch's name on the blackboard, and the core runs that behaviour every step until the next tick.
 """
 
@@ -32,7 +35,7 @@ from py_trees.common import Access, Status
 
 from ..logschema import REASON
 
-INPUTS = ("abort", "end", "state", "engaged", "route_left")
+INPUTS = ("abort", "end", "state", "leaving", "engaged", "route_left")
 
 
 class _Node(py_trees.behaviour.Behaviour):
@@ -129,7 +132,7 @@ def build(ns: str, end_action: str, route, start_xy, behaviours: dict) -> py_tre
     """The tree of the figure above, its blackboard keys under namespace ns (one per tracker core).
 
     route: the core's Route, which EndOfPlan extends to return to the start; behaviours: the core's behaviour
-    objects by branch name (abort, end, hold, idle, track, plan), which the leaves select."""
+    objects by branch name (abort, end, hold, idle, leave, track, plan), which the leaves select."""
     b = behaviours
     root = py_trees.composites.Selector(
         "mission",
@@ -145,6 +148,11 @@ def build(ns: str, end_action: str, route, start_xy, behaviours: dict) -> py_tre
                 "hold",
                 Condition(ns, "waiting or paused?", "state", ("waiting", "paused")),
                 Hold(ns, b["hold"], b["idle"]),
+            ),
+            _seq(
+                "leave loop",
+                Condition(ns, "closed contour?", "leaving"),
+                Select(ns, "LeaveLoop: off the closed contour", b["leave"]),
             ),
             _seq(
                 "front tracking",
@@ -170,9 +178,10 @@ class TreeInputs:
         for k in ("branch", "behaviour", "end_code", "end_reason"):
             self.client.register_key(key=k, access=Access.READ)
 
-    def write(self, abort: str, end: str, state: str, engaged: bool, route_left: bool) -> None:
+    def write(self, abort: str, end: str, state: str, leaving: bool, engaged: bool, route_left: bool) -> None:
         c = self.client
-        c.abort, c.end, c.state, c.engaged, c.route_left = abort, end, state, engaged, route_left
+        c.abort, c.end, c.state, c.leaving = abort, end, state, leaving
+        c.engaged, c.route_left = engaged, route_left
 
     def read(self) -> tuple[str, object, int, str]:
         """(branch name, its behaviour, the plan's end code, its text)."""
@@ -205,6 +214,7 @@ def for_display(end_action: str) -> py_trees.behaviour.Behaviour:
         "end": bh.Surface("end", none),
         "hold": bh.Hold("hold"),
         "idle": bh.Hold("idle"),
+        "leave": bh.LeaveLoop("away", 500.0),
         "track": bh.TrackFront(None, 1.0, _NoReturnBand(), None),
         "plan": bh.FollowPlan(route, None),
     }

@@ -147,11 +147,9 @@ def prior_front(cfg: MissionConfig, data_dir: Path | None, world) -> list:
     mean = _previous_days_mean(cfg, data_dir)
     if mean is None:
         return []
-    base = getattr(world, "map", getattr(world, "base", world))
+    base = world.source_map  # a field trial's map, far from the trial
     prior = Field(mean, frame=base.frame, land_mask=base.land_mask, interpolation=base.interpolation)
-    lines = prior.front(cfg.control.delta_ref)
-    if hasattr(world, "at_sea"):  # a field trial: the prior front scaled and placed at sea
-        lines = world.at_sea(lines)
+    lines = world.at_sea(prior.front(cfg.control.delta_ref))  # a field trial's: scaled and placed at sea
     return [line.xy for line in lines if len(line.xy) >= 2]
 
 
@@ -163,12 +161,12 @@ def smoothed_prior(cfg: MissionConfig, data_dir: Path | None, world) -> Field | 
     import xarray as xr
     from scipy.ndimage import gaussian_filter
 
-    if hasattr(world, "at_sea"):
+    if world.field_trial:
         raise MissionConfigError("plan.seek = 'prior_gradient' is not built for field trials (trial.enabled)")
     mean = _previous_days_mean(cfg, data_dir)
     if mean is None:
         return None
-    base = getattr(world, "base", world)
+    base = world.base
     v = np.log(np.where(mean.values > 0, mean.values, np.nan))
     ok = np.isfinite(v)
     dx, dy = base.grid_spacing_m()
@@ -200,7 +198,7 @@ def prior_knowledge(cfg: MissionConfig, data_dir: Path | None, world) -> Prior:
     if cfg.plan.waypoints or cfg.plan.seek == "bearing":
         return Prior(current=current)
     if cfg.plan.seek == "prior_front":  # the smoothed prior too, for after its point (not built for a field trial)
-        smooth = None if hasattr(world, "at_sea") else smoothed_prior(cfg, data_dir, world)
+        smooth = None if world.field_trial else smoothed_prior(cfg, data_dir, world)
         return Prior(front=prior_front(cfg, data_dir, world), field=smooth, current=current)
     return Prior(field=smoothed_prior(cfg, data_dir, world), current=current)
 
@@ -211,5 +209,5 @@ def prior_mean(cfg: MissionConfig, data_dir: Path | None, world) -> Field | None
     mean = _previous_days_mean(cfg, data_dir)
     if mean is None:
         return None
-    base = getattr(world, "base", world)
+    base = world.base
     return Field(mean, frame=base.frame, land_mask=base.land_mask, interpolation=base.interpolation)

@@ -281,30 +281,19 @@ def run_bridge(
     (given, or the config's, or trained), the core driven by run_live over a BridgeLink; the log in out/log.
     hooks: StepHooks around each step (the console's session).  on_ready(link): called once the core
     listens (start the vehicle then).  Returns (LiveResult, BridgeLink)."""
-    from ..mission.core import TrackerCore
+    from ..mission.assembly import assemble
     from ..mission.live import run_live
-    from ..mission.pipeline import build_estimator, kernel_for, load_world, mission_kernel, prior_knowledge
     from ..mission.simulate import mission_meta
     from ..missionlog import MissionLogWriter
     from ..outputs import check_output_dir
 
     out = check_output_dir(out)
-    world = load_world(cfg, data_dir)
-    kernel = kernel_for(cfg, data_dir, world, kernel)
-    prior = prior_knowledge(cfg, data_dir, world)
-    mk = mission_kernel(cfg, kernel, world) if kernel is not None else None
-    core = TrackerCore(
-        cfg,
-        build_estimator(cfg, kernel, world),
-        world.chart(),
-        world.frame,
-        kernel=mk.kernel if mk is not None else None,
-        prior=prior,
-    )
+    a = assemble(cfg, data_dir, kernel=kernel)
+    core = a.core()
     profile = transport.profile
     meta = {"driver": "bridge", "profile": profile.name, "transport": type(transport).__name__}
-    writer = MissionLogWriter(out / "log", mission_meta(cfg, world, mk, core, meta))
-    link = BridgeLink(transport, world.frame, clock_rate=clock_rate, on_event=writer.event)
+    writer = MissionLogWriter(out / "log", mission_meta(cfg, a.world, a.mission_kernel, core, meta))
+    link = BridgeLink(transport, a.frame, clock_rate=clock_rate, on_event=writer.event)
     if not profile.acknowledges:
         writer.event(
             0.0,

@@ -67,20 +67,21 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
     waypoint sent each step)."""
     ds = read_log(logdir)
     meta = log_meta(ds)
-    cfg = meta.get("config", {})
-    tr = cfg.get("trial", {})
-    if not tr.get("enabled"):
-        raise ReplayError(
-            f"{logdir}: not a field-trial log (trial.enabled is false): there is no virtual position to export"
-        )
     from ..geo import LocalFrame
     from ..mission.config import from_log_dict
     from ..mission.simulate import senses_at_navigation
 
+    cfg = from_log_dict(meta.get("config", {}), f"{logdir}/meta.json")
+    tr = cfg.trial
+    if not tr.enabled:
+        raise ReplayError(
+            f"{logdir}: not a field-trial log (trial.enabled is false): there is no virtual position to export"
+        )
+
     frame = LocalFrame(*meta["frame_origin"])
     t_unix = _unix_start(meta) + ds["time"].values
     glon, glat = frame.to_lonlat(ds["nav_x"].values, ds["nav_y"].values)  # what GPS gave the estimator
-    offset = (cfg["start"]["lon"] - tr["anchor_lon"], cfg["start"]["lat"] - tr["anchor_lat"])
+    offset = (cfg.start.lon - tr.anchor_lon, cfg.start.lat - tr.anchor_lat)
     tables: dict[str, pd.DataFrame] = {}
 
     def table(kind: str, frame_id: str, cols: dict, keep=None, columns=None) -> None:
@@ -113,7 +114,7 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
     table("lat_lon_offset", "map", offsets)
     # the track where the virtual sensor read the map, the truth's track in replay: the vehicle's navigation
     # (as at sea, trial.sensor_position = "navigation") or its simulated true position ("actual")
-    at_nav = senses_at_navigation(from_log_dict(cfg, f"{logdir}/meta.json"))
+    at_nav = senses_at_navigation(cfg)
     tlon, tlat = (glon, glat) if at_nav else frame.to_lonlat(ds["x"].values, ds["y"].values)
     table("dr", "", {"latitude": tlat, "longitude": tlon, "altitude": np.zeros(len(t_unix))})
     if extra:
@@ -134,17 +135,18 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
     sidecar = {
         "map": world.name,
         **({} if shipped else {"map_at_export": str(world.resolve())}),
-        "day": cfg["data"]["day"],
-        "scale": tr["scale"],
+        "day": cfg.data.day,
+        "scale": tr.scale,
         "gradient_axes": "lonlat_deg",
-        "sensor_interpolation": from_log_dict(cfg, f"{logdir}/meta.json").trial.sensor_interpolation,
+        "sensor_interpolation": tr.sensor_interpolation,
         "sensor_track": "sample" if at_nav else "dr",
     }
-    if tr.get("origin_lat") is not None:
-        sidecar.update(origin_lat=tr["origin_lat"], origin_lon=tr["origin_lon"])
+    if tr.origin_lat is not None:
+        sidecar.update(origin_lat=tr.origin_lat, origin_lon=tr.origin_lon)
     lines = [f"{k} = {json.dumps(v)}" for k, v in sidecar.items()]
+    sections = cfg.to_dict()
     for sec in TRACKER_SECTIONS:  # the tracker's settings on board, as config sections
-        lines += ["", f"[{sec}]"] + [f"{k} = {json.dumps(v)}" for k, v in cfg[sec].items() if v is not None]
+        lines += ["", f"[{sec}]"] + [f"{k} = {json.dumps(v)}" for k, v in sections[sec].items() if v is not None]
     return tables, "\n".join(lines) + "\n"
 
 

@@ -591,7 +591,7 @@ const FAULTS = new Set(["stuck_sensor", "left_operating_area", "off_the_chart", 
   "no_progress", "waypoint_ack_timeout", "link_failed", "left_the_data"]);
 const WARNINGS = new Set(["nan_sample_skipped", "out_of_range_sample_skipped", "spike_sample_skipped", "no_sample",
   "gps_fix_rejected_dead_reckoning", "no_gps_fix_dead_reckoning", "front_lost", "vehicle_too_close",
-  "waypoints_unacknowledged", "link_outage", "operator_refused", "health"]);
+  "waypoints_unacknowledged", "link_outage", "operator_refused", "health", "leave_loop"]);
 
 function severity(a) {
   return FAULTS.has(a.code) ? "fault" : WARNINGS.has(a.code) ? "warning" : "info";
