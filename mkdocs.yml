@@ -52,3 +52,4 @@ nav:
   - Results:
       - The field trial under both truths: results/field_trial.md
       - The bloom map's speed and accuracy: results/bloom_map.md
+      - Closed contours on the paper's mission: results/closed_contours.md

@@ -153,9 +153,10 @@ def test_vehicle_sim_fault_intervals_are_checked_before_any_work(option, value, 
 
 
 def test_every_input_error_of_bloomtrack_is_one_line_and_the_cli_starts_without_the_engine():
-    """The CLI ends bloomtrack's own input errors as one line (they are ValueErrors, INPUT_ERRORS), so it needs
+    """The CLI ends bloomtrack's own input errors as one line (errors.InputError, INPUT_ERRORS), so it needs
     none of the heavy packages to start: importing it (what `bloomtrack --help` does) loads neither xarray nor
     the tracker core."""
+    from bloomtrack.analysis.sweep import SweepError
     from bloomtrack.cli import INPUT_ERRORS
     from bloomtrack.data.loader import (
         CoverageError,
@@ -164,12 +165,19 @@ def test_every_input_error_of_bloomtrack_is_one_line_and_the_cli_starts_without_
         NoChlorophyllVariableError,
         UnitsError,
     )
+    from bloomtrack.errors import InputError
     from bloomtrack.mission.config import MissionConfigError
     from bloomtrack.mission.plan import PlanError
+    from bloomtrack.outputs import OutputError
+    from bloomtrack.ros.bags import BagError
+    from bloomtrack.ros.profiles import ProfileError
+    from bloomtrack.ros.topic_csv import ReplayError
 
-    for error in (DataError, DataFileNotFoundError, NoChlorophyllVariableError, CoverageError, UnitsError,
-                  MissionConfigError, PlanError):  # fmt: skip
-        assert issubclass(error, INPUT_ERRORS), error
+    ours = (DataError, DataFileNotFoundError, NoChlorophyllVariableError, CoverageError, UnitsError, MissionConfigError,
+            PlanError, SweepError, OutputError, BagError, ProfileError, ReplayError)  # fmt: skip
+    for error in ours:
+        assert issubclass(error, InputError) and issubclass(error, INPUT_ERRORS), error
+    assert not issubclass(ValueError, INPUT_ERRORS)  # anyone else's ValueError is a bug: its traceback shows
     heavy = ("xarray", "bloomtrack.mission.core")
     code = f"import sys, bloomtrack.cli; print(sorted(m for m in {heavy!r} if m in sys.modules))"
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
@@ -238,3 +246,17 @@ def test_a_link_that_cannot_be_opened_is_one_line(argv, expected, tmp_path, monk
     r = runner.invoke(app, [*argv, *(["-o", str(out)] if argv[0] != "ros2-interfaces" else [])])
     _one_line_error(r, expected)
     assert not out.exists()
+
+
+def test_a_valueerror_that_is_not_bloomtracks_is_a_bug_with_its_traceback(tmp_path, monkeypatch):
+    """The CLI prints bloomtrack's own input errors as one line; a ValueError from anywhere else (here, the
+    pipeline's) is not passed off as bad input: it propagates, with its traceback, and no exit code 2."""
+    import bloomtrack.mission.pipeline as pipeline
+
+    def broken(*args, **kwargs):
+        raise ValueError("operands could not be broadcast together")
+
+    monkeypatch.setattr(pipeline, "run_pipeline", broken)
+    r = runner.invoke(app, ["mission", "-o", str(tmp_path / "out")])
+    assert r.exit_code != 2 and isinstance(r.exception, ValueError), r.output
+    assert "error: operands" not in r.output

@@ -420,7 +420,8 @@ def test_a_closed_contour_is_left_twice_then_the_third_loop_aborts(scenario):
         core.close()
     assert BRANCHES[d.branch] == "abort"
     leaves = [s for s in texts if s.startswith("closed contour")]
-    said = "closed contour (circling while tracking): leaving it away from its centre for 500 m"
+    said = "closed contour (circling while tracking): leaving it away from its centre"
+    said += f" for {cfg.control.leave_loop_m:g} m"
     assert leaves == [f"{said} (1 of 2)", f"{said} (2 of 2)"]
     assert d.detail.startswith("abort: no progress") and d.detail.endswith("(after leaving 2 closed contours)")
 

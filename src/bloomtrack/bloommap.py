@@ -18,6 +18,7 @@ import numpy as np
 import xarray as xr
 from scipy.spatial import cKDTree
 
+from .errors import InputError
 from .field import Field
 from .gp.kernels import Matern
 from .gp.regression import GPRegressor
@@ -107,10 +108,10 @@ class BloomMapper:
         prior_shift_m: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         if spacing_m <= 0:
-            raise ValueError(f"bloom map spacing_m must be > 0; got {spacing_m}")
+            raise InputError(f"bloom map spacing_m must be > 0; got {spacing_m}")
         lon_min, lon_max, lat_min, lat_max = (float(v) for v in bounds_lonlat)
         if not (lon_min < lon_max and lat_min < lat_max):
-            raise ValueError(f"bloom map bounds must be (lon_min < lon_max, lat_min < lat_max); got {bounds_lonlat}")
+            raise InputError(f"bloom map bounds must be (lon_min < lon_max, lat_min < lat_max); got {bounds_lonlat}")
         frame = prior.frame
         lat_c = 0.5 * (lat_min + lat_max)
         x0, y0 = frame.to_xy(np.array([lon_min, lon_min]), np.array([lat_c, lat_c + 0.01]))
@@ -221,7 +222,7 @@ def track_bounds(lon, lat, margin_m: float, frame) -> tuple[float, float, float,
     lon, lat = np.asarray(lon, float), np.asarray(lat, float)
     ok = np.isfinite(lon) & np.isfinite(lat)
     if not ok.any():
-        raise ValueError("a bloom map needs a track with at least one finite position")
+        raise InputError("a bloom map needs a track with at least one finite position")
     x, y = frame.to_xy(lon[ok], lat[ok])
     xs = np.array([x.min() - margin_m, x.max() + margin_m])
     ys = np.array([y.min() - margin_m, y.max() + margin_m])

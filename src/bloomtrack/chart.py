@@ -15,6 +15,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from .errors import InputError
+
 
 class LandChart:
     """Distance to land (m) at lon/lat; NaN off the chart."""
@@ -30,7 +32,7 @@ class LandChart:
     ) -> None:
         land = np.asarray(land, dtype=bool)
         if land.shape != (len(lat), len(lon)):
-            raise ValueError(f"land mask shape {land.shape} != (lat, lon) = ({len(lat)}, {len(lon)})")
+            raise InputError(f"land mask shape {land.shape} != (lat, lon) = ({len(lat)}, {len(lon)})")
         self.lon = [float(v) for v in lon]
         self.lat = [float(v) for v in lat]
         self.land = land

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .gp.online import nearest_psd_2x2
 
 
@@ -36,7 +37,7 @@ class FrontTrackingLaw:
 
     def __post_init__(self) -> None:
         if self.follow_side not in (1, -1):
-            raise ValueError(f"follow_side must be +1 or -1; got {self.follow_side}")
+            raise InputError(f"follow_side must be +1 or -1; got {self.follow_side}")
 
     def components(self, measurement: float, unit_gradient: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(seek, follow) as arrays (east, north)."""
@@ -70,7 +71,7 @@ class WeightedMovingAverage:
     def __init__(self, weights=(0.2, 0.3, 0.5)) -> None:
         w = np.asarray(weights, dtype=float)
         if w.ndim != 1 or len(w) == 0 or np.any(w < 0) or w.sum() <= 0:
-            raise ValueError(f"weights must be non-negative with a positive sum; got {weights}")
+            raise InputError(f"weights must be non-negative with a positive sum; got {weights}")
         self.weights = w / w.sum()
         self._w = [float(v) for v in self.weights]
         self._full_sum = sum(self._w)
@@ -110,7 +111,7 @@ class LowPassGradient:
 
     def __init__(self, alpha: float = 0.97) -> None:
         if not 0.0 <= alpha < 1.0:
-            raise ValueError(f"alpha must be in [0, 1); got {alpha}")
+            raise InputError(f"alpha must be in [0, 1); got {alpha}")
         self.alpha = float(alpha)
         self._g: tuple[float, float] | None = None
 

@@ -16,6 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
+from .errors import InputError
 from .gp.kernels import Matern
 from .gp.online import SlidingWindowGP
 from .gp.training import fit_local_kernel
@@ -195,7 +196,7 @@ class LSQGradientEstimator:
 
     def __init__(self, window: int = 20) -> None:
         if window < 3:
-            raise ValueError(f"LSQ needs a window of at least 3 samples; got {window}")
+            raise InputError(f"LSQ needs a window of at least 3 samples; got {window}")
         self.window = int(window)
         self._xy = np.zeros((self.window, 2))
         self._v = np.zeros(self.window)

@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from . import interp
 from .chart import LandChart
+from .errors import InputError
 from .geo import JacobianGrid, LocalFrame, as_points
 from .world import StaticWorld
 
@@ -100,23 +101,23 @@ class Field(StaticWorld):
         interpolation: str = "bicubic",
     ) -> None:
         if set(image.dims) != {"lat", "lon"}:
-            raise ValueError(f"Field needs a (lat, lon) image; got dims {image.dims}")
+            raise InputError(f"Field needs a (lat, lon) image; got dims {image.dims}")
         image = image.transpose("lat", "lon")
         self.lon = np.asarray(image["lon"].values, dtype=float)
         self.lat = np.asarray(image["lat"].values, dtype=float)
         if self.lon.size < 2 or self.lat.size < 2:
-            raise ValueError("Field needs at least a 2 x 2 grid")
+            raise InputError("Field needs at least a 2 x 2 grid")
         if np.any(np.diff(self.lon) <= 0) or np.any(np.diff(self.lat) <= 0):
-            raise ValueError("Field grid coordinates must be strictly ascending")
+            raise InputError("Field grid coordinates must be strictly ascending")
         self.values = np.asarray(image.values, dtype=float)  # (n_lat, n_lon)
         self.attrs = dict(image.attrs)
         self.time = image["time"].values if "time" in image.coords else None
         self.frame = frame or LocalFrame.centred_on(self.lon[0], self.lon[-1], self.lat[0], self.lat[-1])
         self.land_mask = None if land_mask is None else np.asarray(land_mask, dtype=bool)
         if self.land_mask is not None and self.land_mask.shape != self.values.shape:
-            raise ValueError(f"land_mask shape {self.land_mask.shape} != grid shape {self.values.shape}")
+            raise InputError(f"land_mask shape {self.land_mask.shape} != grid shape {self.values.shape}")
         if interpolation not in ("bicubic", "bilinear"):
-            raise ValueError(f"interpolation must be 'bicubic' or 'bilinear'; got {interpolation!r}")
+            raise InputError(f"interpolation must be 'bicubic' or 'bilinear'; got {interpolation!r}")
         self.interpolation = interpolation
         self._bicubic = interpolation == "bicubic"
         self._grid = interp.node_derivatives(self.values) if self._bicubic else self.values
@@ -298,7 +299,7 @@ class Field(StaticWorld):
         if self.values.shape != other.values.shape or not (
             np.array_equal(self.lon, other.lon) and np.array_equal(self.lat, other.lat)
         ):
-            raise ValueError("blended: the two fields must share one grid")
+            raise InputError("blended: the two fields must share one grid")
         out = copy.copy(self)
         out.values = (1.0 - w) * self.values + w * other.values
         out._grid = (1.0 - w) * self._grid + w * other._grid

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyproj
 
+from .errors import InputError
+
 
 @dataclass(frozen=True)
 class LocalFrame:
@@ -29,7 +31,7 @@ class LocalFrame:
         object.__setattr__(self, "lat0", float(self.lat0))
         object.__setattr__(self, "lon0", float(self.lon0))
         if not (-90.0 < self.lat0 < 90.0) or not (-180.0 <= self.lon0 <= 360.0):
-            raise ValueError(f"LocalFrame origin out of range: lat0={self.lat0}, lon0={self.lon0}")
+            raise InputError(f"LocalFrame origin out of range: lat0={self.lat0}, lon0={self.lon0}")
         crs = pyproj.CRS.from_proj4(
             f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
         )
@@ -94,7 +96,7 @@ def as_points(xy) -> tuple[np.ndarray, bool]:
     single = pts.ndim == 1
     pts = np.atleast_2d(pts)
     if pts.shape[-1] != 2:
-        raise ValueError(f"points must have shape (2,) or (N, 2); got {np.shape(xy)}")
+        raise InputError(f"points must have shape (2,) or (N, 2); got {np.shape(xy)}")
     return pts, single
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .errors import InputError
 from .logschema import N_COLUMNS, NAMES, column_attrs, tables
 from .netcdf import NETCDF_LOCK
 
@@ -170,7 +171,7 @@ class MissionLogWriter:
 def _read_stream(path: Path, columns: list[str]) -> np.ndarray:
     """The journal's rows; a row cut short by a crash is dropped with a warning."""
     if columns != list(NAMES):
-        raise ValueError(
+        raise InputError(
             f"{path}: columns {columns[:4]}... do not match this version's log columns {list(NAMES)[:4]}..."
         )
     data = np.fromfile(path, dtype="<f8")
@@ -236,7 +237,10 @@ def read_log(logdir: str | Path) -> xr.Dataset:
     meta_path, stream = d / "meta.json", d / STREAM
     if not meta_path.exists() or not stream.exists():
         raise FileNotFoundError(f"{d}: not a mission log (needs trajectory.nc, or meta.json and {STREAM})")
-    meta = json.loads(meta_path.read_text())
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{meta_path}: not valid JSON (a mission log's meta.json): {exc}") from None
     meta.setdefault("end_reason", "incomplete: no trajectory.nc (the mission did not finish)")
     return to_dataset(_read_stream(stream, list(meta["columns"])), meta, events=read_events(d))
 
@@ -281,6 +285,6 @@ def export_log(logdir: str | Path, out: str | Path) -> Path:
             with pa.ipc.new_file(tmp, table.schema) as w:
                 w.write_table(table)
     else:
-        raise ValueError(f"{out}: unknown export format {out.suffix!r}; expected .csv, .parquet or .arrow")
+        raise InputError(f"{out}: unknown export format {out.suffix!r}; expected .csv, .parquet or .arrow")
     os.replace(tmp, out)
     return out

@@ -27,6 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .errors import InputError
 from .geo import as_points
 
 
@@ -285,9 +286,9 @@ class ImageSeriesWorld:
     def __init__(self, fields: list, t_s, front_step_s: float = 900.0, _shared: tuple | None = None) -> None:
         t_s = np.asarray(t_s, dtype=float)
         if len(fields) < 1 or len(fields) != t_s.size or np.any(np.diff(t_s) <= 0):
-            raise ValueError("ImageSeriesWorld needs one field per time, at strictly ascending times")
+            raise InputError("ImageSeriesWorld needs one field per time, at strictly ascending times")
         if front_step_s <= 0:
-            raise ValueError(f"front_step_s must be > 0; got {front_step_s}")
+            raise InputError(f"front_step_s must be > 0; got {front_step_s}")
         self.fields, self.t_s, self.front_step_s = list(fields), t_s, float(front_step_s)
         self.frame, self.attrs = fields[0].frame, fields[0].attrs
         # (k, w) -> the blended Field, and its lock: shared by the copies (a fleet's vehicles, in threads)

@@ -6,8 +6,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from .errors import InputError
 
-class OutputError(ValueError):
+
+class OutputError(InputError):
     """An output path that cannot be written."""
 
 

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from .errors import InputError
+
 
 def _within(t: float, intervals) -> bool:
     return any(a <= t < b for a, b in intervals)
@@ -25,7 +27,7 @@ class ChlorophyllSensor:
 
     def __init__(self, noise_std: float, rng: np.random.Generator, faults=None, dt_s: float = 1.0) -> None:
         if noise_std < 0:
-            raise ValueError(f"noise_std must be >= 0; got {noise_std}")
+            raise InputError(f"noise_std must be >= 0; got {noise_std}")
         self.noise_std = float(noise_std)
         self._normal = rng.standard_normal
         self.nan, self.spikes, self.stuck = (
@@ -61,7 +63,7 @@ class GPS:
         self, noise_std_m: float, rng: np.random.Generator, faults=None, dt_s: float = 1.0, tau_s: float = 0.0
     ) -> None:
         if noise_std_m < 0 or tau_s < 0:
-            raise ValueError(f"noise_std_m and tau_s must be >= 0; got {noise_std_m}, {tau_s}")
+            raise InputError(f"noise_std_m and tau_s must be >= 0; got {noise_std_m}, {tau_s}")
         self.noise_std_m = float(noise_std_m)
         self._normal = rng.standard_normal
         self.dropouts, self.jumps = (faults.gps_dropout, faults.gps_jump) if faults else ((), ())

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .chart import LandChart
+from .errors import InputError
 from .field import Field, FrontLine, PaperTruth, SegmentIndex
 from .geo import LocalFrame, as_points, lonlat_jacobian
 from .world import StaticWorld
@@ -31,7 +32,7 @@ class ScaledMapWorld(StaticWorld):
 
     def __init__(self, field: Field, scale: float, origin_lonlat, anchor_lonlat, start_lonlat) -> None:
         if scale <= 0:
-            raise ValueError(f"scale must be > 0; got {scale}")
+            raise InputError(f"scale must be > 0; got {scale}")
         self.map = field
         self.scale = float(scale)
         self.origin = np.asarray(origin_lonlat, dtype=float)

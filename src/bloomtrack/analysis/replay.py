@@ -105,10 +105,14 @@ def topic_coverage(kind: str, t: np.ndarray, span: tuple[float, float], max_gap_
 def load_geometry(logdir: Path, overrides: dict, sidecar_text: str | None = None) -> TrialGeometry:
     """The geometry from replay.toml in logdir (or the text of a bag's sidecar topic), overridden."""
     side = logdir / "replay.toml"
-    if sidecar_text is not None:
-        raw = tomllib.loads(sidecar_text)
-    else:
-        raw = tomllib.loads(side.read_text()) if side.exists() else {}
+    try:
+        if sidecar_text is not None:
+            raw = tomllib.loads(sidecar_text)
+        else:
+            raw = tomllib.loads(side.read_text()) if side.exists() else {}
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        where = "the bag's sidecar topic" if sidecar_text is not None else str(side)
+        raise ReplayError(f"{where}: not valid TOML: {exc}") from None
     raw.update({k: v for k, v in overrides.items() if v is not None})
     for key in ("map", "day", "scale"):
         if key not in raw:

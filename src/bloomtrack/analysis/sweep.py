@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..errors import InputError
 from ..mission.config import MissionConfig, from_dict
 from ..missionlog import dumps
 
@@ -44,7 +45,7 @@ RUNS_DIR = "runs"
 SPEC_FILE = "sweep.json"
 
 
-class SweepError(ValueError):
+class SweepError(InputError):
     """A sweep that cannot start as asked; the message says why."""
 
 
@@ -83,9 +84,9 @@ def parse_duration(text: str) -> float:
     try:
         value = float(t) * scale
     except ValueError:
-        raise ValueError(f"duration {text!r}: expected a number with h, min, s or d, e.g. 6h") from None
+        raise InputError(f"duration {text!r}: expected a number with h, min, s or d, e.g. 6h") from None
     if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"duration {text!r} must be a positive finite time")
+        raise InputError(f"duration {text!r} must be a positive finite time")
     return value
 
 

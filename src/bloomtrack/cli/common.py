@@ -9,6 +9,8 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from ..errors import InputError
+
 # plain click help (rich_markup_mode=None): an option's value type is shown, a flag's is not (Typer's rich panels
 # print "<bool>" beside every flag)
 app = typer.Typer(
@@ -42,10 +44,11 @@ def _main(
 
 
 # bad input, named: one line, exit code 2.  bloomtrack's own (data.DataError, mission.config.MissionConfigError,
-# mission.plan.PlanError) are ValueErrors, so this module needs none of the heavy packages until a command runs:
-# `bloomtrack --help` starts in a fraction of the time
-INPUT_ERRORS = (
-    ValueError,
+# mission.plan.PlanError ...) derive from errors.InputError, which imports nothing, so this module needs none of
+# the heavy packages until a command runs (`bloomtrack --help` starts in a fraction of the time).  Any other
+# ValueError is a bug and shows its traceback.
+INPUT_ERRORS = (  # bloomtrack's own input errors, and a file the user named that cannot be opened as asked
+    InputError,
     FileNotFoundError,
     NotADirectoryError,
     PermissionError,
@@ -109,7 +112,7 @@ def require_extra(extra: str, command_name: str) -> None:
             raise MissingExtraError(_install_line(command_name, module, extra)) from None
 
 
-class MissingExtraError(ValueError):
+class MissingExtraError(InputError):
     """A command needs a package of an extra that is not installed."""
 
 

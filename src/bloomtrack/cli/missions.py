@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 
+from ..errors import InputError
 from .common import (
     CONFIG,
     DATA_DIR,
@@ -236,7 +237,7 @@ def sweep(
         noise_levels = [float(v) for v in noise.split(",") if v.strip()]
         kinds = [e.strip() for e in estimators.split(",") if e.strip()]
         if not noise_levels or any(k not in ("gp", "lsq") for k in kinds):
-            raise ValueError(f"--estimators must be gp and/or lsq (got {kinds}); --noise needs numbers (got {noise!r})")
+            raise InputError(f"--estimators must be gp and/or lsq (got {kinds}); --noise needs numbers (got {noise!r})")
         duration_s = parse_duration(duration)
         cfg = mission_config(config, out, overrides, None)
         world = load_world(cfg, data_dir)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from ..errors import InputError
 from .common import (
     DATA_DIR,
     app,
@@ -81,7 +82,7 @@ def replay_cmd(
     if origin:
         org = tuple(float(v) for v in origin.split(","))
         if len(org) != 2:
-            raise ValueError(f"--origin {origin!r}: expected lon,lat")
+            raise InputError(f"--origin {origin!r}: expected lon,lat")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         metrics = replay(

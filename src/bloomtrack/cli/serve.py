@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from ..errors import InputError
 from .common import (
     CONFIG,
     DATA_DIR,
@@ -59,11 +60,11 @@ def serve(
     from ..outputs import check_output_dir
 
     if no_token and token:
-        raise ValueError("--token and --no-token: give one of them")
+        raise InputError("--token and --no-token: give one of them")
     if no_token and host not in LOOPBACK:
-        raise ValueError(f"--host {host} with --no-token: a console reachable from other machines needs a token")
+        raise InputError(f"--host {host} with --no-token: a console reachable from other machines needs a token")
     if token is not None and len(token) < 16:
-        raise ValueError("--token: at least 16 characters")
+        raise InputError("--token: at least 16 characters")
     access = None if no_token else (token or secrets.token_urlsafe(24))
     check_output_dir(out)
     cfg = mission_config(config, out, overrides, plan)

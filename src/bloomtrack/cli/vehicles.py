@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 
+from ..errors import InputError
 from .common import (
     CONFIG,
     DATA_DIR,
@@ -57,20 +58,20 @@ def _host_port(endpoint: str) -> tuple[str, int]:
     text = endpoint.removeprefix("ws://").rstrip("/")
     host, _, port = text.rpartition(":")
     if not host or not port.isdigit():
-        raise ValueError(f"--endpoint {endpoint!r}: expected HOST:PORT (e.g. 127.0.0.1:9090)")
+        raise InputError(f"--endpoint {endpoint!r}: expected HOST:PORT (e.g. 127.0.0.1:9090)")
     return host, int(port)
 
 
 def _check_transport(transport: str, endpoint: str | None, command_name: str) -> None:
     """The transport known, its endpoint given where it needs one, and its extra installed."""
     if transport not in TRANSPORTS:
-        raise ValueError(f"--transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
+        raise InputError(f"--transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
     if transport == "rclpy":
         if endpoint is not None:
-            raise ValueError("--endpoint: rclpy takes none (the ROS 2 domain is ROS_DOMAIN_ID's)")
+            raise InputError("--endpoint: rclpy takes none (the ROS 2 domain is ROS_DOMAIN_ID's)")
         return
     if endpoint is None:
-        raise ValueError(f"--endpoint: {transport} needs one (zenoh: tcp/HOST:PORT, rosbridge: HOST:PORT)")
+        raise InputError(f"--endpoint: {transport} needs one (zenoh: tcp/HOST:PORT, rosbridge: HOST:PORT)")
     require_extra("ros", command_name)
 
 
@@ -99,7 +100,7 @@ def _open_link(
             return RosbridgeServerTransport(RosbridgeServer(host, port), vehicle)
         return RosbridgeTransport(host, port, namespace=namespace, profile=vehicle)
     except LinkError as exc:
-        raise ValueError(str(exc)) from None
+        raise InputError(str(exc)) from None
 
 
 @command(
@@ -138,7 +139,7 @@ def bridge_cmd(
     from ..ros.bridge import run_bridge
 
     if token is not None and len(token) < 16:
-        raise ValueError("--token: at least 16 characters")
+        raise InputError("--token: at least 16 characters")
     check_output_dir(out)
     cfg = mission_config(config, out, overrides, plan)
     vehicle = _profile(cfg, profile)
@@ -257,7 +258,7 @@ def vehicle_sim_cmd(
             say(f"vehicle-sim: waiting up to {PEER_WAIT_S:g} s for the bridge on the ROS 2 domain")
             sent = [k for k in KINDS_IN if k in vehicle.topics]
             if not link.wait_for_peer(sent, ["wp", "wp_enable"], PEER_WAIT_S):
-                raise ValueError(f"no bridge on the ROS 2 domain within {PEER_WAIT_S:g} s (ROS_DOMAIN_ID?)")
+                raise InputError(f"no bridge on the ROS 2 domain within {PEER_WAIT_S:g} s (ROS_DOMAIN_ID?)")
         run = sim.run()
     finally:
         link.close()
@@ -273,9 +274,9 @@ def _intervals(option: str, texts: list[str]) -> list[tuple[float, float]]:
         try:
             t0, t1 = (float(v) for v in parts)
         except ValueError:
-            raise ValueError(f"{option} {text!r}: expected T0,T1 in s of mission time") from None
+            raise InputError(f"{option} {text!r}: expected T0,T1 in s of mission time") from None
         if not t0 < t1:
-            raise ValueError(f"{option} {text!r}: expected T0 < T1")
+            raise InputError(f"{option} {text!r}: expected T0 < T1")
         out.append((t0, t1))
     return out
 
@@ -297,6 +298,6 @@ def ros2_interfaces_cmd(
     try:
         built = build_interfaces(load_profile(profile), prefix, rebuild=rebuild, say=say)
     except InterfaceBuildError as exc:
-        raise ValueError(str(exc)) from None
+        raise InputError(str(exc)) from None
     what = ", ".join(built.packages) or "nothing (every package is in this environment already)"
     say(f"ros2-interfaces: built {what} in {built.prefix}; before a ROS 2 process uses them: source {prefix}/setup.sh")

@@ -339,7 +339,7 @@ async def info(request: Request):
             "control": _may_control(console, request) is None,
             "token_required": console.token is not None,
             # a front that moves (a drift, a tide, interpolated images): the page fetches it this often
-            "front_step_s": console.cfg.environment.field_front_step_s if hasattr(console.world, "set_time") else None,
+            "front_step_s": console.cfg.environment.field_front_step_s if console.world.changes_in_time else None,
             # the vehicle's health limits: the battery budget (Wh; none: no budget) and the fix age that aborts
             "health": {
                 "energy_wh": console.cfg.limits.energy_wh,
@@ -363,7 +363,7 @@ def front_of_time(world, level: float, t: float | None) -> dict:
     mission keeps its own time on the console's world)."""
     from .layers import front_geojson as to_geojson
 
-    if t is not None and hasattr(world, "set_time"):
+    if t is not None and world.changes_in_time:
         world = world.copy()
         world.set_time(t)
     return to_geojson([line.lonlat for line in world.front(level)], level, t)

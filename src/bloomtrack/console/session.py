@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..logschema import BRANCHES, COL, PHASES, REASONS
 from ..mission.config import from_log_dict
 from ..mission.core import Decision, TrackerCore
@@ -180,7 +181,7 @@ class MissionSession:
         """The hooks of vehicle k of a fleet mission (one thread each): every vehicle gets every command,
         the first to apply it answers; records carry the vehicle's index."""
         if not 0 <= k < len(self._fleet_commands):
-            raise ValueError(f"vehicle {k}: this session was made for {max(len(self._fleet_commands), 1)} vehicle(s)")
+            raise InputError(f"vehicle {k}: this session was made for {max(len(self._fleet_commands), 1)} vehicle(s)")
         return _FleetVehicleHooks(self, k)
 
     def before_step(self, t: float, core: TrackerCore, commands: queue.Queue | None = None) -> None:

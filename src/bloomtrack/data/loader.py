@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ..errors import InputError
 from ..netcdf import NETCDF_LOCK
 
 CHL_STANDARD_NAME = "mass_concentration_of_chlorophyll_a_in_sea_water"
@@ -39,7 +40,7 @@ KEPT_ATTRS = (
 )
 
 
-class DataError(ValueError):
+class DataError(InputError):
     """Base class of every data-ingestion error in bloomtrack."""
 
 
@@ -211,7 +212,7 @@ def coverage_text(da: xr.DataArray) -> str:
 def _select_bbox(da: xr.DataArray, bbox: Sequence[float], where: str) -> xr.DataArray:
     west, south, east, north = (float(v) for v in bbox)
     if not (west < east and south < north):
-        raise ValueError(
+        raise InputError(
             f"bbox must be (west, south, east, north) with west < east and south < north; got {tuple(bbox)}"
         )
     half_dlon = 0.5 * float(np.median(np.diff(da.lon.values))) if da.lon.size > 1 else 0.0
@@ -266,7 +267,7 @@ def open_chlorophyll(
         paths = [paths]
     paths = [Path(p) for p in paths]
     if not paths:
-        raise ValueError("open_chlorophyll needs at least one path")
+        raise InputError("open_chlorophyll needs at least one path")
     arrays = []
     for path in paths:
         if not path.exists():

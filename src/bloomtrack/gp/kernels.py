@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 SQRT3 = np.sqrt(3.0)
 # Beyond r = 40 the kernel is below 2e-16 of its variance: such entries are set to exactly 0 so that
 # far-apart points (small trial length scales during training) never produce subnormal floats,
@@ -49,9 +51,9 @@ class Matern:
     def __post_init__(self) -> None:
         ls = tuple(float(v) for v in np.broadcast_to(np.asarray(self.lengthscales, dtype=float), (2,)))
         if not (self.variance > 0 and all(v > 0 for v in ls)):
-            raise ValueError(f"Matern needs variance > 0 and lengthscales > 0; got {self.variance}, {ls}")
+            raise InputError(f"Matern needs variance > 0 and lengthscales > 0; got {self.variance}, {ls}")
         if self.nu not in NUS:
-            raise ValueError(f"Matern: nu = {self.nu}; expected one of {', '.join(map(str, NUS))}")
+            raise InputError(f"Matern: nu = {self.nu}; expected one of {', '.join(map(str, NUS))}")
         object.__setattr__(self, "variance", float(self.variance))
         object.__setattr__(self, "lengthscales", ls)
         object.__setattr__(self, "nu", float(self.nu))

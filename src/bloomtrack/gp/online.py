@@ -28,6 +28,7 @@ import math
 import numpy as np
 from scipy.linalg import blas, lapack
 
+from ..errors import InputError
 from . import _online_kernels as _k
 from .kernels import SQRT3, SQRT5, Matern
 
@@ -60,9 +61,9 @@ class SlidingWindowGP:
         min_pivot_rel: float = 1e-12,
     ) -> None:
         if window < 2:
-            raise ValueError(f"window must be >= 2; got {window}")
+            raise InputError(f"window must be >= 2; got {window}")
         if noise_std < 0:
-            raise ValueError(f"noise_std must be >= 0; got {noise_std}")
+            raise InputError(f"noise_std must be >= 0; got {noise_std}")
         self.noise_std = float(noise_std)
         self.window = cap = int(window)
         # rebuild period: a rebuild costs ~n^3/3 flops once, a drop ~|N|^2 each push; on this machine 50 is the
@@ -177,7 +178,7 @@ class SlidingWindowGP:
         next scheduled rebuild, which then costs nothing extra (until then the old noise holds); a window
         that rebuilds less often than every NOISE_WITHIN_PUSHES pushes (n > 200) rebuilds that early."""
         if noise_std < 0 or not np.isfinite(noise_std):
-            raise ValueError(f"noise_std must be finite and >= 0; got {noise_std}")
+            raise InputError(f"noise_std must be finite and >= 0; got {noise_std}")
         if defer:
             self._pending_noise = float(noise_std)
             self._st[_k.REBUILD_EVERY] = min(self.rebuild_every, NOISE_WITHIN_PUSHES)
@@ -191,7 +192,7 @@ class SlidingWindowGP:
         ls = np.asarray(kernel.lengthscales, dtype=float)
         smooth = kernel.nu == 2.5  # Matern 5/2: sqrt(5) / l and 5 / (3 l^2)
         if kernel.nu not in (1.5, 2.5):
-            raise ValueError(f"the online GP takes a Matern 3/2 or 5/2 kernel; got nu = {kernel.nu}")
+            raise InputError(f"the online GP takes a Matern 3/2 or 5/2 kernel; got nu = {kernel.nu}")
         inv, m_diag = (SQRT5 / ls, 5.0 / 3.0 / np.square(ls)) if smooth else (SQRT3 / ls, 3.0 / np.square(ls))
         fp = self._fp
         fp[_k.INV_L0], fp[_k.INV_L1], fp[_k.VARIANCE] = inv[0], inv[1], kernel.variance

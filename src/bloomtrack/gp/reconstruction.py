@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ..errors import InputError
 from ..geo import LocalFrame
 from .kernels import Matern
 from .regression import GPRegressor
@@ -53,7 +54,7 @@ def reconstruct_day(
     with_std=False skips the predictive std (the costly part: a triangular solve per cell).
     """
     if not 0 < fraction < 1:
-        raise ValueError(f"fraction must be in (0, 1); got {fraction}")
+        raise InputError(f"fraction must be in (0, 1); got {fraction}")
     values = np.asarray(image.transpose("lat", "lon").values, dtype=float)
     lon2, lat2 = np.meshgrid(image["lon"].values, image["lat"].values)
     gx, gy = frame.to_xy(lon2, lat2)

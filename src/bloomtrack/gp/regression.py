@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import cho_solve, lapack
 
+from ..errors import InputError
 from .kernels import Matern
 
 
@@ -23,7 +24,7 @@ class GPRegressor:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         y = np.asarray(y, dtype=float)
         if len(X) != len(y) or not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))):
-            raise ValueError("GPRegressor.fit needs finite X (n, 2) and y (n,) of the same length")
+            raise InputError("GPRegressor.fit needs finite X (n, 2) and y (n,) of the same length")
         K = self.kernel(X)
         K[np.diag_indices_from(K)] += self.noise_std**2 if noise_var is None else np.asarray(noise_var, dtype=float)
         jitter = 0.0

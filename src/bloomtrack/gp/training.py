@@ -20,6 +20,7 @@ from scipy.linalg import lapack
 from scipy.optimize import minimize
 from scipy.stats import qmc
 
+from ..errors import InputError
 from ..geo import LocalFrame
 from ._fpenv import flush_to_zero, set_flush_to_zero
 from .kernels import Matern
@@ -171,7 +172,7 @@ class KernelFit:
         except FileNotFoundError:
             raise FileNotFoundError(f"{path}: no such kernel file") from None
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: not a bloomtrack kernel JSON ({exc})") from exc
+            raise InputError(f"{path}: not a bloomtrack kernel JSON ({exc})") from exc
 
 
 def _bounds_and_box(days):
@@ -246,9 +247,9 @@ def train_kernel(
     """
     days = [(np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(y, dtype=float)) for X, y in days]
     if not days or any(len(X) != len(y) or len(y) < 3 for X, y in days):
-        raise ValueError("train_kernel needs at least one day of >= 3 points, with len(X) == len(y)")
+        raise InputError("train_kernel needs at least one day of >= 3 points, with len(X) == len(y)")
     if any(not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))) for X, y in days):
-        raise ValueError("train_kernel: training points contain NaN or inf (drop land and cloud first)")
+        raise InputError("train_kernel: training points contain NaN or inf (drop land and cloud first)")
     noise_var = float(noise_std) ** 2
     bounds, box_lo, box_hi = _bounds_and_box(days)
     starts = qmc.scale(qmc.LatinHypercube(d=3, seed=seed).random(n_starts), box_lo, box_hi)
@@ -345,7 +346,7 @@ def training_days(
     mission = np.datetime64(mission_day, "D")
     earlier = np.flatnonzero(day_stamps < mission)
     if len(earlier) < days_before:
-        raise ValueError(
+        raise InputError(
             f"{da.attrs.get('source_file', 'data')}: {days_before} days before {mission} are needed; "
             f"the data has {len(earlier)} ({', '.join(map(str, day_stamps[earlier])) or 'none'})"
         )
@@ -363,7 +364,7 @@ def training_days(
         values = da.values[k].ravel()
         water = np.flatnonzero(np.isfinite(values))
         if len(water) == 0:
-            raise ValueError(f"{da.attrs.get('source_file', 'data')}: day {day_stamps[k]} has no water cells")
+            raise InputError(f"{da.attrs.get('source_file', 'data')}: day {day_stamps[k]} has no water cells")
         order = water[np.lexsort((rng.random(len(water)), used[water]))]  # unused cells first, random within
         pick = order[: min(n_points, len(order))]
         used[pick] = True
@@ -415,7 +416,7 @@ def fit_time_scale(
     X, Y = np.asarray(X, dtype=float), np.asarray(Y, dtype=float)
     t = np.asarray(day_times_s, dtype=float)
     if Y.shape != (t.size, len(X)) or t.size < 2 or not np.all(np.isfinite(Y)):
-        raise ValueError("fit_time_scale needs finite Y (days >= 2, n) for X (n, 2) and one time per day")
+        raise InputError("fit_time_scale needs finite Y (days >= 2, n) for X (n, 2) and one time per day")
     Ks, y, nv = kernel(X), Y.ravel(), float(noise_std) ** 2
     dt = np.subtract.outer(t, t)
 
@@ -442,11 +443,11 @@ def time_scale_cells(
     earlier = np.flatnonzero(stamps.astype("datetime64[D]") < np.datetime64(mission_day, "D"))[-days_before:]
     source = da.attrs.get("source_file", "data")
     if earlier.size < 2:
-        raise ValueError(f"{source}: the time scale needs 2 or more days before {mission_day}")
+        raise InputError(f"{source}: the time scale needs 2 or more days before {mission_day}")
     values = da.values[earlier].reshape(earlier.size, -1).astype(float)
     seen = np.flatnonzero(np.all(np.isfinite(values), axis=0))
     if seen.size < 10:
-        raise ValueError(f"{source}: fewer than 10 cells have a value on every day")
+        raise InputError(f"{source}: fewer than 10 cells have a value on every day")
     pick = np.random.default_rng(seed).choice(seen, min(n_cells, seen.size), replace=False)
     lon2, lat2 = np.meshgrid(da.lon.values, da.lat.values)
     gx, gy = frame.to_xy(lon2.ravel()[pick], lat2.ravel()[pick])

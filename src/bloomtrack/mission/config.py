@@ -24,8 +24,10 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from ..errors import InputError
 
-class MissionConfigError(ValueError):
+
+class MissionConfigError(InputError):
     """A mission config that cannot be run; the message names the key and the value."""
 
 
@@ -103,7 +105,7 @@ class ControlConfig:
     # loop's centre, along the "prior_front" (the previous days' front, in the direction the law followed), or the
     # "plan"'s (the start bearing), then back to the front
     leave_loop: str = _spec("away", lambda v: v in ("away", "prior_front", "plan"), "'away', 'prior_front' or 'plan'")
-    leave_loop_m: float = _spec(500.0, _pos, "> 0 m")
+    leave_loop_m: float = _spec(250.0, _pos, "> 0 m")
 
 
 @dataclass(frozen=True)
@@ -218,7 +220,7 @@ class Limits:
     no_progress_returns: int = _spec(3, lambda v: v >= 2, ">= 2 (returns to one spot in the window that abort)")
     # circling while tracking (a closed contour: an island of the bloom's level set): leave the loop (control.
     # leave_loop) and re-engage the front further on, this many times; the next circling aborts (0: at once)
-    loop_escapes: int = _spec(3, lambda v: v >= 0, ">= 0 (closed contours left before the no-progress abort)")
+    loop_escapes: int = _spec(6, lambda v: v >= 0, ">= 0 (closed contours left before the no-progress abort)")
     front_band: float = _spec(1.0, _nonneg, ">= 0 (mg m-3 around delta_ref that counts as on the front)")
     max_wp_ack_s: float | None = _spec(
         60.0,
@@ -546,7 +548,7 @@ BEFORE_THE_SETTING = {
     ("plan", "seek_prior_gradient_after_s"): None,  # 14 Dec 2026: 1800 s since
     ("trial", "sensor_position"): "actual",  # 14 Dec 2026: "navigation" since
     ("trial", "sensor_interpolation"): "smooth",  # 24 Dec 2026: "linear" since
-    ("limits", "loop_escapes"): 0,  # 24 Dec 2026: 3 since (a closed contour was the no-progress abort)
+    ("limits", "loop_escapes"): 0,  # 24 Dec 2026: 6 since (a closed contour was the no-progress abort)
 }
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..logschema import COL
 from .config import MissionConfig
 from .messages import Neighbours, Shared
@@ -248,7 +249,7 @@ def read_link_journal(path: Path) -> tuple[dict[float, list], dict[float, dict]]
         except json.JSONDecodeError:
             if n == len(lines):
                 break
-            raise ValueError(f"{path}: line {n} is not JSON") from None
+            raise InputError(f"{path}: line {n} is not JSON") from None
         t = float(rec["t"])
         if "shared" in rec:
             shared.setdefault(t, []).extend(Shared(t, *sample) for sample in rec["shared"])

@@ -214,7 +214,7 @@ def for_display(end_action: str) -> py_trees.behaviour.Behaviour:
         "end": bh.Surface("end", none),
         "hold": bh.Hold("hold"),
         "idle": bh.Hold("idle"),
-        "leave": bh.LeaveLoop("away", 500.0),
+        "leave": bh.LeaveLoop("away", 250.0),
         "track": bh.TrackFront(None, 1.0, _NoReturnBand(), None),
         "plan": bh.FollowPlan(route, None),
     }

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..errors import InputError
 from . import waypoints
 from .msgs import from_plain
 from .profiles import BUILT_IN, DEFAULT_PROFILE, SIDECAR_TOPIC, VehicleProfile, load_profile
@@ -29,7 +30,7 @@ from .profiles import BUILT_IN, DEFAULT_PROFILE, SIDECAR_TOPIC, VehicleProfile, 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
-class BagError(ValueError):
+class BagError(InputError):
     """A bag that cannot be read or written as the vehicle's topics; the message names the file."""
 
 

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field, replace
 from functools import cache
 from pathlib import Path
 
+from ..errors import InputError
+
 HEADER_ROS1 = "std_msgs/Header header"
 
 # the .msg texts, each from the repository and commit named beside it (comments kept as there)
@@ -168,7 +170,7 @@ class VehicleProfile:
         return _typestore(self.ros == 1, tuple(sorted(self.definitions.items())))
 
 
-class ProfileError(ValueError):
+class ProfileError(InputError):
     """A vehicle profile that cannot be used; the message names the profile (or its file) and the field."""
 
 

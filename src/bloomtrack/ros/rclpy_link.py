@@ -14,6 +14,7 @@ import importlib
 import threading
 import time
 
+from ..errors import InputError
 from .profiles import DEFAULT_PROFILE, VehicleProfile, load_profile
 from .transport import Callback, LinkError
 
@@ -55,7 +56,7 @@ def to_message(cls, data: dict):
     fields = cls.get_fields_and_field_types()
     for name, value in (data or {}).items():
         if name not in fields:
-            raise ValueError(f"{cls.__module__}.{cls.__name__} has no field {name!r}; fields: {', '.join(fields)}")
+            raise InputError(f"{cls.__module__}.{cls.__name__} has no field {name!r}; fields: {', '.join(fields)}")
         ftype = fields[name]
         current = getattr(msg, name)
         if hasattr(current, "get_fields_and_field_types"):

@@ -14,6 +14,8 @@ from __future__ import annotations
 import json
 import threading
 
+from ..errors import InputError
+
 
 def normalised_type(msgtype: str) -> str:
     """'pkg/Name' (ROS 1's form) or 'pkg/msg/Name' -> 'pkg/msg/Name'."""
@@ -101,7 +103,7 @@ class RosbridgeServer:
                 try:
                     op = json.loads(text)
                     if not isinstance(op, dict):
-                        raise ValueError("not a JSON object")
+                        raise InputError("not a JSON object")
                 except ValueError as exc:  # a client that misbehaves gets told, and the server carries on
                     status(f"not a rosbridge message: {exc}", None)
                     continue

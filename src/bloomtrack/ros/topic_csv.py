@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..errors import InputError
 from ..geo import metres_per_degree_at
 from ..logschema import PHASE
 from ..missionlog import log_meta, read_log
@@ -38,7 +39,7 @@ TOPICS = {
 }
 
 
-class ReplayError(ValueError):
+class ReplayError(InputError):
     """Recorded data that cannot be replayed; the message names the file and what is wrong."""
 
 

@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
+from ..errors import InputError
 from .msgs import from_plain, to_plain
 from .profiles import DEFAULT_PROFILE, VehicleProfile, load_profile
 
@@ -146,7 +147,7 @@ class ZenohTransport:
         import zenoh
 
         if distro not in DISTROS:
-            raise ValueError(f"distro {distro!r}: expected one of {', '.join(DISTROS)}")
+            raise InputError(f"distro {distro!r}: expected one of {', '.join(DISTROS)}")
         self.profile = load_profile(profile) if isinstance(profile, str) else profile
         self.namespace = namespace if namespace is not None else self.profile.namespace
         self.domain_id, self.node_name, self.distro = domain_id, node_name, distro

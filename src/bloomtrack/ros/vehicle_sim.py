@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..errors import InputError
 from . import waypoints
 from .msgs import stamp, stamp_s
 from .profiles import DEFAULT_PROFILE, VehicleProfile, load_profile
@@ -285,7 +286,7 @@ def loopback_pair(kind: str, port: int = 0, profile: VehicleProfile | str = DEFA
         return RosbridgeServerTransport(server, profile), lambda: RosbridgeTransport(
             "127.0.0.1", server.port, profile=profile
         )
-    raise ValueError(f"transport {kind!r}: expected zenoh or rosbridge")
+    raise InputError(f"transport {kind!r}: expected zenoh or rosbridge")
 
 
 def rehearse(

@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..errors import InputError
 from . import _auv_kernels as _k
 from ._auv_kernels import RHO
 
@@ -102,7 +103,7 @@ class AUV3DOF:
         self, params: AUVParams, xy, heading_rad: float, speed_m_s: float = 1.0, substep_hz: float = 20.0
     ) -> None:
         if substep_hz < 10:
-            raise ValueError(f"substep_hz must be >= 10; got {substep_hz}")
+            raise InputError(f"substep_hz must be >= 10; got {substep_hz}")
         self.p = params
         self.speed_setpoint = float(speed_m_s)
         self.substep_hz = float(substep_hz)
@@ -244,7 +245,7 @@ def pack_params(p: AUVParams, auv: AUV3DOF) -> np.ndarray:
     P[_k.DRAG_K] = -0.5 * RHO * auv.S * auv.CD0  # quadratic axial drag 1/2 rho S CD_0 u|u|
     P[_k.T_SURGE], P[_k.T_SWAY], P[_k.T_YAW] = p.T_surge_s, p.T_sway_s, p.T_yaw_s
     if p.actuator not in ("rudder", "thrust_vector"):
-        raise ValueError(f"AUVParams.actuator must be 'rudder' or 'thrust_vector'; got {p.actuator!r}")
+        raise InputError(f"AUVParams.actuator must be 'rudder' or 'thrust_vector'; got {p.actuator!r}")
     P[_k.THRUST_VECTOR] = float(p.actuator == "thrust_vector")
     P[_k.RUDDER_Q] = 0.5 * RHO * p.rudder_area_m2 * p.rudder_cl  # times U_r^2: the rudder's lift per rad
     P[_k.DELTA_MAX] = p.delta_max_rad

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from ..errors import InputError
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -30,7 +32,7 @@ class KinematicVehicle:
         self, xy, heading_rad: float, speed_m_s: float = 1.0, max_turn_rate_rad_s: float | None = None
     ) -> None:
         if speed_m_s < 0:
-            raise ValueError(f"speed_m_s must be >= 0; got {speed_m_s}")
+            raise InputError(f"speed_m_s must be >= 0; got {speed_m_s}")
         self.x, self.y = (float(v) for v in np.asarray(xy, dtype=float).reshape(2))
         self.heading = float(heading_rad)
         self.speed_m_s = float(speed_m_s)
