@@ -200,7 +200,7 @@ class Console:
             from .foxglove_stream import plan_geojson
 
             front_at = None
-            if hasattr(self.world, "set_time"):  # a moving front: the stream sends it again every front step
+            if self.world.changes_in_time:  # a moving front: the stream sends it again every front step
                 front_at = partial(front_of_time, self.world, self.layers.level)
             self.foxglove.begin(
                 mcap, cfg.data.day, plan_geojson(cfg), self.layers.front, front_at, cfg.environment.field_front_step_s
@@ -396,7 +396,7 @@ async def front_geojson(request: Request):
         level = _query_number(request, "level", 1e-6, 1e4, "a chlorophyll level in mg m-3, in (0, 10000]")
     except MissionConfigError as exc:
         return _error(422, str(exc))
-    moving = t is not None and hasattr(console.world, "set_time")
+    moving = t is not None and console.world.changes_in_time
     if not moving and level in (None, console.layers.level):
         return JSONResponse(console.layers.front)
     level = console.layers.level if level is None else level
