@@ -1012,3 +1012,83 @@ def test_the_track_coloured_by_measured_against_the_satellite_prior(browser, ser
     finally:
         page.close()
         console.stop_all()
+
+
+def _gdal_chart(path: Path, west: float, south: float, east: float, north: float, size=(300, 150)) -> Path:
+    """A north-up RGB chart in EPSG:4326 written by GDAL (rasterio), with GDAL's own world file beside it."""
+    import rasterio
+    from rasterio.transform import from_bounds
+
+    w, h = size
+    rgb = np.zeros((3, h, w), dtype=np.uint8)
+    rgb[0] = np.linspace(0, 255, w, dtype=np.uint8)[None, :]  # a gradient, so that it is an image
+    rgb[2] = 180
+    with rasterio.open(
+        path, "w", driver="PNG", width=w, height=h, count=3, dtype="uint8", crs="EPSG:4326",
+        transform=from_bounds(west, south, east, north, w, h), WORLDFILE="YES",
+    ) as dst:  # fmt: skip
+        dst.write(rgb)
+    return path
+
+
+def test_an_offline_base_map_is_placed_by_its_world_file(tmp_path):
+    """console.basemap reads the world file GDAL writes beside a PNG (rasterio, WORLDFILE=YES): the image's bounds
+    are GDAL's to 1e-9 deg.  A rotated image, one in metres, one without a world file and a JPEG named .png are
+    refused, naming the file and what was expected."""
+    from bloomtrack.console.basemap import BaseMapError, load_base_map
+
+    chart = _gdal_chart(tmp_path / "chart.png", 21.30, 61.45, 21.60, 61.60)
+    world = next(p for p in tmp_path.iterdir() if p.suffix.lower() in (".pgw", ".wld", ".pngw"))  # GDAL's name
+    bm = load_base_map(chart)
+    assert bm.media_type == "image/png" and bm.data == chart.read_bytes()
+    np.testing.assert_allclose(np.array(bm.bounds), [[61.45, 21.30], [61.60, 21.60]], atol=1e-9)
+    lines = world.read_text().split()
+    world.write_text("\n".join([lines[0], "0.0001", *lines[2:]]))  # D: rotated
+    with pytest.raises(BaseMapError, match=f"{world.name}.*rotated"):
+        load_base_map(chart)
+    world.write_text("\n".join(["30.0", "0", "0", "-30.0", "250000.0", "6820000.0"]))  # metres (UTM)
+    with pytest.raises(BaseMapError, match="not lon/lat degrees.*EPSG:4326"):
+        load_base_map(chart)
+    world.unlink()
+    with pytest.raises(BaseMapError, match="no world file beside it"):
+        load_base_map(chart)
+    from PIL import Image
+
+    Image.new("RGB", (4, 4)).save(tmp_path / "photo.png", format="JPEG")
+    with pytest.raises(BaseMapError, match="a JPEG image named .png"):
+        load_base_map(tmp_path / "photo.png")
+
+
+def test_the_base_map_lies_under_the_data_in_the_page(browser, server, console, tmp_path):
+    """With a base map, the page draws it (loaded from /api/basemap, in a pane under the data's layers, where its
+    world file puts it) and lists it in the layer switch; without one it asks for none."""
+    from bloomtrack.console.basemap import load_base_map
+
+    (s, w), (n, e) = console.layers.bounds
+    chart = _gdal_chart(tmp_path / "coast.png", w - 0.1, s - 0.05, e + 0.1, n + 0.05)
+    console.base_map = load_base_map(chart)
+    try:
+        page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+        try:
+            wait_for(lambda: page.evaluate("bloomtrack.baseMap && bloomtrack.baseMap.getElement().complete"),
+                     what="the base map's image")  # fmt: skip
+            got = page.evaluate(
+                """(() => { const img = bloomtrack.baseMap.getElement(); const b = bloomtrack.baseMap.getBounds();
+                    return [img.naturalWidth, img.naturalHeight, img.src, getComputedStyle(img.parentElement).zIndex,
+                            b.getSouth(), b.getWest(), b.getNorth(), b.getEast()]; })()"""
+            )
+            assert got[:2] == [300, 150] and got[2].endswith("/api/basemap"), got
+            assert int(got[3]) < 400  # below Leaflet's overlay pane (400): under the data's image and lines
+            np.testing.assert_allclose(got[4:], [s - 0.05, w - 0.1, n + 0.05, e + 0.1], atol=1e-9)
+            page.hover(".leaflet-control-layers")
+            assert "base map: coast.png (offline)" in page.inner_text(".leaflet-control-layers")
+            assert not errors, errors
+        finally:
+            page.close()
+    finally:
+        console.base_map = None
+    page, errors = open_page(browser, f"{server.url}/?token={TOKEN}")
+    try:
+        assert page.evaluate("bloomtrack.baseMap === undefined") and not errors, errors
+    finally:
+        page.close()

@@ -169,5 +169,8 @@ def mission_config(config: Path | None, out: Path, overrides: list[str], plan: P
 
 CONFIG = typer.Argument(None, help="mission TOML; none: the built-in synthetic scenario")
 SET = typer.Option([], "--set", metavar="SECTION.KEY=VALUE", help="a config setting, repeatable (TOML values)")
+BASE_MAP = typer.Option(
+    None, "--base-map", help="an offline chart under the console's map: a PNG or JPEG in lon/lat with its world file"
+)
 DATA_DIR = typer.Option(None, "--data-dir", help="where the config's data file names are")
 PLAN = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) merged over the config")

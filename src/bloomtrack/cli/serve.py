@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from ..errors import InputError
 from .common import (
+    BASE_MAP,
     CONFIG,
     DATA_DIR,
     SET,
@@ -44,6 +44,7 @@ def serve(
         max=65535,
         help="also stream missions to Foxglove on a WebSocket at PORT, and to MCAP",
     ),
+    base_map: Path | None = BASE_MAP,
     foxglove_host: str = typer.Option(
         "127.0.0.1",
         "--foxglove-host",
@@ -52,20 +53,13 @@ def serve(
 ) -> None:
     """The operator console: plan, run (x1 to x1000), watch and replay missions in the browser."""
     require_extra("console", "serve")
-    import secrets
 
     import uvicorn
 
-    from ..console.app import LOOPBACK, build_console, create_app
+    from ..console.app import LOOPBACK, access_token, build_console, create_app
     from ..outputs import check_output_dir
 
-    if no_token and token:
-        raise InputError("--token and --no-token: give one of them")
-    if no_token and host not in LOOPBACK:
-        raise InputError(f"--host {host} with --no-token: a console reachable from other machines needs a token")
-    if token is not None and len(token) < 16:
-        raise InputError("--token: at least 16 characters")
-    access = None if no_token else (token or secrets.token_urlsafe(24))
+    access = access_token(token, no_token, host)
     check_output_dir(out)
     cfg = mission_config(config, out, overrides, plan)
     say("loading the world, its layers and the kernel ...")
@@ -76,6 +70,7 @@ def serve(
         token=access,
         log_dirs=list(logs),
         progress=lambda k, n, r: say(f"  kernel start {k}/{n}: nll {r.nll:.2f}"),
+        base_map=base_map,
     )
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
     if port == 0:  # any free port: chosen here, so the URL printed is the one served

@@ -11,6 +11,7 @@ import typer
 
 from ..errors import InputError
 from .common import (
+    BASE_MAP,
     CONFIG,
     DATA_DIR,
     PLAN,
@@ -127,6 +128,7 @@ def bridge_cmd(
         None, "--console", min=0, max=65535, help="serve the operator console on 127.0.0.1:PORT, showing this mission"
     ),
     token: str | None = typer.Option(None, "--token", help="the console's access token (default: a random one)"),
+    base_map: Path | None = BASE_MAP,
     console_linger: float = typer.Option(
         math.inf, "--console-linger", min=0.0, help="s the console stays up after the mission (default: until Ctrl-C)"
     ),
@@ -138,21 +140,22 @@ def bridge_cmd(
     from ..outputs import check_output_dir
     from ..ros.bridge import run_bridge
 
-    if token is not None and len(token) < 16:
-        raise InputError("--token: at least 16 characters")
+    access = None
+    if console_port is not None:
+        from ..console.app import access_token
+
+        access = access_token(token)
     check_output_dir(out)
     cfg = mission_config(config, out, overrides, plan)
     vehicle = _profile(cfg, profile)
     con = None
     if console_port is not None:
-        import secrets
-
         from ..console.app import build_console
 
         say("console: loading the world, its layers and the kernel ...")
         con = build_console(
-            cfg, out / "console", data_dir=data_dir, token=token or secrets.token_urlsafe(24), log_dirs=[out]
-        )
+            cfg, out / "console", data_dir=data_dir, token=access, log_dirs=[out], base_map=base_map
+        )  # fmt: skip
     link = _open_link(transport, endpoint, vehicle, namespace, cfg.link.distro, vehicle_side=False)
     say(
         f"bridge: {transport} at {endpoint or 'the ROS 2 domain'}, vehicle profile {vehicle.name} "

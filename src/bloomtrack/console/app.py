@@ -59,6 +59,7 @@ class Console:
     log_dirs: list[Path] = field(default_factory=list)  # recorded logs to offer for replay
     foxglove: object | None = None  # a foxglove_stream.FoxgloveStream: missions also go to Foxglove
     prior: object | None = None  # the previous days' mean (a Field): the live bloom map's prior mean
+    base_map: object | None = None  # a basemap.BaseMap: an offline chart under the data's layers
     sessions: dict = field(default_factory=dict)
     bloom_maps: dict = field(default_factory=dict)  # session name -> console.bloom.SessionBloomMap
     _bloom_renders: dict = field(default_factory=dict)  # (session, layer) -> (records seen, bytes)
@@ -338,6 +339,9 @@ async def info(request: Request):
             "speedup": {"min": MIN_SPEEDUP, "max": MAX_SPEEDUP},
             "control": _may_control(console, request) is None,
             "token_required": console.token is not None,
+            "base_map": None
+            if console.base_map is None
+            else {"name": console.base_map.name, "bounds": console.base_map.bounds},
             # a front that moves (a drift, a tide, interpolated images): the page fetches it this often
             "front_step_s": console.cfg.environment.field_front_step_s if console.world.changes_in_time else None,
             # the vehicle's health limits: the battery budget (Wh; none: no budget) and the fix age that aborts
@@ -348,6 +352,13 @@ async def info(request: Request):
             },
         }
     )
+
+
+async def base_map(request: Request):
+    bm = request.app.state.console.base_map
+    if bm is None:
+        return _error(404, "no base map: bloomtrack serve --base-map IMAGE (a PNG or JPEG with its world file)")
+    return Response(bm.data, media_type=bm.media_type, headers={"Cache-Control": "max-age=3600"})
 
 
 async def layer_png(request: Request):
@@ -619,6 +630,7 @@ def create_app(console: Console, host: str = "127.0.0.1") -> Starlette:
         Route("/", index),
         Route("/api/info", info),
         Route("/api/layer/{day}.png", layer_png),
+        Route("/api/basemap", base_map),
         Route("/api/front.geojson", front_geojson),
         Route("/api/coastline.geojson", coastline_geojson),
         Route("/api/plan/validate", plan_validate, methods=["POST"]),
@@ -672,6 +684,22 @@ class ServerThread:
         self.thread.join(15.0)
 
 
+def access_token(token: str | None, no_token: bool = False, host: str = "127.0.0.1") -> str | None:
+    """The console's access token: the one given (16 characters at least), none with no_token (on loopback only),
+    else a random one."""
+    import secrets
+
+    if no_token and token:
+        raise MissionConfigError("--token and --no-token: give one of them")
+    if no_token and host not in LOOPBACK:
+        raise MissionConfigError(
+            f"--host {host} with --no-token: a console reachable from other machines needs a token"
+        )
+    if token is not None and len(token) < 16:
+        raise MissionConfigError("--token: at least 16 characters")
+    return None if no_token else (token or secrets.token_urlsafe(24))
+
+
 def build_console(
     cfg: MissionConfig,
     out: Path,
@@ -680,16 +708,20 @@ def build_console(
     token: str | None = None,
     log_dirs: list[Path] | None = None,
     progress=None,
+    base_map: Path | None = None,
 ) -> Console:
-    """Load the world, its layers and the kernel (trained once, here, when the config names none)."""
+    """Load the world, its layers and the kernel (trained once, here, when the config names none); base_map: an
+    offline chart (console.basemap: a PNG or JPEG in lon/lat with its world file) under the layers."""
     from ..data.loader import open_chlorophyll
     from ..mission.assembly import kernel_for
     from ..mission.pipeline import load_world, resolve
     from ..mission.worlds import prior_mean
     from ..outputs import check_output_dir
+    from .basemap import load_base_map
     from .layers import build_layers
 
     out = check_output_dir(out)
+    chart = load_base_map(base_map) if base_map is not None else None  # a bad image fails before the world loads
     if cfg.trial.enabled:
         raise MissionConfigError("the console runs simulated missions on a map: trial.enabled must be false")
     world = load_world(cfg, data_dir)
@@ -705,5 +737,6 @@ def build_console(
     )  # fmt: skip
     prior = prior_mean(cfg, data_dir, world)  # the live bloom map's prior (None: no earlier day in the file)
     return Console(
-        cfg, world, layers, kernel, out, data_dir=data_dir, token=token, log_dirs=list(log_dirs or []), prior=prior
-    )
+        cfg, world, layers, kernel, out, data_dir=data_dir, token=token, log_dirs=list(log_dirs or []), prior=prior,
+        base_map=chart,
+    )  # fmt: skip

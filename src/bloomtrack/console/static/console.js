@@ -117,6 +117,13 @@ async function initMap() {
     days[d === info.mission_day ? `${d} (mission day)` : d] = L.imageOverlay(`/api/layer/${d}.png`, info.bounds, { interactive: false });
   }
   days[`${info.mission_day} (mission day)`].addTo(map);
+  // an offline chart (bloomtrack serve --base-map): under the data's layers, in a pane of its own
+  const charts = {};
+  if (info.base_map) {
+    map.createPane("basemap").style.zIndex = 150;
+    S.baseMap = L.imageOverlay("/api/basemap", info.base_map.bounds, { interactive: false, pane: "basemap" }).addTo(map);
+    charts[`base map: ${info.base_map.name} (offline)`] = S.baseMap;
+  }
   const front = await (await fetch("/api/front.geojson")).json();
   const frontLayer = L.geoJSON(front, { style: { color: "#e6194b", weight: 2.5 }, interactive: false }).addTo(map);
   S.frontLayer = frontLayer;
@@ -150,6 +157,7 @@ async function initMap() {
   };
   for (const k of ["mean", "std"]) S.bloom[k].on("load", () => { S.bloom.loaded[k] += 1; });
   L.control.layers(days, {
+    ...charts,
     "front (δref)": frontLayer, "coastline (the data's land mask)": S.coastline, "lon/lat grid": grid, "track": S.track,
     "arrows: gradient estimate, true gradient, seek, follow (see the legend)": arrows,
     "bloom map: prior + samples (posterior mean)": S.bloom.mean,
