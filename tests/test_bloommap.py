@@ -119,18 +119,33 @@ def test_a_paper_mission_s_bloom_map_beats_the_prior_and_opens_in_netcdf4(tmp_pa
         assert 0 < float(std.min()) < float(std.max()) <= np.sqrt(84.8) + 1e-6  # knows where it has been
 
 
-def test_a_field_trial_log_is_refused_by_name(tmp_path):
+def test_a_field_trial_s_bloom_map_lies_on_the_map_where_its_virtual_bloom_is(tmp_path):
+    """A field trial (configs/field_trial.toml: the map shrunk 100 times, placed at sea): its bloom map is built
+    on the map, each sample where the virtual sensor read it (the trial's coordinate chain), with the log's kernel
+    scaled back to the map's metres; the samples' map positions hold the values the sensor read there, and the
+    posterior is nearer the mission day's map than the prior alone."""
+    from bloomtrack.mission.bloom import mapper_for_log, write_bloom_map
+    from bloomtrack.missionlog import log_meta, read_log
+
     runner = CliRunner()
     out = tmp_path / "trial"
     r = runner.invoke(
         app,
         [
             "mission", str(ROOT / "configs" / "field_trial.toml"), "-o", str(out), "--data-dir", str(REAL_DATA_DIR),
-            "--set", "limits.max_time_s=60", "--set", "data.kernel=pori_2021-04-17_olci300m",  # no training
+            "--set", "data.kernel=pori_2021-04-17_olci300m",  # no training
         ],
     )  # fmt: skip
     assert r.exit_code == 0, r.output
-    assert "No bloom map: " in (out / "report.md").read_text() and not (out / "bloom_map.nc").exists()
-    r = runner.invoke(app, ["bloom-map", str(out / "log")])
-    assert r.exit_code != 0
-    assert "field trials" in r.output and str(out / "log") in r.output
+    report = (out / "report.md").read_text()
+    assert (out / "bloom_map.nc").exists() and "![bloom map](bloom_map.png)" in report, report
+    mapper, ds, truth, lon, lat = mapper_for_log(out / "log", REAL_DATA_DIR)
+    # on the map: the sample positions read the map as the virtual sensor did (the log's true chlorophyll there)
+    np.testing.assert_allclose(truth.value_lonlat(lon, lat), ds["chl_true"].values, rtol=1e-9, atol=1e-9)
+    (w, e), (s, n) = (float(lon.min()), float(lon.max())), (float(lat.min()), float(lat.max()))
+    assert 20.6 < w < e < 21.8 and 61.35 < s < n < 62.1  # the 17 April map's box, not the trial's sea area
+    logged = log_meta(read_log(out / "log"))["kernel"]["lengthscales_m"]
+    assert max(mapper.kernel.lengthscales) > 50 * max(logged)  # the trial's kernel, back at the map's scale
+    w = write_bloom_map(out / "log", tmp_path / "again.nc", REAL_DATA_DIR)
+    assert w.bloom_map.n_samples == int(np.isfinite(ds["chl_measured"].values).sum())
+    assert w.error.n_cells > 0 and w.error.rms_posterior < w.error.rms_prior, w.error

@@ -16,7 +16,7 @@ from bloomtrack.mission.config import load_config
 from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.bags import BagError, export_bag, read_bag
-from bloomtrack.ros.profiles import BUILT_IN
+from bloomtrack.ros.profiles import BUILT_IN, KINDS_HEALTH
 from bloomtrack.ros.topic_csv import read_topic
 from bloomtrack.ros.waypoints import smarc_bt_accepts, utm_zone
 from conftest import LOW_RES_KERNEL
@@ -101,7 +101,7 @@ def test_bag_topics_and_types_are_the_vehicles(trial, tmp_path, profile):
             to_plain(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages() if c.topic.endswith("wp")
         ]
     for kind, (_, msgtype) in vehicle.topics.items():
-        if kind == "wp_ack":
+        if kind == "wp_ack" or kind in KINDS_HEALTH:  # the vehicle's own depth and battery: a log does not keep them
             continue
         assert types[vehicle.topic(kind)] == msgtype, kind
     assert wps and all(59 < wp["lat"] < 60 for wp in wps)  # the trial is at Djuro

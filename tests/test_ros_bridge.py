@@ -333,7 +333,7 @@ def bridged_console(cfg, tmp_path, log_dirs=(), **vehicle_kw):
     from bloomtrack.ros.vehicle_sim import VehicleSim, loopback_pair
 
     con = build_console(cfg, tmp_path / "console", data_dir=REAL_DATA_DIR, token=BRIDGE_TOKEN, log_dirs=list(log_dirs))
-    vehicle_side, bridge_side = loopback_pair("zenoh")
+    vehicle_side, bridge_side = loopback_pair("zenoh", profile=cfg.link.profile)
     bridge_t = bridge_side()
     sim = VehicleSim(cfg, con.world, vehicle_side, speedup=SPEEDUP, **vehicle_kw)
     vehicle = threading.Thread(target=sim.run, name="vehicle-sim", daemon=True)
@@ -359,13 +359,17 @@ def bridged_console(cfg, tmp_path, log_dirs=(), **vehicle_kw):
 @pytest.mark.slow
 def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_path):
     """The bridge as the console's live session, in Chromium: the page follows it (no truth, the vehicle's
-    pace); the operator's delta_ref reaches the tracker core over the vehicle's link and is logged."""
+    pace; a smarc2 vehicle's depth and battery in the state table); the operator's delta_ref reaches the tracker
+    core over the vehicle's link and is logged."""
     import httpx
 
     from bloomtrack.console.session import RECORD_FIELDS
 
     cfg, _ = pure
-    cfg = cfg.set({"limits.max_time_s": 120.0, "data.kernel": str(OLCI_KERNEL_FILE)})
+    cfg = cfg.set(
+        {"limits.max_time_s": 120.0, "data.kernel": str(OLCI_KERNEL_FILE), "link.profile": "smarc2",
+         "limits.energy_wh": 500.0}
+    )  # fmt: skip
     token = BRIDGE_TOKEN
     with bridged_console(cfg, tmp_path, log_dirs=[tmp_path]) as (con, base, session):
         page, errors = open_page(browser, f"{base}/?token={token}")  # it follows the running mission
@@ -373,6 +377,9 @@ def test_the_console_shows_and_commands_a_bridged_mission(pure, browser, tmp_pat
         # the state panel follows the session's status, which may come after the first records
         wait_for(lambda: "live (bridge)" in page.locator("#state").inner_text(), what="the live state in the page")
         assert "the vehicle's pace" in page.locator("#state").inner_text()
+        state = page.locator("#state").inner_text()  # smarc/depth and smarc/battery_percent, as the vehicle gave them
+        assert re.search(r"depth \(vehicle\)\s+0\.0 m", state), state
+        assert re.search(r"battery \(vehicle\)\s+(99|100) %", state), state
         assert page.locator("#set-speedup").is_disabled()
         api = httpx.Client(base_url=base, headers={"X-Bloomtrack-Token": token}, timeout=10.0)
         status = next(s for s in api.get("/api/sessions").json()["sessions"] if s["name"] == "bridge")

@@ -40,8 +40,10 @@ from ros2.rosbridge_server_rs import bridge_with_a_vehicle, serving
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDUP = 20.0
+# the first 300 s of the paper's mission on smarc2 (whose vehicle gives its depth and, with a budget, its battery)
+PAPER_300S = ["limits.max_time_s=300.0", "link.profile=smarc2", "limits.energy_wh=500.0"]
 STANDARD = {  # what the SMaRC types and the vehicle's other topics use, from ROS 2's own packages
-    "std_msgs": ["Header", "Bool"],
+    "std_msgs": ["Header", "Bool", "Float32"],
     "builtin_interfaces": ["Time"],
     "sensor_msgs": ["NavSatFix", "NavSatStatus"],
     "geometry_msgs": ["PoseStamped", "Pose", "Point", "Quaternion"],
@@ -91,7 +93,7 @@ class SdkTransport:
         # the SDK registers a type's message class but not its nested types': register every type used, the
         # nested ones first (its register_message_type, with the .msg texts)
         session = zenoh_ros2_sdk.ZenohSession.get_instance("127.0.0.1", port)
-        order = ["builtin_interfaces/msg/Time", "std_msgs/msg/Header", "std_msgs/msg/Bool"]
+        order = ["builtin_interfaces/msg/Time", "std_msgs/msg/Header", "std_msgs/msg/Bool", "std_msgs/msg/Float32"]
         order += [f"geometry_msgs/msg/{n}" for n in ("Point", "Quaternion", "Pose", "PoseStamped")]
         order += ["sensor_msgs/msg/NavSatStatus", "sensor_msgs/msg/NavSatFix", *profile.definitions]
         for msgtype in order:
@@ -146,9 +148,17 @@ class SdkTransport:
 @pytest.fixture(scope="module")
 def pure_300s(tmp_path_factory):
     """The first 300 s of the paper mission (profile smarc2) as the pure simulation flies it, and its config."""
-    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0", "link.profile=smarc2"])
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", PAPER_300S)
     out = tmp_path_factory.mktemp("pure")
     return cfg, read_log(run_pipeline(cfg, out, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL).mission.logdir)
+
+
+def assert_the_vehicles_health_came(stats, steps: int) -> None:
+    """smarc2's smarc/depth and smarc/battery_percent (std_msgs/Float32, a message each a step) reached the
+    bridge (all but the last one or two, which can come after it stopped listening): the surface vehicle's 0 m,
+    and its battery after 300 s at 25 W of 500 Wh (99.6 %)."""
+    assert min(stats.received["depth"], stats.received["battery"]) >= steps - 2, stats.received
+    assert stats.depth_m == 0.0 and 99.5 < stats.battery_percent < 99.7, (stats.depth_m, stats.battery_percent)
 
 
 def track_difference_m(track, pure) -> tuple[int, float]:
@@ -197,6 +207,7 @@ def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messa
     assert vehicle.end_reason == "the tracker ended the mission (enable = false)"
     assert vehicle.rejected == 0 and link.stats.sent >= live.steps - 3
     assert link.stats.received["chlorophyll_sampling"] == len(vehicle.track)
+    assert_the_vehicles_health_came(link.stats, len(vehicle.track))
     n, d_max = track_difference_m(vehicle.track, pure)
     assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m"
     # the live log: a step per sample, and a silence tick where a sample came over 2 s of mission time late (0.1 s
@@ -245,9 +256,6 @@ def dds_env() -> dict:
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
         "FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "ros2" / "fastdds_loopback.xml"),
     }
-
-
-PAPER_300S = ["limits.max_time_s=300.0", "link.profile=smarc2"]
 
 
 def rclpy_vehicle_argv(out: Path) -> list:
@@ -343,6 +351,7 @@ def test_the_bridge_flies_the_mission_through_rosbridge_server_rs_to_an_rclpy_ve
     assert code == 0, out
     assert live.end_reason == "time limit reached (limits.max_time_s = 300)", live.end_reason
     assert bridged.stats.received["chlorophyll_sampling"] >= 299
+    assert_the_vehicles_health_came(bridged.stats, 299)
     check_the_rclpy_vehicles_flight(tmp_path, read_log(tmp_path / "bridge" / "log"), pure)
     # a type the server cannot load: its status error, which roslibpy itself drops, is the link's one line
     topics = dict(BUILT_IN["smarc2"].topics) | {"wp": ("smarc_bt/live_wp/wp", "nonexistent_msgs/msg/Nope")}

@@ -330,7 +330,8 @@ class MissionSession:
 
 
 def link_counters(stats) -> dict | None:
-    """A live link's counters for the page: messages in by topic, waypoints out, gradients out, outages."""
+    """A live link's counters for the page: messages in by topic, waypoints out, gradients out, outages; the
+    vehicle's last depth (m) and battery (%) where its profile has them (None: it gives none)."""
     if stats is None:
         return None
     return {
@@ -338,6 +339,8 @@ def link_counters(stats) -> dict | None:
         "waypoints_sent": stats.sent,
         "gradients_sent": stats.gradients,
         "outages": len(stats.outages or []),
+        "depth_m": stats.depth_m,
+        "battery_percent": stats.battery_percent,
     }
 
 

@@ -204,10 +204,10 @@ def prior_knowledge(cfg: MissionConfig, data_dir: Path | None, world) -> Prior:
 
 
 def prior_mean(cfg: MissionConfig, data_dir: Path | None, world) -> Field | None:
-    """The previous days' mean (chlorophyll, mg m-3) as a Field of the world's frame and land: the bloom map's
-    prior mean.  None without an earlier day in data.world."""
+    """The previous days' mean (chlorophyll, mg m-3) as a Field of the map's frame and land (world.source_map: a
+    field trial's map, far from the trial): the bloom map's prior mean.  None without an earlier day in data.world."""
     mean = _previous_days_mean(cfg, data_dir)
     if mean is None:
         return None
-    base = world.base
+    base = world.source_map
     return Field(mean, frame=base.frame, land_mask=base.land_mask, interpolation=base.interpolation)

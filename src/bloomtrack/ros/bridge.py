@@ -3,7 +3,8 @@
 `BridgeLink` is a `mission.live.VehicleLink` over a `Transport` (Zenoh or rosbridge), with the topics and types
 of the transport's vehicle profile (profiles.py).  In: the chlorophyll samples (a Sample at the sample's
 position), `core/gps` (a Fix; a NavSatFix with status < 0 is no fix), `algae_tracking/lat_lon_offset`
-(virtual = GPS - offset, the paper's trial set-up; zero by default).  The vehicle's topics carry no heading,
+(virtual = GPS - offset, the paper's trial set-up; zero by default); where the profile has them, the vehicle's
+depth and battery (kept in LinkStats for the console's health table).  The vehicle's topics carry no heading,
 so dead reckoning between fixes runs on the course and speed last commanded.  Mission time is the header
 stamp minus the first stamp seen; between messages it runs on at `clock_rate` (the vehicle's time per wall
 second: 1 at sea, the speed-up of a simulator).  Out, per decision: `smarc_bt/live_wp/enable` (true) then
@@ -36,6 +37,7 @@ from ..mission.core import Decision
 from ..mission.messages import Attitude, Fix, Sample, WaypointAck
 from . import waypoints
 from .msgs import stamp, stamp_s
+from .profiles import KINDS_HEALTH
 from .transport import LinkError
 
 
@@ -48,6 +50,8 @@ class LinkStats:
     last_gradient: dict | None = None
     last_waypoint: dict | None = None
     outages: list | None = None  # (start s, end s, samples missed, waypoints sent into it) of each outage
+    depth_m: float | None = None  # the vehicle's last depth and battery, where its profile has them (KINDS_HEALTH)
+    battery_percent: float | None = None
 
 
 class BridgeLink:
@@ -86,6 +90,7 @@ class BridgeLink:
         self._attitude: Attitude | None = None
         self._zone: tuple[int, bool] | None = None  # the UTM zone of the vehicle's first position
         inputs = ("chlorophyll_sampling", "gps", "lat_lon_offset") + (("wp_ack",) if self.profile.acknowledges else ())
+        inputs += tuple(k for k in KINDS_HEALTH if k in self.profile.topics)  # for the console: the core needs none
         self.stats = LinkStats(received=dict.fromkeys(inputs, 0), latency_s=[], outages=[])
         self._gradient_fields = {f for f, _ in self.profile.typestore().fielddefs[self.profile.msgtype("gradient")][1]}
         for kind in inputs:
@@ -174,6 +179,13 @@ class BridgeLink:
             return item[1]
         wall, kind, msg = item
         self.stats.received[kind] += 1
+        if kind in KINDS_HEALTH:  # std_msgs/Float32 (no header): the last value, for the console's health table
+            value = float(msg.get("data", math.nan))
+            if kind == "depth":
+                self.stats.depth_m = value
+            else:
+                self.stats.battery_percent = value
+            return None
         if kind == "lat_lon_offset":
             p = msg.get("position", {})
             self.offset = (float(p.get("longitude", 0.0)), float(p.get("latitude", 0.0)))

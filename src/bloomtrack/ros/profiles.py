@@ -15,7 +15,8 @@ Built in (`[link] profile`):
   `theta`, smarc_bt/GotoWaypoint (adds `arrival_heading`, `use_heading`, `name`) filled in lat/lon, which
   smarc_bt's A_ReadWaypoint converts to UTM itself.
 - "smarc2": SMaRC's ROS 2 stack (smarc2): smarc_mission_msgs/msg/GotoWaypoint in lat/lon; the algae topics
-  as in smarc-ros1 (smarc2 defines none of its own).
+  as in smarc-ros1 (smarc2 defines none of its own); the vehicle's depth and battery (smarc_msgs/msg/Topics:
+  `smarc/depth`, `smarc/battery_percent`, std_msgs/Float32) for the console's health table.
 A user's own profile is a TOML file with the same fields (`load_profile(path)`); see docs.
 """
 
@@ -111,7 +112,12 @@ string name
 SIDECAR_TOPIC = ("/bloomtrack/replay_toml", "std_msgs/msg/String")  # the replay geometry, as text
 KINDS_IN = ("chlorophyll_sampling", "gps", "lat_lon_offset")  # what a bridge reads from the vehicle
 KINDS_OUT = ("wp_enable", "wp", "vp", "gradient")  # what it sends
-KINDS = ("chlorophyll_sampling", "gps", "lat_lon_offset", "dr", "gradient", "vp", "wp", "wp_enable", "wp_ack")
+# the vehicle's health, where its profile has the topics (smarc2's smarc_msgs/Topics: DEPTH_TOPIC,
+# BATTERY_PERCENT_TOPIC): read by a bridge for the console, not by the tracker
+KINDS_HEALTH = ("depth", "battery")
+KINDS = (
+    "chlorophyll_sampling", "gps", "lat_lon_offset", "dr", "gradient", "vp", "wp", "wp_enable", "wp_ack", *KINDS_HEALTH,
+)  # fmt: skip
 WAYPOINT_FRAMES = ("latlon", "utm")
 
 
@@ -206,6 +212,17 @@ def _common(sample_topic: str, gradient_text: str, wp_type: str, wp_text: str) -
     return topics, definitions
 
 
+def _with_health(common: tuple[dict, dict]) -> tuple[dict, dict]:
+    """smarc2's health topics added (smarc-project/smarc2 messages/smarc_msgs/msg/Topics.msg: DEPTH_TOPIC,
+    BATTERY_PERCENT_TOPIC, both float32)."""
+    topics, definitions = common
+    health = {
+        "depth": ("smarc/depth", "std_msgs/msg/Float32"),
+        "battery": ("smarc/battery_percent", "std_msgs/msg/Float32"),
+    }
+    return topics | health, definitions
+
+
 # z: at the surface (depth control to 0 m); speed: the commanded speed (SPEED_CONTROL_SPEED = 2)
 SURFACE_AT_SPEED = {"goal_tolerance": 1.0, "z_control_mode": 1, "travel_depth": 0.0, "speed_control_mode": 2}
 
@@ -236,11 +253,13 @@ BUILT_IN = {
     "smarc2": VehicleProfile(
         "smarc2",
         2,
-        *_common(
-            "algae_tracking/measurement",
-            ALGAE_FRONT_GRADIENT_2023,
-            "smarc_mission_msgs/msg/GotoWaypoint",
-            GOTO_WAYPOINT_BT.rstrip("\n"),
+        *_with_health(
+            _common(
+                "algae_tracking/measurement",
+                ALGAE_FRONT_GRADIENT_2023,
+                "smarc_mission_msgs/msg/GotoWaypoint",
+                GOTO_WAYPOINT_BT.rstrip("\n"),
+            )
         ),
         waypoint_frame="latlon",
         wp_fields=SURFACE_AT_SPEED,

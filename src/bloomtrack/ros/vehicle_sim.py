@@ -32,7 +32,7 @@ import pandas as pd
 from ..errors import InputError
 from . import waypoints
 from .msgs import stamp, stamp_s
-from .profiles import DEFAULT_PROFILE, VehicleProfile, load_profile
+from .profiles import DEFAULT_PROFILE, KINDS_HEALTH, VehicleProfile, load_profile
 from .rosbridge_server import RosbridgeServer
 
 
@@ -130,7 +130,14 @@ class VehicleSim:
         self.rejected = 0
         transport.subscribe("wp", self._on_wp)
         transport.subscribe("wp_enable", self._on_enable)
-        for kind in ("lat_lon_offset", "gps", "chlorophyll_sampling") + (("wp_ack",) if self.acknowledges else ()):
+        # the health topics its profile has: depth (0 m: the simulated vehicle is at the surface) and the battery
+        # left of limits.energy_wh (limits.power_w at the speed flown; none without a budget)
+        has = transport.profile.topics
+        self.health = [k for k in KINDS_HEALTH if k in has and (k != "battery" or cfg.limits.energy_wh)]
+        self.energy_wh = 0.0
+        for kind in ("lat_lon_offset", "gps", "chlorophyll_sampling", *self.health) + (
+            ("wp_ack",) if self.acknowledges else ()
+        ):
             transport.advertise(kind)
 
     def _silent(self, t: float) -> bool:
@@ -207,6 +214,10 @@ class VehicleSim:
                         "position": {"latitude": self.offset[1], "longitude": self.offset[0]},
                     },
                 )
+                for kind in self.health:  # before the sample: the bridge has them when the step comes
+                    if not self._muted(kind, t):
+                        left = 100.0 * (1.0 - self.energy_wh / cfg.limits.energy_wh) if kind == "battery" else 0.0
+                        self.transport.publish(kind, {"data": max(left, 0.0)})
                 if fix is not None and not self._muted("gps", t):
                     lon, lat = world.frame.to_lonlat_scalar(*fix)
                     gps = {"header": self._header(t, "gps"), "status": {"status": 0, "service": 1}}
@@ -249,6 +260,7 @@ class VehicleSim:
                 end = "the tracker ended the mission (enable = false)"
                 break
             veh.step(dt, course, self.current(cfg.environment, t), speed)
+            self.energy_wh += cfg.limits.power_w(speed) * dt / 3600.0
             left = due - time.monotonic()
             if left > 0:
                 time.sleep(left)

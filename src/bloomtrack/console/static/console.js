@@ -644,11 +644,18 @@ function healthRows(last) {
 }
 
 // a live link's counters (a bridge): messages in by topic, waypoints and gradients out, outages
-function linkRows(link) {
+function linkRows(link, last) {
   if (!link) return [];
   const inn = Object.entries(link.received).map(([k, n]) => `${k} ${n}`).join(", ");
-  return [["link in", inn], ["link out", `${link.waypoints_sent} waypoints, ${link.gradients_sent} gradients`],
+  const rows = [["link in", inn], ["link out", `${link.waypoints_sent} waypoints, ${link.gradients_sent} gradients`],
     ["link outages", String(link.outages)]];
+  // the vehicle's own health topics, where its profile has them (smarc2: smarc/depth, smarc/battery_percent)
+  if (link.depth_m !== null && link.depth_m !== undefined) rows.unshift(["depth (vehicle)", `${link.depth_m.toFixed(1)} m`]);
+  if (link.battery_percent !== null && link.battery_percent !== undefined) {
+    rows.unshift(["battery (vehicle)", `${link.battery_percent.toFixed(0)} %`]);
+    if (last && link.battery_percent < 20) healthAlarm("battery", last, `the vehicle's battery at ${link.battery_percent.toFixed(0)} %`);
+  }
+  return rows;
 }
 
 // the vehicle's link, when the console rides on a bridge: the bridge ticks on through a silence (records
@@ -791,7 +798,7 @@ function render() {
     ["chlorophyll", last && last[F.chl_measured] !== null ? `${last[F.chl_measured].toFixed(3)} mg m-3` : "—"],
     ["δref", last && last[F.delta_ref] !== null ? last[F.delta_ref] : "—"],
     ...healthRows(last),
-    ...linkRows(st.link),
+    ...linkRows(st.link, last),
   ];
   if (S.info.control) $("set-speedup").disabled = !!st.live;  // a live vehicle sets its own pace
   renderVehicleLink(st, last);
