@@ -337,6 +337,7 @@ def test_remote_scheduler_on_localhost(tmp_path):
         assert r.exit_code == 0, r.output
         assert (out / "gradient_error_vs_noise.png").exists() and (out / "summary.csv").exists()
         assert "warning: only 1 run(s) behind the" in " ".join(r.output.split())  # one seed: no interval at all
+        assert "how the runs ended" in r.output and (out / "ends.csv").exists()
     finally:
         for p in (worker, sched):
             p.terminate()
@@ -345,3 +346,31 @@ def test_remote_scheduler_on_localhost(tmp_path):
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_the_report_counts_how_the_runs_ended():
+    """sweep_report.how_runs_ended: per noise level and estimator, the runs that reached their plan's end, that
+    circled a closed contour (the no-progress abort), aborted otherwise, left the data or failed."""
+    import pandas as pd
+
+    from bloomtrack.analysis.sweep_report import ENDS, how_runs_ended
+
+    df = pd.DataFrame(
+        {
+            "noise_std": [0.01, 0.01, 0.05, 0.05, 0.05, 0.05],
+            "estimator": ["gp", "gp", "gp", "lsq", "lsq", "lsq"],
+            "status": ["ok", "ok", "error", "ok", "left_data", "ok"],
+            "end_reason": [
+                "reached limits.max_lat = 61.64",
+                "abort: no progress: back at the same spot for the 3rd time in 1800 s (circling)",
+                None,
+                "abort: energy budget spent",
+                "left the data (land or off the grid)",
+                "time limit reached (limits.max_time_s = 86400)",
+            ],
+        }
+    )
+    got = how_runs_ended(df)
+    assert list(got.columns) == ["noise_std", "estimator", *ENDS]
+    table = {(r.noise_std, r.estimator): tuple(int(r[e]) for e in ENDS) for _, r in got.iterrows()}
+    assert table == {(0.01, "gp"): (1, 1, 0, 0, 0), (0.05, "gp"): (0, 0, 0, 0, 1), (0.05, "lsq"): (1, 0, 1, 1, 0)}

@@ -36,6 +36,34 @@ def summarise(df: pd.DataFrame, metrics=("tracking_rms", "gradient_median_rad"))
     return pd.DataFrame(rows).sort_values(["noise_std", "estimator"]).reset_index(drop=True)
 
 
+ENDS = ("planned end", "circling", "other abort", "left the data", "error")
+
+
+def end_of_run(status: str, end_reason: str) -> str:
+    """How a run ended (one of ENDS): its plan's end (a limit of time or latitude, the plan done), circling a
+    closed contour (the no-progress abort), another abort, off the data, or an error of the run."""
+    if status == "error":
+        return "error"
+    if status == "left_data" or end_reason.startswith("left the data"):
+        return "left the data"
+    if end_reason.startswith("abort: no progress"):
+        return "circling"
+    if end_reason.startswith("abort"):
+        return "other abort"
+    return "planned end"
+
+
+def how_runs_ended(df: pd.DataFrame) -> pd.DataFrame:
+    """Per noise level and estimator, how many runs ended in each of ENDS."""
+    reasons = df["end_reason"].fillna("") if "end_reason" in df else pd.Series("", index=df.index)
+    ends = [end_of_run(s, str(r)) for s, r in zip(df["status"], reasons)]
+    counts = pd.crosstab([df["noise_std"], df["estimator"]], pd.Categorical(ends, categories=ENDS), dropna=False)
+    counts = counts.reindex(columns=list(ENDS), fill_value=0)
+    counts = counts[counts.sum(axis=1) > 0]  # the (noise, estimator) pairs the sweep ran
+    counts.columns.name = None
+    return counts.reset_index()
+
+
 def compare_gp_lsq(df: pd.DataFrame, metric: str = "gradient_median_rad") -> pd.DataFrame:
     """Per noise level: is GP's metric lower than LSQ's with 95 % confidence (one-sided Welch t-test)?"""
     from scipy import stats
@@ -62,7 +90,7 @@ def compare_gp_lsq(df: pd.DataFrame, metric: str = "gradient_median_rad") -> pd.
 
 
 def write_study_report(results: str | Path) -> dict:
-    """summary.csv, gp_vs_lsq.csv and the two figures of a sweep folder; returns its tables as text
+    """summary.csv, gp_vs_lsq.csv, ends.csv and the two figures of a sweep folder; returns its tables as text
     ({"tables": [(title, header, rows)], "not_ok": [...], "warnings": [...], "written": [paths]})."""
     results = Path(results)
     df = collect(results)
@@ -107,6 +135,16 @@ def write_study_report(results: str | Path) -> dict:
                 ],
             )
         )
+    ended = how_runs_ended(df)
+    ended.to_csv(results / "ends.csv", index=False)
+    written.append(results / "ends.csv")
+    tables.append(
+        (
+            "how the runs ended",
+            ("noise", "estimator", *ENDS),
+            [(f"{r['noise_std']:g}", r["estimator"], *(str(int(r[e])) for e in ENDS)) for _, r in ended.iterrows()],
+        )
+    )
     bad = df[df["status"] != "ok"]
     written += list(plot_sweep(summary, results).values())
     few = summary[summary["runs"] < FEW_SEEDS]
@@ -115,6 +153,12 @@ def write_study_report(results: str | Path) -> dict:
         f"of so few seeds is too wide to compare (or none with one); use --seeds {FEW_SEEDS + 2} or more"
         for _, r in few.iterrows()
     ]
+    circling = int(ended["circling"].sum())
+    if circling:
+        warnings.append(
+            f"{circling} run(s) ended circling a closed contour (the no-progress abort, after limits.loop_escapes "
+            "loops left): their metrics are of a mission cut short"
+        )
     return {
         "tables": tables,
         "not_ok": [f"{r.run_id} ({r.status})" for r in bad.itertuples()],
