@@ -206,6 +206,9 @@ def for_display(end_action: str) -> py_trees.behaviour.Behaviour:
     from types import SimpleNamespace
 
     from . import behaviours as bh
+    from .config import ControlConfig
+
+    ctl = ControlConfig()  # the defaults
 
     route = SimpleNamespace(waypoints=[])  # a route of no waypoints (only EndOfPlan's return leg touches it)
     none = lambda: (0, "")  # noqa: E731
@@ -214,7 +217,7 @@ def for_display(end_action: str) -> py_trees.behaviour.Behaviour:
         "end": bh.Surface("end", none),
         "hold": bh.Hold("hold"),
         "idle": bh.Hold("idle"),
-        "leave": bh.LeaveLoop("away", 250.0),
+        "leave": bh.LeaveLoop(ctl.leave_loop, ctl.leave_loop_m),
         "track": bh.TrackFront(None, 1.0, _NoReturnBand(), None),
         "plan": bh.FollowPlan(route, None),
     }
