@@ -371,3 +371,36 @@ def test_a_mission_on_the_interpolated_images(real_files, tmp_path):
     trial = load_config(ROOT / "configs" / "field_trial.toml", ["environment.field_images=interpolated"])
     with pytest.raises(MissionConfigError, match="field_images"):
         load_world(trial, REAL_DATA_DIR)
+
+
+def test_every_world_answers_the_whole_world_protocol(olci_16_17):
+    """field.Field, trial.ScaledMapWorld, moving.MovingWorld and moving.ImageSeriesWorld each answer everything
+    world.World asks (a driver asks no hasattr): what they are (field_trial, changes_in_time, drifts), their base
+    and source map, copy and set_time, and the truth of rows at their own times, which for a frozen world is the
+    frozen answer and for a drifting one the base's at the row's water position."""
+    from bloomtrack.moving import ImageSeriesWorld
+    from bloomtrack.trial import ScaledMapWorld
+    from bloomtrack.world import World
+
+    f16, f17 = olci_16_17
+    trial = ScaledMapWorld(f17, 100.0, (21.0, 61.55), (18.3, 59.3), (18.31, 59.31))
+    moving = MovingWorld(f17, (0.1, 0.0))
+    series = ImageSeriesWorld([f16, f17], [0.0, 86_400.0])
+    kinds = {f17: (False, False, False), trial: (True, False, False), moving: (False, True, True),
+             series: (False, True, False)}  # fmt: skip
+    pts = np.array([[0.0, 0.0], [500.0, -300.0]])
+    t = np.array([0.0, 3600.0])
+    for world, (field_trial, changes, drifts) in kinds.items():
+        assert isinstance(world, World), type(world)
+        assert (world.field_trial, world.changes_in_time, world.drifts) == (field_trial, changes, drifts)
+        assert (world.copy() is world) == (not changes)  # a frozen world is its own view
+        world.set_time(0.0)
+        assert world.value_at_times(pts, t).shape == (2,) and world.gradient_at_times(pts, t).shape == (2, 2)
+        assert world.distance_to_front_at_times(pts, t, 7.45).shape == (2,)
+        if not changes:
+            np.testing.assert_array_equal(world.value_at_times(pts, t), world.value(pts))
+            np.testing.assert_array_equal(world.lagrangian(pts, t), pts)
+    assert trial.source_map is f17 and trial.base is trial and f17.source_map is f17.base is f17
+    assert moving.base is f17 and moving.source_map is f17 and series.base is series
+    np.testing.assert_allclose(moving.lagrangian(pts, t), pts - [[0.0, 0.0], [360.0, 0.0]])
+    np.testing.assert_array_equal(moving.value_at_times(pts, t), f17.value(pts - [[0.0, 0.0], [360.0, 0.0]]))
