@@ -260,3 +260,18 @@ def test_a_valueerror_that_is_not_bloomtracks_is_a_bug_with_its_traceback(tmp_pa
     r = runner.invoke(app, ["mission", "-o", str(tmp_path / "out")])
     assert r.exit_code != 2 and isinstance(r.exception, ValueError), r.output
     assert "error: operands" not in r.output
+
+
+@pytest.mark.parametrize(
+    "argv, named",
+    [
+        (["sweep", "--noise", "abc"], "--noise 'abc'"),
+        (["train", "--data", "finland_forecast_14_04_17_04.nc", "--day", "2021-13-40"], "the mission day '2021-13-40'"),
+        (["data", "plot", "finland_ocean_color_14_04_17_04.nc", "--time", "yesterday"], "time 'yesterday'"),
+        (["replay", str(ROOT / "examples" / "trial" / "ros"), "--origin", "21,x"], "--origin '21,x'"),
+    ],
+)
+def test_bad_numbers_and_days_on_the_command_line_are_one_line(argv, named, tmp_path):
+    """Values the command line parses (numbers, days) are bloomtrack's input errors, named, not the traceback of
+    the parser underneath (numpy's datetime64, float())."""
+    _one_line_error(runner.invoke(app, [*argv, "-o", str(tmp_path / "out")]), named)

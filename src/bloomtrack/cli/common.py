@@ -66,6 +66,20 @@ def fail(exc: BaseException) -> None:
     raise typer.Exit(code=2)
 
 
+def numbers(option: str, text: str, wants: str, count: int | None = None) -> tuple[float, ...]:
+    """An option's comma-separated finite numbers ("61.5,21.0"), `count` of them if given; else an InputError
+    naming the option, its text and what it wants."""
+    import math
+
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        values = ()
+    if not values or (count is not None and len(values) != count) or not all(map(math.isfinite, values)):
+        raise InputError(f"{option} {text!r}: expected {wants}")
+    return values
+
+
 def table(title: str, header, rows) -> None:
     """An aligned plain-text table."""
     rows = [tuple(str(c) for c in r) for r in rows]

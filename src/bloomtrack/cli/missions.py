@@ -19,6 +19,7 @@ from .common import (
     fail,
     metrics_table,
     mission_config,
+    numbers,
     require_extra,
     say,
     table,
@@ -234,10 +235,10 @@ def sweep(
     from ..mission.pipeline import load_world
 
     try:
-        noise_levels = [float(v) for v in noise.split(",") if v.strip()]
+        noise_levels = list(numbers("--noise", noise, "sensor noise levels in mg m-3, e.g. 0.001,0.01,0.1"))
         kinds = [e.strip() for e in estimators.split(",") if e.strip()]
-        if not noise_levels or any(k not in ("gp", "lsq") for k in kinds):
-            raise InputError(f"--estimators must be gp and/or lsq (got {kinds}); --noise needs numbers (got {noise!r})")
+        if not kinds or any(k not in ("gp", "lsq") for k in kinds):
+            raise InputError(f"--estimators must be gp and/or lsq (got {kinds})")
         duration_s = parse_duration(duration)
         cfg = mission_config(config, out, overrides, None)
         world = load_world(cfg, data_dir)

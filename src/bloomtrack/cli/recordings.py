@@ -6,12 +6,12 @@ from pathlib import Path
 
 import typer
 
-from ..errors import InputError
 from .common import (
     DATA_DIR,
     app,
     command,
     metrics_table,
+    numbers,
     say,
     table,
 )
@@ -80,9 +80,7 @@ def replay_cmd(
 
     org = None
     if origin:
-        org = tuple(float(v) for v in origin.split(","))
-        if len(org) != 2:
-            raise InputError(f"--origin {origin!r}: expected lon,lat")
+        org = numbers("--origin", origin, "lon,lat", count=2)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         metrics = replay(

@@ -19,6 +19,7 @@ from .common import (
     app,
     command,
     mission_config,
+    numbers,
     require_extra,
     say,
 )
@@ -273,11 +274,7 @@ def _intervals(option: str, texts: list[str]) -> list[tuple[float, float]]:
     """Repeated T0,T1 options as (t0, t1) pairs of mission time."""
     out = []
     for text in texts:
-        parts = text.split(",")
-        try:
-            t0, t1 = (float(v) for v in parts)
-        except ValueError:
-            raise InputError(f"{option} {text!r}: expected T0,T1 in s of mission time") from None
+        t0, t1 = numbers(option, text, "T0,T1 in s of mission time", count=2)
         if not t0 < t1:
             raise InputError(f"{option} {text!r}: expected T0 < T1")
         out.append((t0, t1))

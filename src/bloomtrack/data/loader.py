@@ -234,14 +234,23 @@ def _select_bbox(da: xr.DataArray, bbox: Sequence[float], where: str) -> xr.Data
     return out
 
 
+def parse_day(text, where: str = "day") -> np.datetime64:
+    """A calendar day ("2021-04-17", or a time stamp that day) as numpy's datetime64[D]; a DataError naming where
+    it came from and what is wanted, not numpy's parser's message."""
+    try:
+        return np.datetime64(text, "D")
+    except ValueError:
+        raise DataError(f"{where} {str(text)!r}: expected a date as YYYY-MM-DD (e.g. 2021-04-17)") from None
+
+
 def _select_time(da: xr.DataArray, time, where: str) -> xr.DataArray:
     days = da["time"].values.astype("datetime64[D]")
     if isinstance(time, (tuple, list)) and len(time) == 2:
-        start, end = (np.datetime64(t, "D") for t in time)
+        start, end = (parse_day(t, f"{where}: time") for t in time)
         keep = (days >= start) & (days <= end)
         label = f"{start}..{end}"
     else:
-        day = np.datetime64(time, "D")
+        day = parse_day(time, f"{where}: time")
         keep = days == day
         label = str(day)
     if not keep.any():

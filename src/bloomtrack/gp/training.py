@@ -342,8 +342,10 @@ def training_days(
     Cells are drawn without replacement within a day and, as far as the grid allows, not reused
     across days (the paper's non-overlapping sub-datasets).  Returns (days, frame, day labels).
     """
+    from ..data.loader import parse_day
+
     day_stamps = da["time"].values.astype("datetime64[D]")
-    mission = np.datetime64(mission_day, "D")
+    mission = parse_day(mission_day, f"{da.attrs.get('source_file', 'data')}: the mission day")
     earlier = np.flatnonzero(day_stamps < mission)
     if len(earlier) < days_before:
         raise InputError(
@@ -439,9 +441,12 @@ def time_scale_cells(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(X (n, 2) m, Y (days, n), day times (s)) for fit_time_scale: n random cells with a value on every
     one of the days_before days before mission_day (the same cells each day, so the days can be compared)."""
+    from ..data.loader import parse_day
+
     stamps = da["time"].values
-    earlier = np.flatnonzero(stamps.astype("datetime64[D]") < np.datetime64(mission_day, "D"))[-days_before:]
     source = da.attrs.get("source_file", "data")
+    earlier = np.flatnonzero(stamps.astype("datetime64[D]") < parse_day(mission_day, f"{source}: the mission day"))
+    earlier = earlier[-days_before:]
     if earlier.size < 2:
         raise InputError(f"{source}: the time scale needs 2 or more days before {mission_day}")
     values = da.values[earlier].reshape(earlier.size, -1).astype(float)
