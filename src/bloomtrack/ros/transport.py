@@ -274,6 +274,9 @@ class RosbridgeTransport:
             self.ros.run(timeout=timeout_s)
         except Exception as exc:
             raise LinkError(f"rosbridge at ws://{host}:{port}: no connection ({type(exc).__name__}: {exc})") from None
+        # a second connection in this process (the reactor already running) can be ready before the line above
+        # registered for it: the protocol at hand gets the handler too (roslibpy's on_ready: now, or when ready)
+        self.ros.factory.on_ready(self._handle_status_on)
         self._topics: dict = {}
 
     def _handle_status_on(self, proto) -> None:
