@@ -42,6 +42,25 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def assert_flies_the_simulations_track(track, pure: tuple) -> str:
+    """The vehicle flew the pure simulation's track (at least 300 steps): within 0.15 m up to the first step whose
+    waypoint came later than the step's wall time (the track's `unanswered`), and within 1.5 steps' run after it.
+    A late waypoint is a loaded machine's timing, not the link's content: the vehicle, as a real one does, flies on
+    with the waypoint it has, one step's run (speed x dt) at most on the old course.  Most steps come in time (how
+    many is a wall-clock figure of a shared machine: benchmarks/bench_bridge.py measures it).  `pure` is (config,
+    the pure simulation's log); returns the figures, for a failure's message."""
+    cfg, log = pure
+    n = min(len(track), log.sizes["obs"])
+    d = np.hypot(track["x"].values[:n] - log["x"].values[:n], track["y"].values[:n] - log["y"].values[:n])
+    late = np.flatnonzero(track["unanswered"].values[:n])
+    in_time = n if late.size == 0 else late[0] + 1  # the position after a late step is the first that can differ
+    said = f"{n} steps, {late.size} late (first {late[:1]}), up to {d.max():.3f} m apart"
+    assert n >= 300 and late.size <= 0.5 * n, said
+    assert d[:in_time].max() < 0.15, said
+    assert d.max() < 0.15 + 1.5 * cfg.vehicle.speed_m_s * cfg.dt_s, said
+    return said
+
+
 def central_difference_gradient(value, pts: np.ndarray, h_m: float) -> np.ndarray:
     """(n, 2) east/north central differences of value(points) at pts, step h_m: the check on exact gradients."""
     dx, dy = np.array([h_m, 0.0]), np.array([0.0, h_m])

@@ -19,7 +19,16 @@ from bloomtrack.mission.pipeline import run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.transport import ZenohTransport, dds_type_name
 from bloomtrack.ros.vehicle_sim import rehearse
-from conftest import OLCI_KERNEL, OLCI_KERNEL_FILE, REAL_DATA_DIR, free_port, open_page, records, wait_for
+from conftest import (
+    OLCI_KERNEL,
+    OLCI_KERNEL_FILE,
+    REAL_DATA_DIR,
+    assert_flies_the_simulations_track,
+    free_port,
+    open_page,
+    records,
+    wait_for,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDUP = 20.0
@@ -53,9 +62,8 @@ def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, profile,
     # of wall at x20: a loaded machine's hiccup, met by the live driver's fault handling)
     ticks = int(np.isnan(log["chl_measured"].values).sum())
     assert ticks <= 3 and live.steps - ticks == sim_log.sizes["obs"] == len(vehicle.track)
-    # the same track as the pure simulation, well within GPS noise (the first step or two may answer late)
-    d = np.hypot(vehicle.track["x"] - sim_log["x"].values, vehicle.track["y"] - sim_log["y"].values)
-    assert d.max() < 0.5, f"track differs by up to {d.max():.2f} m"
+    # the same track as the pure simulation (a waypoint that came late, a loaded machine's hiccup: within a step's run)
+    assert_flies_the_simulations_track(vehicle.track, pure)
     # how many steps the waypoint came later than the step's 50 ms of wall time (vehicle.waited_steps) and the
     # latency are wall-clock figures of a shared machine: benchmarks/bench_bridge.py measures them, not this test
     # (rosbridge under load: 56 late steps of 301 in one CI run, with the track still the simulation's)

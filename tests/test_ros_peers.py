@@ -35,7 +35,7 @@ from bloomtrack.mission.pipeline import load_world, run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.msgs import from_plain, to_plain
 from bloomtrack.ros.profiles import BUILT_IN
-from conftest import OLCI_KERNEL, REAL_DATA_DIR, free_port
+from conftest import OLCI_KERNEL, REAL_DATA_DIR, assert_flies_the_simulations_track, free_port
 from ros2.rosbridge_server_rs import bridge_with_a_vehicle, serving
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,13 +161,6 @@ def assert_the_vehicles_health_came(stats, steps: int) -> None:
     assert stats.depth_m == 0.0 and 99.5 < stats.battery_percent < 99.7, (stats.depth_m, stats.battery_percent)
 
 
-def track_difference_m(track, pure) -> tuple[int, float]:
-    """(steps compared, the largest distance in m) between a vehicle's track and the pure simulation's."""
-    n = min(len(track), pure.sizes["obs"])
-    d = np.hypot(track["x"].values[:n] - pure["x"].values[:n], track["y"].values[:n] - pure["y"].values[:n])
-    return n, float(d.max())
-
-
 @pytest.mark.slow
 def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messages, pure_300s, tmp_path):
     """The SDK computes its own RIHS01 hashes from the .msg texts: were bloomtrack's keys (rosbags' hashes) not
@@ -177,7 +170,7 @@ def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messa
     from bloomtrack.ros.vehicle_sim import VehicleSim
     from bloomtrack.ros.waypoints import smarc_bt_accepts, utm_zone
 
-    cfg, pure = pure_300s
+    cfg, _ = pure_300s
     port = free_port()
     bridge_t = ZenohTransport(f"tcp/127.0.0.1:{port}", listen=True, profile="smarc2")
     vehicle_t = SdkTransport(port, BUILT_IN["smarc2"], sdk_messages)
@@ -208,8 +201,7 @@ def test_a_vehicle_on_zenoh_ros2_sdk_flies_the_mission_with_the_bridge(sdk_messa
     assert vehicle.rejected == 0 and link.stats.sent >= live.steps - 3
     assert link.stats.received["chlorophyll_sampling"] == len(vehicle.track)
     assert_the_vehicles_health_came(link.stats, len(vehicle.track))
-    n, d_max = track_difference_m(vehicle.track, pure)
-    assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m"
+    assert_flies_the_simulations_track(vehicle.track, pure_300s)
     # the live log: a step per sample, and a silence tick where a sample came over 2 s of mission time late (0.1 s
     # of wall at x20: a loaded machine's hiccup); time never runs back (a sample after its tick is stepped at the
     # tick's time); every step had its fix; the last waypoint is one smarc_bt takes, in the profile's frame
@@ -264,14 +256,15 @@ def rclpy_vehicle_argv(out: Path) -> list:
     return [ros2_python(), script, ROOT / "configs" / "paper_mission.toml", REAL_DATA_DIR, out, SPEEDUP, *PAPER_300S]
 
 
-def check_the_rclpy_vehicles_flight(out: Path, live, pure) -> None:
-    """What the rclpy vehicle saw and flew (its vehicle.json and track): the pure simulation's track within
-    0.15 m, no waypoint dropped by smarc_bt's rule, and every waypoint as rclpy read it off the wire with frame
-    latlon, a unit quaternion and a position in the mission area."""
+def check_the_rclpy_vehicles_flight(out: Path, live, pure_300s) -> None:
+    """What the rclpy vehicle saw and flew (its vehicle.json and track): the pure simulation's track (as
+    assert_flies_the_simulations_track checks it), no waypoint dropped by smarc_bt's rule, and every waypoint as
+    rclpy read it off the wire with frame latlon, a unit quaternion and a position in the mission area."""
     seen = json.loads((out / "vehicle.json").read_text())
     assert seen["end_reason"] == "the tracker ended the mission (enable = false)" and seen["rejected"] == 0
-    n, d_max = track_difference_m(pd.read_csv(out / "vehicle_track.csv"), pure)
-    assert n >= 300 and d_max < 0.15, f"track differs by up to {d_max:.3f} m ({seen['waited']} steps late)"
+    track = pd.read_csv(out / "vehicle_track.csv")
+    said = assert_flies_the_simulations_track(track, pure_300s)
+    assert seen["waited"] == int(track["unanswered"].sum()), said
     wps = seen["waypoints"]
     assert len(wps) >= live.sizes["obs"] - 3, (len(wps), live.sizes["obs"])
     assert {w["frame_id"] for w in wps} == {"latlon"}
@@ -286,7 +279,7 @@ def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(
     two processes on Fast DDS (loopback only), with SMaRC's own types as ROS 2's generators build them from the
     profile's .msg texts: the track is the pure simulation's, and every waypoint, read off the wire as rclpy's
     message object, is one smarc_bt takes (frame latlon, a unit quaternion)."""
-    _, pure = pure_300s
+
     config = ROOT / "configs" / "paper_mission.toml"
     bridge_argv = [ros2_python().parent / "bloomtrack", "bridge", config, "--transport", "rclpy"]
     bridge_argv += ["--data-dir", REAL_DATA_DIR, "--clock-rate", SPEEDUP, "--max-wall", 90, "-o", tmp_path / "bridge"]
@@ -316,7 +309,7 @@ def test_a_vehicle_as_an_rclpy_node_flies_the_mission_with_the_bridge_over_dds(
     assert bridge.returncode == 0, "".join(lines)
     live = read_log(tmp_path / "bridge" / "log")
     assert live.attrs["end_reason"] == "time limit reached (limits.max_time_s = 300)"
-    check_the_rclpy_vehicles_flight(tmp_path, live, pure)
+    check_the_rclpy_vehicles_flight(tmp_path, live, pure_300s)
     # the hash ROS 2's own generator gave the built type is the one bloomtrack's Zenoh keys carry
     description = json.loads((smarc2_types / "share" / "smarc_msgs" / "msg" / "ChlorophyllSample.json").read_text())
     assert description["type_hashes"][0]["hash_string"] == (
@@ -341,7 +334,7 @@ def test_the_bridge_flies_the_mission_through_rosbridge_server_rs_to_an_rclpy_ve
     track is the pure simulation's; then a type the server cannot load ends the link in one line, the server's."""
     from bloomtrack.ros.transport import LinkError, RosbridgeTransport
 
-    cfg, pure = pure_300s
+    cfg, _ = pure_300s
     port, log = rosbridge_server_rs
     live, bridged, code, out = bridge_with_a_vehicle(
         cfg, RosbridgeTransport("127.0.0.1", port, profile="smarc2"), tmp_path / "bridge",
@@ -352,7 +345,7 @@ def test_the_bridge_flies_the_mission_through_rosbridge_server_rs_to_an_rclpy_ve
     assert live.end_reason == "time limit reached (limits.max_time_s = 300)", live.end_reason
     assert bridged.stats.received["chlorophyll_sampling"] >= 299
     assert_the_vehicles_health_came(bridged.stats, 299)
-    check_the_rclpy_vehicles_flight(tmp_path, read_log(tmp_path / "bridge" / "log"), pure)
+    check_the_rclpy_vehicles_flight(tmp_path, read_log(tmp_path / "bridge" / "log"), pure_300s)
     # a type the server cannot load: its status error, which roslibpy itself drops, is the link's one line
     topics = dict(BUILT_IN["smarc2"].topics) | {"wp": ("smarc_bt/live_wp/wp", "nonexistent_msgs/msg/Nope")}
     wrong = replace(BUILT_IN["smarc2"], topics=topics)
