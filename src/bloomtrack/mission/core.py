@@ -481,6 +481,99 @@ def _finite_positive(value, name: str) -> float:
 
 
 # ------------------------------------------------------------------------------------------ the core
+class WaypointAcks:
+    """A live vehicle's waypoint acknowledgements: the newest waypoint it took, the newest sent, a warning given.
+    A vehicle that never acknowledges (a simulation, SAM's recorded topics) is never overdue."""
+
+    def __init__(self) -> None:
+        self.acked_t: float | None = None
+        self.sent_t: float | None = None
+        self.warned = False
+
+    def took(self, wp_t: float) -> None:
+        self.acked_t = wp_t if self.acked_t is None else max(self.acked_t, wp_t)
+
+    def unacknowledged_s(self, t: float) -> float:
+        """How long the vehicle has left waypoints unacknowledged: since the newest one it took, while a
+        newer one is out (0 when it never acknowledged any)."""
+        if self.acked_t is None or self.sent_t is None or self.sent_t <= self.acked_t:
+            return 0.0
+        return t - self.acked_t
+
+    def change(self, t: float) -> tuple[int, str] | None:
+        """A warning once unacknowledged waypoints pass WP_ACK_WARN_S, and a note when acks come back."""
+        age = self.unacknowledged_s(t)
+        if age > WP_ACK_WARN_S and not self.warned:
+            self.warned = True
+            return REASON.waypoints_unacknowledged, f"waypoints not acknowledged for {age:.0f} s: still sending"
+        if age <= WP_ACK_WARN_S and self.warned:
+            self.warned = False
+            return REASON.waypoints_acknowledged_again, "the vehicle acknowledges waypoints again"
+        return None
+
+
+class GradientFilter:
+    """The gradient filter on each step's estimate: the Kalman filter (control.gradient_filter = "kalman", with
+    the kernel's increments and the estimator's gradient covariance), or the paper's low-pass (eq. 14)."""
+
+    def __init__(self, ctl, covariance=None, kernel=None) -> None:
+        self.kalman = None
+        self.lowpass = LowPassGradient(ctl.gradient_alpha)
+        if ctl.gradient_filter == "kalman":
+            if kernel is None:
+                raise MissionConfigError("control.gradient_filter = 'kalman' needs the field's kernel (its increments)")
+            self.kalman = GradientKalman(kernel.variance, kernel.lengthscales, ctl.kalman_inflation)
+        self._covariance = covariance  # () -> the estimate's (var gx, cov, var gy)
+        self._last_xy: tuple[float, float] | None = None
+
+    def update(self, x: float, y: float, gx: float, gy: float) -> tuple[float, float]:
+        if self.kalman is not None:
+            last = self._last_xy
+            ds = 0.0 if last is None else math.hypot(x - last[0], y - last[1])
+            self._last_xy = (x, y)
+            return self.kalman.update_xy(gx, gy, self._covariance(), ds)
+        return self.lowpass.update_xy(gx, gy)
+
+
+class SeekSetup(NamedTuple):
+    """How the mission starts (seek_setup): its route, the previous days' knowledge the seek uses, the first
+    course."""
+
+    route: Route
+    prior_field: object  # the previous days' smoothed log mean whose gradient the seek follows, or None
+    prior_from_start: bool  # plan.seek = "prior_gradient": that gradient from the start
+    late_s: float | None  # plan.seek_prior_gradient_after_s while a prior_front seek's switch is pending
+    heading0: float  # the first course, math convention rad
+    guided: bool  # a seek with prior knowledge (a prior front's point or the prior field)
+
+
+def seek_setup(cfg: MissionConfig, frame: LocalFrame, prior, start_xy: tuple[float, float]) -> SeekSetup:
+    """The route from the plan (waypoints, or the start bearing), toward the prior front's nearest point when the
+    plan has no waypoints and plan.seek = "prior_front"; the prior field for the "prior_gradient"/"prior_front"
+    seeks (from the start, or from the prior front's point on when the front was not met before it)."""
+    sx, sy = start_xy
+    wps = [tuple(float(v) for v in frame.to_xy(lon, lat)) for lon, lat in cfg.plan.waypoints]
+    target = None
+    front = getattr(prior, "front", None)
+    if not wps and cfg.plan.seek == "prior_front" and front:
+        verts = np.vstack([np.asarray(line, dtype=float) for line in front])
+        k = int(np.argmin(np.hypot(verts[:, 0] - sx, verts[:, 1] - sy)))
+        target = (float(verts[k, 0]), float(verts[k, 1]))
+    route = Route(
+        wps, bearing_to_math_rad(cfg.start.bearing_deg), cfg.plan.waypoint_radius_m, target, cfg.plan.seek_radius_m
+    )
+    seeks_prior = cfg.plan.seek in ("prior_gradient", "prior_front")
+    prior_field = getattr(prior, "field", None) if not wps and seeks_prior else None
+    from_start = cfg.plan.seek == "prior_gradient"
+    late_s = cfg.plan.seek_prior_gradient_after_s if prior_field is not None and not from_start else None
+    heading0 = (
+        route.course(sx, sy)[0]
+        if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
+        else route.bearing
+    )
+    return SeekSetup(route, prior_field, from_start, late_s, heading0, target is not None or prior_field is not None)
+
+
 class TrackerCore:
     """Everything the vehicle runs: navigation, checks, estimator, filters, law and the behaviour tree.
 
@@ -529,44 +622,16 @@ class TrackerCore:
                 f"control.measurement = 'estimate' needs an estimator with a value at the vehicle (GP, LSQ); "
                 f"{type(estimator).__name__} has none"
             )
-        self.lowpass = LowPassGradient(ctl.gradient_alpha)
-        self.kalman = None
-        if ctl.gradient_filter == "kalman":
-            if kernel is None:
-                raise MissionConfigError("control.gradient_filter = 'kalman' needs the field's kernel (its increments)")
-            self.kalman = GradientKalman(kernel.variance, kernel.lengthscales, ctl.kalman_inflation)
-        self._kalman_xy: tuple[float, float] | None = None
         self._covariance = getattr(estimator, "covariance", None)
+        self.gradient_filter = GradientFilter(ctl, self._covariance, kernel)
         self._set_position_noise = getattr(estimator, "set_position_noise", None)
         sx, sy = frame.to_xy(cfg.start.lon, cfg.start.lat)
         self.start_xy = (float(sx), float(sy))
-        wps = [tuple(float(v) for v in frame.to_xy(lon, lat)) for lon, lat in cfg.plan.waypoints]
-        target = None
-        front = getattr(prior, "front", None)
-        if not wps and cfg.plan.seek == "prior_front" and front:
-            import numpy as np
-
-            verts = np.vstack([np.asarray(line, dtype=float) for line in front])
-            k = int(np.argmin(np.hypot(verts[:, 0] - sx, verts[:, 1] - sy)))
-            target = (float(verts[k, 0]), float(verts[k, 1]))
-        self.route = Route(
-            wps, bearing_to_math_rad(cfg.start.bearing_deg), cfg.plan.waypoint_radius_m, target, cfg.plan.seek_radius_m
-        )
-        # the previous days' smoothed log mean, whose gradient the seek follows: from the start (plan.seek =
-        # "prior_gradient"), or from the prior front's point on when the front was not met before it ("prior_front")
-        seeks_prior = cfg.plan.seek in ("prior_gradient", "prior_front")
-        self._prior_field = getattr(prior, "field", None) if not wps and seeks_prior else None
-        self._prior_from_start = cfg.plan.seek == "prior_gradient"
-        # plan.seek_prior_gradient_after_s while the switch is pending (a prior_front seek that has not met the
-        # front, its band or the prior point yet), else None
-        self._late_s = cfg.plan.seek_prior_gradient_after_s if self._prior_field is not None else None
-        if self._prior_from_start:
-            self._late_s = None
-        self.heading0 = (
-            self.route.course(*self.start_xy)[0]
-            if (wps and math.hypot(wps[0][0] - sx, wps[0][1] - sy) > 1.0) or target is not None
-            else self.route.bearing
-        )
+        setup = seek_setup(cfg, frame, prior, self.start_xy)
+        self.route = setup.route
+        self._prior_field = setup.prior_field
+        self._late_s = setup.late_s
+        self.heading0 = setup.heading0
         self.nav = Navigator(self.start_xy, cfg.sanity.gps_jump_m, cfg.sensor.gps_noise_m)
         self.sanity = SampleSanity(
             cfg.sanity.valid_range, cfg.sanity.stuck_s, cfg.sanity.spike_window, cfg.sanity.spike_threshold, cfg.dt_s
@@ -583,7 +648,7 @@ class TrackerCore:
         self.progress_check = Progress(cfg.limits.no_progress_s, cfg.limits.no_progress_returns, cfg.vehicle.speed_m_s)
         self.loops_left = cfg.limits.loop_escapes  # closed contours the tracker may still leave (LeaveLoop)
         self.leaving = False
-        self._prior_front = front
+        self._prior_front = getattr(prior, "front", None)  # the previous days' front (LeaveLoop's course)
         self.speed = cfg.vehicle.speed_m_s
         self.lookahead_m = cfg.vehicle.carrot_m or 10.0 * self.speed
         self.energy_wh = 0.0
@@ -598,8 +663,8 @@ class TrackerCore:
         self.done = False
         self.tick_every_step = tick_every_step
         # the behaviours (behaviours.py) the tree's leaves select, one object each with its own state
-        guided = target is not None or self._prior_field is not None  # a seek with prior knowledge
-        self.seek = Seek(self.route, cfg.plan, self._prior_field, self._prior_from_start, self) if guided else None
+        guided = setup.guided
+        self.seek = Seek(self.route, cfg.plan, self._prior_field, setup.prior_from_start, self) if guided else None
         self.track = TrackFront(self, self.speed, ctl, self._drift)
         self.leave = LeaveLoop(ctl.leave_loop, ctl.leave_loop_m)
         self.behaviours = {
@@ -626,10 +691,7 @@ class TrackerCore:
         self._last_t: float | None = None
         self._speed_cmd = 0.0
         self._last_sample_t: float | None = None
-        # a live vehicle's acknowledgements: the newest waypoint it took, the newest sent, a warning given
-        self._acked_wp_t: float | None = None
-        self._sent_wp_t: float | None = None
-        self._ack_warned = False
+        self.acks = WaypointAcks()
 
     # ----------------------------------------------------------------------------- messages
     def feed(self, msg) -> Decision | None:
@@ -649,31 +711,13 @@ class TrackerCore:
         elif isinstance(msg, Command):
             self.command(msg)
         elif isinstance(msg, WaypointAck):
-            self._acked_wp_t = msg.wp_t if self._acked_wp_t is None else max(self._acked_wp_t, msg.wp_t)
+            self.acks.took(msg.wp_t)
         elif isinstance(msg, Shared):
             self.receive_sample(msg.sample_t, msg.x, msg.y, msg.value)
         elif isinstance(msg, Neighbours):
             self.set_neighbours(msg.last)
         else:
             raise TypeError(f"TrackerCore.feed: not a message: {msg!r}")
-        return None
-
-    def _unacknowledged_s(self, t: float) -> float:
-        """How long the vehicle has left waypoints unacknowledged: since the newest one it took, while a
-        newer one is out.  0 for a vehicle that never acknowledges (a simulation, SAM's recorded topics)."""
-        if self._acked_wp_t is None or self._sent_wp_t is None or self._sent_wp_t <= self._acked_wp_t:
-            return 0.0
-        return t - self._acked_wp_t
-
-    def _ack_change(self, t: float) -> tuple[int, str] | None:
-        """A warning once unacknowledged waypoints pass WP_ACK_WARN_S, and a note when acks come back."""
-        age = self._unacknowledged_s(t)
-        if age > WP_ACK_WARN_S and not self._ack_warned:
-            self._ack_warned = True
-            return REASON.waypoints_unacknowledged, f"waypoints not acknowledged for {age:.0f} s: still sending"
-        if age <= WP_ACK_WARN_S and self._ack_warned:
-            self._ack_warned = False
-            return REASON.waypoints_acknowledged_again, "the vehicle acknowledges waypoints again"
         return None
 
     def receive_sample(self, t: float, x: float, y: float, value: float) -> None:
@@ -844,15 +888,6 @@ class TrackerCore:
         self._inputs = None  # re-tick: the route changed
         return True, f"operator: new plan of {len(pts)} waypoint(s)"
 
-    def _filter(self, x: float, y: float, gx: float, gy: float) -> tuple[float, float]:
-        """The gradient filter (Kalman, or the paper's low-pass) on this step's estimate."""
-        if self.kalman is not None:
-            last = self._kalman_xy
-            ds = 0.0 if last is None else math.hypot(x - last[0], y - last[1])
-            self._kalman_xy = (x, y)
-            return self.kalman.update_xy(gx, gy, self._covariance(), ds)
-        return self.lowpass.update_xy(gx, gy)
-
     # ----------------------------------------------------------------------------- the step
     def step(
         self,
@@ -891,7 +926,7 @@ class TrackerCore:
         sa = sc = NAN
         if have_grad and self._covariance is not None:
             sa, sc = along_across(gx, gy, self._covariance())
-        obs = Observation(t, x, y, self.filtered, have_grad, gx, gy, sc, self.course, self._filter)
+        obs = Observation(t, x, y, self.filtered, have_grad, gx, gy, sc, self.course, self.gradient_filter.update)
         cmd = self.active.command(obs, events)  # the behaviour the tree's leaf selected
         if cmd.done:
             self.done = True
@@ -907,8 +942,8 @@ class TrackerCore:
         self.course = cmd.course
         self._speed_cmd = self.speed if math.isnan(cmd.speed) else cmd.speed
         if not cmd.done and math.isfinite(cmd.wp_x):
-            self._sent_wp_t = t
-        if ack := self._ack_change(t):
+            self.acks.sent_t = t
+        if ack := self.acks.change(t):
             events.also.append(ack)
         events.also += [(c, text) for _, c, text in self._events]  # the operator's commands, in the order they came
         self._events.clear()
@@ -996,7 +1031,7 @@ class TrackerCore:
             n = self.cfg.limits.loop_escapes
             left = f" (after leaving {n} closed contour{'s' * (n > 1)})" if n and self.branch == "track" else ""
             self.abort_code, self.abort_text = REASON.no_progress, circling + left
-        elif (unacked := self._unacknowledged_s(t)) > (self.cfg.limits.max_wp_ack_s or math.inf):
+        elif (unacked := self.acks.unacknowledged_s(t)) > (self.cfg.limits.max_wp_ack_s or math.inf):
             self.abort_code, self.abort_text = (
                 REASON.waypoint_ack_timeout,
                 f"waypoints not acknowledged for {unacked:.0f} s",
