@@ -233,6 +233,7 @@ def test_a_command_without_its_extra_says_which_to_install(argv, blocked, extra,
     [
         (["bridge", "--transport", "dds"], "--transport 'dds': expected one of zenoh, rosbridge, rclpy"),
         (["bridge", "--transport", "zenoh"], "--endpoint: zenoh needs one"),
+        (["bridge", "--transport", "rosbridge", "--endpoint", "ws://here"], "'ws://here': expected HOST:PORT"),
         (["vehicle-sim", "--transport", "rclpy", "--endpoint", "127.0.0.1:1"], "--endpoint: rclpy takes none"),
         (["bridge", "--transport", "rclpy"], "the rclpy transport needs ROS 2's rclpy"),
         (["ros2-interfaces", "--profile", "nonesuch"], "vehicle profile 'nonesuch': not a built-in profile"),

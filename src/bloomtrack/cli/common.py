@@ -188,3 +188,38 @@ BASE_MAP = typer.Option(
 )
 DATA_DIR = typer.Option(None, "--data-dir", help="where the config's data file names are")
 PLAN = typer.Option(None, "--plan", help="a mission plan (TOML/JSON) merged over the config")
+
+
+class mission_progress:
+    """A progress bar towards the mission's nearest planned end in a terminal; a plain line every 10 % otherwise."""
+
+    def __init__(self) -> None:
+        self.bar = None
+        self.last_decile = -1
+
+    def __enter__(self):
+        if console.is_terminal:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(
+                TextColumn("mission"),
+                BarColumn(),
+                TextColumn("{task.percentage:>3.0f} %"),
+                TimeRemainingColumn(),
+                console=console,
+                transient=True,
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("mission", total=1.0)
+        return self.tick
+
+    def tick(self, t: float, fraction: float) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=fraction)
+        elif int(fraction * 10) > self.last_decile:
+            self.last_decile = int(fraction * 10)
+            say(f"mission {100 * fraction:.0f} % ({t:.0f} s simulated)")
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)

@@ -24,7 +24,6 @@ from .common import (
     say,
 )
 
-TRANSPORTS = ("zenoh", "rosbridge", "rclpy")
 PEER_WAIT_S = 60.0  # how long vehicle-sim on rclpy waits for the bridge to appear on the ROS 2 domain
 TRANSPORT = typer.Option(
     ...,
@@ -38,8 +37,6 @@ ENDPOINT = typer.Option(
     help="zenoh: tcp/HOST:PORT of the vehicle's Zenoh router; rosbridge: HOST:PORT of rosbridge; rclpy: none "
     "(ROS_DOMAIN_ID picks the domain)",
 )
-
-
 PROFILE = typer.Option(
     None,
     "--profile",
@@ -56,53 +53,13 @@ def _profile(cfg, name: str | None):
     return load_profile(name or cfg.link.profile)
 
 
-def _host_port(endpoint: str) -> tuple[str, int]:
-    text = endpoint.removeprefix("ws://").rstrip("/")
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit():
-        raise InputError(f"--endpoint {endpoint!r}: expected HOST:PORT (e.g. 127.0.0.1:9090)")
-    return host, int(port)
-
-
 def _check_transport(transport: str, endpoint: str | None, command_name: str) -> None:
     """The transport known, its endpoint given where it needs one, and its extra installed."""
-    if transport not in TRANSPORTS:
-        raise InputError(f"--transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
-    if transport == "rclpy":
-        if endpoint is not None:
-            raise InputError("--endpoint: rclpy takes none (the ROS 2 domain is ROS_DOMAIN_ID's)")
-        return
-    if endpoint is None:
-        raise InputError(f"--endpoint: {transport} needs one (zenoh: tcp/HOST:PORT, rosbridge: HOST:PORT)")
-    require_extra("ros", command_name)
+    from ..ros.connect import check_endpoint
 
-
-def _open_link(
-    transport: str, endpoint: str | None, vehicle, namespace: str | None, distro: str, *, vehicle_side: bool
-):
-    """The link on the chosen middleware: the bridge's side, or (vehicle_side) the simulated vehicle's (Zenoh: it
-    listens; rosbridge: it is the server).  A link that cannot be opened is one line of error."""
-    from ..ros.transport import LinkError, RosbridgeTransport, ZenohTransport
-
-    node = "bloomtrack_vehicle_sim" if vehicle_side else "bloomtrack"
-    try:
-        if transport == "zenoh":
-            return ZenohTransport(
-                endpoint, listen=vehicle_side, namespace=namespace, profile=vehicle, node_name=node, distro=distro
-            )
-        if transport == "rclpy":
-            from ..ros.rclpy_link import RclpyTransport
-
-            return RclpyTransport(namespace=namespace, profile=vehicle, node_name=node)
-        host, port = _host_port(endpoint)
-        if vehicle_side:
-            from ..ros.rosbridge_server import RosbridgeServer
-            from ..ros.vehicle_sim import RosbridgeServerTransport
-
-            return RosbridgeServerTransport(RosbridgeServer(host, port), vehicle)
-        return RosbridgeTransport(host, port, namespace=namespace, profile=vehicle)
-    except LinkError as exc:
-        raise InputError(str(exc)) from None
+    check_endpoint(transport, endpoint)
+    if transport != "rclpy":
+        require_extra("ros", command_name)
 
 
 @command(
@@ -157,7 +114,9 @@ def bridge_cmd(
         con = build_console(
             cfg, out / "console", data_dir=data_dir, token=access, log_dirs=[out], base_map=base_map
         )  # fmt: skip
-    link = _open_link(transport, endpoint, vehicle, namespace, cfg.link.distro, vehicle_side=False)
+    from ..ros.connect import open_transport
+
+    link = open_transport(transport, endpoint, vehicle, namespace=namespace, distro=cfg.link.distro)
     say(
         f"bridge: {transport} at {endpoint or 'the ROS 2 domain'}, vehicle profile {vehicle.name} "
         f"({vehicle.description or 'a file'}), namespace {link.namespace}; waiting for the vehicle's topics"
@@ -252,7 +211,9 @@ def vehicle_sim_cmd(
     if namespace is not None:
         vehicle = replace(vehicle, namespace=namespace)
     world = load_world(cfg, data_dir)
-    link = _open_link(transport, endpoint, vehicle, None, cfg.link.distro, vehicle_side=True)
+    from ..ros.connect import open_transport
+
+    link = open_transport(transport, endpoint, vehicle, distro=cfg.link.distro, vehicle_side=True)
     say(f"vehicle-sim: {transport} on {endpoint or 'the ROS 2 domain'}, x{speedup:g} real time")
     try:
         sim = VehicleSim(cfg, world, link, speedup=speedup, silences=silences, deaf=deafness)
