@@ -61,6 +61,15 @@ def assert_flies_the_simulations_track(track, pure: tuple) -> str:
     return said
 
 
+def assert_the_vehicles_health_came(stats, steps: int) -> None:
+    """The vehicle's depth and battery (its profile's health topics, a message each a step: smarc2's
+    std_msgs/Float32, SAM's ROS 1 Float64 and sensor_msgs/BatteryState) reached the bridge (all but the last one
+    or two, which can come after it stopped listening): the surface vehicle's 0 m, and its battery after 300 s at
+    25 W of 500 Wh (99.6 %)."""
+    assert min(stats.received["depth"], stats.received["battery"]) >= steps - 2, stats.received
+    assert stats.depth_m == 0.0 and 99.5 < stats.battery_percent < 99.7, (stats.depth_m, stats.battery_percent)
+
+
 def central_difference_gradient(value, pts: np.ndarray, h_m: float) -> np.ndarray:
     """(n, 2) east/north central differences of value(points) at pts, step h_m: the check on exact gradients."""
     dx, dy = np.array([h_m, 0.0]), np.array([0.0, h_m])

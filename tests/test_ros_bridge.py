@@ -24,6 +24,7 @@ from conftest import (
     OLCI_KERNEL_FILE,
     REAL_DATA_DIR,
     assert_flies_the_simulations_track,
+    assert_the_vehicles_health_came,
     free_port,
     open_page,
     records,
@@ -40,7 +41,7 @@ def fly(cfg, kind: str, out: Path, **vehicle_kw):
 
 @pytest.fixture(scope="module")
 def pure(real_files, tmp_path_factory):
-    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0"])
+    cfg = load_config(ROOT / "configs" / "paper_mission.toml", ["limits.max_time_s=300.0", "limits.energy_wh=500.0"])
     res = run_pipeline(cfg, tmp_path_factory.mktemp("pure"), data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL, report=False)
     return cfg, read_log(res.mission.logdir)
 
@@ -72,6 +73,9 @@ def test_bridge_and_vehicle_sim_fly_the_simulations_mission(pure, kind, profile,
     assert log.sizes["obs"] == live.steps and np.all(steps_dt >= 0) and np.sum(steps_dt == 0) <= ticks
     assert np.isfinite(log["fix_x"].values).mean() > 0.99  # every step had its fix
     assert link.stats.sent == live.steps - 1 and len(link.stats.latency_s) > 0.9 * live.steps
+    # SAM's ROS 1 depth (std_msgs/Float64) and battery (sensor_msgs/BatteryState, a 0-1 fraction) as the console
+    # shows them
+    assert_the_vehicles_health_came(link.stats, len(vehicle.track))
     # the vehicle's behaviour tree (smarc_bt's A_ReadWaypoint rule, applied by the vehicle to every waypoint)
     # dropped none; the last one as sent, in the frame the profile's tree reads
     assert vehicle.rejected == 0

@@ -35,7 +35,13 @@ from bloomtrack.mission.pipeline import load_world, run_pipeline
 from bloomtrack.missionlog import read_log
 from bloomtrack.ros.msgs import from_plain, to_plain
 from bloomtrack.ros.profiles import BUILT_IN
-from conftest import OLCI_KERNEL, REAL_DATA_DIR, assert_flies_the_simulations_track, free_port
+from conftest import (
+    OLCI_KERNEL,
+    REAL_DATA_DIR,
+    assert_flies_the_simulations_track,
+    assert_the_vehicles_health_came,
+    free_port,
+)
 from ros2.rosbridge_server_rs import bridge_with_a_vehicle, serving
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,14 +157,6 @@ def pure_300s(tmp_path_factory):
     cfg = load_config(ROOT / "configs" / "paper_mission.toml", PAPER_300S)
     out = tmp_path_factory.mktemp("pure")
     return cfg, read_log(run_pipeline(cfg, out, data_dir=REAL_DATA_DIR, kernel=OLCI_KERNEL).mission.logdir)
-
-
-def assert_the_vehicles_health_came(stats, steps: int) -> None:
-    """smarc2's smarc/depth and smarc/battery_percent (std_msgs/Float32, a message each a step) reached the
-    bridge (all but the last one or two, which can come after it stopped listening): the surface vehicle's 0 m,
-    and its battery after 300 s at 25 W of 500 Wh (99.6 %)."""
-    assert min(stats.received["depth"], stats.received["battery"]) >= steps - 2, stats.received
-    assert stats.depth_m == 0.0 and 99.5 < stats.battery_percent < 99.7, (stats.depth_m, stats.battery_percent)
 
 
 @pytest.mark.slow

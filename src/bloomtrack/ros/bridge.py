@@ -37,7 +37,7 @@ from ..mission.core import Decision
 from ..mission.messages import Attitude, Fix, Sample, WaypointAck
 from . import waypoints
 from .msgs import stamp, stamp_s
-from .profiles import KINDS_HEALTH
+from .profiles import KINDS_HEALTH, health_value
 from .transport import LinkError
 
 
@@ -179,8 +179,8 @@ class BridgeLink:
             return item[1]
         wall, kind, msg = item
         self.stats.received[kind] += 1
-        if kind in KINDS_HEALTH:  # std_msgs/Float32 (no header): the last value, for the console's health table
-            value = float(msg.get("data", math.nan))
+        if kind in KINDS_HEALTH:  # the last value, for the console's health table (depth m, battery %)
+            value = health_value(self.profile.msgtype(kind), msg)
             if kind == "depth":
                 self.stats.depth_m = value
             else:

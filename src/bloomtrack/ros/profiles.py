@@ -10,7 +10,9 @@ and RIHS01 hashes (ROS 2) are pinned in tests/test_ros_profiles.py.
 Built in (`[link] profile`):
 - "smarc-2022": the paper's trial (SAM, ROS 1 Noetic, summer 2022): `algae_tracking/chlorophyll_sampling`,
   AlgaeFrontGradient without `theta`, smarc_msgs/GotoWaypoint filled in UTM (what the 2022 tracker,
-  smarc_algal_bloom_tracking/publishers.py, sent).  Its bags and CSV exports replay as they were.
+  smarc_algal_bloom_tracking/publishers.py, sent).  Its bags and CSV exports replay as they were.  The vehicle's
+  depth and battery as SAM's ROS 1 stack publishes them (`ctrl/odom_listener/depth_feedback`, std_msgs/Float64;
+  `core/battery`, sensor_msgs/BatteryState), as in smarc-ros1, for the console's health table.
 - "smarc-ros1": SMaRC's ROS 1 stack from 2023 on: `algae_tracking/measurement`, AlgaeFrontGradient with
   `theta`, smarc_bt/GotoWaypoint (adds `arrival_heading`, `use_heading`, `name`) filled in lat/lon, which
   smarc_bt's A_ReadWaypoint converts to UTM itself.
@@ -22,6 +24,7 @@ A user's own profile is a TOML file with the same fields (`load_profile(path)`);
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field, replace
 from functools import cache
@@ -112,8 +115,8 @@ string name
 SIDECAR_TOPIC = ("/bloomtrack/replay_toml", "std_msgs/msg/String")  # the replay geometry, as text
 KINDS_IN = ("chlorophyll_sampling", "gps", "lat_lon_offset")  # what a bridge reads from the vehicle
 KINDS_OUT = ("wp_enable", "wp", "vp", "gradient")  # what it sends
-# the vehicle's health, where its profile has the topics (smarc2's smarc_msgs/Topics: DEPTH_TOPIC,
-# BATTERY_PERCENT_TOPIC): read by a bridge for the console, not by the tracker
+# the vehicle's health, where its profile has the topics (HEALTH_ROS1, HEALTH_SMARC2): read by a bridge for the
+# console, not by the tracker
 KINDS_HEALTH = ("depth", "battery")
 KINDS = (
     "chlorophyll_sampling", "gps", "lat_lon_offset", "dr", "gradient", "vp", "wp", "wp_enable", "wp_ack", *KINDS_HEALTH,
@@ -212,15 +215,41 @@ def _common(sample_topic: str, gradient_text: str, wp_type: str, wp_text: str) -
     return topics, definitions
 
 
-def _with_health(common: tuple[dict, dict]) -> tuple[dict, dict]:
-    """smarc2's health topics added (smarc-project/smarc2 messages/smarc_msgs/msg/Topics.msg: DEPTH_TOPIC,
-    BATTERY_PERCENT_TOPIC, both float32)."""
+# the vehicle's depth and battery as each SMaRC stack publishes them (KINDS_HEALTH)
+HEALTH_ROS1 = {
+    # SAM's ROS 1 web GUI (smarc-project/sam_webgui src/roswasm_sam.cpp, its status dashboard) reads the depth
+    # from the depth controller's feedback (m, down: the VBS depth setpoint beside it runs 0-5 m) and the battery
+    # from core/battery, which smarc_bt reads too (smarc_missions smarc_bt/launch/config.yaml: BATT_TOPIC;
+    # src/vehicle.py); its `percentage` is sensor_msgs' 0-1 fraction (the GUI shows 100 x it)
+    "depth": ("ctrl/odom_listener/depth_feedback", "std_msgs/msg/Float64"),
+    "battery": ("core/battery", "sensor_msgs/msg/BatteryState"),
+}
+HEALTH_SMARC2 = {
+    # smarc-project/smarc2 messages/smarc_msgs/msg/Topics.msg: DEPTH_TOPIC, BATTERY_PERCENT_TOPIC, both float32
+    "depth": ("smarc/depth", "std_msgs/msg/Float32"),
+    "battery": ("smarc/battery_percent", "std_msgs/msg/Float32"),
+}
+
+
+def _with_health(common: tuple[dict, dict], health: dict) -> tuple[dict, dict]:
     topics, definitions = common
-    health = {
-        "depth": ("smarc/depth", "std_msgs/msg/Float32"),
-        "battery": ("smarc/battery_percent", "std_msgs/msg/Float32"),
-    }
     return topics | health, definitions
+
+
+def health_value(msgtype: str, msg: dict) -> float:
+    """A health message's value as the console shows it: depth in m, battery in %.  sensor_msgs/BatteryState's
+    `percentage` is a 0-1 fraction (NaN: unknown); std_msgs' Float32/Float64 carry the value in `data`."""
+    if msgtype == "sensor_msgs/msg/BatteryState":
+        return 100.0 * float(msg.get("percentage", math.nan))
+    return float(msg.get("data", math.nan))
+
+
+def health_message(msgtype: str, value: float, header: dict) -> dict:
+    """The message a vehicle publishes for a health value (health_value's inverse); `header` for the types that
+    have one."""
+    if msgtype == "sensor_msgs/msg/BatteryState":
+        return {"header": header, "percentage": value / 100.0, "present": True}
+    return {"data": value}
 
 
 # z: at the surface (depth control to 0 m); speed: the commanded speed (SPEED_CONTROL_SPEED = 2)
@@ -230,11 +259,14 @@ BUILT_IN = {
     "smarc-2022": VehicleProfile(
         "smarc-2022",
         1,
-        *_common(
-            "algae_tracking/chlorophyll_sampling",
-            ALGAE_FRONT_GRADIENT_2022,
-            "smarc_msgs/msg/GotoWaypoint",
-            GOTO_WAYPOINT_SMARC_MSGS,
+        *_with_health(
+            _common(
+                "algae_tracking/chlorophyll_sampling",
+                ALGAE_FRONT_GRADIENT_2022,
+                "smarc_msgs/msg/GotoWaypoint",
+                GOTO_WAYPOINT_SMARC_MSGS,
+            ),
+            HEALTH_ROS1,
         ),
         waypoint_frame="utm",
         wp_fields=SURFACE_AT_SPEED,
@@ -243,8 +275,11 @@ BUILT_IN = {
     "smarc-ros1": VehicleProfile(
         "smarc-ros1",
         1,
-        *_common(
-            "algae_tracking/measurement", ALGAE_FRONT_GRADIENT_2023, "smarc_bt/msg/GotoWaypoint", GOTO_WAYPOINT_BT
+        *_with_health(
+            _common(
+                "algae_tracking/measurement", ALGAE_FRONT_GRADIENT_2023, "smarc_bt/msg/GotoWaypoint", GOTO_WAYPOINT_BT
+            ),
+            HEALTH_ROS1,
         ),
         waypoint_frame="latlon",
         wp_fields=SURFACE_AT_SPEED,
@@ -259,7 +294,8 @@ BUILT_IN = {
                 ALGAE_FRONT_GRADIENT_2023,
                 "smarc_mission_msgs/msg/GotoWaypoint",
                 GOTO_WAYPOINT_BT.rstrip("\n"),
-            )
+            ),
+            HEALTH_SMARC2,
         ),
         waypoint_frame="latlon",
         wp_fields=SURFACE_AT_SPEED,

@@ -32,7 +32,7 @@ import pandas as pd
 from ..errors import InputError
 from . import waypoints
 from .msgs import stamp, stamp_s
-from .profiles import DEFAULT_PROFILE, KINDS_HEALTH, VehicleProfile, load_profile
+from .profiles import DEFAULT_PROFILE, KINDS_HEALTH, VehicleProfile, health_message, load_profile
 from .rosbridge_server import RosbridgeServer
 
 
@@ -217,7 +217,8 @@ class VehicleSim:
                 for kind in self.health:  # before the sample: the bridge has them when the step comes
                     if not self._muted(kind, t):
                         left = 100.0 * (1.0 - self.energy_wh / cfg.limits.energy_wh) if kind == "battery" else 0.0
-                        self.transport.publish(kind, {"data": max(left, 0.0)})
+                        msgtype = self.transport.profile.msgtype(kind)
+                        self.transport.publish(kind, health_message(msgtype, max(left, 0.0), self._header(t, "")))
                 if fix is not None and not self._muted("gps", t):
                     lon, lat = world.frame.to_lonlat_scalar(*fix)
                     gps = {"header": self._header(t, "gps"), "status": {"status": 0, "service": 1}}
