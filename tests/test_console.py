@@ -276,6 +276,8 @@ def test_console_in_chromium(browser, server, console):
     k = records(page)
     wait_for(lambda: records(page) > k + 20, what="records after the reconnect")
     assert page.evaluate("bloomtrack.records.every((r, i) => r[0] === i)")
+    # and the banner says so with the stream's first batch, not at the next ping
+    assert page.evaluate("bloomtrack.link") == "connected" and page.inner_text("#link").startswith("link: connected")
     page.screenshot(path=str(ARTIFACTS / "console.png"))  # as it is (the docs' screenshot is taken on purpose)
 
     # the vehicle's health in the state table, updating with the stream

@@ -409,6 +409,7 @@ function connect() {
   S.ws = ws; S.wsWanted = name;
   ws.onmessage = (ev) => {
     S.lastContact = S.lastUpdate = Date.now();
+    if (S.link !== "connected") setLink("connected");   // the stream is back: no need to wait for the next ping
     if (S.ws === ws) onBatch(JSON.parse(ev.data));   // not a late batch of a stream already replaced
   };
   ws.onclose = () => {
