@@ -173,8 +173,18 @@ def test_mission_commands_abort_and_stream(client, console):
     abort = client.post(url, json={"kind": "abort"})
     assert abort.status_code == 200
     abort_t = next(e["t"] for e in session.events if e["command"] == "abort")
+    # the vehicle stopped at once; then "finishing" (no command taken) while the report is written, then "ended"
+    seen, t_end = [], time.monotonic() + 60.0
+    while session.alive and time.monotonic() < t_end:
+        if not seen or seen[-1] != session.state:
+            seen.append(session.state)
+            if seen[-1] == "finishing":
+                assert client.post(url, json={"kind": "resume"}).status_code == 409
+        time.sleep(0.001)
     session.join(60.0)
-    assert session.state == "ended" and "operator abort" in session.end_reason
+    assert "finishing" in seen and seen[seen.index("finishing") :] in (["finishing"], ["finishing", "ended"]), seen
+    assert session.state == "ended"
+    assert "operator abort" in session.end_reason
     last_t = session.telemetry.records[-1][1]
     assert last_t - abort_t <= console.cfg.dt_s  # the vehicle stops within one step
     events = [json.loads(line) for line in (session.logdir / "events.jsonl").read_text().splitlines()]

@@ -124,7 +124,7 @@ class MissionSession:
         self.speedup = speedup
         self.clock = clock
         self.telemetry = Telemetry()
-        self.state = "starting"  # starting | running | paused | ended | failed
+        self.state = "starting"  # starting | running | paused | finishing | ended | failed
         self.end_reason = ""
         self.events: list[dict] = []  # operator commands and their outcomes
         self._commands: queue.Queue = queue.Queue()
@@ -251,6 +251,8 @@ class MissionSession:
                 alarms[-1]["vehicle"] = vehicle
         if d.done and vehicle == 0:
             self.end_reason = d.detail
+            if not self._fleet_commands:  # the vehicle has stopped; the log's metrics, report and maps are written
+                self.state = "finishing"
         self.telemetry.append(rec, alarms)
         if self._stop.is_set() and not d.done:
             (self._fleet_commands[vehicle] if self._fleet_commands else self._commands).put(
@@ -287,7 +289,7 @@ class MissionSession:
 
     def command(self, kind: str, value=None, wait: bool = True) -> tuple[bool, str]:
         """Hand a command to the loop; it is applied before the next step.  Returns (accepted, text)."""
-        if self.state in ("ended", "failed") or not self.alive:
+        if self.state in ("finishing", "ended", "failed") or not self.alive:
             return False, f"{kind} refused: the mission is over"
         reply: queue.Queue = queue.Queue()
         if self._fleet_commands:  # a fleet: every vehicle takes it; the first to apply it answers

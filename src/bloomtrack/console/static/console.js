@@ -668,7 +668,7 @@ function renderVehicleLink(st, last) {
   if (el.hidden) return;
   const gap = S.lastSampleT === null ? last[S.F.t] : last[S.F.t] - S.lastSampleT;
   const limit = (S.info.health || {}).max_sample_gap_s;
-  if (st.state === "ended") { el.className = "link ok"; el.textContent = "vehicle link: the mission has ended"; return; }
+  if (st.state === "ended" || st.state === "finishing") { el.className = "link ok"; el.textContent = "vehicle link: the mission has ended"; return; }
   if (gap > VEHICLE_SILENT_S) {
     el.className = "link err";
     el.textContent = `VEHICLE SILENT: no sample for ${gap.toFixed(0)} s of mission time; the bridge ticks on` +
@@ -793,7 +793,8 @@ function render() {
   const rows = [
     ["session", st.name], ["vehicle", st.kind === "replay" ? "replay of a log" : st.live ? "live (bridge)"
       : st.vehicles > 1 ? `simulated fleet of ${st.vehicles} (plots: vehicle 0)` : "simulated"],
-    ["state", linkDown() ? `${st.state} (as last heard: the link is ${S.link})` : st.state], ["end", st.end_reason || ""], ["speed-up", st.live ? "the vehicle's pace" : st.speedup ? `×${st.speedup}` : "—"],
+    ["state", linkDown() ? `${st.state} (as last heard: the link is ${S.link})`
+      : st.state === "finishing" ? "finishing: the vehicle has stopped, the log's report and maps are being written" : st.state], ["end", st.end_reason || ""], ["speed-up", st.live ? "the vehicle's pace" : st.speedup ? `×${st.speedup}` : "—"],
     ["mission time", last ? `${last[F.t].toFixed(0)} s` : "—"],
     ["phase", last ? S.info.codes.phases[last[F.phase]] : "—"], ["branch", last ? S.info.codes.branches[last[F.branch]] : "—"],
     ["chlorophyll", last && last[F.chl_measured] !== null ? `${last[F.chl_measured].toFixed(3)} mg m-3` : "—"],
