@@ -296,6 +296,8 @@ def test_console_in_chromium(browser, server, console):
     used = lambda: float(page.evaluate("bloomtrack.main.at(-1)[bloomtrack.F.energy_wh]"))  # noqa: E731
     e1 = used()
     wait_for(lambda: used() > e1, what="the energy used growing")
+    # a command only while it can apply: running, Pause and not Resume
+    assert page.locator("#resume").is_disabled() and not page.locator("#pause").is_disabled()
     # abort asks first: one click arms it (nothing sent), the second within 5 s sends it
     page.click("#abort")
     assert "Confirm abort" in page.inner_text("#abort") and "click Confirm abort" in page.inner_text("#cmd-msg")
@@ -320,6 +322,8 @@ def test_console_in_chromium(browser, server, console):
     fault.locator("button.ack").click()
     assert "unacked" not in fault.get_attribute("class")
     page.wait_for_function("bloomtrack.status && bloomtrack.status.state === 'ended'", timeout=20_000)
+    wait_for(lambda: all(page.locator(b).is_disabled() for b in ("#pause", "#abort", "#set-delta")),
+             what="the mission's commands greyed out once it is over")  # fmt: skip
 
     # replay of the finished log: the slider puts the marker at the logged position
     page.wait_for_function(
@@ -676,7 +680,8 @@ def test_the_live_bloom_map_follows_the_samples_in_the_page(browser, console):
     with ServerThread(app) as srv:
         page, errors = open_page(browser, srv.url + f"/?token={TOKEN}")
         try:
-            page.fill("#speedup", "1000")
+            # x300: the hour's mission lasts 12 s of wall time, long enough to see the map redrawn on a loaded machine
+            page.fill("#speedup", "300")
             page.click("#start")
             wait_for(lambda: records(page) > 300, what="the mission's records")
             page.hover(".leaflet-control-layers")  # the layer switch opens under the pointer
@@ -685,12 +690,13 @@ def test_the_live_bloom_map_follows_the_samples_in_the_page(browser, console):
             wait_for(lambda: page.evaluate("bloomtrack.bloom.loaded.mean") >= 1, what="the posterior drawn")
             wait_for(lambda: page.evaluate("bloomtrack.bloom.loaded.std") >= 1, what="the uncertainty drawn")
             wait_for(lambda: page.evaluate("bloomtrack.bloom.loaded.front") >= 1, what="the posterior's front")
-            img = page.evaluate(
+            images = lambda: page.evaluate(  # noqa: E731
                 "[...document.querySelectorAll('#map img.leaflet-image-layer')].filter(i => i.src.includes('/bloom/'))"
                 ".map(i => [i.src, i.naturalWidth, i.complete])"
             )
-            assert {src.split("/bloom/")[1].split("?")[0] for src, _, _ in img} == {"mean.png", "std.png"}
-            assert all(w > 100 and done for _, w, done in img), img
+            assert {src.split("/bloom/")[1].split("?")[0] for src, _, _ in images()} == {"mean.png", "std.png"}
+            # each a real image once loaded (a redraw may be on its way: a new one is loading in its place)
+            wait_for(lambda: all(w > 100 and done for _, w, done in images()), what="both images loaded")
             first = page.evaluate("bloomtrack.bloom.records.mean")
             wait_for(lambda: page.evaluate("bloomtrack.bloom.records.mean") > first, timeout_s=10.0,
                      what="the posterior redrawn with more samples")  # fmt: skip

@@ -802,7 +802,7 @@ function render() {
     ...healthRows(last),
     ...linkRows(st.link, last),
   ];
-  if (S.info.control) $("set-speedup").disabled = !!st.live;  // a live vehicle sets its own pace
+  if (S.info.control) renderCommands(st);
   renderVehicleLink(st, last);
   $("state").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${escapeHtml(v ?? "")}</td></tr>`).join("");
   const over = st.state === "ended" || st.state === "failed" || st.kind === "replay";
@@ -947,9 +947,20 @@ function wire() {
   };
 }
 
+// the mission's commands, where this page may give them: each only while it can apply (Pause while running,
+// Resume while paused, the rest while either); none for a replay, a finishing or an ended mission
+function renderCommands(st) {
+  const on = st.kind === "mission" && (st.state === "running" || st.state === "paused");
+  $("pause").disabled = !(on && st.state === "running");
+  $("resume").disabled = !(on && st.state === "paused");
+  for (const id of ["abort", "set-delta", "set-gains"]) $(id).disabled = !on;
+  $("set-speedup").disabled = !on || !!st.live;  // a live vehicle sets its own pace
+}
+
 function applyAccess() {
   const control = S.info.control;
   for (const b of document.querySelectorAll("button.control")) b.disabled = !control;
+  if (control) renderCommands(S.status || {});
   say("access", control ? "control: this page may command the mission" : "watch only: open the URL with the access token to control", control);
 }
 
