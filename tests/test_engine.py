@@ -519,3 +519,29 @@ def test_the_no_progress_check_circling_and_not(path):
         assert caught == []
     else:
         assert caught  # a random walk stays near where it was: caught (the check's radius is 25 m)
+
+
+def test_the_start_heads_for_the_prior_fronts_nearest_point_and_a_plan_needs_no_prior():
+    """seek_setup: without waypoints, plan.seek = "prior_front" targets the previous days' front's vertex nearest
+    the start, with the prior field for later and its switch pending; "prior_gradient" follows that field from the
+    start; waypoints take neither, and the first course is to the first waypoint."""
+    from bloomtrack.mission.core import seek_setup
+    from bloomtrack.mission.worlds import Prior
+
+    paper = Path(__file__).resolve().parents[1] / "configs" / "paper_mission.toml"
+    field = object()  # the smoothed log mean: seek_setup only hands it on
+    prior = Prior(front=[[(1000.0, 0.0), (1000.0, 900.0)], [(-300.0, -400.0), (0.0, -800.0)]], field=field)
+    cfg = load_config(paper, ["plan.seek=prior_front"])
+    frame = LocalFrame(cfg.start.lat, cfg.start.lon)  # the start at (0, 0)
+    setup = seek_setup(cfg, frame, prior, (0.0, 0.0))
+    assert setup.route.seek_target == (-300.0, -400.0) and setup.guided
+    assert setup.heading0 == pytest.approx(math.atan2(-400.0, -300.0))
+    assert setup.prior_field is field and not setup.prior_from_start
+    assert setup.late_s == cfg.plan.seek_prior_gradient_after_s
+    gradient = seek_setup(load_config(paper, ["plan.seek=prior_gradient"]), frame, prior, (0.0, 0.0))
+    assert gradient.prior_field is field and gradient.prior_from_start and gradient.late_s is None
+    lon, lat = frame.to_lonlat(0.0, 2000.0)  # 2 km north
+    planned = load_config(paper, ["plan.seek=prior_front", f"plan.waypoints=[[{float(lon)}, {float(lat)}]]"])
+    setup = seek_setup(planned, frame, prior, (0.0, 0.0))
+    assert setup.prior_field is None and setup.late_s is None and not setup.guided
+    assert setup.heading0 == pytest.approx(math.pi / 2, abs=1e-6)
