@@ -46,9 +46,9 @@ class ReplayError(InputError):
 TRACKER_SECTIONS = ("control", "estimator", "sensor")  # the vehicle's tracker settings a sidecar may hold
 
 
-def _unix_start(meta: dict) -> float:
-    day = str(meta.get("config", {}).get("data", {}).get("day", "1970-01-01"))[:10]
-    return float(np.datetime64(day + "T00:00:00", "s").astype("int64"))
+def _unix_start(day: str) -> float:
+    """00:00 UTC of the mission's day (data.day; none: 1970-01-01), as Unix seconds: the log's time origin."""
+    return float(np.datetime64((day or "1970-01-01")[:10] + "T00:00:00", "s").astype("int64"))
 
 
 def _stamp_columns(t_unix: np.ndarray, frame_id: str) -> dict:
@@ -80,7 +80,7 @@ def rostopic_tables(logdir: str | Path, extra: bool = False) -> tuple[dict[str, 
         )
 
     frame = LocalFrame(*meta["frame_origin"])
-    t_unix = _unix_start(meta) + ds["time"].values
+    t_unix = _unix_start(cfg.data.day) + ds["time"].values
     glon, glat = frame.to_lonlat(ds["nav_x"].values, ds["nav_y"].values)  # what GPS gave the estimator
     offset = (cfg.start.lon - tr.anchor_lon, cfg.start.lat - tr.anchor_lat)
     tables: dict[str, pd.DataFrame] = {}
