@@ -641,12 +641,15 @@ def test_the_page_shows_a_lost_link_refuses_commands_and_rereads_the_state_when_
     app = create_app(console)
     srv = ServerThread(app).__enter__()
     port = int(srv.url.rsplit(":", 1)[1])
+    # the mission it watches is its own: none left from the tests before (the page would watch that one)
+    wait_for(lambda: console.active_mission() is None, timeout_s=60.0, what="the console idle")
     page, errors = open_page(browser, srv.url + f"/?token={TOKEN}")
     try:
         wait_for(lambda: "link: connected" in page.inner_text("#link"), what="the link connected")
         page.fill("#speedup", "20")
         page.click("#start")
         wait_for(lambda: records(page) > 5, what="the mission's records")
+        assert page.evaluate("bloomtrack.status.state") == "running"
         t0 = time.monotonic()
         srv.__exit__(None, None, None)  # the server goes away
         wait_for(lambda: "LINK LOST" in page.inner_text("#link"), timeout_s=8.0, what="the lost-link banner")

@@ -149,8 +149,8 @@ class Console:
         from ..mission.pipeline import run_pipeline
 
         with self._lock:
-            if self.active_mission() is not None:
-                raise MissionConfigError("a mission is already running: abort it or wait for its end")
+            if (active := self.active_mission()) is not None:
+                raise MissionConfigError(_busy(active))
             name = time.strftime("mission-%Y%m%dT%H%M%S") + f"-{len(self.sessions):03d}"
             out = self.out / "missions" / name
             if cfg.fleet.vehicles > 1:  # a fleet: every vehicle's steps in one stream, by vehicle index
@@ -185,8 +185,8 @@ class Console:
         """A mission on a live vehicle (a bridge) as a session: run(hooks) drives it (e.g. run_bridge(...,
         hooks=hooks)); the vehicle sets the pace, there is no truth; viewers and commands as for a simulation."""
         with self._lock:
-            if self.active_mission() is not None:
-                raise MissionConfigError("a mission is already running: abort it or wait for its end")
+            if (active := self.active_mission()) is not None:
+                raise MissionConfigError(_busy(active))
             session = MissionSession(
                 name, run, self.world.frame, None, logdir, speedup=None, live=True, prior_value=self.prior_value()
             )
@@ -260,6 +260,13 @@ class Console:
         if self.foxglove is not None:
             self.foxglove.close()
             self.foxglove = None
+
+
+def _busy(active: MissionSession) -> str:
+    """Why a new mission cannot start: one is running, or the last one is still writing its log's outputs."""
+    if active.state == "finishing":
+        return f"the last mission ({active.name}) is still finishing: its report and maps are being written"
+    return "a mission is already running: abort it or wait for its end"
 
 
 # ---------------------------------------------------------------------------------------------- requests

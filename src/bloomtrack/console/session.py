@@ -57,6 +57,7 @@ RECORD_FIELDS = (
 )
 MIN_SPEEDUP, MAX_SPEEDUP = 1.0, 1000.0
 COMMAND_WAIT_S = 5.0  # wall time a command waits for the loop's next step
+STOP_WAIT_S = 60.0  # a stopped console waits this long for a mission's log to be finished
 
 
 def _num(v: float) -> float | None:
@@ -169,12 +170,13 @@ class MissionSession:
     def alive(self) -> bool:
         return self._thread.is_alive()
 
-    def stop(self) -> None:
-        """Abort and end the thread (server shutdown)."""
+    def stop(self, wait_s: float = STOP_WAIT_S) -> None:
+        """Abort and end the thread (server shutdown), waiting up to wait_s for the log to be finished (its
+        metrics, report and maps)."""
         self._stop.set()
         if self.alive:
             self.command("abort", None, wait=False)
-            self._thread.join(10.0)
+            self._thread.join(wait_s)
 
     # ------------------------------------------------------------------ StepHooks
     def vehicle_hooks(self, k: int) -> _FleetVehicleHooks:
