@@ -656,6 +656,8 @@ def test_the_page_shows_a_lost_link_refuses_commands_and_rereads_the_state_when_
         assert time.monotonic() - t0 < 5.0 + 2.0  # its own 3 s, and the server's shutdown
         assert "err" in page.get_attribute("#link", "class")
         wait_for(lambda: "as last heard" in page.inner_text("#state"), timeout_s=3.0, what="the state marked stale")
+        # as last heard: running (the server is not taken for restarted while it has not answered)
+        assert "running (as last heard" in page.inner_text("#state")
         page.click("#pause")
         wait_for(lambda: "pause refused" in page.inner_text("#cmd-msg"), timeout_s=3.0, what="the refusal")
         assert "link to the console server is lost" in page.inner_text("#cmd-msg")

@@ -459,13 +459,16 @@ function renderLink() {
 async function pingLink() {
   const ctl = new AbortController();
   const timer = setTimeout(() => ctl.abort(), 900);
+  let answered = false;
   try {
     const r = await fetch("/api/sessions", { signal: ctl.signal, cache: "no-store" });
-    if (r.ok) { S.lastContact = Date.now(); S.sessionsSeen = (await r.json()).sessions || []; }
+    if (r.ok) { S.lastContact = Date.now(); S.sessionsSeen = (await r.json()).sessions || []; answered = true; }
   } catch (e) { /* no contact: judged below */ }
   clearTimeout(timer);
+  // only an answer makes the link connected again (its session list is the one the state is read again
+  // from); without one, the link is as it was until the contact is 1.5 s old, then reconnecting, then lost
   const age = S.lastContact ? (Date.now() - S.lastContact) / 1000 : Infinity;
-  setLink(age <= LINK_RECONNECTING_S ? "connected" : age <= LINK_LOST_S ? "reconnecting" : "lost");
+  setLink(answered ? "connected" : age > LINK_LOST_S ? "lost" : age > LINK_RECONNECTING_S ? "reconnecting" : S.link);
   renderLink();
 }
 
