@@ -244,16 +244,22 @@ class LeaveLoop:
     branch = "leave"
 
     def __init__(self, how: str, distance_m: float) -> None:
-        self.how, self.distance_m = how, distance_m
+        self.how, self.distance_m = how, distance_m  # control.leave_loop, control.leave_loop_m
         self.course = NAN
         self.from_xy = (NAN, NAN)
+        self.active = False  # a leave under way
 
-    def start(self, x: float, y: float, course: float) -> None:
-        self.from_xy, self.course = (x, y), course
+    def start(self, x: float, y: float, centre: tuple, follow: tuple, front: list | None, bearing: float) -> None:
+        """Leave the loop from (x, y) on the course `how` gives (leave_course)."""
+        self.from_xy, self.active = (x, y), True
+        self.course = leave_course(self.how, x, y, centre, follow, front, bearing)
 
-    def left(self, x: float, y: float) -> bool:
-        """Whether distance_m has been flown from where the loop was left."""
-        return math.hypot(x - self.from_xy[0], y - self.from_xy[1]) >= self.distance_m
+    def ends(self, x: float, y: float) -> bool:
+        """Whether the leave under way ends here: distance_m flown from where the loop was left."""
+        if self.active and math.hypot(x - self.from_xy[0], y - self.from_xy[1]) >= self.distance_m:
+            self.active = False
+            return True
+        return False
 
     def command(self, obs: Observation, events: StepEvents) -> Steering:
         return Steering(self.course, NAN)

@@ -52,7 +52,6 @@ from .behaviours import (  # noqa: F401 - crab_course: the tracker's steering, i
     Surface,
     TrackFront,
     crab_course,
-    leave_course,
 )
 from .config import MissionConfig, MissionConfigError
 from .messages import Attitude, Command, Fix, Neighbours, Sample, Shared, Tick, WaypointAck
@@ -647,7 +646,6 @@ class TrackerCore:
         self.safety = Safety(cfg, chart, self.start_xy)
         self.progress_check = Progress(cfg.limits.no_progress_s, cfg.limits.no_progress_returns, cfg.vehicle.speed_m_s)
         self.loops_left = cfg.limits.loop_escapes  # closed contours the tracker may still leave (LeaveLoop)
-        self.leaving = False
         self._prior_front = getattr(prior, "front", None)  # the previous days' front (LeaveLoop's course)
         self.speed = cfg.vehicle.speed_m_s
         self.lookahead_m = cfg.vehicle.carrot_m or 10.0 * self.speed
@@ -917,8 +915,7 @@ class TrackerCore:
         eng = self.engagement.update(t, self.filtered, have_grad)
         if eng or self._late_s is not None:
             self._check_front(t, x, y, eng, have_grad, gx, gy, events)
-        if self.leaving and self.leave.left(x, y):  # the loop left: back to the front (the tree's next tick)
-            self.leaving = False
+        if self.leave.ends(x, y):  # the loop left: back to the front (the tree's next tick)
             self.track.return_xy = None  # that was the loop's
         self._check_limits(t, x, y, events)
         branch = self._tick(x, y)
@@ -1045,13 +1042,9 @@ class TrackerCore:
     def _leave_loop(self, x: float, y: float, events: StepEvents) -> None:
         """Circling while tracking: LeaveLoop on the course control.leave_loop gives, the circling check anew."""
         ctl, n = self.cfg.control, self.cfg.limits.loop_escapes
-        course = leave_course(
-            ctl.leave_loop, x, y, self.progress_check.loop_centre(), self.track.follow_xy, self._prior_front,
-            self.route.bearing,
-        )  # fmt: skip
+        centre = self.progress_check.loop_centre()
+        self.leave.start(x, y, centre, self.track.follow_xy, self._prior_front, self.route.bearing)
         self.loops_left -= 1
-        self.leaving = True
-        self.leave.start(x, y, course)
         self.progress_check.reset()
         how = {"away": "away from its centre", "prior_front": "along the prior front", "plan": "on the plan's bearing"}
         events.add(
@@ -1060,19 +1053,21 @@ class TrackerCore:
             f"({n - self.loops_left} of {n})",
         )
 
+    def _tree_inputs(self) -> tuple:
+        """The verdicts the tree reads (tree.TreeInputs.write)."""
+        return self.abort_text, self.end_text, self.state, self.leave.active, self.engagement.engaged, self.route.left
+
     def _tick(self, x: float, y: float) -> str:
         """The tree, ticked when its inputs change (and at the first step): the active branch's name."""
-        route = self.route
-        route.advance(x, y)
-        inputs = (self.abort_text, self.end_text, self.state, self.leaving, self.engagement.engaged, route.left)
+        self.route.advance(x, y)
+        inputs = self._tree_inputs()
         if inputs != self._inputs or self.tick_every_step:
             self._inputs = inputs
             self.bb.write(*inputs)
             self.tree.tick_once()
             self.ticks += 1
             self.branch, self.active, self._tree_code, self._tree_reason = self.bb.read()
-            inputs = (self.abort_text, self.end_text, self.state, self.leaving, self.engagement.engaged, route.left)
-            if inputs != self._inputs:  # the tree changed the route (return to start): tick again next step
+            if self._tree_inputs() != self._inputs:  # the tree changed the route: tick next step
                 self._inputs = None
         return self.branch
 
